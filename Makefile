@@ -1,0 +1,33 @@
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: venv test lint demo clean
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+
+$(STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[test]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+lint: $(STAMP)
+	$(BIN)/ruff check swarm schemas agents tests
+	$(BIN)/mypy
+
+test: lint
+	$(BIN)/pytest -q
+
+demo: $(STAMP)
+	$(BIN)/swarm plan wbe --size 18x18 --cell 1 --lkp 9,9 --bearing 135 \
+		--png recordings/fig3_wbe_maps.png --json > recordings/fig3_wbe_plan.json
+	$(BIN)/swarm plan lawnmower --scenario launch/paper_5uav.toml --uav uav5 \
+		--png recordings/paper_5uav_uav5_lawnmower.png > /dev/null
+	@echo "wrote recordings/fig3_wbe_maps.png, recordings/fig3_wbe_plan.json, recordings/paper_5uav_uav5_lawnmower.png"
+
+clean:
+	rm -rf $(VENV) build *.egg-info

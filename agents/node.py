@@ -1,0 +1,436 @@
+"""Shared Zenoh process shell used by every sar-swarm agent process.
+
+One :class:`Node` per OS process wraps one zenoh peer session and gives the
+agents a small, typed surface: publish/subscribe with plain ``bytes``,
+ring-buffered subscriptions for high-rate streams, liveliness tokens and
+watchers, queryables/get, and a bounded, idempotent shutdown.
+
+Never ``fork()`` a process that holds an open session; spawn a fresh
+interpreter (``subprocess``/``multiprocessing`` "spawn") instead.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import signal
+import socket
+import threading
+from collections.abc import Callable
+from types import FrameType, TracebackType
+from typing import Any
+
+import zenoh
+
+__all__ = [
+    "ErrorHook",
+    "Node",
+    "RingSubscription",
+    "free_port",
+    "install_stop_handlers",
+    "make_config",
+]
+
+log = logging.getLogger(__name__)
+
+#: Called as ``hook(where, exc)`` when a user callback raised; ``where`` names
+#: the failing entity (e.g. ``"subscribe:swarm/**"``).
+ErrorHook = Callable[[str, BaseException], None]
+
+_KEEP_ALIVES_PER_LEASE = 4
+
+
+def make_config(
+    listen: list[str],
+    connect: list[str],
+    lease_s: float = 1.0,
+    *,
+    timestamping: bool = True,
+) -> zenoh.Config:
+    """Build a peer-mode config with explicit endpoints and a short link lease.
+
+    Multicast scouting is disabled (loopback/CI friendly, no accidental
+    cross-talk); gossip scouting stays on so a peer learns the other peers'
+    locators from whoever it is connected to and auto-connects to them.
+    A link is declared dead when nothing was received for ``lease_s``
+    (keep-alives are sent 4 times per lease).  Configured ``connect``
+    endpoints are retried in the background (fast back-off), so peers may be
+    started in any order and a restarted peer is re-dialled.
+    """
+    if lease_s <= 0:
+        raise ValueError("lease_s must be > 0")
+    lease_ms = max(1, round(lease_s * 1000))
+    conf = zenoh.Config()
+    settings: dict[str, Any] = {
+        "mode": "peer",
+        "scouting/multicast/enabled": False,
+        "scouting/gossip/enabled": True,
+        "listen/endpoints": list(listen),
+        "connect/endpoints": list(connect),
+        "connect/retry": {
+            "period_init_ms": 100,
+            "period_max_ms": 1000,
+            "period_increase_factor": 2,
+        },
+        "transport/link/tx/lease": lease_ms,
+        "transport/link/tx/keep_alive": _KEEP_ALIVES_PER_LEASE,
+        "timestamping/enabled": timestamping,
+    }
+    for key, value in settings.items():
+        conf.insert_json5(key, json.dumps(value))
+    return conf
+
+
+def free_port() -> int:
+    """Return a TCP port on 127.0.0.1 that was free a moment ago (for tests)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+def install_stop_handlers() -> threading.Event:
+    """Return an event that is set on SIGTERM/SIGINT (main thread only)."""
+    stop = threading.Event()
+
+    def _handler(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, _handler)
+    signal.signal(signal.SIGINT, _handler)
+    return stop
+
+
+def _untyped(obj: object) -> Any:
+    """View ``obj`` as Any: some zenoh stub methods (undeclare/close) lack annotations."""
+    return obj
+
+
+def _is_wild(key_expr: str) -> bool:
+    return "*" in key_expr
+
+
+class RingSubscription:
+    """Subscriber backed by a :class:`zenoh.handlers.RingChannel`.
+
+    Keeps the newest ``capacity`` samples (older ones are dropped); drain it
+    from your own loop without blocking.
+    """
+
+    def __init__(self, sub: zenoh.Subscriber[zenoh.Handler[zenoh.Sample]]) -> None:
+        self._sub = sub
+
+    def try_recv(self) -> tuple[str, bytes] | None:
+        """Pop the oldest buffered sample, or ``None`` if empty."""
+        sample = self._sub.try_recv()
+        if sample is None:
+            return None
+        return str(sample.key_expr), sample.payload.to_bytes()
+
+    def drain(self, max_items: int | None = None) -> list[tuple[str, bytes]]:
+        """Pop every buffered sample (at most ``max_items``) without blocking."""
+        out: list[tuple[str, bytes]] = []
+        while max_items is None or len(out) < max_items:
+            item = self.try_recv()
+            if item is None:
+                break
+            out.append(item)
+        return out
+
+    def undeclare(self) -> None:
+        """Undeclare the underlying subscriber (idempotent)."""
+        with contextlib.suppress(zenoh.ZError):
+            _untyped(self._sub).undeclare()
+
+
+class Node:
+    """One zenoh peer session plus every entity declared through it.
+
+    The session is opened by the constructor; use as a context manager or
+    call :meth:`close`.  All user callbacks are wrapped: an exception is
+    logged, counted in :attr:`errors` and reported to the node-wide
+    ``on_error`` hook and to the per-entity hook (zenoh would otherwise
+    swallow it silently).  Callbacks run on zenoh/background threads, so
+    keep them short and thread-safe.
+    """
+
+    def __init__(
+        self,
+        config: zenoh.Config,
+        *,
+        on_error: ErrorHook | None = None,
+    ) -> None:
+        self._on_error = on_error
+        self._lock = threading.Lock()
+        self._errors = 0
+        self._closed = False
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._entities: list[Any] = []  # subscribers, queryables, rings
+        self._tokens: list[zenoh.LivelinessToken] = []
+        self._session: zenoh.Session = zenoh.open(config)
+
+    # -- context manager -------------------------------------------------
+    def __enter__(self) -> Node:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # -- introspection ---------------------------------------------------
+    @property
+    def session(self) -> zenoh.Session:
+        """The underlying zenoh session (escape hatch)."""
+        return self._session
+
+    @property
+    def zid(self) -> str:
+        """This session's zenoh id as a hex string."""
+        return str(self._session.zid())
+
+    @property
+    def errors(self) -> int:
+        """Number of exceptions raised by user callbacks so far."""
+        return self._errors
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` has been called."""
+        return self._closed
+
+    def peers(self) -> list[str]:
+        """Zenoh ids of the peers this session currently has a transport to."""
+        return [str(z) for z in self._session.info.peers_zid()]
+
+    # -- internals -------------------------------------------------------
+    def _report(self, where: str, exc: BaseException, hook: ErrorHook | None) -> None:
+        with self._lock:
+            self._errors += 1
+        log.error("callback %s raised %r", where, exc, exc_info=exc)
+        for h in (hook, self._on_error):
+            if h is None:
+                continue
+            try:
+                h(where, exc)
+            except Exception:  # an error hook must never kill a zenoh thread
+                log.exception("error hook for %s raised", where)
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("Node is closed")
+
+    def _track(self, entity: Any) -> None:
+        with self._lock:
+            if self._closed:
+                # Raced with close(): undeclare right away.
+                with contextlib.suppress(Exception):
+                    entity.undeclare()
+                raise RuntimeError("Node is closed")
+            self._entities.append(entity)
+
+    # -- pub/sub ---------------------------------------------------------
+    def publish(self, key: str, payload: bytes) -> None:
+        """Put ``payload`` on ``key`` through a cached per-key publisher."""
+        self._check_open()
+        pub = self._publishers.get(key)
+        if pub is None:
+            with self._lock:
+                self._check_open()
+                pub = self._publishers.get(key)
+                if pub is None:
+                    pub = self._session.declare_publisher(key)
+                    self._publishers[key] = pub
+        pub.put(payload)
+
+    def subscribe(
+        self,
+        key_expr: str,
+        handler: Callable[[str, bytes], None],
+        *,
+        on_error: ErrorHook | None = None,
+    ) -> zenoh.Subscriber[None]:
+        """Call ``handler(key, payload)`` for every sample matching ``key_expr``."""
+        self._check_open()
+        where = f"subscribe:{key_expr}"
+
+        def _cb(sample: zenoh.Sample) -> None:
+            if self._closed:
+                return
+            try:
+                handler(str(sample.key_expr), sample.payload.to_bytes())
+            except Exception as exc:
+                self._report(where, exc, on_error)
+
+        sub = self._session.declare_subscriber(key_expr, _cb)
+        self._track(sub)
+        return sub
+
+    def subscribe_ring(self, key_expr: str, capacity: int) -> RingSubscription:
+        """Subscribe into a drop-oldest ring buffer of ``capacity`` samples."""
+        self._check_open()
+        if capacity < 1:
+            raise ValueError("capacity must be >= 1")
+        sub = self._session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(capacity))
+        ring = RingSubscription(sub)
+        self._track(ring)
+        return ring
+
+    # -- liveliness ------------------------------------------------------
+    def liveliness_token(self, key: str) -> zenoh.LivelinessToken:
+        """Declare a liveliness token alive for as long as this session."""
+        self._check_open()
+        token = self._session.liveliness().declare_token(key)
+        with self._lock:
+            self._tokens.append(token)
+        return token
+
+    def watch_liveliness(
+        self,
+        key_expr: str,
+        on_change: Callable[[str, bool], None],
+        *,
+        history: bool = True,
+        on_error: ErrorHook | None = None,
+    ) -> zenoh.Subscriber[None]:
+        """Call ``on_change(key, alive)``: True when a token appears, False when gone.
+
+        With ``history`` (default) tokens that already exist are reported too.
+        """
+        self._check_open()
+        where = f"liveliness:{key_expr}"
+
+        def _cb(sample: zenoh.Sample) -> None:
+            if self._closed:
+                return
+            try:
+                on_change(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+            except Exception as exc:
+                self._report(where, exc, on_error)
+
+        sub = self._session.liveliness().declare_subscriber(key_expr, _cb, history=history)
+        self._track(sub)
+        return sub
+
+    def alive(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
+        """One-shot query of the liveliness tokens currently matching ``key_expr``."""
+        self._check_open()
+        replies = self._session.liveliness().get(key_expr, timeout=timeout_s)
+        out: list[str] = []
+        for reply in replies:
+            sample = reply.ok
+            if sample is not None:
+                out.append(str(sample.key_expr))
+        return out
+
+    # -- query/reply -----------------------------------------------------
+    def queryable(
+        self,
+        key: str,
+        handler: Callable[[str, bytes | None], bytes | None],
+        *,
+        complete: bool = False,
+        on_error: ErrorHook | None = None,
+    ) -> zenoh.Queryable[None]:
+        """Answer queries on ``key`` with ``handler(query_key, query_payload)``.
+
+        The returned bytes are sent as the reply (``None`` = no reply).  The
+        reply is published on ``key`` when it is concrete, otherwise on the
+        query's key expression (which must then be concrete).  If the handler
+        raises, an error reply is sent and the error is counted.
+        """
+        self._check_open()
+        where = f"queryable:{key}"
+        key_is_wild = _is_wild(key)
+
+        def _cb(query: zenoh.Query) -> None:
+            with query:
+                if self._closed:
+                    return
+                qkey = str(query.key_expr)
+                try:
+                    raw = query.payload
+                    result = handler(qkey, None if raw is None else raw.to_bytes())
+                    if result is not None:
+                        query.reply(qkey if key_is_wild else key, result)
+                except Exception as exc:
+                    self._report(where, exc, on_error)
+                    with contextlib.suppress(Exception):
+                        query.reply_err(repr(exc))
+
+        qbl = self._session.declare_queryable(key, _cb, complete=complete)
+        self._track(qbl)
+        return qbl
+
+    def get(
+        self,
+        key_expr: str,
+        payload: bytes | None = None,
+        timeout_s: float = 1.0,
+        *,
+        consolidation: zenoh.ConsolidationMode = zenoh.ConsolidationMode.NONE,
+        target: zenoh.QueryTarget = zenoh.QueryTarget.ALL,
+    ) -> list[tuple[str, bytes]]:
+        """Query all matching queryables; return ``(key, payload)`` of OK replies.
+
+        Blocks until every queryable answered or ``timeout_s`` elapsed.
+        Defaults ask *all* queryables and keep every reply (no consolidation).
+        """
+        self._check_open()
+        replies = self._session.get(
+            key_expr,
+            payload=payload,
+            timeout=timeout_s,
+            consolidation=consolidation,
+            target=target,
+        )
+        out: list[tuple[str, bytes]] = []
+        for reply in replies:
+            sample = reply.ok
+            if sample is not None:
+                out.append((str(sample.key_expr), sample.payload.to_bytes()))
+            else:
+                err = reply.err
+                log.debug("get %s: error reply %r", key_expr, err and err.payload.to_bytes())
+        return out
+
+    # -- shutdown --------------------------------------------------------
+    def close(self, timeout_s: float = 2.0) -> bool:
+        """Undeclare everything, then close the session, bounded by ``timeout_s``.
+
+        Returns True if teardown finished in time (False: it is still running
+        in a daemon thread and will not block interpreter exit).  Idempotent.
+        """
+        with self._lock:
+            if self._closed:
+                return True
+            self._closed = True
+            entities = list(reversed(self._entities))
+            tokens = list(reversed(self._tokens))
+            publishers = list(self._publishers.values())
+            self._entities.clear()
+            self._tokens.clear()
+            self._publishers.clear()
+
+        def _teardown() -> None:
+            for obj in [*entities, *publishers, *tokens]:
+                try:
+                    obj.undeclare()
+                except Exception as exc:  # already undeclared by the user, etc.
+                    log.debug("undeclare %r failed: %r", obj, exc)
+            try:
+                _untyped(self._session).close()
+            except Exception as exc:
+                log.warning("session.close failed: %r", exc)
+
+        worker = threading.Thread(target=_teardown, name="zenoh-close", daemon=True)
+        worker.start()
+        worker.join(timeout_s)
+        if worker.is_alive():
+            log.warning("zenoh teardown did not finish within %.1fs", timeout_s)
+            return False
+        return True

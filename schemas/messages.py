@@ -1,0 +1,142 @@
+"""Every message on the bus, as tagged, frozen msgspec Structs in one union.
+
+Positions are ENU metres, angles radians counter-clockwise from +x, and `t` is
+the sender's simulated time in seconds. New fields must get defaults so that
+old recordings still decode.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+import msgspec
+from msgspec import Meta
+
+Id = Annotated[str, Meta(pattern=r"^[A-Za-z0-9_-]{1,32}$", description="agent id")]
+SimTime = Annotated[float, Meta(ge=0.0, description="sender's simulated time, s")]
+Metres = Annotated[float, Meta(description="ENU metres")]
+Point = tuple[Metres, Metres]
+NonNeg = Annotated[float, Meta(ge=0.0)]
+Angle = Annotated[float, Meta(ge=-2 * math.pi, le=2 * math.pi, description="radians, CCW from +x")]
+
+Mode = Literal["lawnmower", "wbe", "return", "resume", "done"]
+
+
+class _Msg(msgspec.Struct, frozen=True, tag_field="type", forbid_unknown_fields=False):
+    """Base of every message: a `type` tag and nothing else."""
+
+
+class Pose(_Msg, tag="pose", frozen=True):
+    """A UAV's position, 10 Hz wall."""
+
+    uav: Id
+    t: SimTime
+    x: Metres
+    y: Metres
+    z: Metres
+    yaw: Angle
+    mode: Mode
+
+
+class Heartbeat(_Msg, tag="heartbeat", frozen=True):
+    """A UAV is alive: its mode, battery, home and the partition version it uses."""
+
+    uav: Id
+    t: SimTime
+    mode: Mode
+    battery: Annotated[float, Meta(ge=0.0, le=1.0)]
+    home: Point
+    partition_version: str
+    seq: Annotated[int, Meta(ge=0)] = 0
+
+
+class Plan(_Msg, tag="plan", frozen=True):
+    """A UAV's current flight plan: from `start` at `t_start`, through `waypoints`."""
+
+    uav: Id
+    t: SimTime
+    mode: Mode
+    start: Point
+    t_start: SimTime
+    speed: Annotated[float, Meta(gt=0.0)]
+    waypoints: list[Point]
+    target: Id | None = None
+    lkp: Point | None = None
+    heading: Angle | None = None
+
+
+class Partition(_Msg, tag="partition", frozen=True):
+    """The partition a UAV computed from the alive set, and its own polygon."""
+
+    uav: Id
+    t: SimTime
+    members: list[Id]
+    version: str
+    polygon: list[Point]
+    cells: Annotated[int, Meta(ge=0)] = 0
+
+
+class Coverage(_Msg, tag="coverage", frozen=True):
+    """Newly covered grid cells, as column runs `[i, j_first, j_last]`."""
+
+    uav: Id
+    t: SimTime
+    runs: list[
+        tuple[Annotated[int, Meta(ge=0)], Annotated[int, Meta(ge=0)], Annotated[int, Meta(ge=0)]]
+    ]
+
+
+class Detection(_Msg, tag="detection", frozen=True):
+    """A UAV saw a survivor at `t_seen` (closest approach inside its footprint)."""
+
+    uav: Id
+    t: SimTime
+    survivor: Id
+    position: Point
+    t_seen: SimTime
+    distance: NonNeg
+
+
+class SurvivorState(_Msg, tag="survivor_state", frozen=True):
+    """A survivor's ground truth: position and velocity at `t`."""
+
+    survivor: Id
+    t: SimTime
+    position: Point
+    velocity: tuple[float, float]
+
+
+class Alert(_Msg, tag="alert", frozen=True):
+    """An observer's report: last known position, heading and speed at `t_seen`."""
+
+    observer: Id
+    t: SimTime
+    survivor: Id
+    lkp: Point
+    heading: Angle
+    speed: NonNeg
+    t_seen: SimTime
+
+
+class Event(_Msg, tag="event", frozen=True):
+    """Something worth a line in the timeline: mode changes, finds, errors, faults."""
+
+    agent: Id
+    t: SimTime
+    kind: Annotated[str, Meta(pattern=r"^[a-z_]{1,40}$")]
+    detail: str = ""
+
+
+Message = Pose | Heartbeat | Plan | Partition | Coverage | Detection | SurvivorState | Alert | Event
+MESSAGE_TYPES: tuple[type[_Msg], ...] = (
+    Pose,
+    Heartbeat,
+    Plan,
+    Partition,
+    Coverage,
+    Detection,
+    SurvivorState,
+    Alert,
+    Event,
+)

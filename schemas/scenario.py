@@ -1,0 +1,110 @@
+"""The scenario file: a mission's environment, agents, strategy and faults.
+
+Types and ranges are checked by msgspec while decoding; checks that relate
+fields to each other (positions inside the area, unique ids) live in
+`swarm.scenario`, which turns every failure into one line naming the field.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import msgspec
+from msgspec import Meta
+
+from schemas.messages import Id
+
+Positive = Annotated[float, Meta(gt=0.0)]
+NonNeg = Annotated[float, Meta(ge=0.0)]
+Point = tuple[float, float]
+Bearing = Annotated[float, Meta(ge=0.0, lt=360.0, description="compass bearing, deg")]
+
+
+class _Spec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """Base of every scenario table: unknown keys (typos) are errors."""
+
+
+class Environment(_Spec, frozen=True):
+    """The search rectangle [0, width] x [0, height] and its grid cell size."""
+
+    width: Positive
+    height: Positive
+    cell: Positive | None = None
+
+
+class UavSpec(_Spec, frozen=True):
+    """One UAV: home (its Voronoi generator), flight and camera parameters."""
+
+    id: Id
+    home: Point
+    speed: Positive
+    altitude: Positive = 2.0
+    fov_deg: Annotated[float, Meta(gt=0.0, lt=180.0)] = 45.0
+    footprint_m: Positive | None = None
+    endurance: Positive = 1800.0
+    after_find: Literal["resume", "return"] = "resume"
+    respawn: bool = False
+    respawn_delay: NonNeg = 1.0
+
+
+class SurvivorSpec(_Spec, frozen=True):
+    """One survivor: start point, compass bearing and speed; stops at the boundary."""
+
+    id: Id
+    start: Point
+    bearing_deg: Bearing
+    speed: NonNeg
+
+
+class ScheduledAlert(_Spec, frozen=True):
+    """An alert the observer sends at sim time `t` about `survivor`'s true state."""
+
+    survivor: Id
+    t: NonNeg
+    bearing_deg: Bearing | None = None
+
+
+class ObserverSpec(_Spec, frozen=True):
+    """A ground observer: sees survivors within `radius` (0: scheduled alerts only)."""
+
+    id: Id
+    position: Point
+    radius: NonNeg = 0.0
+    alerts: list[ScheduledAlert] = []
+    noise_m: NonNeg = 0.0
+    noise_deg: NonNeg = 0.0
+
+
+class Fault(_Spec, frozen=True):
+    """An injected fault: kill at `t`, or freeze/cut at `t` for `duration` wall s."""
+
+    kind: Literal["kill", "freeze", "cut"]
+    agent: Id
+    t: NonNeg
+    duration: NonNeg = 0.0
+
+
+class MonteCarlo(_Spec, frozen=True):
+    """What a Monte-Carlo trial randomises: survivor start, bearing, observer positions."""
+
+    observers: Annotated[int, Meta(ge=0)] = 30
+    observer_radius: NonNeg = 30.0
+    survivor_speeds: list[NonNeg] = msgspec.field(default_factory=lambda: [0.6, 2.0])
+
+
+class Scenario(_Spec, frozen=True):
+    """A whole mission. `mission` defaults to the file's stem."""
+
+    environment: Environment
+    uavs: Annotated[list[UavSpec], Meta(min_length=1)]
+    survivors: list[SurvivorSpec] = []
+    observers: list[ObserverSpec] = []
+    faults: list[Fault] = []
+    mission: Id | None = None
+    strategy: Literal["wbe", "lawnmower"] = "wbe"
+    time_scale: Positive = 1.0
+    timeout: Positive = 600.0
+    heartbeat_timeout: Positive = 1.0
+    seed: int = 0
+    montecarlo: MonteCarlo | None = None
+    description: str = ""

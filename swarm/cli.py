@@ -1,0 +1,156 @@
+"""`swarm`: the one front door. Parses arguments, dispatches, and maps failures to exit codes.
+
+Exit codes: 0 success, 1 runtime failure, 2 bad input (a bad scenario names its field).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from schemas.scenario import Scenario
+from swarm.scenario import ScenarioError, parse
+
+
+class UsageError(Exception):
+    """Bad command-line input; printed as one line, exit 2."""
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ScenarioError("<file>", f"cannot read {p}: {exc.strerror}") from None
+    return parse(data, p.stem)
+
+
+def _pair(text: str, sep: str, what: str) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in text.lower().split(sep))
+    except ValueError:
+        raise UsageError(
+            f"{what}: expected two numbers separated by {sep!r}, got {text!r}"
+        ) from None
+    return a, b
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from swarm import lawnmower, wbe
+    from swarm.grid import Grid
+    from swarm.partition import compute
+    from swarm.tools import plan as tool
+    from swarm.uav import grid_of
+
+    cells = None
+    start = (0.0, 0.0)
+    if args.scenario:
+        sc = load_scenario(args.scenario)
+        grid = grid_of(sc)
+        if args.cell:
+            grid = Grid(grid.width, grid.height, args.cell)
+        part = compute(grid, {u.id: u.home for u in sc.uavs})
+        uav_id = args.uav or sc.uavs[0].id
+        if uav_id not in part.members:
+            raise UsageError(f"--uav: {uav_id!r} is not a UAV of {args.scenario}")
+        cells = part.cells_of(uav_id)
+        start = next(u.home for u in sc.uavs if u.id == uav_id)
+    else:
+        if args.uav:
+            raise UsageError("--uav needs --scenario")
+        w, h = _pair(args.size, "x", "--size")
+        if w <= 0 or h <= 0 or (args.cell is not None and args.cell <= 0):
+            raise UsageError("--size and --cell must be positive")
+        grid = Grid(w, h, args.cell or 1.0)
+    if args.start:
+        start = _pair(args.start, ",", "--start")
+    if args.planner == "wbe":
+        if not args.lkp:
+            raise UsageError("wbe needs --lkp X,Y")
+        lkp = _pair(args.lkp, ",", "--lkp")
+        if not (0 <= lkp[0] <= grid.width and 0 <= lkp[1] <= grid.height):
+            raise UsageError(f"--lkp: {lkp} is outside the {grid.width:g} x {grid.height:g} m area")
+        p = wbe.plan(grid, lkp, wbe.heading_from_bearing(args.bearing % 360.0), cells)
+        doc = tool.wbe_json(p)
+        fig = tool.draw_wbe(grid, p) if args.png else None
+    else:
+        order = lawnmower.plan(grid, cells if cells is not None else grid.cells(), start)
+        doc = tool.lawnmower_json(grid, order, start)
+        fig = tool.draw_lawnmower(grid, order, start) if args.png else None
+    if fig is not None:
+        tool.save(fig, Path(args.png))
+        print(f"wrote {args.png}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(doc))
+    else:
+        print(f"{args.planner}: {len(doc['order'])} cells, first {doc['order'][:5]}")
+        if args.planner == "wbe":
+            print(f"N = {doc['N']}, weights {doc['weights']}")
+    return 0
+
+
+def _schemas(args: argparse.Namespace) -> int:
+    from schemas.messages import MESSAGE_TYPES
+    from swarm import codec
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for kind in MESSAGE_TYPES:
+        (out / f"{kind.__name__}.json").write_text(codec.schema_json(kind))
+    print(f"wrote {len(MESSAGE_TYPES)} schemas to {out}")
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    sc = load_scenario(args.scenario)
+    print(
+        f"{args.scenario}: ok (mission {sc.mission}, {len(sc.uavs)} UAVs, "
+        f"{len(sc.survivors)} survivors, {len(sc.observers)} observers)"
+    )
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="swarm", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("plan", help="one planner's order and weight maps")
+    p.add_argument("planner", choices=["wbe", "lawnmower"])
+    p.add_argument("--size", default="18x18", help="area W x H in metres (default 18x18)")
+    p.add_argument("--cell", type=float, default=None, help="grid cell side, m (default 1)")
+    p.add_argument("--lkp", help="survivor's last known position X,Y (wbe)")
+    p.add_argument("--bearing", type=float, default=0.0, help="survivor's compass bearing, deg")
+    p.add_argument("--start", help="UAV start X,Y (lawnmower; default the UAV's home or 0,0)")
+    p.add_argument("--scenario", help="restrict to one UAV's partition of this scenario")
+    p.add_argument("--uav", help="the UAV whose partition to plan (with --scenario)")
+    p.add_argument("--json", action="store_true", help="print the plan as JSON")
+    p.add_argument("--png", help="draw the maps to this PNG file")
+    p.set_defaults(func=_plan)
+
+    s = sub.add_parser("schemas", help="write the JSON Schema of every message")
+    s.add_argument("--out", default="schemas/json")
+    s.set_defaults(func=_schemas)
+
+    c = sub.add_parser("check", help="validate a scenario file")
+    c.add_argument("scenario")
+    c.set_defaults(func=_check)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ScenarioError as exc:
+        print(f"swarm: error: {exc}", file=sys.stderr)
+        return 2
+    except UsageError as exc:
+        print(f"swarm: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,83 @@
+"""The search grid: cell (i, j) covers [i*c, (i+1)*c) x [j*c, (j+1)*c), clipped to the area."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import NDArray
+
+Cell = tuple[int, int]
+
+
+def footprint_radius(altitude: float, fov_deg: float) -> float:
+    """Ground radius seen by a nadir camera: r = h * tan(FOV / 2)."""
+    return altitude * math.tan(math.radians(fov_deg) / 2.0)
+
+
+def default_cell(radius: float) -> float:
+    """Side of the largest square inside a footprint of radius r: r * sqrt(2)."""
+    return radius * math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A width x height rectangle cut into square cells of side `cell` (edge cells clipped)."""
+
+    width: float
+    height: float
+    cell: float
+
+    @cached_property
+    def nx(self) -> int:
+        return max(1, math.ceil(self.width / self.cell - 1e-9))
+
+    @cached_property
+    def ny(self) -> int:
+        return max(1, math.ceil(self.height / self.cell - 1e-9))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.nx, self.ny)
+
+    def cell_of(self, x: float, y: float) -> Cell:
+        """The cell holding point (x, y); points on the far edges belong to the last cell."""
+        i = min(max(int(math.floor(x / self.cell)), 0), self.nx - 1)
+        j = min(max(int(math.floor(y / self.cell)), 0), self.ny - 1)
+        return (i, j)
+
+    def bounds(self, c: Cell) -> tuple[float, float, float, float]:
+        """(x0, y0, x1, y1) of a cell, clipped to the area."""
+        i, j = c
+        return (
+            i * self.cell,
+            j * self.cell,
+            min((i + 1) * self.cell, self.width),
+            min((j + 1) * self.cell, self.height),
+        )
+
+    def center(self, c: Cell) -> tuple[float, float]:
+        x0, y0, x1, y1 = self.bounds(c)
+        return ((x0 + x1) / 2.0, (y0 + y1) / 2.0)
+
+    @cached_property
+    def centers(self) -> NDArray[np.float64]:
+        """Centres of all cells, shape (nx, ny, 2)."""
+        xs = (np.arange(self.nx) + 0.5) * self.cell
+        ys = (np.arange(self.ny) + 0.5) * self.cell
+        xs[-1] = ((self.nx - 1) * self.cell + self.width) / 2.0
+        ys[-1] = ((self.ny - 1) * self.cell + self.height) / 2.0
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        return np.stack([gx, gy], axis=-1)
+
+    def cells(self) -> list[Cell]:
+        return [(i, j) for i in range(self.nx) for j in range(self.ny)]
+
+    def area(self, c: Cell) -> float:
+        x0, y0, x1, y1 = self.bounds(c)
+        return (x1 - x0) * (y1 - y0)
+
+    def contains(self, c: Cell) -> bool:
+        return 0 <= c[0] < self.nx and 0 <= c[1] < self.ny

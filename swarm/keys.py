@@ -1,0 +1,76 @@
+"""The key space: every Zenoh key a mission uses, under `sar/<mission>/`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+ROOT = "sar"
+
+
+@dataclass(frozen=True)
+class Keys:
+    """Key expressions of one mission; two missions never share a key."""
+
+    mission: str
+
+    @property
+    def prefix(self) -> str:
+        return f"{ROOT}/{self.mission}"
+
+    @property
+    def all(self) -> str:
+        return f"{self.prefix}/**"
+
+    def uav(self, uav: str, topic: str) -> str:
+        return f"{self.prefix}/uav/{uav}/{topic}"
+
+    def pose(self, uav: str) -> str:
+        return self.uav(uav, "pose")
+
+    def heartbeat(self, uav: str) -> str:
+        return self.uav(uav, "heartbeat")
+
+    def plan(self, uav: str) -> str:
+        return self.uav(uav, "plan")
+
+    def partition(self, uav: str) -> str:
+        return self.uav(uav, "partition")
+
+    def coverage(self, uav: str) -> str:
+        return self.uav(uav, "coverage")
+
+    def detection(self, uav: str) -> str:
+        return self.uav(uav, "detection")
+
+    def truth(self, survivor: str) -> str:
+        return f"{self.prefix}/survivor/{survivor}/truth"
+
+    def alert(self, observer: str) -> str:
+        return f"{self.prefix}/observer/{observer}/alert"
+
+    def event(self, agent: str) -> str:
+        return f"{self.prefix}/event/{agent}"
+
+    def alive(self, kind: str, ident: str) -> str:
+        return f"{self.prefix}/@alive/{kind}/{ident}"
+
+    def alive_all(self, kind: str = "*") -> str:
+        return f"{self.prefix}/@alive/{kind}/*"
+
+    def state(self, uav: str) -> str:
+        """Queryable key where a UAV serves the mission state it knows."""
+        return f"{self.prefix}/state/{uav}"
+
+    def parse(self, key: str) -> tuple[str, str, str] | None:
+        """(kind, id, topic) of a mission key, e.g. ("uav", "uav1", "pose"); None if foreign."""
+        head = self.prefix + "/"
+        if not key.startswith(head):
+            return None
+        parts = key[len(head) :].split("/")
+        if len(parts) == 3 and parts[0] in ("uav", "survivor", "observer"):
+            return (parts[0], parts[1], parts[2])
+        if len(parts) == 2 and parts[0] in ("event", "state"):
+            return (parts[0], parts[1], parts[0])
+        if len(parts) == 3 and parts[0] == "@alive":
+            return (parts[1], parts[2], "alive")
+        return None

@@ -1,0 +1,118 @@
+"""A ground observer: alerts at first sight of a survivor, then at most once per interval.
+
+Sight uses the first contact of the survivor's path with the observer's radius
+over each step, so no pass is missed. Scheduled alerts from the scenario report
+the survivor's true state at their time, reproducing the paper's "observer
+alerts UAV k". Optional noise is seeded and lives in the state.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import msgspec
+import numpy as np
+
+from schemas.messages import Alert
+from schemas.scenario import ObserverSpec
+from swarm.motion import Track, first_contact, stationary
+from swarm.wbe import heading_from_bearing
+
+
+@dataclass
+class ObserverState:
+    """What an observer remembers between steps."""
+
+    spec: ObserverSpec
+    width: float
+    height: float
+    t: float = 0.0
+    last_alert: dict[str, float] = field(default_factory=dict)
+    in_view: set[str] = field(default_factory=set)
+    next_scheduled: int = 0
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+
+
+def init(
+    spec: ObserverSpec, width: float, height: float, t0: float = 0.0, seed: int = 0
+) -> ObserverState:
+    sched = sorted(spec.alerts, key=lambda a: a.t)
+    return ObserverState(
+        msgspec.structs.replace(spec, alerts=sched),
+        width,
+        height,
+        t=t0,
+        rng=np.random.default_rng(seed),
+    )
+
+
+def _alert(
+    state: ObserverState,
+    survivor: str,
+    path: Track,
+    t_seen: float,
+    t_now: float,
+    bearing_deg: float | None = None,
+) -> Alert:
+    x, y = path.at(t_seen)
+    vx, vy = path.velocity(t_seen)
+    if vx == 0.0 and vy == 0.0:
+        vx, vy = path.velocity(float(path.times[0]))
+    heading = math.atan2(vy, vx) if bearing_deg is None else heading_from_bearing(bearing_deg)
+    speed = math.hypot(*path.velocity(t_seen))
+    spec = state.spec
+    if spec.noise_m > 0:
+        x += float(state.rng.normal(0.0, spec.noise_m))
+        y += float(state.rng.normal(0.0, spec.noise_m))
+    if spec.noise_deg > 0:
+        heading += math.radians(float(state.rng.normal(0.0, spec.noise_deg)))
+        heading = math.atan2(math.sin(heading), math.cos(heading))
+    lkp = (min(max(x, 0.0), state.width), min(max(y, 0.0), state.height))
+    state.last_alert[survivor] = t_now
+    return Alert(
+        observer=spec.id,
+        t=t_now,
+        survivor=survivor,
+        lkp=lkp,
+        heading=heading,
+        speed=speed,
+        t_seen=t_seen,
+    )
+
+
+def step(
+    state: ObserverState, survivors: Mapping[str, Track], t: float, interval: float = 1.0
+) -> tuple[ObserverState, list[Alert]]:
+    """Advance to t; return the alerts raised in (state.t, t]."""
+    out: list[Alert] = []
+    spec = state.spec
+    alerts = spec.alerts
+    while state.next_scheduled < len(alerts) and alerts[state.next_scheduled].t <= t:
+        sched = alerts[state.next_scheduled]
+        state.next_scheduled += 1
+        path = survivors.get(sched.survivor)
+        if path is not None:
+            out.append(
+                _alert(
+                    state, sched.survivor, path, sched.t, max(sched.t, state.t), sched.bearing_deg
+                )
+            )
+    if spec.radius > 0:
+        me = stationary(spec.position)
+        for sid, path in survivors.items():
+            x, y = path.at(t)
+            visible_now = math.hypot(x - spec.position[0], y - spec.position[1]) <= spec.radius
+            if sid not in state.in_view:
+                t_seen = first_contact(path, me, state.t, t, spec.radius)
+                if t_seen is not None:
+                    out.append(_alert(state, sid, path, t_seen, t))
+            elif visible_now and t - state.last_alert.get(sid, -math.inf) >= interval:
+                out.append(_alert(state, sid, path, t, t))
+            if visible_now:
+                state.in_view.add(sid)
+            else:
+                state.in_view.discard(sid)
+    state.t = t
+    return state, out

@@ -1,0 +1,116 @@
+"""Parse and validate scenario files; every failure names its field.
+
+`parse` takes the file's bytes (the caller reads the file), so the core stays
+free of I/O and tests can feed bytes directly.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterable
+
+import msgspec
+
+from schemas.scenario import Scenario
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; `path` is the offending field, e.g. `uavs[2].home`."""
+
+    def __init__(self, path: str, message: str) -> None:
+        super().__init__(f"{path}: {message}" if path else message)
+        self.path = path
+        self.message = message
+
+
+_AT = re.compile(r"^(?P<msg>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
+
+
+def parse(data: bytes | str, name: str = "scenario") -> Scenario:
+    """Decode and validate a scenario TOML document; `name` is the default mission id."""
+    try:
+        scenario = msgspec.toml.decode(data, type=Scenario)
+    except msgspec.ValidationError as exc:
+        m = _AT.match(str(exc))
+        assert m is not None
+        path = (m.group("path") or "").lstrip(".")
+        raise ScenarioError(path or "<root>", m.group("msg")) from None
+    except msgspec.DecodeError as exc:
+        raise ScenarioError("<file>", f"not a valid TOML document ({exc})") from None
+    if scenario.mission is None:
+        stem = re.sub(r"[^A-Za-z0-9_-]", "_", name)[:32] or "mission"
+        scenario = msgspec.structs.replace(scenario, mission=stem)
+    validate(scenario)
+    return scenario
+
+
+def _fmt(p: tuple[float, float]) -> str:
+    return f"({p[0]:g}, {p[1]:g})"
+
+
+def _check_point(path: str, p: tuple[float, float], w: float, h: float) -> None:
+    if not all(math.isfinite(v) for v in p):
+        raise ScenarioError(path, f"{_fmt(p)} is not a finite position")
+    if not (0.0 <= p[0] <= w and 0.0 <= p[1] <= h):
+        raise ScenarioError(path, f"{_fmt(p)} is outside the {w:g} x {h:g} m environment")
+
+
+def _check_unique(section: str, ids: Iterable[str], taken: dict[str, str]) -> None:
+    for k, ident in enumerate(ids):
+        if ident in taken:
+            raise ScenarioError(
+                f"{section}[{k}].id", f"duplicate id {ident!r} (also {taken[ident]})"
+            )
+        taken[ident] = f"{section}[{k}]"
+
+
+def _check_finite(path: str, value: float) -> None:
+    if not math.isfinite(value):
+        raise ScenarioError(path, f"{value} is not a finite number")
+
+
+def validate(s: Scenario) -> None:
+    """Check what the types alone cannot: finiteness, positions in the area, ids, references."""
+    env = s.environment
+    for field in ("width", "height", "cell"):
+        v = getattr(env, field)
+        if v is not None:
+            _check_finite(f"environment.{field}", v)
+    w, h = env.width, env.height
+    if env.cell is not None and env.cell > max(w, h):
+        raise ScenarioError("environment.cell", f"{env.cell:g} m is larger than the environment")
+    _check_finite("time_scale", s.time_scale)
+    _check_finite("timeout", s.timeout)
+    taken: dict[str, str] = {}
+    _check_unique("uavs", (u.id for u in s.uavs), taken)
+    _check_unique("survivors", (v.id for v in s.survivors), taken)
+    _check_unique("observers", (o.id for o in s.observers), taken)
+    homes: dict[tuple[float, float], int] = {}
+    for k, u in enumerate(s.uavs):
+        for field in ("speed", "altitude", "endurance", "fov_deg"):
+            _check_finite(f"uavs[{k}].{field}", getattr(u, field))
+        _check_point(f"uavs[{k}].home", u.home, w, h)
+        if u.home in homes:
+            raise ScenarioError(
+                f"uavs[{k}].home", f"{_fmt(u.home)} is also uavs[{homes[u.home]}].home"
+            )
+        homes[u.home] = k
+    for k, v in enumerate(s.survivors):
+        _check_finite(f"survivors[{k}].speed", v.speed)
+        _check_point(f"survivors[{k}].start", v.start, w, h)
+    survivor_ids = {v.id for v in s.survivors}
+    for k, o in enumerate(s.observers):
+        _check_point(f"observers[{k}].position", o.position, w, h)
+        _check_finite(f"observers[{k}].radius", o.radius)
+        for a, alert in enumerate(o.alerts):
+            if alert.survivor not in survivor_ids:
+                raise ScenarioError(
+                    f"observers[{k}].alerts[{a}].survivor", f"unknown survivor {alert.survivor!r}"
+                )
+    agent_ids = {u.id for u in s.uavs} | {o.id for o in s.observers} | survivor_ids
+    for k, f in enumerate(s.faults):
+        if f.agent not in agent_ids:
+            raise ScenarioError(f"faults[{k}].agent", f"unknown agent {f.agent!r}")
+        if f.kind in ("freeze", "cut") and f.duration <= 0:
+            raise ScenarioError(f"faults[{k}].duration", f"a {f.kind} needs a duration > 0")

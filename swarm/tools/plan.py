@@ -1,0 +1,101 @@
+"""`swarm plan`: one planner's order and maps, as JSON and as the paper's Fig. 3 figure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.colors import LogNorm  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from swarm import lawnmower  # noqa: E402
+from swarm.grid import Cell, Grid  # noqa: E402
+from swarm.wbe import WbePlan, bearing_from_heading  # noqa: E402
+
+
+def wbe_json(p: WbePlan) -> dict[str, Any]:
+    """The documented `--json` shape; `weight_map[i][j]` is cell (i east, j north)."""
+    return {
+        "order": [list(c) for c in p.order],
+        "N": p.weights.N,
+        "weights": p.weights.as_dict(),
+        "weight_map": p.weight_map.tolist(),
+        "lkp_cell": list(p.lkp),
+        "bearing_deg": round(bearing_from_heading(p.heading), 6),
+    }
+
+
+def lawnmower_json(grid: Grid, order: list[Cell], start: tuple[float, float]) -> dict[str, Any]:
+    return {
+        "order": [list(c) for c in order],
+        "cells": len(order),
+        "length_m": round(lawnmower.path_length(grid, start, order), 3),
+    }
+
+
+def _rank_map(grid: Grid, order: list[Cell]) -> np.ndarray:
+    ranks = np.full(grid.shape, np.nan)
+    for k, c in enumerate(order):
+        ranks[c] = k + 1
+    return ranks
+
+
+def _extent(grid: Grid) -> tuple[float, float, float, float]:
+    return (0.0, grid.nx * grid.cell, 0.0, grid.ny * grid.cell)
+
+
+def draw_wbe(grid: Grid, p: WbePlan) -> Figure:
+    """Density-of-weights map and priority-of-waypoints map side by side (paper Fig. 3)."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 5), constrained_layout=True)
+    w = np.where(p.weight_map > 0, p.weight_map, np.nan).astype(float)
+    im = a.imshow(w.T, origin="lower", extent=_extent(grid), cmap="viridis", norm=LogNorm())
+    a.set_title(f"Density of weights (N = {p.weights.N})")
+    fig.colorbar(im, ax=a, label="weight (log)")
+    ranks = _rank_map(grid, p.order)
+    im2 = b.imshow(ranks.T, origin="lower", extent=_extent(grid), cmap="plasma_r")
+    pts = np.array([grid.center(c) for c in p.order]) if p.order else np.zeros((0, 2))
+    b.plot(pts[:, 0], pts[:, 1], "-", color="white", lw=0.6, alpha=0.8)
+    b.set_title("Priority of waypoints (1 = first)")
+    fig.colorbar(im2, ax=b, label="visit order")
+    lx, ly = grid.center(p.lkp)
+    for ax in (a, b):
+        ax.plot([lx], [ly], "r*", ms=12, label="LKP")
+        ax.arrow(
+            lx,
+            ly,
+            np.cos(p.heading) * 2 * grid.cell,
+            np.sin(p.heading) * 2 * grid.cell,
+            color="red",
+            width=0.05 * grid.cell,
+            length_includes_head=True,
+        )
+        ax.set_xlabel("x east (m)")
+        ax.set_ylabel("y north (m)")
+    a.legend(loc="upper right")
+    return fig
+
+
+def draw_lawnmower(grid: Grid, order: list[Cell], start: tuple[float, float]) -> Figure:
+    fig, ax = plt.subplots(figsize=(6, 5.5), constrained_layout=True)
+    ranks = _rank_map(grid, order)
+    im = ax.imshow(ranks.T, origin="lower", extent=_extent(grid), cmap="plasma_r")
+    pts = np.array([start] + [grid.center(c) for c in order])
+    ax.plot(pts[:, 0], pts[:, 1], "-", color="white", lw=0.8)
+    ax.plot([start[0]], [start[1]], "go", ms=8, label="start")
+    ax.set_title(f"Lawnmower order ({len(order)} cells)")
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.legend(loc="upper right")
+    fig.colorbar(im, ax=ax, label="visit order")
+    return fig
+
+
+def save(fig: Figure, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

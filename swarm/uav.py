@@ -1,0 +1,491 @@
+"""The UAV's decision logic as a pure state machine: `step(state, inputs, t) -> (state, outputs)`.
+
+Modes: `lawnmower` (sweep the own cell), `wbe` (pursue an alert in the own
+cell), `return` (fly home after a find, the paper's behaviour), `resume`
+(sweep what is still uncovered after a find or an exhausted WBE run) and
+`done` (nothing left to do: hold). The state changes on an alert in the own
+cell, a detection, an exhausted plan, or a new alive set. Time and messages
+come in as arguments; nothing here reads a clock or touches a socket.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from schemas.messages import (
+    Alert,
+    Coverage,
+    Detection,
+    Event,
+    Heartbeat,
+    Message,
+    Mode,
+    Partition,
+    Plan,
+    Pose,
+    SurvivorState,
+)
+from schemas.scenario import Scenario, UavSpec
+from swarm import lawnmower, wbe
+from swarm.coverage import from_runs, swept_cells, to_runs
+from swarm.grid import Cell, Grid, default_cell, footprint_radius
+from swarm.motion import Track, first_contact, plan_track, stationary
+from swarm.partition import Partition as PartitionMap
+from swarm.partition import compute as compute_partition
+from swarm.survivor import track_from_state
+
+Strategy = Literal["wbe", "lawnmower"]
+Point = tuple[float, float]
+
+
+def uav_radius(spec: UavSpec) -> float:
+    """Ground detection radius: a given square footprint's outer circle, else h*tan(FOV/2)."""
+    if spec.footprint_m is not None:
+        return spec.footprint_m / math.sqrt(2.0)
+    return footprint_radius(spec.altitude, spec.fov_deg)
+
+
+def grid_of(scenario: Scenario) -> Grid:
+    """The mission grid: the scenario's cell, else the smallest UAV footprint's inner square."""
+    env = scenario.environment
+    cell = (
+        env.cell
+        if env.cell is not None
+        else min(default_cell(uav_radius(u)) for u in scenario.uavs)
+    )
+    return Grid(env.width, env.height, cell)
+
+
+@dataclass(frozen=True)
+class UavConfig:
+    """What a UAV knows before take-off: itself, the grid and the roster's homes."""
+
+    id: str
+    home: Point
+    speed: float
+    altitude: float
+    radius: float
+    endurance: float
+    after_find: Literal["resume", "return"]
+    strategy: Strategy
+    grid: Grid
+    homes: Mapping[str, Point]
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, uav_id: str) -> UavConfig:
+        spec = next(u for u in scenario.uavs if u.id == uav_id)
+        return cls(
+            id=spec.id,
+            home=spec.home,
+            speed=spec.speed,
+            altitude=spec.altitude,
+            radius=uav_radius(spec),
+            endurance=spec.endurance,
+            after_find=spec.after_find,
+            strategy=scenario.strategy,
+            grid=grid_of(scenario),
+            homes={u.id: u.home for u in scenario.uavs},
+        )
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """What arrived since the last step: bus messages and, if it changed, the alive set."""
+
+    messages: Sequence[Message] = ()
+    alive: frozenset[str] | None = None
+
+
+@dataclass
+class UavState:
+    """Everything a UAV remembers. `step` updates it in place and returns it."""
+
+    cfg: UavConfig
+    t: float
+    t0: float
+    mode: Mode
+    track: Track
+    plan: Plan
+    partition: PartitionMap
+    own: frozenset[Cell]
+    covered_at: NDArray[np.float64]
+    alerts: dict[str, Alert] = field(default_factory=dict)
+    spent: dict[str, float] = field(default_factory=dict)
+    found: dict[str, Detection] = field(default_factory=dict)
+    survivors: dict[str, Track] = field(default_factory=dict)
+    target: str | None = None
+    wbe_since: float = 0.0
+    distance: float = 0.0
+    plan_done: bool = False
+    newly: set[Cell] = field(default_factory=set)
+
+    @property
+    def position(self) -> Point:
+        return self.track.at(self.t)
+
+    def covered(self) -> set[Cell]:
+        ii, jj = np.nonzero(np.isfinite(self.covered_at))
+        return set(zip(ii.tolist(), jj.tolist(), strict=True))
+
+    def covered_since(self, t: float) -> set[Cell]:
+        ii, jj = np.nonzero(self.covered_at >= t)
+        return set(zip(ii.tolist(), jj.tolist(), strict=True))
+
+    def own_uncovered(self) -> set[Cell]:
+        return {c for c in self.own if not math.isfinite(self.covered_at[c])}
+
+
+def _event(s: UavState, t: float, kind: str, detail: str) -> Event:
+    return Event(agent=s.cfg.id, t=t, kind=kind, detail=detail)
+
+
+def _partition_msg(s: UavState, t: float) -> Partition:
+    poly = s.partition.polygons.get(s.cfg.id)
+    coords = (
+        []
+        if poly is None or poly.is_empty
+        else [(float(x), float(y)) for x, y in poly.exterior.coords]
+    )
+    return Partition(
+        uav=s.cfg.id,
+        t=t,
+        members=list(s.partition.members),
+        version=s.partition.version,
+        polygon=coords,
+        cells=len(s.own),
+    )
+
+
+def _set_plan(
+    s: UavState,
+    t: float,
+    mode: Mode,
+    waypoints: list[Point],
+    out: list[Message],
+    target: str | None = None,
+    lkp: Point | None = None,
+    heading: float | None = None,
+) -> None:
+    start = s.track.at(t)
+    if mode != s.mode:
+        out.append(
+            _event(s, t, "mode", f"{s.mode}->{mode}" + (f" target={target}" if target else ""))
+        )
+    s.mode = mode
+    s.target = target
+    s.track = plan_track(start, t, waypoints, s.cfg.speed) if waypoints else stationary(start)
+    s.plan_done = False
+    if mode != "return":
+        here = np.array([start, start])
+        s.newly |= _mark_covered(s, swept_cells(s.cfg.grid, here, s.cfg.radius), t)
+    s.plan = Plan(
+        uav=s.cfg.id,
+        t=t,
+        mode=mode,
+        start=start,
+        t_start=t,
+        speed=s.cfg.speed,
+        waypoints=waypoints,
+        target=target,
+        lkp=lkp,
+        heading=heading,
+    )
+    out.append(s.plan)
+
+
+def _centres(s: UavState, cells: list[Cell]) -> list[Point]:
+    return [s.cfg.grid.center(c) for c in cells]
+
+
+def _sweep(s: UavState, t: float, mode: Mode, out: list[Message]) -> None:
+    """Lawnmower (or resume) over the own cells not yet covered; done when none are left."""
+    cells = lawnmower.plan(s.cfg.grid, s.own_uncovered(), s.track.at(t))
+    if cells:
+        _set_plan(s, t, mode, _centres(s, cells), out)
+    else:
+        _set_plan(s, t, "done", [], out)
+
+
+def _start_wbe(
+    s: UavState, t: float, alert: Alert, out: list[Message], replan: bool = False
+) -> None:
+    if not replan:
+        s.wbe_since = alert.t_seen
+        out.append(
+            _event(
+                s,
+                t,
+                "wbe_start",
+                f"survivor={alert.survivor} lkp=({alert.lkp[0]:.2f}, "
+                f"{alert.lkp[1]:.2f}) heading={alert.heading:.3f}",
+            )
+        )
+    order = wbe.plan(
+        s.cfg.grid, alert.lkp, alert.heading, s.own, covered=s.covered_since(s.wbe_since)
+    ).order
+    _set_plan(
+        s,
+        t,
+        "wbe",
+        _centres(s, order),
+        out,
+        target=alert.survivor,
+        lkp=alert.lkp,
+        heading=alert.heading,
+    )
+
+
+def _actionable(s: UavState) -> Alert | None:
+    """The freshest alert whose LKP lies in the own cell, for a survivor not yet found or tried."""
+    best: Alert | None = None
+    for sid, a in s.alerts.items():
+        if sid in s.found or s.spent.get(sid, -math.inf) >= a.t_seen:
+            continue
+        if s.cfg.grid.cell_of(*a.lkp) not in s.own:
+            continue
+        if best is None or a.t_seen > best.t_seen:
+            best = a
+    return best
+
+
+def _after_target(s: UavState, t: float, out: list[Message], *, found_by_me: bool) -> None:
+    """The WBE target is resolved: take the next alert, or go home, or sweep on."""
+    if found_by_me and s.cfg.after_find == "return":
+        _set_plan(s, t, "return", [s.cfg.home], out)
+        return
+    nxt = _actionable(s)
+    if nxt is not None:
+        _start_wbe(s, t, nxt, out)
+    else:
+        _sweep(s, t, "resume", out)
+
+
+def _mark_covered(s: UavState, cells: set[Cell], t: float) -> set[Cell]:
+    new = {c for c in cells if not math.isfinite(s.covered_at[c])}
+    for c in cells:
+        if not s.covered_at[c] >= t:
+            s.covered_at[c] = t
+    return new
+
+
+def _advance(s: UavState, t1: float) -> None:
+    """Fly the current plan from s.t to t1: distance and swept cells."""
+    if t1 <= s.t:
+        return
+    path = s.track.path_between(s.t, t1)
+    s.distance += float(np.hypot(*np.diff(path, axis=0).T).sum())
+    if s.mode != "return":
+        s.newly |= _mark_covered(s, swept_cells(s.cfg.grid, path, s.cfg.radius), t1)
+    s.t = t1
+
+
+def _next_detection(s: UavState, t1: float) -> tuple[float, str] | None:
+    best: tuple[float, str] | None = None
+    for sid, path in s.survivors.items():
+        if sid in s.found:
+            continue
+        tc = first_contact(s.track, path, s.t, t1, s.cfg.radius)
+        if tc is not None and (best is None or tc < best[0]):
+            best = (tc, sid)
+    return best
+
+
+def _on_find(s: UavState, t: float, sid: str, out: list[Message]) -> None:
+    pos = s.survivors[sid].at(t)
+    me = s.track.at(t)
+    det = Detection(
+        uav=s.cfg.id,
+        t=t,
+        survivor=sid,
+        position=pos,
+        t_seen=t,
+        distance=math.hypot(pos[0] - me[0], pos[1] - me[1]),
+    )
+    s.found[sid] = det
+    out.append(det)
+    out.append(_event(s, t, "detection", f"survivor={sid} at ({pos[0]:.2f}, {pos[1]:.2f})"))
+    if s.mode == "wbe" and s.target == sid:
+        _after_target(s, t, out, found_by_me=True)
+    elif s.cfg.after_find == "return" and s.mode in ("lawnmower", "resume", "wbe"):
+        _set_plan(s, t, "return", [s.cfg.home], out)
+
+
+def _on_plan_end(s: UavState, t: float, out: list[Message]) -> None:
+    s.plan_done = True
+    if s.mode == "wbe":
+        if s.target is not None:
+            s.spent[s.target] = s.alerts[s.target].t_seen if s.target in s.alerts else t
+            out.append(_event(s, t, "wbe_exhausted", f"survivor={s.target}"))
+        _after_target(s, t, out, found_by_me=False)
+    elif s.mode in ("lawnmower", "resume"):
+        _sweep(s, t, s.mode, out)
+    elif s.mode == "return":
+        _set_plan(s, t, "done", [], out)
+    s.plan_done = not s.track.t_end > t
+
+
+def _repartition(s: UavState, alive: frozenset[str], t: float, out: list[Message]) -> None:
+    homes = {u: s.cfg.homes[u] for u in alive if u in s.cfg.homes}
+    homes.setdefault(s.cfg.id, s.cfg.home)
+    part = compute_partition(s.cfg.grid, homes)
+    if part.members == s.partition.members:
+        return
+    old = s.partition.members
+    s.partition = part
+    s.own = part.cells_of(s.cfg.id)
+    out.append(
+        _event(s, t, "repartition", f"{len(old)}->{len(part.members)} members {part.version}")
+    )
+    out.append(_partition_msg(s, t))
+    if s.mode == "wbe" and s.target is not None:
+        alert = s.alerts.get(s.target)
+        if alert is not None and s.cfg.grid.cell_of(*alert.lkp) in s.own:
+            _start_wbe(s, t, alert, out, replan=True)
+        else:
+            _after_target(s, t, out, found_by_me=False)
+    elif s.mode in ("lawnmower", "resume", "done"):
+        _sweep(s, t, "resume" if s.mode == "done" else s.mode, out)
+
+
+def _absorb(s: UavState, msg: Message) -> None:
+    """Take in what a message tells; decisions come after."""
+    match msg:
+        case SurvivorState():
+            s.survivors[msg.survivor] = track_from_state(msg, s.cfg.grid.width, s.cfg.grid.height)
+        case Alert():
+            old = s.alerts.get(msg.survivor)
+            if old is None or msg.t_seen > old.t_seen:
+                s.alerts[msg.survivor] = msg
+        case Detection():
+            if msg.survivor not in s.found:
+                s.found[msg.survivor] = msg
+        case Coverage() if msg.uav != s.cfg.id:
+            cells = {c for c in from_runs(msg.runs) if s.cfg.grid.contains(c)}
+            _mark_covered(s, cells, msg.t)
+        case _:
+            pass
+
+
+def init(
+    cfg: UavConfig, t0: float, alive: frozenset[str] | None = None
+) -> tuple[UavState, list[Message]]:
+    """A UAV at home at t0, sweeping its cell of the partition among `alive` (default: roster)."""
+    members = alive if alive is not None else frozenset(cfg.homes)
+    homes = {u: cfg.homes[u] for u in members if u in cfg.homes}
+    homes.setdefault(cfg.id, cfg.home)
+    part = compute_partition(cfg.grid, homes)
+    hold = stationary(cfg.home)
+    s = UavState(
+        cfg=cfg,
+        t=t0,
+        t0=t0,
+        mode="lawnmower",
+        track=hold,
+        plan=Plan(
+            uav=cfg.id,
+            t=t0,
+            mode="lawnmower",
+            start=cfg.home,
+            t_start=t0,
+            speed=cfg.speed,
+            waypoints=[],
+        ),
+        partition=part,
+        own=part.cells_of(cfg.id),
+        covered_at=np.full(cfg.grid.shape, -np.inf),
+    )
+    out: list[Message] = [_partition_msg(s, t0)]
+    _sweep(s, t0, "lawnmower", out)
+    if s.newly:
+        out.append(Coverage(uav=cfg.id, t=t0, runs=to_runs(s.newly)))
+        s.newly = set()
+    return s, out
+
+
+def _fly_until(s: UavState, t: float, out: list[Message]) -> None:
+    """Fly from s.t to t, handling detections and plan ends at the moment they happen."""
+    while True:
+        plan_end = s.track.t_end
+        horizon = t if s.plan_done else min(t, max(plan_end, s.t))
+        det = _next_detection(s, horizon)
+        if det is not None:
+            _advance(s, det[0])
+            _on_find(s, det[0], det[1], out)
+            continue
+        _advance(s, horizon)
+        if not s.plan_done and horizon >= plan_end:
+            _on_plan_end(s, horizon, out)
+            _decide_alerts(s, horizon, out)
+            continue
+        if horizon >= t:
+            break
+    s.t = max(s.t, t)
+
+
+def step(s: UavState, inputs: Inputs, t: float) -> tuple[UavState, list[Message]]:
+    """Fly to time t, then take in what arrived at t and decide; return what to publish."""
+    out: list[Message] = []
+    _fly_until(s, t, out)
+    target_found_before = s.target is not None and s.target in s.found
+    for msg in inputs.messages:
+        _absorb(s, msg)
+    if inputs.alive is not None:
+        _repartition(s, inputs.alive, t, out)
+    if s.mode == "wbe" and s.target is not None and s.target in s.found and not target_found_before:
+        out.append(_event(s, t, "target_found_by_peer", f"survivor={s.target}"))
+        _after_target(s, t, out, found_by_me=False)
+    _decide_alerts(s, t, out)
+    if s.track.t_end <= t and not s.plan_done:
+        _fly_until(s, t, out)
+    if s.newly:
+        out.append(Coverage(uav=s.cfg.id, t=t, runs=to_runs(s.newly)))
+        s.newly = set()
+    return s, out
+
+
+def _decide_alerts(s: UavState, t: float, out: list[Message]) -> None:
+    """Switch to WBE on an alert in the own cell, or re-aim at a fresher LKP of the target."""
+    if s.cfg.strategy != "wbe":
+        return
+    if s.mode in ("lawnmower", "resume", "done"):
+        alert = _actionable(s)
+        if alert is not None:
+            _start_wbe(s, t, alert, out)
+    elif s.mode == "wbe" and s.target is not None:
+        alert = s.alerts.get(s.target)
+        if (
+            alert is not None
+            and s.plan.lkp is not None
+            and s.cfg.grid.cell_of(*alert.lkp) != s.cfg.grid.cell_of(*s.plan.lkp)
+            and s.cfg.grid.cell_of(*alert.lkp) in s.own
+        ):
+            _start_wbe(s, t, alert, out)
+
+
+def next_wakeup(s: UavState) -> float:
+    """The next sim time at which the UAV changes by itself (its plan ends), or inf."""
+    return s.track.t_end if not s.plan_done and s.track.t_end > s.t else math.inf
+
+
+def pose(s: UavState, t: float) -> Pose:
+    x, y = s.track.at(t)
+    return Pose(uav=s.cfg.id, t=t, x=x, y=y, z=s.cfg.altitude, yaw=s.track.heading(t), mode=s.mode)
+
+
+def heartbeat(s: UavState, t: float, seq: int = 0) -> Heartbeat:
+    battery = min(1.0, max(0.0, 1.0 - (t - s.t0) / s.cfg.endurance))
+    return Heartbeat(
+        uav=s.cfg.id,
+        t=t,
+        mode=s.mode,
+        battery=battery,
+        home=s.cfg.home,
+        partition_version=s.partition.version,
+        seq=seq,
+    )

@@ -1,0 +1,147 @@
+"""Weight-Based Exploration (paper eqs. 1-4): a prioritised order of grid cells.
+
+Quadrants are taken relative to the survivor's heading: along it (W1), left
+(W2), right (W3), opposite (W4 = 1), and the LKP itself (W5). A cell's weight
+is its quadrant weight times (N + 1 - ring), ring being its Chebyshev distance
+from the LKP in cells. Since W_q > W_{q+1} * N, sorting by weight visits the
+LKP, then the heading quadrant ring by ring, then left, right and opposite.
+Within a ring cells go in serpentine order, alternating direction per ring.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Iterable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm.grid import Cell, Grid
+
+_EPS = 1e-9
+# Direction of each quadrant's centre relative to the heading: along, left, right, opposite.
+_QUADRANT_CENTRE = {1: 0.0, 2: math.pi / 2, 3: -math.pi / 2, 4: math.pi}
+
+
+@dataclass(frozen=True)
+class Weights:
+    """The paper's quadrant weights for one N (exact integers)."""
+
+    N: int
+    W1: int
+    W2: int
+    W3: int
+    W4: int
+    W5: int
+
+    def of_quadrant(self, q: int) -> int:
+        return (self.W1, self.W2, self.W3, self.W4, self.W5)[q - 1]
+
+    def as_dict(self) -> dict[str, int]:
+        return {"W1": self.W1, "W2": self.W2, "W3": self.W3, "W4": self.W4, "W5": self.W5}
+
+
+def weights(n: int, w4: int = 1) -> Weights:
+    """Eqs. 1-4: W1 = W4 N^3 + N^2 + N + 1, W2 = (W1-1)/N, W3 = (W1-N-1)/N^2, W5 = W1 N + 1."""
+    if n < 1:
+        raise ValueError("N must be at least 1")
+    w1 = w4 * n**3 + n**2 + n + 1
+    w2, r2 = divmod(w1 - 1, n)
+    w3, r3 = divmod(w1 - n - 1, n * n)
+    if r2 or r3:
+        raise ValueError(f"weights are not integers for N={n}, W4={w4}")
+    return Weights(n, w1, w2, w3, w4, w1 * n + 1)
+
+
+def steps_to_boundary(grid: Grid, lkp: Cell) -> int:
+    """N: grid steps from the LKP cell to the farthest boundary of the area (at least 1)."""
+    i, j = lkp
+    return max(1, i, grid.nx - 1 - i, j, grid.ny - 1 - j)
+
+
+def _wrap(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Angles into (-pi, pi]."""
+    return np.asarray(-((-a + math.pi) % (2 * math.pi) - math.pi), dtype=np.float64)
+
+
+def quadrants(di: NDArray[np.int64], dj: NDArray[np.int64], heading: float) -> NDArray[np.int64]:
+    """Quadrant 1..4 of each offset from the LKP (5 for the LKP); boundaries go to the higher."""
+    phi = _wrap(np.arctan2(dj, di) - heading)
+    q = np.full(phi.shape, 4, dtype=np.int64)
+    q[(phi >= -3 * math.pi / 4 - _EPS) & (phi < -math.pi / 4 + _EPS)] = 3
+    q[(phi > math.pi / 4 - _EPS) & (phi <= 3 * math.pi / 4 + _EPS)] = 2
+    q[np.abs(phi) <= math.pi / 4 + _EPS] = 1
+    q[(di == 0) & (dj == 0)] = 5
+    return q
+
+
+@dataclass(frozen=True)
+class WbePlan:
+    """A WBE order plus the maps that explain it (`weight_map[i][j]`, 0 outside the cells)."""
+
+    lkp: Cell
+    heading: float
+    weights: Weights
+    order: list[Cell]
+    weight_map: NDArray[np.int64]
+    quadrant_map: NDArray[np.int64]
+    ring_map: NDArray[np.int64]
+
+
+def plan(
+    grid: Grid,
+    lkp: tuple[float, float],
+    heading: float,
+    cells: Iterable[Cell] | None = None,
+    covered: Collection[Cell] = (),
+) -> WbePlan:
+    """WBE order of `cells` (default: the whole grid) for a survivor last seen at `lkp`.
+
+    `heading` is in radians CCW from +x. Cells in `covered` are skipped, except the
+    LKP cell, which always comes first when it is one of `cells`.
+    """
+    lkp_cell = grid.cell_of(*lkp)
+    n = steps_to_boundary(grid, lkp_cell)
+    w = weights(n)
+    ii, jj = np.meshgrid(np.arange(grid.nx), np.arange(grid.ny), indexing="ij")
+    di, dj = ii - lkp_cell[0], jj - lkp_cell[1]
+    ring = np.maximum(np.abs(di), np.abs(dj)).astype(np.int64)
+    quad = quadrants(di, dj, heading)
+    qw = np.array([0, w.W1, w.W2, w.W3, w.W4, w.W5], dtype=object)[quad]
+    weight = np.where(quad == 5, qw, qw * (n + 1 - ring))
+    allowed = np.zeros(grid.shape, dtype=bool)
+    if cells is None:
+        allowed[:] = True
+    else:
+        for c in cells:
+            allowed[c] = True
+    weight_map = np.where(allowed, weight, 0).astype(np.int64)
+
+    centre = np.array([_QUADRANT_CENTRE.get(int(q), 0.0) for q in quad.ravel()]).reshape(quad.shape)
+    along = _wrap(np.arctan2(dj, di) - heading - centre)
+    direction = np.where(ring % 2 == 1, 1.0, -1.0)
+    keep = allowed.copy()
+    for c in covered:
+        if grid.contains(c) and c != lkp_cell:
+            keep[c] = False
+    sel_i, sel_j = np.nonzero(keep)
+    # Highest weight first; within one (quadrant, ring) sweep by angle, alternating per ring.
+    keys = np.lexsort(
+        (
+            (direction * along)[sel_i, sel_j],
+            -weight_map[sel_i, sel_j].astype(np.float64),
+        )
+    )
+    order = [(int(sel_i[k]), int(sel_j[k])) for k in keys]
+    return WbePlan(lkp_cell, heading, w, order, weight_map, quad, ring)
+
+
+def heading_from_bearing(bearing_deg: float) -> float:
+    """Compass bearing (0 = north, 90 = east) to ENU heading (radians CCW from +x)."""
+    return math.atan2(math.cos(math.radians(bearing_deg)), math.sin(math.radians(bearing_deg)))
+
+
+def bearing_from_heading(heading: float) -> float:
+    """ENU heading (radians CCW from +x) to compass bearing in [0, 360)."""
+    return (90.0 - math.degrees(heading)) % 360.0

@@ -1,0 +1,174 @@
+"""The UAV state machine driven with scripted inputs, no network."""
+
+from __future__ import annotations
+
+import math
+
+from schemas.messages import Alert, Coverage, Detection, Event, Plan, SurvivorState
+from swarm import uav
+from swarm.coverage import from_runs
+from swarm.grid import Grid
+
+GRID = Grid(20.0, 20.0, 1.0)
+HOMES = {"uav1": (0.0, 0.0), "uav2": (0.0, 19.0), "uav3": (19.0, 19.0)}
+
+
+def cfg(after_find: str = "resume", strategy: str = "wbe", uid: str = "uav1") -> uav.UavConfig:
+    return uav.UavConfig(
+        id=uid,
+        home=HOMES[uid],
+        speed=1.5,
+        altitude=2.0,
+        radius=0.83,
+        endurance=1800.0,
+        after_find=after_find,  # type: ignore[arg-type]
+        strategy=strategy,  # type: ignore[arg-type]
+        grid=GRID,
+        homes=HOMES,
+    )
+
+
+def alert(lkp: tuple[float, float], heading: float, t: float, survivor: str = "s1") -> Alert:
+    return Alert(
+        observer="obs1", t=t, survivor=survivor, lkp=lkp, heading=heading, speed=0.5, t_seen=t
+    )
+
+
+def kinds(out: list) -> list[str]:
+    return [
+        m.detail.split()[0] if isinstance(m, Event) and m.kind == "mode" else type(m).__name__
+        for m in out
+    ]
+
+
+def run_until(s: uav.UavState, t_end: float, dt: float = 0.5, msgs=()) -> list:
+    out: list = []
+    t = s.t
+    first = True
+    while t < t_end:
+        t = min(t + dt, t_end)
+        _, o = uav.step(s, uav.Inputs(messages=list(msgs) if first else []), t)
+        first = False
+        out.extend(o)
+    return out
+
+
+def test_init_sweeps_own_cell_in_lawnmower() -> None:
+    s, out = uav.init(cfg(), 0.0)
+    assert s.mode == "lawnmower"
+    plans = [m for m in out if isinstance(m, Plan)]
+    assert plans and plans[-1].mode == "lawnmower"
+    own_centres = {GRID.center(c) for c in s.own}
+    assert set(plans[-1].waypoints) <= own_centres
+    assert len(plans[-1].waypoints) >= len(s.own) - 1
+
+
+def test_lawnmower_alert_wbe_detection_return_done() -> None:
+    s, _ = uav.init(cfg(after_find="return"), 0.0)
+    out = run_until(s, 3.0)
+    assert s.mode == "lawnmower"
+    assert any(isinstance(m, Coverage) for m in out)
+    # An alert whose LKP is in uav1's cell: switch to WBE aimed at it.
+    lkp = (6.5, 4.5)
+    heading = -math.pi / 2
+    _, out = uav.step(s, uav.Inputs(messages=[alert(lkp, heading, 3.0)]), 3.0)
+    assert s.mode == "wbe" and s.target == "s1"
+    wbe_plan = [m for m in out if isinstance(m, Plan)][-1]
+    assert wbe_plan.mode == "wbe" and wbe_plan.waypoints[0] == GRID.center(GRID.cell_of(*lkp))
+    assert any(isinstance(m, Event) and m.kind == "wbe_start" for m in out)
+    # The survivor walks south from the LKP: the UAV must see it.
+    truth = SurvivorState(survivor="s1", t=3.0, position=lkp, velocity=(0.0, -0.5))
+    out = run_until(s, 60.0, msgs=[truth])
+    dets = [m for m in out if isinstance(m, Detection)]
+    assert len(dets) == 1 and dets[0].survivor == "s1" and dets[0].distance <= 0.83 + 1e-6
+    assert any(isinstance(m, Event) and m.detail.startswith("wbe->return") for m in out)
+    assert s.mode == "done"
+    assert math.dist(s.position, HOMES["uav1"]) < 1e-6
+
+
+def test_after_find_resume_sweeps_uncovered_cells() -> None:
+    s, _ = uav.init(cfg(after_find="resume"), 0.0)
+    lkp = (8.5, 2.5)
+    truth = SurvivorState(survivor="s1", t=0.5, position=lkp, velocity=(0.0, 0.0))
+    run_until(s, 0.5, msgs=[alert(lkp, 0.0, 0.5), truth])
+    assert s.mode == "wbe"
+    t = s.t
+    resume = None
+    while resume is None and t < 60.0:
+        covered_before = s.covered()
+        t += 0.5
+        _, out = uav.step(s, uav.Inputs(), t)
+        resume = next((m for m in out if isinstance(m, Plan) and m.mode == "resume"), None)
+    assert resume is not None and "s1" in s.found
+    assert s.mode == "resume"
+    planned = [GRID.cell_of(*w) for w in resume.waypoints]
+    assert planned and not set(planned) & covered_before
+    assert set(planned) | covered_before >= s.own
+    run_until(s, 400.0)
+    assert s.mode == "done"
+    assert s.own <= s.covered()
+
+
+def test_exhausted_wbe_falls_back_to_sweep() -> None:
+    s, _ = uav.init(cfg(), 0.0)
+    # No survivor truth at all: WBE can never detect, so it runs out and resumes.
+    run_until(s, 1.0, msgs=[alert((4.5, 4.5), 0.0, 1.0)])
+    assert s.mode == "wbe"
+    out = run_until(s, 600.0, dt=2.0)
+    assert any(isinstance(m, Event) and m.kind == "wbe_exhausted" for m in out)
+    assert s.mode == "done" and s.own <= s.covered()
+    # The same alert does not trigger again; a fresher one does.
+    uav.step(s, uav.Inputs(messages=[alert((4.5, 4.5), 0.0, 1.0)]), 601.0)
+    assert s.mode == "done"
+    uav.step(s, uav.Inputs(messages=[alert((4.5, 4.5), 0.0, 601.0)]), 601.0)
+    assert s.mode == "wbe"
+
+
+def test_alert_outside_own_cell_is_kept_but_not_pursued() -> None:
+    s, _ = uav.init(cfg(), 0.0)
+    far = (18.5, 18.5)  # uav3's cell
+    uav.step(s, uav.Inputs(messages=[alert(far, 0.0, 1.0)]), 1.0)
+    assert s.mode == "lawnmower" and "s1" in s.alerts
+
+
+def test_lawnmower_strategy_ignores_alerts() -> None:
+    s, _ = uav.init(cfg(strategy="lawnmower"), 0.0)
+    uav.step(s, uav.Inputs(messages=[alert((4.5, 4.5), 0.0, 1.0)]), 1.0)
+    assert s.mode == "lawnmower"
+
+
+def test_peer_detection_of_target_ends_pursuit() -> None:
+    s, _ = uav.init(cfg(), 0.0)
+    uav.step(s, uav.Inputs(messages=[alert((4.5, 4.5), 0.0, 1.0)]), 1.0)
+    assert s.mode == "wbe"
+    peer = Detection(
+        uav="uav2", t=2.0, survivor="s1", position=(4.0, 4.0), t_seen=2.0, distance=0.1
+    )
+    _, out = uav.step(s, uav.Inputs(messages=[peer]), 2.0)
+    assert s.mode == "resume"
+    assert any(isinstance(m, Event) and m.kind == "target_found_by_peer" for m in out)
+
+
+def test_repartition_takes_over_lost_cell_and_its_alert() -> None:
+    s, _ = uav.init(cfg(uid="uav1"), 0.0)
+    before = set(s.own)
+    lkp = (1.5, 12.5)  # uav2's cell, nearer uav1 than uav3
+    uav.step(s, uav.Inputs(messages=[alert(lkp, 0.0, 1.0)]), 1.0)
+    assert s.mode == "lawnmower"
+    _, out = uav.step(s, uav.Inputs(alive=frozenset({"uav1", "uav3"})), 2.0)
+    assert s.own > before
+    assert GRID.cell_of(*lkp) in s.own
+    assert s.mode == "wbe" and s.target == "s1"
+    assert any(isinstance(m, Event) and m.kind == "repartition" for m in out)
+
+
+def test_peer_coverage_is_not_reflown() -> None:
+    s, _ = uav.init(cfg(), 0.0)
+    cells = sorted(s.own)[:10]
+    cov = Coverage(uav="uav2", t=0.5, runs=[(i, j, j) for i, j in cells])
+    _, out = uav.step(s, uav.Inputs(messages=[cov]), 0.5)
+    _, out = uav.step(s, uav.Inputs(alive=frozenset({"uav1", "uav3"})), 1.0)
+    plan = [m for m in out if isinstance(m, Plan)][-1]
+    flown = {GRID.cell_of(*w) for w in plan.waypoints}
+    assert not flown & set(cells)
+    assert from_runs(cov.runs) <= s.covered()
