@@ -49,6 +49,7 @@ class Heartbeat(_Msg, tag="heartbeat", frozen=True):
     home: Point
     partition_version: str
     seq: Annotated[int, Meta(ge=0)] = 0
+    distance: NonNeg = 0.0
 
 
 class Plan(_Msg, tag="plan", frozen=True):
@@ -128,8 +129,17 @@ class Event(_Msg, tag="event", frozen=True):
     detail: str = ""
 
 
-Message = Pose | Heartbeat | Plan | Partition | Coverage | Detection | SurvivorState | Alert | Event
+class Start(_Msg, tag="start", frozen=True):
+    """The launcher's hand-over of the mission clock: t = (wall - epoch) * time_scale."""
+
+    t: SimTime
+    epoch: Annotated[float, Meta(gt=0.0, description="UNIX wall time of sim t = 0")]
+    time_scale: Annotated[float, Meta(gt=0.0)]
+
+
+Message = Start | Pose | Heartbeat | Plan | Partition | Coverage | Detection | SurvivorState | Alert | Event
 MESSAGE_TYPES: tuple[type[_Msg], ...] = (
+    Start,
     Pose,
     Heartbeat,
     Plan,

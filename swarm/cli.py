@@ -113,6 +113,58 @@ def _check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _agent(args: argparse.Namespace) -> int:
+    from agents.common import AgentContext
+    from agents.node import install_stop_handlers
+
+    stop = install_stop_handlers()
+    ctx = AgentContext.from_args(args)
+    roster = {
+        "uav": [u.id for u in ctx.scenario.uavs],
+        "survivor": [v.id for v in ctx.scenario.survivors],
+        "observer": [o.id for o in ctx.scenario.observers],
+    }[args.kind]
+    if ctx.ident not in roster:
+        raise UsageError(f"--id: {ctx.ident!r} is not a {args.kind} of {args.scenario}")
+    if args.kind == "uav":
+        from agents import uav as agent
+    elif args.kind == "survivor":
+        from agents import survivor as agent  # type: ignore[no-redef]
+    else:
+        from agents import observer as agent  # type: ignore[no-redef]
+    return agent.main(ctx, stop)
+
+
+def _launch(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from agents import launcher
+
+    path = Path(args.scenario)
+    sc = launcher.with_overrides(load_scenario(path), args.mission)
+    if args.time_scale is not None and args.time_scale <= 0:
+        raise UsageError("--time-scale must be positive")
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    return launcher.main(
+        sc,
+        path,
+        time_scale=args.time_scale,
+        out_dir=Path(args.out),
+        timeout=args.timeout,
+        summary_path=Path(args.summary) if args.summary else None,
+        listen=args.listen or None,
+        connect=args.connect,
+        stop=stop,
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="swarm", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -133,6 +185,29 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("schemas", help="write the JSON Schema of every message")
     s.add_argument("--out", default="schemas/json")
     s.set_defaults(func=_schemas)
+
+    la = sub.add_parser("launch", help="run a mission: every agent its own process")
+    la.add_argument("scenario")
+    la.add_argument("--time-scale", type=float, default=None, help="sim s per wall s")
+    la.add_argument("--out", default="recordings", help="run folder (default recordings/)")
+    la.add_argument("--timeout", type=float, default=None, help="sim seconds (default: scenario)")
+    la.add_argument("--summary", help="also write the summary as JSON here")
+    la.add_argument("--mission", help="mission id (default: the scenario's)")
+    la.add_argument("--listen", action="append", default=[], help="launcher's Zenoh locator")
+    la.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        help="extra Zenoh locator every agent dials (a router or remote peer)",
+    )
+    la.set_defaults(func=_launch)
+
+    ag = sub.add_parser("agent", help="run one agent (what launch starts)")
+    ag.add_argument("kind", choices=["uav", "survivor", "observer"])
+    from agents.common import add_common_args
+
+    add_common_args(ag)
+    ag.set_defaults(func=_agent)
 
     c = sub.add_parser("check", help="validate a scenario file")
     c.add_argument("scenario")

@@ -4,6 +4,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from schemas.messages import (
+    Alert,
+    Coverage,
+    Detection,
+    Event,
+    Heartbeat,
+    Message,
+    Partition,
+    Plan,
+    Pose,
+    Start,
+    SurvivorState,
+)
+
 ROOT = "sar"
 
 
@@ -57,6 +71,11 @@ class Keys:
     def alive_all(self, kind: str = "*") -> str:
         return f"{self.prefix}/@alive/{kind}/*"
 
+    @property
+    def start(self) -> str:
+        """Where the launcher announces the epoch and time scale."""
+        return f"{self.prefix}/control/start"
+
     def state(self, uav: str) -> str:
         """Queryable key where a UAV serves the mission state it knows."""
         return f"{self.prefix}/state/{uav}"
@@ -74,3 +93,18 @@ class Keys:
         if len(parts) == 3 and parts[0] == "@alive":
             return (parts[1], parts[2], "alive")
         return None
+
+    def for_message(self, msg: Message) -> str:
+        """The key a message is published on, from its type and sender."""
+        match msg:
+            case Pose() | Heartbeat() | Plan() | Partition() | Coverage() | Detection():
+                return self.uav(msg.uav, type(msg).__name__.lower())
+            case SurvivorState():
+                return self.truth(msg.survivor)
+            case Alert():
+                return self.alert(msg.observer)
+            case Event():
+                return self.event(msg.agent)
+            case Start():
+                return self.start
+        raise TypeError(f"no key for {type(msg).__name__}")

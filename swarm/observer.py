@@ -91,14 +91,11 @@ def step(
     alerts = spec.alerts
     while state.next_scheduled < len(alerts) and alerts[state.next_scheduled].t <= t:
         sched = alerts[state.next_scheduled]
-        state.next_scheduled += 1
         path = survivors.get(sched.survivor)
-        if path is not None:
-            out.append(
-                _alert(
-                    state, sched.survivor, path, sched.t, max(sched.t, state.t), sched.bearing_deg
-                )
-            )
+        if path is None:
+            break  # not heard from that survivor yet: report once its truth arrives
+        state.next_scheduled += 1
+        out.append(_alert(state, sched.survivor, path, sched.t, t, sched.bearing_deg))
     if spec.radius > 0:
         me = stationary(spec.position)
         for sid, path in survivors.items():

@@ -488,4 +488,5 @@ def heartbeat(s: UavState, t: float, seq: int = 0) -> Heartbeat:
         home=s.cfg.home,
         partition_version=s.partition.version,
         seq=seq,
+        distance=s.distance,
     )

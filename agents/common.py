@@ -1,0 +1,212 @@
+"""What every agent process shares: its flags, the mission clock, and a decoding inbox.
+
+An agent learns the epoch either from `--epoch` or from the launcher's Start
+message on `sar/<mission>/control/start`, then runs its pure state machine on
+sim time t = (wall - epoch) * time_scale.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from agents.node import Node, make_config
+from schemas.messages import Event, Message, Start
+from schemas.scenario import Scenario
+from swarm import codec
+from swarm.keys import Keys
+from swarm.scenario import parse
+
+
+def add_common_args(ap: argparse.ArgumentParser) -> None:
+    """Flags every agent takes (and `swarm launch` passes on)."""
+    ap.add_argument("--scenario", required=True, help="scenario TOML file")
+    ap.add_argument("--id", required=True, help="this agent's id in the scenario")
+    ap.add_argument("--mission", help="mission id (default: the scenario's)")
+    ap.add_argument("--epoch", type=float, help="UNIX time of sim t = 0 (default: from launcher)")
+    ap.add_argument("--time-scale", type=float, help="sim seconds per wall second")
+    ap.add_argument("--listen", action="append", default=[], help="Zenoh locator to listen on")
+    ap.add_argument("--connect", action="append", default=[], help="Zenoh locator to dial")
+    ap.add_argument("--lease", type=float, default=None, help="link lease, s (default: scenario)")
+    ap.add_argument("--parent", type=int, default=0, help="exit when this process is gone")
+    ap.add_argument("--rate", type=float, default=10.0, help="tick rate, Hz wall")
+
+
+@dataclass
+class AgentContext:
+    """Parsed flags plus the scenario and key space of the mission."""
+
+    scenario: Scenario
+    keys: Keys
+    ident: str
+    listen: list[str]
+    connect: list[str]
+    lease: float
+    parent: int
+    rate: float
+    epoch: float | None
+    time_scale: float
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> AgentContext:
+        sc = parse(Path(args.scenario).read_bytes(), Path(args.scenario).stem)
+        mission = args.mission or sc.mission or "mission"
+        return cls(
+            scenario=sc,
+            keys=Keys(mission),
+            ident=args.id,
+            listen=list(args.listen),
+            connect=list(args.connect),
+            lease=args.lease if args.lease is not None else sc.heartbeat_timeout,
+            parent=args.parent,
+            rate=args.rate,
+            epoch=args.epoch,
+            time_scale=args.time_scale or sc.time_scale,
+        )
+
+    def open(self) -> Node:
+        return Node(make_config(self.listen, self.connect, lease_s=self.lease))
+
+
+@dataclass
+class Inbox:
+    """Collects decoded messages from zenoh callbacks; bad payloads are counted, never raised."""
+
+    items: deque[tuple[str, Message]] = field(default_factory=deque)
+    errors: Counter[str] = field(default_factory=Counter)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def push(self, key: str, payload: bytes) -> None:
+        try:
+            msg = codec.decode(payload)
+        except codec.DecodeError:
+            self.count("decode")
+            return
+        self.items.append((key, msg))
+
+    def drain(self) -> list[tuple[str, Message]]:
+        out: list[tuple[str, Message]] = []
+        while self.items:
+            out.append(self.items.popleft())
+        return out
+
+    def count(self, reason: str) -> None:
+        with self.lock:
+            self.errors[reason] += 1
+
+    def error_total(self) -> int:
+        with self.lock:
+            return sum(self.errors.values())
+
+
+class Clock:
+    """Mission time from the wall clock: the one place agents read time."""
+
+    def __init__(self, epoch: float | None, time_scale: float) -> None:
+        self.epoch = epoch
+        self.time_scale = time_scale
+        self._ready = threading.Event()
+        if epoch is not None:
+            self._ready.set()
+
+    def on_start(self, msg: Start) -> None:
+        if self.epoch is None:
+            self.epoch = msg.epoch
+            self.time_scale = msg.time_scale
+            self._ready.set()
+
+    def wait_ready(self, stop: threading.Event, timeout: float = 120.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while not stop.is_set() and time.monotonic() < deadline:
+            if self._ready.wait(0.05):
+                return True
+        return False
+
+    def now(self) -> float:
+        assert self.epoch is not None
+        return (time.time() - self.epoch) * self.time_scale
+
+    def wall_until(self, t_sim: float) -> float:
+        """Wall seconds from now until sim time t_sim."""
+        assert self.epoch is not None
+        return self.epoch + t_sim / self.time_scale - time.time()
+
+
+def follow_start(node: Node, keys: Keys, clock: Clock, inbox: Inbox) -> None:
+    """Take the epoch from the launcher's Start message unless `--epoch` gave it."""
+
+    def on_start(key: str, payload: bytes) -> None:
+        try:
+            msg = codec.decode_as(Start, payload)
+        except codec.DecodeError:
+            inbox.count("decode")
+            return
+        clock.on_start(msg)
+
+    node.subscribe(keys.start, on_start)
+
+
+class ErrorReporter:
+    """Publishes an Event when the decode-error count changes, at most once per second."""
+
+    def __init__(self, node: Node, keys: Keys, ident: str, inbox: Inbox) -> None:
+        self.node, self.keys, self.ident, self.inbox = node, keys, ident, inbox
+        self.reported = 0
+        self.last = -1e9
+
+    def tick(self, t: float) -> None:
+        total = self.inbox.error_total() + self.node.errors
+        now = time.monotonic()
+        if total != self.reported and now - self.last >= 1.0:
+            self.reported, self.last = total, now
+            counts = Counter(self.inbox.errors)
+            if self.node.errors:
+                counts["callback"] = self.node.errors
+            ev = error_event(self.ident, t, counts)
+            self.node.publish(self.keys.event(self.ident), codec.encode(ev))
+
+
+def parent_gone(parent: int) -> bool:
+    return parent > 0 and os.getppid() != parent
+
+
+def error_event(ident: str, t: float, counts: Counter[str]) -> Event:
+    detail = " ".join(f"{k}={v}" for k, v in sorted(counts.items()))
+    return Event(agent=ident, t=max(t, 0.0), kind="decode_errors", detail=detail)
+
+
+def run_loop(
+    stop: threading.Event,
+    clock: Clock,
+    rate: float,
+    parent: int,
+    tick: Callable[[float], None],
+) -> None:
+    """Call `tick(t_sim)` at `rate` Hz wall from the epoch until stopped (or orphaned)."""
+    period = 1.0 / rate
+    wait = clock.wall_until(0.0)
+    if wait > 0:
+        stop.wait(wait)
+    next_wall = time.monotonic()
+    while not stop.is_set():
+        if parent_gone(parent):
+            break
+        tick(max(clock.now(), 0.0))
+        next_wall += period
+        delay = next_wall - time.monotonic()
+        if delay < 0:
+            next_wall = time.monotonic()
+            delay = 0.0
+        stop.wait(delay)
+
+
+def fail(message: str) -> int:
+    print(f"swarm agent: error: {message}", file=sys.stderr)
+    return 2

@@ -1,0 +1,425 @@
+"""`swarm launch`: start every agent of a scenario as its own process, watch, stop, summarise.
+
+The launcher is one more Zenoh peer. It dials the agents but no agent needs
+it: the agents dial each other, so the mesh survives the death of any one
+process, the launcher's included. It hands out the mission clock (a Start
+message with the epoch) once every agent's liveliness token is up.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, TextIO
+
+import msgspec
+
+from agents.common import Inbox
+from agents.node import Node, free_port, make_config
+from schemas.messages import (
+    Alert,
+    Coverage,
+    Detection,
+    Event,
+    Heartbeat,
+    Partition,
+    Start,
+)
+from schemas.scenario import Scenario
+from swarm import codec
+from swarm.coverage import from_runs
+from swarm.grid import Cell
+from swarm.keys import Keys
+from swarm.uav import grid_of
+
+STOP_GRACE_S = 3.0
+SETUP_TIMEOUT_S = 90.0
+# How many earlier agents each agent dials; gossip finds the rest.
+DIAL_FANOUT = 3
+
+
+class LaunchError(Exception):
+    """Set-up failed (exit 1)."""
+
+
+@dataclass
+class AgentProc:
+    kind: str
+    ident: str
+    endpoint: str
+    cmd: list[str]
+    log_path: Path
+    proc: subprocess.Popen[bytes] | None = None
+    log: Any = None
+    expected_exit: bool = False
+
+    def start(self) -> None:
+        self.log = self.log_path.open("ab")
+        self.proc = subprocess.Popen(
+            self.cmd,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+
+@dataclass
+class Tracker:
+    """The mission as seen from the bus: finds, alerts, modes, partitions, coverage."""
+
+    scenario: Scenario
+    found: dict[str, Detection] = field(default_factory=dict)
+    alerts: dict[str, Alert] = field(default_factory=dict)
+    heartbeats: dict[str, Heartbeat] = field(default_factory=dict)
+    partitions: list[dict[str, Any]] = field(default_factory=list)
+    versions_seen: set[str] = field(default_factory=set)
+    covered: set[Cell] = field(default_factory=set)
+    alive: set[str] = field(default_factory=set)
+    lines: list[str] = field(default_factory=list)
+    t: float = 0.0
+
+    def take(self, key: str, msg: Any) -> None:
+        match msg:
+            case Detection():
+                old = self.found.get(msg.survivor)
+                if old is None or msg.t_seen < old.t_seen:
+                    if old is None:
+                        self.lines.append(
+                            f"t={msg.t_seen:7.1f}  {msg.uav} found {msg.survivor} at "
+                            f"({msg.position[0]:.1f}, {msg.position[1]:.1f})"
+                        )
+                    self.found[msg.survivor] = msg
+            case Alert():
+                if msg.survivor not in self.alerts:
+                    self.alerts[msg.survivor] = msg
+                    self.lines.append(
+                        f"t={msg.t_seen:7.1f}  {msg.observer} alerts: {msg.survivor} last seen at "
+                        f"({msg.lkp[0]:.1f}, {msg.lkp[1]:.1f})"
+                    )
+            case Heartbeat():
+                self.heartbeats[msg.uav] = msg
+            case Partition():
+                if msg.version not in self.versions_seen:
+                    self.versions_seen.add(msg.version)
+                    self.partitions.append(
+                        {"t": msg.t, "version": msg.version, "members": list(msg.members)}
+                    )
+            case Coverage():
+                self.covered |= from_runs(msg.runs)
+            case Event() if msg.kind in ("mode", "wbe_start", "wbe_exhausted", "decode_errors"):
+                self.lines.append(f"t={msg.t:7.1f}  {msg.agent} {msg.kind} {msg.detail}")
+            case _:
+                pass
+
+    def all_done(self) -> bool:
+        ids = [u.id for u in self.scenario.uavs]
+        return all(u in self.heartbeats and self.heartbeats[u].mode == "done" for u in ids)
+
+
+def _cmd(
+    kind: str,
+    ident: str,
+    scenario_path: Path,
+    mission: str,
+    time_scale: float,
+    listen: str,
+    connect: list[str],
+    lease: float,
+) -> list[str]:
+    cmd = [
+        sys.executable,
+        "-m",
+        "swarm.cli",
+        "agent",
+        kind,
+        "--scenario",
+        str(scenario_path),
+        "--id",
+        ident,
+        "--mission",
+        mission,
+        "--time-scale",
+        repr(time_scale),
+        "--listen",
+        listen,
+        "--parent",
+        str(os.getpid()),
+        "--lease",
+        repr(lease),
+    ]
+    for c in connect:
+        cmd += ["--connect", c]
+    return cmd
+
+
+def _status(tr: Tracker, n_surv: int, alive: int, n_uav: int) -> str:
+    return (
+        f"t={tr.t:7.1f}s  UAVs alive {alive}/{n_uav}  alerts {len(tr.alerts)}  "
+        f"found {len(tr.found)}/{n_surv}"
+    )
+
+
+def summary(
+    tr: Tracker,
+    scenario_path: Path,
+    mission: str,
+    time_scale: float,
+    wall: float,
+    end_reason: str,
+    alive_uavs: set[str],
+    recording: str | None,
+) -> dict[str, Any]:
+    sc = tr.scenario
+    grid = grid_of(sc)
+    total = grid.nx * grid.ny
+    return {
+        "mission": mission,
+        "scenario": str(scenario_path),
+        "time_scale": time_scale,
+        "sim_time": round(tr.t, 3),
+        "wall_time": round(wall, 3),
+        "end_reason": end_reason,
+        "survivors": [
+            {
+                "id": v.id,
+                "found": v.id in tr.found,
+                "found_by": tr.found[v.id].uav if v.id in tr.found else None,
+                "t_found": round(tr.found[v.id].t_seen, 3) if v.id in tr.found else None,
+                "alerted": v.id in tr.alerts,
+                "t_alert": round(tr.alerts[v.id].t_seen, 3) if v.id in tr.alerts else None,
+            }
+            for v in sc.survivors
+        ],
+        "uavs": [
+            {
+                "id": u.id,
+                "distance_m": round(tr.heartbeats[u.id].distance, 3)
+                if u.id in tr.heartbeats
+                else 0.0,
+                "final_mode": tr.heartbeats[u.id].mode if u.id in tr.heartbeats else None,
+                "alive": u.id in alive_uavs,
+            }
+            for u in sc.uavs
+        ],
+        "coverage": round(len({c for c in tr.covered if grid.contains(c)}) / total, 4),
+        "partitions": tr.partitions,
+        "recording": recording,
+    }
+
+
+def print_summary(doc: dict[str, Any], out: TextIO) -> None:
+    print(
+        f"\nmission {doc['mission']}: {doc['end_reason']} at t={doc['sim_time']:.1f}s sim, "
+        f"{doc['wall_time']:.1f}s wall, coverage {100 * doc['coverage']:.1f}%",
+        file=out,
+    )
+    print(
+        f"{'survivor':<10}{'alerted':>9}{'t_alert':>9}{'found':>7}{'by':>7}{'t_found':>9}", file=out
+    )
+    for s in doc["survivors"]:
+        ta = f"{s['t_alert']:.1f}" if s["t_alert"] is not None else "-"
+        tf = f"{s['t_found']:.1f}" if s["t_found"] is not None else "-"
+        print(
+            f"{s['id']:<10}{'yes' if s['alerted'] else 'no':>9}{ta:>9}"
+            f"{'yes' if s['found'] else 'no':>7}{s['found_by'] or '-':>7}{tf:>9}",
+            file=out,
+        )
+    print(f"{'uav':<10}{'mode':>10}{'distance':>10}{'alive':>7}", file=out)
+    for u in doc["uavs"]:
+        print(
+            f"{u['id']:<10}{u['final_mode'] or '-':>10}{u['distance_m']:>9.1f}m"
+            f"{'yes' if u['alive'] else 'no':>7}",
+            file=out,
+        )
+
+
+def main(
+    scenario: Scenario,
+    scenario_path: Path,
+    *,
+    time_scale: float | None = None,
+    out_dir: Path = Path("recordings"),
+    timeout: float | None = None,
+    summary_path: Path | None = None,
+    listen: list[str] | None = None,
+    connect: list[str] | None = None,
+    stop: threading.Event | None = None,
+    out: TextIO = sys.stdout,
+) -> int:
+    """Run the mission; return the exit code (0 ended, 1 set-up failed or an agent died)."""
+    stop = stop or threading.Event()
+    mission = scenario.mission or scenario_path.stem
+    ts = time_scale or scenario.time_scale
+    t_max = timeout or scenario.timeout
+    keys = Keys(mission)
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    log_dir = out_dir / "logs" / f"{mission}-{stamp}"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    extra = list(connect or [])
+    lease = scenario.heartbeat_timeout
+
+    roster = (
+        [("uav", u.id) for u in scenario.uavs]
+        + [("survivor", v.id) for v in scenario.survivors]
+        + [("observer", o.id) for o in scenario.observers]
+    )
+    procs: list[AgentProc] = []
+    for kind, ident in roster:
+        ep = f"tcp/127.0.0.1:{free_port()}"
+        dial = [p.endpoint for p in procs[-DIAL_FANOUT:]] + extra
+        procs.append(
+            AgentProc(
+                kind,
+                ident,
+                ep,
+                _cmd(kind, ident, scenario_path, mission, ts, ep, dial, lease),
+                log_dir / f"{ident}.log",
+            )
+        )
+    own = listen or [f"tcp/127.0.0.1:{free_port()}"]
+    inbox = Inbox()
+    tr = Tracker(scenario)
+    tty = out.isatty()
+    wall0 = time.monotonic()
+    end_reason = "timeout"
+    code = 0
+    reason_line = ""
+    alive_at_end: set[str] = set()
+    node = Node(make_config(own, [p.endpoint for p in procs] + extra, lease_s=max(lease, 2.0)))
+    try:
+        for expr in (
+            "uav/*/heartbeat",
+            "uav/*/detection",
+            "uav/*/partition",
+            "uav/*/coverage",
+            "observer/*/alert",
+            "event/*",
+        ):
+            node.subscribe(f"{keys.prefix}/{expr}", inbox.push)
+
+        def on_alive(key: str, up: bool) -> None:
+            ident = key.rsplit("/", 1)[-1]
+            (tr.alive.add if up else tr.alive.discard)(ident)
+
+        node.watch_liveliness(f"{keys.prefix}/@alive/**", on_alive)
+        for p in procs:
+            p.start()
+        print(f"launching {len(procs)} agents of {mission} (logs in {log_dir})", file=out)
+        want = {ident for _, ident in roster}
+        deadline = time.monotonic() + SETUP_TIMEOUT_S
+        while not want <= tr.alive:
+            dead = [p.ident for p in procs if not p.alive()]
+            if dead:
+                raise LaunchError(f"agent {dead[0]} exited during set-up (see {log_dir})")
+            if time.monotonic() > deadline or stop.is_set():
+                if stop.is_set():
+                    end_reason = "interrupted"
+                    break
+                missing = sorted(want - tr.alive)
+                raise LaunchError(f"agents not up after {SETUP_TIMEOUT_S:.0f}s: {missing}")
+            time.sleep(0.05)
+        epoch = time.time() + 0.3
+        start = Start(t=0.0, epoch=epoch, time_scale=ts)
+        last_start = 0.0
+        n_uav = len(scenario.uavs)
+        n_surv = len(scenario.survivors)
+        while not stop.is_set():
+            now = time.monotonic()
+            if now - last_start >= 0.2:
+                last_start = now
+                node.publish(keys.start, codec.encode(start))
+            tr.t = max(0.0, (time.time() - epoch) * ts)
+            for key, msg in inbox.drain():
+                tr.take(key, msg)
+            for line in tr.lines:
+                print(("\r\x1b[K" if tty else "") + line, file=out)
+            tr.lines.clear()
+            died = [p for p in procs if not p.alive() and not p.expected_exit]
+            if died:
+                end_reason = "agent_died"
+                code = 1
+                reason_line = f"agent {died[0].ident} died unexpectedly (see {died[0].log_path})"
+                break
+            if tty:
+                alive_uavs = sum(1 for u in scenario.uavs if u.id in tr.alive)
+                out.write("\r\x1b[K" + _status(tr, n_surv, alive_uavs, n_uav))
+                out.flush()
+            if n_surv and len(tr.found) == n_surv:
+                end_reason = "all_found"
+                break
+            if tr.all_done():
+                end_reason = "coverage_complete"
+                break
+            if tr.t >= t_max:
+                end_reason = "timeout"
+                tr.t = t_max
+                break
+            time.sleep(0.1)
+        else:
+            end_reason = "interrupted"
+        for key, msg in inbox.drain():
+            tr.take(key, msg)
+        alive_at_end = {p.ident for p in procs if p.alive()} & {u.id for u in scenario.uavs}
+    except LaunchError as exc:
+        code = 1
+        end_reason = "setup_failed"
+        reason_line = str(exc)
+    finally:
+        _stop_all(procs)
+        node.close(timeout_s=2.0)
+    if tty:
+        out.write("\r\x1b[K")
+    if code == 1 and end_reason == "setup_failed":
+        print(f"swarm launch: error: {reason_line}", file=sys.stderr)
+        return 1
+    doc = summary(
+        tr, scenario_path, mission, ts, time.monotonic() - wall0, end_reason, alive_at_end, None
+    )
+    print_summary(doc, out)
+    if summary_path is not None:
+        summary_path.parent.mkdir(parents=True, exist_ok=True)
+        summary_path.write_text(json.dumps(doc, indent=2) + "\n")
+    if reason_line:
+        print(f"swarm launch: error: {reason_line}", file=sys.stderr)
+    if end_reason == "interrupted":
+        return 130
+    return code
+
+
+def _stop_all(procs: list[AgentProc]) -> None:
+    """SIGTERM everyone, then SIGKILL whoever is still there after the grace period."""
+    for p in procs:
+        p.expected_exit = True
+        if p.alive() and p.proc is not None:
+            p.proc.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + STOP_GRACE_S
+    for p in procs:
+        if p.proc is None:
+            continue
+        try:
+            p.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.proc.kill()
+            p.proc.wait(timeout=5.0)
+    for p in procs:
+        if p.log is not None:
+            p.log.close()
+
+
+def with_overrides(scenario: Scenario, mission: str | None) -> Scenario:
+    return msgspec.structs.replace(scenario, mission=mission) if mission else scenario
+
+
+__all__ = ["main", "with_overrides", "LaunchError"]

@@ -1,0 +1,42 @@
+"""`swarm agent observer`: a ground observer as a process; alerts on sight and on schedule."""
+
+from __future__ import annotations
+
+import threading
+
+from agents.common import AgentContext, Clock, ErrorReporter, Inbox, follow_start, run_loop
+from schemas.messages import SurvivorState
+from swarm import codec
+from swarm import observer as sm
+from swarm.motion import Track
+from swarm.survivor import track_from_state
+
+
+def main(ctx: AgentContext, stop: threading.Event) -> int:
+    k = ctx.keys
+    env = ctx.scenario.environment
+    spec = next(o for o in ctx.scenario.observers if o.id == ctx.ident)
+    index = [o.id for o in ctx.scenario.observers].index(ctx.ident)
+    clock = Clock(ctx.epoch, ctx.time_scale)
+    inbox = Inbox()
+    with ctx.open() as node:
+        follow_start(node, k, clock, inbox)
+        node.subscribe(f"{k.prefix}/survivor/*/truth", inbox.push)
+        node.liveliness_token(k.alive("observer", ctx.ident))
+        errors = ErrorReporter(node, k, ctx.ident, inbox)
+        if not clock.wait_ready(stop):
+            return 0 if stop.is_set() else 1
+        state = sm.init(spec, env.width, env.height, seed=ctx.scenario.seed + index)
+        tracks: dict[str, Track] = {}
+
+        def tick(t: float) -> None:
+            for _, msg in inbox.drain():
+                if isinstance(msg, SurvivorState):
+                    tracks[msg.survivor] = track_from_state(msg, env.width, env.height)
+            _, alerts = sm.step(state, tracks, t)
+            for a in alerts:
+                node.publish(k.alert(ctx.ident), codec.encode(a))
+            errors.tick(t)
+
+        run_loop(stop, clock, ctx.rate, ctx.parent, tick)
+    return 0

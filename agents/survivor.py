@@ -1,0 +1,36 @@
+"""`swarm agent survivor`: one survivor as a process; publishes its truth on change and at 1 Hz."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from agents.common import AgentContext, Clock, Inbox, follow_start, run_loop
+from swarm import codec
+from swarm import survivor as sm
+
+TRUTH_PERIOD = 1.0
+
+
+def main(ctx: AgentContext, stop: threading.Event) -> int:
+    k = ctx.keys
+    env = ctx.scenario.environment
+    spec = next(v for v in ctx.scenario.survivors if v.id == ctx.ident)
+    path = sm.track(spec, env.width, env.height)
+    clock = Clock(ctx.epoch, ctx.time_scale)
+    with ctx.open() as node:
+        follow_start(node, k, clock, Inbox())
+        node.liveliness_token(k.alive("survivor", ctx.ident))
+        if not clock.wait_ready(stop):
+            return 0 if stop.is_set() else 1
+        last = {"wall": -1e9, "t": -1e9}
+
+        def tick(t: float) -> None:
+            wall = time.monotonic()
+            if wall - last["wall"] >= TRUTH_PERIOD or sm.changed_between(path, last["t"], t):
+                last["wall"] = wall
+                node.publish(k.truth(ctx.ident), codec.encode(sm.state_at(ctx.ident, path, t)))
+            last["t"] = t
+
+        run_loop(stop, clock, ctx.rate, ctx.parent, tick)
+    return 0
