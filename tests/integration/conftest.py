@@ -1,0 +1,68 @@
+"""Helpers for tests that start real processes: run `swarm` and read its summary."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+LAUNCH = ROOT / "launch"
+
+
+def swarm_cmd(*args: str) -> list[str]:
+    return [sys.executable, "-m", "swarm.cli", *args]
+
+
+def run_launch(
+    scenario: Path, tmp: Path, *extra: str, timeout: float = 240.0
+) -> tuple[dict[str, Any], subprocess.CompletedProcess[str]]:
+    """Run `swarm launch` to its end; return its JSON summary and the finished process."""
+    summary = tmp / f"{scenario.stem}-summary.json"
+    proc = subprocess.run(
+        swarm_cmd("launch", str(scenario), "--out", str(tmp), "--summary", str(summary), *extra),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+        env=dict(os.environ),
+    )
+    assert proc.returncode == 0, f"launch failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+    return json.loads(summary.read_text()), proc
+
+
+def agent_pids(mission: str) -> list[int]:
+    """PIDs of live processes whose command line names this mission."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().split(b"\0")
+            state = (d / "stat").read_text().split()[2]
+        except OSError:
+            continue
+        if state != "Z" and b"agent" in cmd and mission.encode() in cmd:
+            pids.append(int(d.name))
+    return pids
+
+
+@pytest.fixture
+def scenario_copy(tmp_path: Path):  # type: ignore[no-untyped-def]
+    """Write a modified copy of a shipped scenario: scenario_copy(name, {old: new}, stem)."""
+
+    def make(name: str, replace: dict[str, str], stem: str | None = None) -> Path:
+        text = (LAUNCH / name).read_text()
+        for old, new in replace.items():
+            assert old in text, old
+            text = text.replace(old, new)
+        path = tmp_path / f"{stem or Path(name).stem}.toml"
+        path.write_text(text)
+        return path
+
+    return make

@@ -1,0 +1,195 @@
+"""`swarm launch` end to end: real processes over Zenoh on loopback.
+
+Assertions are about sim-time outcomes and published events, with generous
+wall timeouts, never about wall-clock luck.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from agents.node import Node, free_port, make_config
+from swarm import codec
+from swarm.cli import load_scenario
+from swarm.keys import Keys
+from swarm.partition import compute
+from swarm.uav import grid_of
+
+from .conftest import LAUNCH, ROOT, agent_pids, run_launch, swarm_cmd
+
+
+class Listener:
+    """An independent peer that records every detection and alert of one mission."""
+
+    def __init__(self, mission: str, endpoint: str) -> None:
+        self.keys = Keys(mission)
+        self.lock = threading.Lock()
+        self.detections: list = []
+        self.alerts: list = []
+        port = free_port()
+        self.node = Node(make_config([f"tcp/127.0.0.1:{port}"], [endpoint]))
+        self.node.subscribe(f"{self.keys.prefix}/uav/*/detection", self._take)
+        self.node.subscribe(f"{self.keys.prefix}/observer/*/alert", self._take)
+
+    def _take(self, key: str, payload: bytes) -> None:
+        msg = codec.decode(payload)
+        with self.lock:
+            (self.detections if "detection" in key else self.alerts).append(msg)
+
+    def close(self) -> None:
+        self.node.close()
+
+
+@pytest.mark.parametrize("name", ["paper_3uav", "paper_4uav", "paper_5uav"])
+def test_paper_team_missions(name: str, tmp_path: Path) -> None:
+    path = LAUNCH / f"{name}.toml"
+    sc = load_scenario(path)
+    mission = f"{name}_{os.getpid()}"
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    listener = Listener(mission, ep)
+    try:
+        doc, proc = run_launch(
+            path, tmp_path, "--time-scale", "20", "--mission", mission, "--listen", ep
+        )
+    finally:
+        time.sleep(0.2)
+        listener.close()
+    part = compute(grid_of(sc), {u.id: u.home for u in sc.uavs})
+    alerted = {s["id"]: s for s in doc["survivors"] if s["alerted"]}
+    scheduled = {a.survivor for o in sc.observers for a in o.alerts}
+    assert set(alerted) == scheduled
+    print(f"\n{name}: end {doc['end_reason']} at t={doc['sim_time']}s, wall {doc['wall_time']}s")
+    for sid, s in alerted.items():
+        lkp = next(a.lkp for a in listener.alerts if a.survivor == sid)
+        owner = part.owner_at(*lkp)
+        print(f"  {sid}: alert t={s['t_alert']}, found by {s['found_by']} at t={s['t_found']}")
+        assert s["found"], f"{sid} was alerted but not found"
+        assert s["found_by"] == owner, f"{sid}: LKP in {owner}'s cell, found by {s['found_by']}"
+        assert s["t_found"] > s["t_alert"]
+    # The summary agrees with what the UAV processes published.
+    published = {}
+    for d in listener.detections:
+        if d.survivor not in published or d.t_seen < published[d.survivor].t_seen:
+            published[d.survivor] = d
+    for s in doc["survivors"]:
+        if s["found"]:
+            assert published[s["id"]].uav == s["found_by"]
+            assert abs(published[s["id"]].t_seen - s["t_found"]) < 1e-3
+        else:
+            assert s["id"] not in published
+    assert doc["end_reason"] in ("all_found", "coverage_complete")
+    assert [p["members"] for p in doc["partitions"]] == [[u.id for u in sc.uavs]]
+    assert all(u["alive"] for u in doc["uavs"])
+
+
+def test_table2_wbe_beats_lawnmower(tmp_path: Path, scenario_copy) -> None:  # type: ignore[no-untyped-def]
+    times = {}
+    for strategy in ("wbe", "lawnmower"):
+        path = scenario_copy(
+            "table2_18m_v06.toml",
+            {'strategy = "wbe"': f'strategy = "{strategy}"'},
+            stem=f"t2_{strategy}_{os.getpid()}",
+        )
+        doc, _ = run_launch(path, tmp_path, "--time-scale", "100")
+        (s1,) = doc["survivors"]
+        assert s1["found"], f"{strategy} did not find the survivor: {doc}"
+        times[strategy] = s1["t_found"]
+    print(
+        f"\nTable 2, 18 x 18 m, 0.6 m/s: T_W = {times['wbe']:.1f} s, "
+        f"T_L = {times['lawnmower']:.1f} s (paper: 173 vs 624)"
+    )
+    assert times["wbe"] < times["lawnmower"]
+
+
+def test_two_missions_side_by_side_do_not_mix(tmp_path: Path) -> None:
+    a = f"iso_a_{os.getpid()}"
+    b = f"iso_b_{os.getpid()}"
+    procs = {}
+    for mission, scen in ((a, "paper_3uav"), (b, "paper_4uav")):
+        out = tmp_path / mission
+        procs[mission] = subprocess.Popen(
+            swarm_cmd(
+                "launch",
+                str(LAUNCH / f"{scen}.toml"),
+                "--mission",
+                mission,
+                "--time-scale",
+                "20",
+                "--out",
+                str(out),
+                "--summary",
+                str(out / "s.json"),
+            ),
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+    for mission, p in procs.items():
+        text, _ = p.communicate(timeout=240)
+        assert p.returncode == 0, text
+    sa = json.loads((tmp_path / a / "s.json").read_text())
+    sb = json.loads((tmp_path / b / "s.json").read_text())
+    # Both rosters use uav1..uav3; mixing would show foreign members or foreign finds.
+    assert [p["members"] for p in sa["partitions"]] == [["uav1", "uav2", "uav3"]]
+    assert [p["members"] for p in sb["partitions"]] == [["uav1", "uav2", "uav3", "uav4"]]
+    assert {s["id"] for s in sa["survivors"]} == {"s1", "s2", "s3"}
+    assert sa["mission"] == a and sb["mission"] == b
+    for doc in (sa, sb):
+        assert all(s["found"] for s in doc["survivors"] if s["alerted"])
+
+
+def test_sigint_stops_everything(tmp_path: Path, scenario_copy) -> None:  # type: ignore[no-untyped-def]
+    mission = f"sigint_{os.getpid()}"
+    path = scenario_copy("paper_5uav.toml", {"timeout = 300.0": "timeout = 3000.0"})
+    p = subprocess.Popen(
+        swarm_cmd(
+            "launch",
+            str(path),
+            "--mission",
+            mission,
+            "--time-scale",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--summary",
+            str(tmp_path / "s.json"),
+        ),
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    deadline = time.monotonic() + 90
+    while len(agent_pids(mission)) < 13 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert len(agent_pids(mission)) == 13
+    # Let the mission get going (the launcher hands out the epoch once all are up).
+    time.sleep(3.0)
+    p.send_signal(signal.SIGINT)
+    text, _ = p.communicate(timeout=30)
+    assert p.returncode == 130, text
+    assert "interrupted" in text
+    deadline = time.monotonic() + 10
+    while agent_pids(mission) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert agent_pids(mission) == []
+    doc = json.loads((tmp_path / "s.json").read_text())
+    assert doc["end_reason"] == "interrupted"
+
+
+def test_bad_scenario_exits_2(scenario_copy) -> None:  # type: ignore[no-untyped-def]
+    path = scenario_copy("paper_3uav.toml", {"speed = 1.5": "speed = -1.5"})
+    p = subprocess.run(
+        swarm_cmd("launch", str(path)), capture_output=True, text=True, cwd=ROOT, timeout=60
+    )
+    assert p.returncode == 2
+    assert "uavs[0].speed" in p.stderr
