@@ -133,7 +133,7 @@ def test_two_missions_side_by_side_do_not_mix(tmp_path: Path) -> None:
             stderr=subprocess.STDOUT,
             text=True,
         )
-    for mission, p in procs.items():
+    for p in procs.values():
         text, _ = p.communicate(timeout=240)
         assert p.returncode == 0, text
     sa = json.loads((tmp_path / a / "s.json").read_text())
