@@ -257,6 +257,7 @@ def main(
     connect: list[str] | None = None,
     stop: threading.Event | None = None,
     out: TextIO = sys.stdout,
+    external: list[str] | None = None,
 ) -> int:
     """Run the mission; return the exit code (0 ended, 1 set-up failed or an agent died)."""
     stop = stop or threading.Event()
@@ -276,7 +277,10 @@ def main(
         + [("observer", o.id) for o in scenario.observers]
     )
     procs: list[AgentProc] = []
+    outside = set(external or [])
     for kind, ident in roster:
+        if ident in outside:
+            continue
         ep = f"tcp/127.0.0.1:{free_port()}"
         dial = [p.endpoint for p in procs[-DIAL_FANOUT:]] + extra
         procs.append(
@@ -317,6 +321,8 @@ def main(
         for p in procs:
             p.start()
         print(f"launching {len(procs)} agents of {mission} (logs in {log_dir})", file=out)
+        if outside:
+            print(f"waiting for external agents: {', '.join(sorted(outside))}", file=out)
         want = {ident for _, ident in roster}
         deadline = time.monotonic() + SETUP_TIMEOUT_S
         while not want <= tr.alive:

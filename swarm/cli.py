@@ -145,6 +145,10 @@ def _launch(args: argparse.Namespace) -> int:
     sc = launcher.with_overrides(load_scenario(path), args.mission)
     if args.time_scale is not None and args.time_scale <= 0:
         raise UsageError("--time-scale must be positive")
+    ids = {u.id for u in sc.uavs} | {v.id for v in sc.survivors} | {o.id for o in sc.observers}
+    for ident in args.external:
+        if ident not in ids:
+            raise UsageError(f"--external: {ident!r} is not an agent of {path}")
     stop = threading.Event()
 
     def on_signal(signum: int, frame: object) -> None:
@@ -162,6 +166,7 @@ def _launch(args: argparse.Namespace) -> int:
         listen=args.listen or None,
         connect=args.connect,
         stop=stop,
+        external=args.external,
     )
 
 
@@ -199,6 +204,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         help="extra Zenoh locator every agent dials (a router or remote peer)",
+    )
+    la.add_argument(
+        "--external",
+        action="append",
+        default=[],
+        metavar="ID",
+        help="an agent started elsewhere: wait for it instead of starting it",
     )
     la.set_defaults(func=_launch)
 

@@ -193,3 +193,50 @@ def test_bad_scenario_exits_2(scenario_copy) -> None:  # type: ignore[no-untyped
     )
     assert p.returncode == 2
     assert "uavs[0].speed" in p.stderr
+
+
+def test_external_agent_joins_through_the_launcher(tmp_path: Path) -> None:
+    """The README's multi-host recipe on loopback: obs1 is started by hand, not by launch."""
+    mission = f"ext_{os.getpid()}"
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    path = LAUNCH / "paper_3uav.toml"
+    obs = subprocess.Popen(
+        swarm_cmd(
+            "agent",
+            "observer",
+            "--scenario",
+            str(path),
+            "--id",
+            "obs1",
+            "--mission",
+            mission,
+            "--connect",
+            ep,
+            "--listen",
+            f"tcp/127.0.0.1:{free_port()}",
+        ),
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        doc, proc = run_launch(
+            path,
+            tmp_path,
+            "--time-scale",
+            "20",
+            "--mission",
+            mission,
+            "--listen",
+            ep,
+            "--external",
+            "obs1",
+        )
+    finally:
+        obs.send_signal(signal.SIGTERM)
+        _, err = obs.communicate(timeout=10)
+    assert obs.returncode == 0, err
+    s1 = next(s for s in doc["survivors"] if s["id"] == "s1")
+    assert s1["alerted"] and s1["found"] and s1["found_by"] == "uav1"
+    assert "waiting for external agents: obs1" in proc.stdout
