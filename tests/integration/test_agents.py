@@ -1,0 +1,117 @@
+"""Single agent processes: clean exit on SIGTERM, and the launcher noticing a death."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+from agents.node import Node, free_port, make_config
+from swarm.keys import Keys
+
+from .conftest import LAUNCH, ROOT, agent_pids, swarm_cmd
+
+
+def test_agents_exit_cleanly_on_sigterm_within_2s() -> None:
+    mission = f"term_{os.getpid()}"
+    keys = Keys(mission)
+    path = LAUNCH / "paper_3uav.toml"
+    watch_ep = f"tcp/127.0.0.1:{free_port()}"
+    up: set[str] = set()
+    lock = threading.Lock()
+
+    def on_alive(key: str, alive: bool) -> None:
+        with lock:
+            (up.add if alive else up.discard)(key.rsplit("/", 1)[-1])
+
+    node = Node(make_config([watch_ep], []))
+    node.watch_liveliness(f"{keys.prefix}/@alive/**", on_alive)
+    procs = {}
+    try:
+        for kind, ident in (("uav", "uav1"), ("survivor", "s1"), ("observer", "obs1")):
+            procs[ident] = subprocess.Popen(
+                swarm_cmd(
+                    "agent",
+                    kind,
+                    "--scenario",
+                    str(path),
+                    "--id",
+                    ident,
+                    "--mission",
+                    mission,
+                    "--epoch",
+                    repr(time.time() + 1.0),
+                    "--listen",
+                    f"tcp/127.0.0.1:{free_port()}",
+                    "--connect",
+                    watch_ep,
+                ),
+                cwd=ROOT,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            with lock:
+                if up >= set(procs):
+                    break
+            time.sleep(0.05)
+        assert up >= set(procs), f"tokens seen: {up}"
+        time.sleep(1.5)  # past the epoch: the agents are in their loops
+        for ident, p in procs.items():
+            t0 = time.monotonic()
+            p.send_signal(signal.SIGTERM)
+            _, err = p.communicate(timeout=10)
+            took = time.monotonic() - t0
+            print(f"{ident}: exit {p.returncode} after SIGTERM in {took * 1000:.0f} ms")
+            assert p.returncode == 0, err
+            assert took < 2.0
+        deadline = time.monotonic() + 5
+        while up and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not up, f"tokens left after exit: {up}"
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+        node.close()
+
+
+def test_unexpected_agent_death_exits_1(tmp_path: Path) -> None:
+    mission = f"death_{os.getpid()}"
+    p = subprocess.Popen(
+        swarm_cmd(
+            "launch",
+            str(LAUNCH / "paper_3uav.toml"),
+            "--mission",
+            mission,
+            "--time-scale",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--summary",
+            str(tmp_path / "s.json"),
+        ),
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 90
+    while len(agent_pids(mission)) < 8 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(3.0)
+    victim = next(
+        pid
+        for pid in agent_pids(mission)
+        if b"s2" in Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    )
+    os.kill(victim, signal.SIGKILL)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 1, out + err
+    assert "agent s2 died unexpectedly" in err
+    assert agent_pids(mission) == []
