@@ -24,6 +24,7 @@ class ScenarioError(ValueError):
         self.message = message
 
 
+_FIELD = re.compile(r"^Object (?:contains unknown|missing required) field `([^`]+)`")
 _AT = re.compile(r"^(?P<msg>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
 
 
@@ -35,7 +36,11 @@ def parse(data: bytes | str, name: str = "scenario") -> Scenario:
         m = _AT.match(str(exc))
         assert m is not None
         path = (m.group("path") or "").lstrip(".")
-        raise ScenarioError(path or "<root>", m.group("msg")) from None
+        msg = m.group("msg")
+        field = _FIELD.match(msg)
+        if field:
+            path = f"{path}.{field.group(1)}" if path else field.group(1)
+        raise ScenarioError(path or "<root>", msg) from None
     except msgspec.DecodeError as exc:
         raise ScenarioError("<file>", f"not a valid TOML document ({exc})") from None
     if scenario.mission is None:
@@ -65,31 +70,32 @@ def _check_unique(section: str, ids: Iterable[str], taken: dict[str, str]) -> No
         taken[ident] = f"{section}[{k}]"
 
 
-def _check_finite(path: str, value: float) -> None:
-    if not math.isfinite(value):
-        raise ScenarioError(path, f"{value} is not a finite number")
+def _check_finite(path: str, value: object) -> None:
+    """Every float anywhere in the scenario must be finite (TOML allows nan and inf)."""
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ScenarioError(path, f"{value} is not a finite number")
+    elif isinstance(value, msgspec.Struct):
+        for name in value.__struct_fields__:
+            _check_finite(f"{path}.{name}" if path else name, getattr(value, name))
+    elif isinstance(value, (list, tuple)):
+        for k, item in enumerate(value):
+            _check_finite(f"{path}[{k}]", item)
 
 
 def validate(s: Scenario) -> None:
     """Check what the types alone cannot: finiteness, positions in the area, ids, references."""
+    _check_finite("", s)
     env = s.environment
-    for field in ("width", "height", "cell"):
-        v = getattr(env, field)
-        if v is not None:
-            _check_finite(f"environment.{field}", v)
     w, h = env.width, env.height
     if env.cell is not None and env.cell > max(w, h):
         raise ScenarioError("environment.cell", f"{env.cell:g} m is larger than the environment")
-    _check_finite("time_scale", s.time_scale)
-    _check_finite("timeout", s.timeout)
     taken: dict[str, str] = {}
     _check_unique("uavs", (u.id for u in s.uavs), taken)
     _check_unique("survivors", (v.id for v in s.survivors), taken)
     _check_unique("observers", (o.id for o in s.observers), taken)
     homes: dict[tuple[float, float], int] = {}
     for k, u in enumerate(s.uavs):
-        for field in ("speed", "altitude", "endurance", "fov_deg"):
-            _check_finite(f"uavs[{k}].{field}", getattr(u, field))
         _check_point(f"uavs[{k}].home", u.home, w, h)
         if u.home in homes:
             raise ScenarioError(
@@ -97,12 +103,10 @@ def validate(s: Scenario) -> None:
             )
         homes[u.home] = k
     for k, v in enumerate(s.survivors):
-        _check_finite(f"survivors[{k}].speed", v.speed)
         _check_point(f"survivors[{k}].start", v.start, w, h)
     survivor_ids = {v.id for v in s.survivors}
     for k, o in enumerate(s.observers):
         _check_point(f"observers[{k}].position", o.position, w, h)
-        _check_finite(f"observers[{k}].radius", o.radius)
         for a, alert in enumerate(o.alerts):
             if alert.survivor not in survivor_ids:
                 raise ScenarioError(
