@@ -137,7 +137,18 @@ class Start(_Msg, tag="start", frozen=True):
     time_scale: Annotated[float, Meta(gt=0.0)]
 
 
-Message = Start | Pose | Heartbeat | Plan | Partition | Coverage | Detection | SurvivorState | Alert | Event
+Message = (
+    Start
+    | Pose
+    | Heartbeat
+    | Plan
+    | Partition
+    | Coverage
+    | Detection
+    | SurvivorState
+    | Alert
+    | Event
+)
 MESSAGE_TYPES: tuple[type[_Msg], ...] = (
     Start,
     Pose,
