@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,41 @@ def run_launch(
     )
     assert proc.returncode == 0, f"launch failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
     return json.loads(summary.read_text()), proc
+
+
+def start_launch(
+    scenario: Path, tmp: Path, mission: str, *extra: str, merge_stderr: bool = True
+) -> subprocess.Popen[str]:
+    """Start `swarm launch` in the background at time scale 1 (tests stop it themselves)."""
+    return subprocess.Popen(
+        swarm_cmd(
+            "launch",
+            str(scenario),
+            "--mission",
+            mission,
+            "--time-scale",
+            "1",
+            "--out",
+            str(tmp),
+            "--summary",
+            str(tmp / "s.json"),
+            *extra,
+        ),
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT if merge_stderr else subprocess.PIPE,
+        text=True,
+    )
+
+
+def wait_for_agents(mission: str, count: int, timeout: float = 90.0) -> list[int]:
+    """Wait until `count` agent processes of the mission run; return their PIDs."""
+    deadline = time.monotonic() + timeout
+    while len(agent_pids(mission)) < count and time.monotonic() < deadline:
+        time.sleep(0.2)
+    pids = agent_pids(mission)
+    assert len(pids) == count, f"{len(pids)} of {count} agents of {mission} running"
+    return pids
 
 
 def agent_pids(mission: str) -> list[int]:

@@ -12,7 +12,7 @@ from pathlib import Path
 from agents.node import Node, free_port, make_config
 from swarm.keys import Keys
 
-from .conftest import LAUNCH, ROOT, agent_pids, swarm_cmd
+from .conftest import LAUNCH, ROOT, agent_pids, start_launch, swarm_cmd, wait_for_agents
 
 
 def test_agents_exit_cleanly_on_sigterm_within_2s() -> None:
@@ -83,27 +83,8 @@ def test_agents_exit_cleanly_on_sigterm_within_2s() -> None:
 
 def test_unexpected_agent_death_exits_1(tmp_path: Path) -> None:
     mission = f"death_{os.getpid()}"
-    p = subprocess.Popen(
-        swarm_cmd(
-            "launch",
-            str(LAUNCH / "paper_3uav.toml"),
-            "--mission",
-            mission,
-            "--time-scale",
-            "1",
-            "--out",
-            str(tmp_path),
-            "--summary",
-            str(tmp_path / "s.json"),
-        ),
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.monotonic() + 90
-    while len(agent_pids(mission)) < 8 and time.monotonic() < deadline:
-        time.sleep(0.2)
+    p = start_launch(LAUNCH / "paper_3uav.toml", tmp_path, mission, merge_stderr=False)
+    wait_for_agents(mission, 8)
     time.sleep(3.0)
     victim = next(
         pid

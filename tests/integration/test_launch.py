@@ -23,7 +23,7 @@ from swarm.keys import Keys
 from swarm.partition import compute
 from swarm.uav import grid_of
 
-from .conftest import LAUNCH, ROOT, agent_pids, run_launch, swarm_cmd
+from .conftest import LAUNCH, ROOT, agent_pids, run_launch, start_launch, swarm_cmd, wait_for_agents
 
 
 class Listener:
@@ -150,28 +150,8 @@ def test_two_missions_side_by_side_do_not_mix(tmp_path: Path) -> None:
 def test_sigint_stops_everything(tmp_path: Path, scenario_copy) -> None:  # type: ignore[no-untyped-def]
     mission = f"sigint_{os.getpid()}"
     path = scenario_copy("paper_5uav.toml", {"timeout = 300.0": "timeout = 3000.0"})
-    p = subprocess.Popen(
-        swarm_cmd(
-            "launch",
-            str(path),
-            "--mission",
-            mission,
-            "--time-scale",
-            "1",
-            "--out",
-            str(tmp_path),
-            "--summary",
-            str(tmp_path / "s.json"),
-        ),
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    deadline = time.monotonic() + 90
-    while len(agent_pids(mission)) < 13 and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert len(agent_pids(mission)) == 13
+    p = start_launch(path, tmp_path, mission)
+    wait_for_agents(mission, 13)
     # Let the mission get going (the launcher hands out the epoch once all are up).
     time.sleep(3.0)
     p.send_signal(signal.SIGINT)
