@@ -25,9 +25,9 @@ test: lint
 demo: $(STAMP)
 	$(BIN)/swarm plan wbe --size 18x18 --cell 1 --lkp 9,9 --bearing 135 \
 		--png recordings/fig3_wbe_maps.png --json > recordings/fig3_wbe_plan.json
-	$(BIN)/swarm plan lawnmower --scenario launch/paper_5uav.toml --uav uav5 \
-		--png recordings/paper_5uav_uav5_lawnmower.png > /dev/null
-	@echo "wrote recordings/fig3_wbe_maps.png, recordings/fig3_wbe_plan.json, recordings/paper_5uav_uav5_lawnmower.png"
+	$(BIN)/swarm launch launch/paper_5uav.toml --time-scale 10 \
+		--summary recordings/paper_5uav-summary.json
+	@echo "wrote recordings/paper_5uav-summary.json, recordings/fig3_wbe_maps.png, recordings/fig3_wbe_plan.json"
 
 clean:
 	rm -rf $(VENV) build *.egg-info
