@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import threading
 import time
 from collections import Counter, deque
@@ -205,8 +204,3 @@ def run_loop(
             next_wall = time.monotonic()
             delay = 0.0
         stop.wait(delay)
-
-
-def fail(message: str) -> int:
-    print(f"swarm agent: error: {message}", file=sys.stderr)
-    return 2

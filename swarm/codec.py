@@ -31,10 +31,6 @@ def decode_as(kind: type[Any], data: bytes) -> Any:
     return _typed[kind].decode(data)
 
 
-def type_name(kind: type) -> str:
-    return kind.__name__
-
-
 def schema(kind: type) -> dict[str, Any]:
     """A self-contained JSON Schema of one message type (no `$ref` at the top)."""
     (one,), defs = msgspec.json.schema_components([kind], ref_template="#/$defs/{name}")

@@ -10,6 +10,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from schemas.messages import Detection, Event, Message
 from schemas.scenario import Scenario
 from swarm import observer as observer_sm
@@ -33,8 +35,6 @@ class SimResult:
 
     def coverage(self) -> float:
         """Fraction of grid cells covered by anyone (the union of every UAV's knowledge)."""
-        import numpy as np
-
         arrays = [u.covered_at for u in self.uavs.values()]
         covered = np.zeros(arrays[0].shape, dtype=bool)
         for a in arrays:
