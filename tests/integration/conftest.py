@@ -38,9 +38,14 @@ def run_launch(
 
 
 def start_launch(
-    scenario: Path, tmp: Path, mission: str, *extra: str, merge_stderr: bool = True
+    scenario: Path,
+    tmp: Path,
+    mission: str,
+    *extra: str,
+    merge_stderr: bool = True,
+    time_scale: float = 1.0,
 ) -> subprocess.Popen[str]:
-    """Start `swarm launch` in the background at time scale 1 (tests stop it themselves)."""
+    """Start `swarm launch` in the background; its summary goes to tmp/s.json."""
     return subprocess.Popen(
         swarm_cmd(
             "launch",
@@ -48,7 +53,7 @@ def start_launch(
             "--mission",
             mission,
             "--time-scale",
-            "1",
+            repr(time_scale),
             "--out",
             str(tmp),
             "--summary",

@@ -114,24 +114,8 @@ def test_two_missions_side_by_side_do_not_mix(tmp_path: Path) -> None:
     b = f"iso_b_{os.getpid()}"
     procs = {}
     for mission, scen in ((a, "paper_3uav"), (b, "paper_4uav")):
-        out = tmp_path / mission
-        procs[mission] = subprocess.Popen(
-            swarm_cmd(
-                "launch",
-                str(LAUNCH / f"{scen}.toml"),
-                "--mission",
-                mission,
-                "--time-scale",
-                "20",
-                "--out",
-                str(out),
-                "--summary",
-                str(out / "s.json"),
-            ),
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
+        procs[mission] = start_launch(
+            LAUNCH / f"{scen}.toml", tmp_path / mission, mission, time_scale=20.0
         )
     for p in procs.values():
         text, _ = p.communicate(timeout=240)
