@@ -42,6 +42,7 @@ from swarm.uav import grid_of
 
 STOP_GRACE_S = 3.0
 SETUP_TIMEOUT_S = 90.0
+SETUP_RESTARTS = 2
 # How many earlier agents each agent dials; gossip finds the rest.
 DIAL_FANOUT = 3
 
@@ -60,6 +61,7 @@ class AgentProc:
     proc: subprocess.Popen[bytes] | None = None
     log: Any = None
     expected_exit: bool = False
+    restarts: int = 0
 
     def start(self) -> None:
         self.log = self.log_path.open("ab")
@@ -326,9 +328,19 @@ def main(
         want = {ident for _, ident in roster}
         deadline = time.monotonic() + SETUP_TIMEOUT_S
         while not want <= tr.alive:
-            dead = [p.ident for p in procs if not p.alive()]
-            if dead:
-                raise LaunchError(f"agent {dead[0]} exited during set-up (see {log_dir})")
+            for p in procs:
+                if p.alive():
+                    continue
+                # A port taken between choice and bind is the usual cause: retry elsewhere.
+                if p.restarts >= SETUP_RESTARTS:
+                    raise LaunchError(f"agent {p.ident} exited during set-up (see {p.log_path})")
+                p.restarts += 1
+                p.log.close()
+                # Peers dialled its old endpoint, so the new one dials them (gossip does the rest).
+                p.endpoint = f"tcp/127.0.0.1:{free_port()}"
+                dial = [q.endpoint for q in procs if q is not p][:DIAL_FANOUT] + extra
+                p.cmd = _cmd(p.kind, p.ident, scenario_path, mission, ts, p.endpoint, dial, lease)
+                p.start()
             if time.monotonic() > deadline or stop.is_set():
                 if stop.is_set():
                     end_reason = "interrupted"

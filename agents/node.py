@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import random
 import signal
 import socket
 import threading
@@ -82,12 +83,23 @@ def make_config(
     return conf
 
 
+# Below Linux's default ephemeral range (32768-60999), so that the outgoing
+# connections of other peers can never take a port between choice and bind.
+_PORT_RANGE = (20000, 32767)
+
+
 def free_port() -> int:
-    """Return a TCP port on 127.0.0.1 that was free a moment ago (for tests)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
+    """Return a TCP port on 127.0.0.1 that was free a moment ago, outside the ephemeral range."""
+    rng = random.Random()
+    for _ in range(200):
+        port = rng.randint(*_PORT_RANGE)
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    raise OSError("no free TCP port found in 20000-32767")
 
 
 def install_stop_handlers() -> threading.Event:

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import io
+import json
 import os
 import signal
+import socket
 import subprocess
 import threading
 import time
 from pathlib import Path
+
+import pytest
 
 from agents.node import Node, free_port, make_config
 from swarm.keys import Keys
@@ -96,3 +101,31 @@ def test_unexpected_agent_death_exits_1(tmp_path: Path) -> None:
     assert p.returncode == 1, out + err
     assert "agent s2 died unexpectedly" in err
     assert agent_pids(mission) == []
+
+
+def test_launcher_restarts_an_agent_whose_port_was_taken(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """uav1's first port is already bound: it dies in set-up and is restarted elsewhere."""
+    from agents import launcher
+    from swarm.cli import load_scenario
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as squatter:
+        squatter.bind(("127.0.0.1", 0))
+        squatter.listen()
+        taken = squatter.getsockname()[1]
+        ports = iter([taken])
+        monkeypatch.setattr(launcher, "free_port", lambda: next(ports, None) or free_port())
+        path = LAUNCH / "paper_3uav.toml"
+        sc = launcher.with_overrides(load_scenario(path), f"squat_{os.getpid()}")
+        out = io.StringIO()
+        rc = launcher.main(
+            sc, path, time_scale=20.0, out_dir=tmp_path, out=out, summary_path=tmp_path / "s.json"
+        )
+    assert rc == 0, out.getvalue()
+    doc = json.loads((tmp_path / "s.json").read_text())
+    assert [p["members"] for p in doc["partitions"]] == [["uav1", "uav2", "uav3"]]
+    s1 = next(s for s in doc["survivors"] if s["id"] == "s1")
+    assert s1["found_by"] == "uav1"
+    log = next((tmp_path / "logs").glob("*/uav1.log")).read_text()
+    assert "Address" in log or "address" in log or "Error" in log, log[-2000:]
