@@ -27,7 +27,7 @@ from swarm.scenario import parse
 def add_common_args(ap: argparse.ArgumentParser) -> None:
     """Flags every agent takes (and `swarm launch` passes on)."""
     ap.add_argument("--scenario", required=True, help="scenario TOML file")
-    ap.add_argument("--id", required=True, help="this agent's id in the scenario")
+    ap.add_argument("--id", help="this agent's id in the scenario (recorder: default recorder)")
     ap.add_argument("--mission", help="mission id (default: the scenario's)")
     ap.add_argument("--epoch", type=float, help="UNIX time of sim t = 0 (default: from launcher)")
     ap.add_argument("--time-scale", type=float, help="sim seconds per wall second")

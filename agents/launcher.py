@@ -62,6 +62,7 @@ class AgentProc:
     log: Any = None
     expected_exit: bool = False
     restarts: int = 0
+    tail: list[str] = field(default_factory=list)
 
     def start(self) -> None:
         self.log = self.log_path.open("ab")
@@ -260,6 +261,8 @@ def main(
     stop: threading.Event | None = None,
     out: TextIO = sys.stdout,
     external: list[str] | None = None,
+    record: bool = True,
+    report: bool = True,
 ) -> int:
     """Run the mission; return the exit code (0 ended, 1 set-up failed or an agent died)."""
     stop = stop or threading.Event()
@@ -294,6 +297,23 @@ def main(
                 log_dir / f"{ident}.log",
             )
         )
+    recording: Path | None = None
+    if record:
+        recording = out_dir / f"{mission}-{stamp}.mcap"
+        ep = f"tcp/127.0.0.1:{free_port()}"
+        dial = [p.endpoint for p in procs[:DIAL_FANOUT]] + extra
+        cmd = _cmd("recorder", "recorder", scenario_path, mission, ts, ep, dial, lease)
+        procs.append(
+            AgentProc(
+                "recorder",
+                "recorder",
+                ep,
+                [*cmd, "--out", str(recording)],
+                log_dir / "recorder.log",
+                tail=["--out", str(recording)],
+            )
+        )
+        roster.append(("recorder", "recorder"))
     own = listen or [f"tcp/127.0.0.1:{free_port()}"]
     inbox = Inbox()
     tr = Tracker(scenario)
@@ -339,7 +359,8 @@ def main(
                 # Peers dialled its old endpoint, so the new one dials them (gossip does the rest).
                 p.endpoint = f"tcp/127.0.0.1:{free_port()}"
                 dial = [q.endpoint for q in procs if q is not p][:DIAL_FANOUT] + extra
-                p.cmd = _cmd(p.kind, p.ident, scenario_path, mission, ts, p.endpoint, dial, lease)
+                cmd = _cmd(p.kind, p.ident, scenario_path, mission, ts, p.endpoint, dial, lease)
+                p.cmd = cmd + p.tail
                 p.start()
             if time.monotonic() > deadline or stop.is_set():
                 if stop.is_set():
@@ -365,7 +386,13 @@ def main(
                 print(("\r\x1b[K" if tty else "") + line, file=out)
             tr.lines.clear()
             died = [p for p in procs if not p.alive() and not p.expected_exit]
-            if died:
+            if died and died[0].kind == "recorder":
+                # The swarm does not need the recorder: go on, and say so at the end.
+                died[0].expected_exit = True
+                code = 1
+                reason_line = f"the recorder died unexpectedly (see {died[0].log_path})"
+                print(f"recorder died: {recording} ends at its last flush", file=out)
+            elif died:
                 end_reason = "agent_died"
                 code = 1
                 reason_line = f"agent {died[0].ident} died unexpectedly (see {died[0].log_path})"
@@ -395,17 +422,32 @@ def main(
         end_reason = "setup_failed"
         reason_line = str(exc)
     finally:
-        _stop_all(procs)
+        # The recorder goes last, so that it keeps what the others said on their way out.
+        _stop_all([p for p in procs if p.kind != "recorder"])
+        _stop_all([p for p in procs if p.kind == "recorder"])
         node.close(timeout_s=2.0)
     if tty:
         out.write("\r\x1b[K")
     if code == 1 and end_reason == "setup_failed":
         print(f"swarm launch: error: {reason_line}", file=sys.stderr)
         return 1
+    rec_path = str(recording) if recording is not None and recording.exists() else None
     doc = summary(
-        tr, scenario_path, mission, ts, time.monotonic() - wall0, end_reason, alive_at_end, None
+        tr,
+        scenario_path,
+        mission,
+        ts,
+        time.monotonic() - wall0,
+        end_reason,
+        alive_at_end,
+        rec_path,
     )
     print_summary(doc, out)
+    if rec_path is not None:
+        print(f"recording: {rec_path}", file=out)
+        if report:
+            for fig in _report(Path(rec_path), out_dir):
+                print(f"figure: {fig}", file=out)
     if summary_path is not None:
         summary_path.parent.mkdir(parents=True, exist_ok=True)
         summary_path.write_text(json.dumps(doc, indent=2) + "\n")
@@ -414,6 +456,15 @@ def main(
     if end_reason == "interrupted":
         return 130
     return code
+
+
+def _report(recording: Path, out_dir: Path) -> list[Path]:
+    from swarm.tools import recording as fmt
+    from swarm.tools.report import write_report
+
+    with recording.open("rb") as f:
+        rec = fmt.read(f)
+    return write_report(rec, out_dir, recording.stem)
 
 
 def _stop_all(procs: list[AgentProc]) -> None:

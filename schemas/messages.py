@@ -137,8 +137,17 @@ class Start(_Msg, tag="start", frozen=True):
     time_scale: Annotated[float, Meta(gt=0.0)]
 
 
+class Liveliness(_Msg, tag="liveliness", frozen=True):
+    """A liveliness token appeared or vanished, as the recorder saw it (wall time `t`)."""
+
+    t: Annotated[float, Meta(ge=0.0, description="receive wall time, UNIX s")]
+    key: str
+    alive: bool
+
+
 Message = (
     Start
+    | Liveliness
     | Pose
     | Heartbeat
     | Plan
@@ -151,6 +160,7 @@ Message = (
 )
 MESSAGE_TYPES: tuple[type[_Msg], ...] = (
     Start,
+    Liveliness,
     Pose,
     Heartbeat,
     Plan,

@@ -10,9 +10,13 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from schemas.scenario import Scenario
 from swarm.scenario import ScenarioError, parse
+
+if TYPE_CHECKING:
+    from swarm.tools.recording import Recording
 
 
 class UsageError(Exception):
@@ -117,8 +121,22 @@ def _agent(args: argparse.Namespace) -> int:
     from agents.common import AgentContext
     from agents.node import install_stop_handlers
 
+    if args.id is None:
+        if args.kind != "recorder":
+            raise UsageError(f"agent {args.kind} needs --id")
+        args.id = "recorder"
     stop = install_stop_handlers()
     ctx = AgentContext.from_args(args)
+    if args.kind == "recorder":
+        from datetime import UTC, datetime
+
+        from agents import recorder
+
+        stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+        out = (
+            Path(args.out) if args.out else Path("recordings") / f"{ctx.keys.mission}-{stamp}.mcap"
+        )
+        return recorder.main(ctx, stop, out, Path(args.scenario).read_text())
     roster = {
         "uav": [u.id for u in ctx.scenario.uavs],
         "survivor": [v.id for v in ctx.scenario.survivors],
@@ -167,7 +185,45 @@ def _launch(args: argparse.Namespace) -> int:
         connect=args.connect,
         stop=stop,
         external=args.external,
+        record=not args.no_record,
+        report=not args.no_report,
     )
+
+
+def _read_recording(path: str) -> Recording:
+    from swarm.tools import recording
+
+    try:
+        with open(path, "rb") as f:
+            return recording.read(f)
+    except OSError as exc:
+        raise UsageError(f"cannot read {path}: {exc.strerror}") from None
+
+
+def _inspect(args: argparse.Namespace) -> int:
+    from swarm.tools import inspect
+
+    rec = _read_recording(args.recording)
+    if not rec.records and rec.error and not rec.channels:
+        raise UsageError(f"{args.recording} is not a readable MCAP recording ({rec.error})")
+    if args.echo:
+        for line in inspect.echo(rec, args.echo):
+            print(line)
+        return 0
+    doc = inspect.report(rec)
+    print(json.dumps(doc) if args.json else inspect.text(doc))
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from swarm.tools.report import write_report
+
+    rec = _read_recording(args.recording)
+    if rec.scenario() is None:
+        raise UsageError(f"{args.recording} holds no scenario metadata (not a swarm recording?)")
+    for path in write_report(rec, Path(args.out), Path(args.recording).stem):
+        print(path)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -212,14 +268,30 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ID",
         help="an agent started elsewhere: wait for it instead of starting it",
     )
+    la.add_argument("--no-record", action="store_true", help="do not start the recorder")
+    la.add_argument("--no-report", action="store_true", help="do not draw figures at the end")
     la.set_defaults(func=_launch)
 
     ag = sub.add_parser("agent", help="run one agent (what launch starts)")
-    ag.add_argument("kind", choices=["uav", "survivor", "observer"])
+    ag.add_argument("kind", choices=["uav", "survivor", "observer", "recorder"])
+    ag.add_argument(
+        "--out", help="recorder: the .mcap to write (default recordings/<mission>-<UTC>.mcap)"
+    )
     from agents.common import add_common_args
 
     add_common_args(ag)
     ag.set_defaults(func=_agent)
+
+    ins = sub.add_parser("inspect", help="channels, counts, event timeline and finds of a run")
+    ins.add_argument("recording")
+    ins.add_argument("--json", action="store_true")
+    ins.add_argument("--echo", metavar="KEY_GLOB", help="print matching messages as NDJSON")
+    ins.set_defaults(func=_inspect)
+
+    rep = sub.add_parser("report", help="PNG figures of a run (the paper's kinds)")
+    rep.add_argument("recording")
+    rep.add_argument("--out", default="recordings")
+    rep.set_defaults(func=_report)
 
     c = sub.add_parser("check", help="validate a scenario file")
     c.add_argument("scenario")

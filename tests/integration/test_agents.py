@@ -89,7 +89,7 @@ def test_agents_exit_cleanly_on_sigterm_within_2s() -> None:
 def test_unexpected_agent_death_exits_1(tmp_path: Path) -> None:
     mission = f"death_{os.getpid()}"
     p = start_launch(LAUNCH / "paper_3uav.toml", tmp_path, mission, merge_stderr=False)
-    wait_for_agents(mission, 8)
+    wait_for_agents(mission, 9)  # 8 agents and the recorder
     time.sleep(3.0)
     victim = next(
         pid

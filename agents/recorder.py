@@ -1,0 +1,92 @@
+"""`swarm agent recorder`: write every message of a mission to MCAP, plus a Foxglove `/scene`.
+
+Callbacks only queue (key, bytes, receive time); the main loop writes. The file
+is flushed twice a second, so a SIGKILLed recorder loses at most the last half
+second; a clean stop writes the summary and index.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from pathlib import Path
+
+from agents.common import AgentContext, Clock, ErrorReporter, Inbox, follow_start, parent_gone
+from schemas.messages import Liveliness, Start
+from swarm import codec
+from swarm.scene import SceneBuilder
+from swarm.scene import encode as encode_scene
+from swarm.tools.recording import SCENE_SCHEMA, SCENE_TOPIC, RecordingWriter
+
+FLUSH_PERIOD = 0.5
+SCENE_PERIOD = 0.2
+LOOP_PERIOD = 0.05
+
+
+def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str) -> int:
+    """Record until stopped; returns 0 after writing the summary."""
+    k = ctx.keys
+    queue: deque[tuple[str, bytes, int]] = deque()
+    inbox = Inbox()
+    clock = Clock(ctx.epoch, ctx.time_scale)
+    scene = SceneBuilder(ctx.scenario)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("wb") as stream, ctx.open() as node:
+        writer = RecordingWriter(stream)
+        writer.metadata(
+            "scenario", {"toml": scenario_text, "mission": k.mission, "recorder": ctx.ident}
+        )
+        writer.flush()
+
+        def on_sample(key: str, payload: bytes) -> None:
+            queue.append((key, payload, time.time_ns()))
+
+        def on_alive(key: str, alive: bool) -> None:
+            msg = Liveliness(t=time.time(), key=key, alive=alive)
+            queue.append((key, codec.encode(msg), time.time_ns()))
+
+        follow_start(node, k, clock, inbox)
+        node.subscribe(k.all, on_sample)
+        node.watch_liveliness(f"{k.prefix}/@alive/**", on_alive)
+        node.liveliness_token(k.alive("recorder", ctx.ident))
+        errors = ErrorReporter(node, k, ctx.ident, inbox)
+        last_flush = last_scene = time.monotonic()
+
+        def drain() -> None:
+            while queue:
+                key, data, log_ns = queue.popleft()
+                try:
+                    msg = codec.decode(data)
+                except codec.DecodeError:
+                    inbox.count("decode")
+                    continue
+                t = getattr(msg, "t", 0.0)
+                publish_ns = 0 if isinstance(msg, Liveliness) else int(t * 1e9)
+                writer.write(key, type(msg).__name__, data, log_ns, publish_ns)
+                if isinstance(msg, Start):
+                    clock.on_start(msg)
+                scene.take(msg)
+
+        while not stop.is_set() and not parent_gone(ctx.parent):
+            drain()
+            now = time.monotonic()
+            t = max(clock.now(), 0.0) if clock.epoch is not None else 0.0
+            if now - last_scene >= SCENE_PERIOD:
+                last_scene = now
+                log_ns = time.time_ns()
+                writer.write(
+                    SCENE_TOPIC,
+                    SCENE_SCHEMA,
+                    encode_scene(scene.update(log_ns, t)),
+                    log_ns,
+                    int(t * 1e9),
+                )
+            if now - last_flush >= FLUSH_PERIOD:
+                last_flush = now
+                writer.flush()
+            errors.tick(t)
+            stop.wait(LOOP_PERIOD)
+        drain()
+        writer.finish()
+    return 0

@@ -1,0 +1,411 @@
+"""The mission as a Foxglove 3D scene: bus messages in, `foxglove.SceneUpdate` JSON out.
+
+The recorder feeds every message it records to a `SceneBuilder` and, now and
+then, writes `update(log_ns, t)` to a derived `/scene` channel (schema name
+`foxglove.SceneUpdate`, encoding `json`), so the mission moves in Foxglove's 3D
+panel. Each update is the whole current picture; entity ids are stable
+(`uav/uav1`, `plan/uav1`, ...) so every update replaces the previous one.
+
+Everything is in frame `map`: ENU metres, z up (DESIGN.md sec. 2). The JSON
+follows `schemas/json/foxglove.SceneUpdate.json` (@foxglove/schemas 2.1.0):
+every property of every entity and primitive is given, times are `{sec, nsec}`
+and colours `{r, g, b, a}` in 0..1. Pure: no I/O, no clock reads; time comes in
+as arguments.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import msgspec
+
+from schemas.messages import Alert, Detection, Message, Partition, Plan, Pose, SurvivorState
+from schemas.scenario import Scenario
+from swarm.motion import plan_track
+from swarm.survivor import track_from_state
+from swarm.uav import uav_radius
+
+FRAME = "map"
+LINE_STRIP = 0
+LINE_LOOP = 1
+
+Json = dict[str, Any]
+Rgba = tuple[float, float, float, float]
+
+# One colour per UAV, in roster order (matplotlib's tab10, without its red and grey).
+PALETTE: tuple[Rgba, ...] = (
+    (0.122, 0.467, 0.706, 1.0),
+    (1.000, 0.498, 0.055, 1.0),
+    (0.173, 0.627, 0.173, 1.0),
+    (0.580, 0.404, 0.741, 1.0),
+    (0.549, 0.337, 0.294, 1.0),
+    (0.890, 0.467, 0.761, 1.0),
+    (0.737, 0.741, 0.133, 1.0),
+    (0.090, 0.745, 0.812, 1.0),
+)
+AREA = (0.9, 0.9, 0.9, 1.0)
+WATER = (0.25, 0.45, 0.7, 0.15)
+SURVIVOR = (0.85, 0.15, 0.15, 1.0)
+FOUND = (0.1, 0.8, 0.2, 1.0)
+OBSERVER = (0.95, 0.85, 0.2, 1.0)
+ALERT = (1.0, 0.55, 0.0, 1.0)
+LABEL = (1.0, 1.0, 1.0, 1.0)
+
+_FONT_PX = 14.0
+_LINE_PX = 2.0
+_CIRCLE_SIDES = 48
+
+
+def stamp(log_ns: int) -> Json:
+    """A Foxglove time `{sec, nsec}` from integer nanoseconds since the UNIX epoch."""
+    if log_ns < 0:
+        raise ValueError(f"log_ns must be >= 0, got {log_ns}")
+    sec, nsec = divmod(int(log_ns), 1_000_000_000)
+    return {"sec": sec, "nsec": nsec}
+
+
+def encode(update: Json) -> bytes:
+    """Compact JSON bytes of a SceneUpdate, as recorded under MCAP's `json` encoding."""
+    return msgspec.json.encode(update)
+
+
+def _vec(x: float, y: float, z: float) -> Json:
+    return {"x": float(x), "y": float(y), "z": float(z)}
+
+
+def _color(c: Rgba, alpha: float | None = None) -> Json:
+    r, g, b, a = c
+    return {"r": r, "g": g, "b": b, "a": a if alpha is None else alpha}
+
+
+def _pose(x: float = 0.0, y: float = 0.0, z: float = 0.0, yaw: float = 0.0) -> Json:
+    """Position and a rotation of `yaw` about +z (identity orientation points along +x)."""
+    half = 0.5 * float(yaw)
+    return {
+        "position": _vec(x, y, z),
+        "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
+    }
+
+
+def _sphere(x: float, y: float, z: float, d: float, c: Rgba) -> Json:
+    return {"pose": _pose(x, y, z), "size": _vec(d, d, d), "color": _color(c)}
+
+
+def _cube(x: float, y: float, z: float, size: tuple[float, float, float], c: Rgba) -> Json:
+    return {"pose": _pose(x, y, z), "size": _vec(*size), "color": _color(c)}
+
+
+def _cylinder(x: float, y: float, z: float, d: float, h: float, c: Rgba) -> Json:
+    return {
+        "pose": _pose(x, y, z),
+        "size": _vec(d, d, h),
+        "bottom_scale": 1.0,
+        "top_scale": 1.0,
+        "color": _color(c),
+    }
+
+
+def _arrow(x: float, y: float, z: float, yaw: float, length: float, width: float, c: Rgba) -> Json:
+    return {
+        "pose": _pose(x, y, z, yaw),
+        "shaft_length": 0.7 * length,
+        "shaft_diameter": width,
+        "head_length": 0.3 * length,
+        "head_diameter": 2.0 * width,
+        "color": _color(c),
+    }
+
+
+def _line(points: Iterable[tuple[float, float]], z: float, c: Rgba, kind: int = LINE_STRIP) -> Json:
+    return {
+        "type": kind,
+        "pose": _pose(),
+        "thickness": _LINE_PX,
+        "scale_invariant": True,
+        "points": [_vec(x, y, z) for x, y in points],
+        "color": _color(c),
+        "colors": [],
+        "indices": [],
+    }
+
+
+def _text(x: float, y: float, z: float, text: str, c: Rgba = LABEL) -> Json:
+    return {
+        "pose": _pose(x, y, z),
+        "billboard": True,
+        "font_size": _FONT_PX,
+        "scale_invariant": True,
+        "color": _color(c),
+        "text": text,
+    }
+
+
+def _circle(cx: float, cy: float, r: float) -> list[tuple[float, float]]:
+    step = 2.0 * math.pi / _CIRCLE_SIDES
+    return [
+        (cx + r * math.cos(k * step), cy + r * math.sin(k * step)) for k in range(_CIRCLE_SIDES)
+    ]
+
+
+def _open_ring(polygon: Sequence[tuple[float, float]]) -> list[tuple[float, float]]:
+    """A polygon's vertices without the repeated closing point (a LINE_LOOP closes itself)."""
+    pts = [(float(x), float(y)) for x, y in polygon]
+    if len(pts) > 1 and pts[0] == pts[-1]:
+        pts.pop()
+    return pts
+
+
+def _entity(
+    eid: str,
+    ts: Json,
+    kind: str,
+    *,
+    arrows: Sequence[Json] = (),
+    cubes: Sequence[Json] = (),
+    spheres: Sequence[Json] = (),
+    cylinders: Sequence[Json] = (),
+    lines: Sequence[Json] = (),
+    texts: Sequence[Json] = (),
+    metadata: Sequence[tuple[str, str]] = (),
+) -> Json:
+    """A SceneEntity with every property the schema lists; lifetime 0 means until replaced."""
+    return {
+        "timestamp": ts,
+        "frame_id": FRAME,
+        "id": eid,
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": False,
+        "metadata": [{"key": k, "value": v} for k, v in (("kind", kind), *metadata)],
+        "arrows": list(arrows),
+        "cubes": list(cubes),
+        "spheres": list(spheres),
+        "cylinders": list(cylinders),
+        "lines": list(lines),
+        "triangles": [],
+        "texts": list(texts),
+        "models": [],
+    }
+
+
+def _newer(old: Any, new: Any) -> bool:
+    return old is None or new.t >= old.t
+
+
+class SceneBuilder:
+    """Keeps the latest of each thing worth drawing and renders it as one SceneUpdate."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        env = scenario.environment
+        self.width = env.width
+        self.height = env.height
+        # Marker sizes follow the area so a 10 m test and a 600 m study both look right.
+        self.unit = max(env.width, env.height) / 40.0
+        self.uav_ids = [u.id for u in scenario.uavs]
+        self.homes = {u.id: (float(u.home[0]), float(u.home[1])) for u in scenario.uavs}
+        self.altitudes = {u.id: float(u.altitude) for u in scenario.uavs}
+        self.radii = {u.id: uav_radius(u) for u in scenario.uavs}
+        self.observers = [
+            (o.id, (float(o.position[0]), float(o.position[1])), float(o.radius))
+            for o in scenario.observers
+        ]
+        self.poses: dict[str, Pose] = {}
+        self.plans: dict[str, Plan] = {}
+        self.partitions: dict[str, Partition] = {}
+        self.survivors: dict[str, SurvivorState] = {}
+        self.alerts: dict[str, Alert] = {}
+        self.detections: dict[str, Detection] = {}
+
+    def colour(self, uav: str) -> Rgba:
+        """The UAV's colour: its roster position, else a stable hash of its id."""
+        k = self.uav_ids.index(uav) if uav in self.uav_ids else zlib.crc32(uav.encode())
+        return PALETTE[k % len(PALETTE)]
+
+    def take(self, msg: Message) -> None:
+        """Remember a message; older copies (by sender time) than what is held are dropped."""
+        match msg:
+            case Pose():
+                if _newer(self.poses.get(msg.uav), msg):
+                    self.poses[msg.uav] = msg
+            case Plan():
+                if _newer(self.plans.get(msg.uav), msg):
+                    self.plans[msg.uav] = msg
+            case Partition():
+                if _newer(self.partitions.get(msg.uav), msg):
+                    self.partitions[msg.uav] = msg
+            case SurvivorState():
+                if _newer(self.survivors.get(msg.survivor), msg):
+                    self.survivors[msg.survivor] = msg
+            case Alert():
+                if _newer(self.alerts.get(msg.survivor), msg):
+                    self.alerts[msg.survivor] = msg
+            case Detection():
+                # The first find of a survivor is the one that counts.
+                self.detections.setdefault(msg.survivor, msg)
+            case _:
+                pass
+
+    def uav_position(self, uav: str, t: float) -> tuple[float, float, float, float, str]:
+        """(x, y, z, yaw, mode): the latest Pose, else dead-reckoned from the Plan, else home."""
+        pose = self.poses.get(uav)
+        if pose is not None:
+            return pose.x, pose.y, pose.z, pose.yaw, pose.mode
+        z = self.altitudes.get(uav, 0.0)
+        plan = self.plans.get(uav)
+        if plan is not None:
+            track = plan_track(plan.start, plan.t_start, plan.waypoints, plan.speed)
+            x, y = track.at(t)
+            return x, y, z, track.heading(t), plan.mode
+        x, y = self.homes.get(uav, (0.0, 0.0))
+        return x, y, z, 0.0, "idle"
+
+    def survivor_position(self, survivor: str, t: float) -> tuple[float, float]:
+        """Dead-reckoned from the latest SurvivorState, stopping at the area's boundary."""
+        state = self.survivors[survivor]
+        return track_from_state(state, self.width, self.height).at(t)
+
+    def update(self, log_ns: int, t: float) -> Json:
+        """The whole current picture at sim time `t`, stamped with `log_ns`."""
+        ts = stamp(log_ns)
+        entities = [*self._static(ts), *self._uavs(ts, t), *self._partitions(ts)]
+        entities += [*self._plans(ts), *self._survivors(ts, t), *self._alerts(ts)]
+        entities += self._detections(ts)
+        return {"deletions": [], "entities": entities}
+
+    def _static(self, ts: Json) -> list[Json]:
+        u, w, h = self.unit, self.width, self.height
+        out = [
+            _entity(
+                "area",
+                ts,
+                "area",
+                lines=[_line([(0, 0), (w, 0), (w, h), (0, h)], 0.0, AREA, LINE_LOOP)],
+                cubes=[_cube(w / 2, h / 2, -0.01, (w, h, 0.01), WATER)],
+            )
+        ]
+        for oid, (x, y), r in self.observers:
+            lines = [_line(_circle(x, y, r), 0.03, OBSERVER, LINE_LOOP)] if r > 0 else []
+            out.append(
+                _entity(
+                    f"observer/{oid}",
+                    ts,
+                    "observer",
+                    cylinders=[_cylinder(x, y, 0.5 * u, 0.4 * u, u, OBSERVER)],
+                    lines=lines,
+                    texts=[_text(x, y, 1.5 * u, oid, OBSERVER)],
+                    metadata=[("radius", f"{r:g}")],
+                )
+            )
+        for uid in self.uav_ids:
+            x, y = self.homes[uid]
+            out.append(
+                _entity(
+                    f"home/{uid}",
+                    ts,
+                    "home",
+                    cubes=[_cube(x, y, 0.05 * u, (0.8 * u, 0.8 * u, 0.1 * u), self.colour(uid))],
+                )
+            )
+        return out
+
+    def _uavs(self, ts: Json, t: float) -> list[Json]:
+        u = self.unit
+        out = []
+        for uid in sorted(set(self.uav_ids) | set(self.poses) | set(self.plans)):
+            x, y, z, yaw, mode = self.uav_position(uid, t)
+            c = self.colour(uid)
+            r = self.radii.get(uid, 0.0)
+            out.append(
+                _entity(
+                    f"uav/{uid}",
+                    ts,
+                    "uav",
+                    spheres=[_sphere(x, y, z, 0.6 * u, c)],
+                    arrows=[_arrow(x, y, z, yaw, 1.2 * u, 0.1 * u, c)],
+                    lines=[_line(_circle(x, y, r), 0.02, c, LINE_LOOP)] if r > 0 else [],
+                    texts=[_text(x, y, z + 0.8 * u, f"{uid} {mode}")],
+                    metadata=[("mode", mode)],
+                )
+            )
+        return out
+
+    def _partitions(self, ts: Json) -> list[Json]:
+        return [
+            _entity(
+                f"partition/{uid}",
+                ts,
+                "partition",
+                lines=[_line(_open_ring(p.polygon), 0.05, self.colour(uid), LINE_LOOP)]
+                if p.polygon
+                else [],
+                metadata=[("version", p.version), ("cells", str(p.cells))],
+            )
+            for uid, p in sorted(self.partitions.items())
+        ]
+
+    def _plans(self, ts: Json) -> list[Json]:
+        out = []
+        for uid, p in sorted(self.plans.items()):
+            z = self.altitudes.get(uid, 0.0)
+            c = self.colour(uid)
+            out.append(
+                _entity(
+                    f"plan/{uid}",
+                    ts,
+                    "plan",
+                    lines=[_line([p.start, *p.waypoints], z, (c[0], c[1], c[2], 0.6))],
+                    metadata=[("mode", p.mode), ("target", p.target or "")],
+                )
+            )
+        return out
+
+    def _survivors(self, ts: Json, t: float) -> list[Json]:
+        u = self.unit
+        out = []
+        for sid in sorted(self.survivors):
+            x, y = self.survivor_position(sid, t)
+            found = sid in self.detections
+            out.append(
+                _entity(
+                    f"survivor/{sid}",
+                    ts,
+                    "survivor",
+                    spheres=[_sphere(x, y, 0.25 * u, 0.5 * u, FOUND if found else SURVIVOR)],
+                    texts=[_text(x, y, 0.9 * u, sid)],
+                    metadata=[("found", "true" if found else "false")],
+                )
+            )
+        return out
+
+    def _alerts(self, ts: Json) -> list[Json]:
+        u = self.unit
+        return [
+            _entity(
+                f"alert/{sid}",
+                ts,
+                "alert",
+                arrows=[_arrow(a.lkp[0], a.lkp[1], 0.1 * u, a.heading, 2.0 * u, 0.15 * u, ALERT)],
+                texts=[_text(a.lkp[0], a.lkp[1], 0.6 * u, f"LKP {sid} ({a.observer})", ALERT)],
+                metadata=[("observer", a.observer), ("t_seen", f"{a.t_seen:g}")],
+            )
+            for sid, a in sorted(self.alerts.items())
+        ]
+
+    def _detections(self, ts: Json) -> list[Json]:
+        u = self.unit
+        out = []
+        for sid, d in sorted(self.detections.items()):
+            x, y = d.position
+            out.append(
+                _entity(
+                    f"detection/{sid}",
+                    ts,
+                    "detection",
+                    cylinders=[_cylinder(x, y, 0.05 * u, 1.2 * u, 0.1 * u, FOUND)],
+                    texts=[_text(x, y, 1.4 * u, f"{sid} found by {d.uav} t={d.t_seen:.1f}", FOUND)],
+                    metadata=[("uav", d.uav), ("t_seen", f"{d.t_seen:g}")],
+                )
+            )
+        return out

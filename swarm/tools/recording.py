@@ -1,0 +1,182 @@
+"""The MCAP recording format of a mission: writing (for the recorder) and reading (for the tools).
+
+One channel per key, `message_encoding = "json"`, and a `jsonschema` schema per
+message type named after the type. Message bytes are stored exactly as they
+came off the bus. `log_time` is the receive wall time and `publish_time` the
+sender's sim time, both in ns. I/O is a stream passed in, so tests use BytesIO.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import IO, Any
+
+import zstandard
+from mcap.exceptions import McapError
+from mcap.records import Channel, Footer, Metadata, Schema
+from mcap.records import Message as McapMessage
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from schemas.messages import MESSAGE_TYPES, Message
+from schemas.scenario import Scenario
+from swarm import codec
+from swarm.scenario import parse
+
+SCENE_TOPIC = "/scene"
+SCENE_SCHEMA = "foxglove.SceneUpdate"
+_BY_NAME = {k.__name__: k for k in MESSAGE_TYPES}
+
+
+def foxglove_scene_schema() -> bytes:
+    """Foxglove's published JSON Schema for SceneUpdate (see schemas/json/*.VERSION)."""
+    return (resources.files("schemas") / "json" / f"{SCENE_SCHEMA}.json").read_bytes()
+
+
+class RecordingWriter:
+    """Writes a mission recording to a binary stream; `flush()` makes everything so far durable."""
+
+    def __init__(self, stream: IO[bytes], chunk_size: int = 256 * 1024) -> None:
+        self._stream = stream
+        self._writer = Writer(stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="sar-swarm")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._seq: dict[int, int] = {}
+        self.count = 0
+        self.bytes = 0
+
+    def _schema(self, name: str) -> int:
+        sid = self._schemas.get(name)
+        if sid is None:
+            data = (
+                foxglove_scene_schema()
+                if name == SCENE_SCHEMA
+                else json.dumps(codec.schema(_BY_NAME[name])).encode()
+            )
+            sid = self._writer.register_schema(name=name, encoding="jsonschema", data=data)
+            self._schemas[name] = sid
+        return sid
+
+    def write(self, topic: str, type_name: str, data: bytes, log_ns: int, publish_ns: int) -> None:
+        """Store one message on `topic`'s channel (created on first use) exactly as given."""
+        cid = self._channels.get(topic)
+        if cid is None:
+            cid = self._writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=self._schema(type_name)
+            )
+            self._channels[topic] = cid
+        seq = self._seq.get(cid, 0)
+        self._seq[cid] = seq + 1
+        self._writer.add_message(
+            channel_id=cid,
+            log_time=log_ns,
+            data=data,
+            publish_time=max(publish_ns, 0),
+            sequence=seq,
+        )
+        self.count += 1
+        self.bytes += len(data)
+
+    def metadata(self, name: str, data: dict[str, str]) -> None:
+        """A named string map, e.g. the scenario the run was launched from."""
+        self._writer.add_metadata(name, data)
+
+    def flush(self) -> None:
+        """Close the chunk in progress and flush the stream (at least once a second)."""
+        self._writer.flush()
+
+    def finish(self) -> None:
+        """Write the summary and index; the file is then complete."""
+        self._writer.finish()
+
+
+@dataclass(frozen=True)
+class Record:
+    """One recorded message: its channel, times, exact bytes and the decoded value."""
+
+    topic: str
+    schema: str
+    log_ns: int
+    publish_ns: int
+    data: bytes
+    message: Message | dict[str, Any] | None
+
+    @property
+    def t(self) -> float:
+        """The sender's sim time in seconds."""
+        return self.publish_ns / 1e9
+
+
+@dataclass
+class Recording:
+    """Everything read from one file, in file order."""
+
+    records: list[Record] = field(default_factory=list)
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    complete: bool = False
+    error: str | None = None
+
+    def scenario(self) -> Scenario | None:
+        """The scenario the run was launched from, if the recorder stored it."""
+        meta = self.metadata.get("scenario")
+        if meta is None:
+            return None
+        return parse(meta["toml"], meta.get("mission", "mission"))
+
+    def messages(self, kind: type | None = None) -> Iterator[Record]:
+        for r in self.records:
+            if kind is None or isinstance(r.message, kind):
+                yield r
+
+
+def read(stream: IO[bytes]) -> Recording:
+    """Read a recording sequentially. A file cut short (a killed recorder) yields what it holds,
+    with `complete = False` and the reason in `error`."""
+    rec = Recording()
+    try:
+        for r in StreamReader(stream).records:
+            if isinstance(r, Schema):
+                rec.schemas[r.id] = r
+            elif isinstance(r, Channel):
+                rec.channels[r.id] = r
+            elif isinstance(r, McapMessage):
+                ch = rec.channels[r.channel_id]
+                sch = rec.schemas.get(ch.schema_id)
+                name = sch.name if sch is not None else ""
+                rec.records.append(
+                    Record(
+                        ch.topic, name, r.log_time, r.publish_time, r.data, _decode(name, r.data)
+                    )
+                )
+            elif isinstance(r, Metadata):
+                rec.metadata[r.name] = dict(r.metadata)
+            elif isinstance(r, Footer):
+                rec.complete = True
+    except (
+        McapError,
+        EOFError,
+        ValueError,
+        KeyError,
+        OSError,
+        struct.error,
+        zstandard.ZstdError,
+    ) as exc:
+        rec.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    return rec
+
+
+def _decode(schema: str, data: bytes) -> Message | dict[str, Any] | None:
+    try:
+        if schema == SCENE_SCHEMA:
+            doc = json.loads(data)
+            return doc if isinstance(doc, dict) else None
+        return codec.decode(data)
+    except codec.DecodeError + (ValueError,):
+        return None

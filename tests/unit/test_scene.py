@@ -1,0 +1,366 @@
+"""The Foxglove scene: SceneUpdates from a simulated mission, checked against Foxglove's schema."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import msgspec
+import pytest
+
+from schemas.messages import (
+    Alert,
+    Coverage,
+    Detection,
+    Event,
+    Heartbeat,
+    Message,
+    Partition,
+    Plan,
+    Pose,
+    SurvivorState,
+)
+from schemas.scenario import ObserverSpec, Scenario
+from swarm import scene, survivor
+from swarm.motion import plan_track
+from swarm.scenario import parse
+from swarm.sim import mission
+from swarm.survivor import track_from_state
+
+ROOT = Path(__file__).resolve().parents[2]
+SCHEMA = json.loads((ROOT / "schemas/json/foxglove.SceneUpdate.json").read_bytes())
+# The schema declares no `$schema`, so validator_for falls back to Draft 7.
+VALIDATOR_CLS = jsonschema.validators.validator_for(SCHEMA, default=jsonschema.Draft7Validator)
+VALIDATOR = VALIDATOR_CLS(SCHEMA)
+LOG_NS = 1_700_000_000_123_456_789
+
+
+@pytest.fixture(scope="module")
+def scenario() -> Scenario:
+    return parse((ROOT / "launch/paper_5uav.toml").read_bytes(), "paper_5uav")
+
+
+@pytest.fixture(scope="module")
+def log(scenario: Scenario) -> list[tuple[float, Message]]:
+    result = mission.run(scenario, keep_log=True)
+    assert result.log
+    return result.log
+
+
+def feed_until(b: scene.SceneBuilder, log: list[tuple[float, Message]], t: float) -> None:
+    for tm, m in log:
+        if tm <= t:
+            b.take(m)
+
+
+def built(scenario: Scenario, log: list[tuple[float, Message]], t: float) -> dict[str, Any]:
+    b = scene.SceneBuilder(scenario)
+    feed_until(b, log, t)
+    return b.update(LOG_NS, t)
+
+
+def by_id(update: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    return {e["id"]: e for e in update["entities"]}
+
+
+def assert_valid(update: dict[str, Any]) -> None:
+    errors = sorted(VALIDATOR.iter_errors(update), key=lambda e: list(e.path))
+    assert not errors, [f"{list(e.path)}: {e.message}" for e in errors[:5]]
+
+
+def latest(log: list[tuple[float, Message]], kind: type, key: str, t: float) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for tm, m in log:
+        if tm <= t and isinstance(m, kind):
+            out[getattr(m, key)] = m
+    return out
+
+
+def test_schema_is_a_draft7_schema() -> None:
+    assert "$schema" not in SCHEMA
+    assert VALIDATOR_CLS is jsonschema.Draft7Validator
+    jsonschema.Draft7Validator.check_schema(SCHEMA)
+
+
+def test_every_update_of_the_mission_validates(
+    scenario: Scenario, log: list[tuple[float, Message]]
+) -> None:
+    t_end = log[-1][0]
+    b = scene.SceneBuilder(scenario)
+    fed = 0
+    for t in (0.0, 2.5, 5.0, 6.0, 7.5, 10.0, 15.0, 25.0, t_end, t_end + 100.0):
+        while fed < len(log) and log[fed][0] <= t:
+            b.take(log[fed][1])
+            fed += 1
+        update = b.update(LOG_NS + int(t * 1e9), t)
+        assert_valid(update)
+        jsonschema.Draft202012Validator(SCHEMA).validate(update)
+        ids = [e["id"] for e in update["entities"]]
+        assert len(ids) == len(set(ids))
+        assert all(
+            e["frame_id"] == "map" and e["frame_locked"] is False for e in update["entities"]
+        )
+        assert all(e["lifetime"] == {"sec": 0, "nsec": 0} for e in update["entities"])
+    # By the end every kind of thing has been drawn.
+    kinds = {e["id"].split("/")[0] for e in update["entities"]}
+    assert kinds == {
+        "area",
+        "observer",
+        "home",
+        "uav",
+        "partition",
+        "plan",
+        "survivor",
+        "alert",
+        "detection",
+    }
+
+
+def test_one_uav_entity_per_uav(scenario: Scenario, log: list[tuple[float, Message]]) -> None:
+    for t in (0.0, 10.0, log[-1][0]):
+        ents = by_id(built(scenario, log, t))
+        uavs = {k: e for k, e in ents.items() if k.startswith("uav/")}
+        assert sorted(uavs) == [f"uav/{u.id}" for u in scenario.uavs]
+        homes = [k for k in ents if k.startswith("home/")]
+        assert len(homes) == len(scenario.uavs)
+        for u in scenario.uavs:
+            e = uavs[f"uav/{u.id}"]
+            assert len(e["spheres"]) == 1
+            assert e["spheres"][0]["pose"]["position"]["z"] == pytest.approx(u.altitude)
+            assert e["texts"][0]["text"].startswith(f"{u.id} ")
+
+
+def test_uav_follows_its_plan_without_poses(
+    scenario: Scenario, log: list[tuple[float, Message]]
+) -> None:
+    t = 10.0
+    ents = by_id(built(scenario, log, t))
+    plans = latest(log, Plan, "uav", t)
+    for uid, p in plans.items():
+        x, y = plan_track(p.start, p.t_start, p.waypoints, p.speed).at(t)
+        pos = ents[f"uav/{uid}"]["spheres"][0]["pose"]["position"]
+        assert (pos["x"], pos["y"]) == pytest.approx((x, y))
+        assert ents[f"uav/{uid}"]["texts"][0]["text"] == f"{uid} {p.mode}"
+
+
+def test_uav_at_home_before_anything(scenario: Scenario) -> None:
+    ents = by_id(scene.SceneBuilder(scenario).update(LOG_NS, 0.0))
+    for u in scenario.uavs:
+        pos = ents[f"uav/{u.id}"]["spheres"][0]["pose"]["position"]
+        assert (pos["x"], pos["y"], pos["z"]) == pytest.approx((*u.home, u.altitude))
+    assert not any(k.startswith(("survivor/", "plan/", "partition/")) for k in ents)
+
+
+def test_pose_wins_and_stale_pose_is_dropped(scenario: Scenario) -> None:
+    b = scene.SceneBuilder(scenario)
+    b.take(Pose(uav="uav2", t=4.0, x=3.0, y=7.0, z=2.5, yaw=math.pi / 2, mode="wbe"))
+    b.take(Pose(uav="uav2", t=3.0, x=9.0, y=9.0, z=1.0, yaw=0.0, mode="lawnmower"))
+    update = b.update(LOG_NS, 4.0)
+    assert_valid(update)
+    e = by_id(update)["uav/uav2"]
+    assert e["spheres"][0]["pose"]["position"] == {"x": 3.0, "y": 7.0, "z": 2.5}
+    assert e["texts"][0]["text"] == "uav2 wbe"
+    q = e["arrows"][0]["pose"]["orientation"]
+    assert (q["z"], q["w"]) == pytest.approx((math.sin(math.pi / 4), math.cos(math.pi / 4)))
+
+
+def test_partition_entities_carry_the_polygons(
+    scenario: Scenario, log: list[tuple[float, Message]]
+) -> None:
+    t = log[-1][0]
+    ents = by_id(built(scenario, log, t))
+    parts = latest(log, Partition, "uav", t)
+    assert len(parts) == len(scenario.uavs)
+    colours = set()
+    for uid, p in parts.items():
+        (line,) = ents[f"partition/{uid}"]["lines"]
+        assert line["type"] == scene.LINE_LOOP
+        ring = list(p.polygon)
+        if ring[0] == ring[-1]:
+            ring = ring[:-1]  # a LINE_LOOP closes itself
+        assert [(q["x"], q["y"]) for q in line["points"]] == ring
+        colours.add(tuple(line["color"].values()))
+    assert len(colours) == len(parts)  # one colour per UAV
+
+
+def test_empty_partition_has_no_lines(scenario: Scenario) -> None:
+    b = scene.SceneBuilder(scenario)
+    b.take(Partition(uav="uav1", t=1.0, members=["uav1"], version="v", polygon=[]))
+    update = b.update(LOG_NS, 1.0)
+    assert_valid(update)
+    assert by_id(update)["partition/uav1"]["lines"] == []
+
+
+def test_plan_is_a_strip_through_start_and_waypoints(
+    scenario: Scenario, log: list[tuple[float, Message]]
+) -> None:
+    t = 8.0
+    ents = by_id(built(scenario, log, t))
+    alt = {u.id: u.altitude for u in scenario.uavs}
+    for uid, p in latest(log, Plan, "uav", t).items():
+        (line,) = ents[f"plan/{uid}"]["lines"]
+        assert line["type"] == scene.LINE_STRIP
+        assert [(q["x"], q["y"]) for q in line["points"]] == [p.start, *p.waypoints]
+        assert {q["z"] for q in line["points"]} == {alt[uid]}
+
+
+def test_survivors_are_dead_reckoned(scenario: Scenario, log: list[tuple[float, Message]]) -> None:
+    env = scenario.environment
+    truth = {s.id: survivor.track(s, env.width, env.height) for s in scenario.survivors}
+    for t in (0.0, 3.3, 12.7, log[-1][0]):
+        ents = by_id(built(scenario, log, t))
+        states = latest(log, SurvivorState, "survivor", t)
+        assert sorted(states) == sorted(truth)
+        for sid, st in states.items():
+            pos = ents[f"survivor/{sid}"]["spheres"][0]["pose"]["position"]
+            expect = track_from_state(st, env.width, env.height).at(t)
+            assert (pos["x"], pos["y"]) == pytest.approx(expect)
+            assert (pos["x"], pos["y"]) == pytest.approx(truth[sid].at(t), abs=1e-9)
+
+
+def test_survivor_stops_at_the_boundary(scenario: Scenario) -> None:
+    b = scene.SceneBuilder(scenario)
+    b.take(SurvivorState(survivor="s9", t=2.0, position=(10.0, 18.0), velocity=(0.0, 0.5)))
+    pos = by_id(b.update(LOG_NS, 100.0))["survivor/s9"]["spheres"][0]["pose"]["position"]
+    assert (pos["x"], pos["y"]) == pytest.approx((10.0, 20.0))
+    pos = by_id(b.update(LOG_NS, 3.0))["survivor/s9"]["spheres"][0]["pose"]["position"]
+    assert (pos["x"], pos["y"]) == pytest.approx((10.0, 18.5))
+
+
+def test_alerts_are_arrows_along_the_heading(
+    scenario: Scenario, log: list[tuple[float, Message]]
+) -> None:
+    t = log[-1][0]
+    ents = by_id(built(scenario, log, t))
+    alerts = latest(log, Alert, "survivor", t)
+    assert len(alerts) == 3
+    for sid, a in alerts.items():
+        (arrow,) = ents[f"alert/{sid}"]["arrows"]
+        p, q = arrow["pose"]["position"], arrow["pose"]["orientation"]
+        assert (p["x"], p["y"]) == pytest.approx(a.lkp)
+        assert q["x"] == q["y"] == 0.0
+        # Rotating +x by the quaternion gives the heading's direction.
+        yaw = 2.0 * math.atan2(q["z"], q["w"])
+        assert (math.cos(yaw), math.sin(yaw)) == pytest.approx(
+            (math.cos(a.heading), math.sin(a.heading))
+        )
+
+
+def test_detections_mark_the_find(scenario: Scenario, log: list[tuple[float, Message]]) -> None:
+    t = log[-1][0]
+    ents = by_id(built(scenario, log, t))
+    dets = [m for _, m in log if isinstance(m, Detection)]
+    assert dets
+    for d in dets:
+        e = ents[f"detection/{d.survivor}"]
+        p = e["cylinders"][0]["pose"]["position"]
+        assert (p["x"], p["y"]) == pytest.approx(d.position)
+        assert d.uav in e["texts"][0]["text"]
+        s = ents[f"survivor/{d.survivor}"]
+        assert s["spheres"][0]["color"] == scene._color(scene.FOUND)
+
+
+def test_observers_with_and_without_radius(scenario: Scenario) -> None:
+    obs = [*scenario.observers, ObserverSpec(id="tower", position=(10.0, 10.0), radius=3.0)]
+    b = scene.SceneBuilder(msgspec.structs.replace(scenario, observers=obs))
+    update = b.update(LOG_NS, 0.0)
+    assert_valid(update)
+    ents = by_id(update)
+    assert ents["observer/obs1"]["lines"] == []
+    assert len(ents["observer/obs1"]["cylinders"]) == 1
+    (ring,) = ents["observer/tower"]["lines"]
+    assert ring["type"] == scene.LINE_LOOP
+    assert len(ring["points"]) >= 16
+    for q in ring["points"]:
+        assert math.hypot(q["x"] - 10.0, q["y"] - 10.0) == pytest.approx(3.0)
+
+
+def test_area_outline(scenario: Scenario) -> None:
+    (line,) = by_id(scene.SceneBuilder(scenario).update(LOG_NS, 0.0))["area"]["lines"]
+    pts = {(q["x"], q["y"]) for q in line["points"]}
+    assert pts == {(0.0, 0.0), (20.0, 0.0), (20.0, 20.0), (0.0, 20.0)}
+
+
+def test_other_messages_are_ignored(scenario: Scenario) -> None:
+    b = scene.SceneBuilder(scenario)
+    before = b.update(LOG_NS, 1.0)
+    b.take(Coverage(uav="uav1", t=1.0, runs=[(0, 0, 3)]))
+    b.take(Event(agent="uav1", t=1.0, kind="mode", detail="wbe"))
+    b.take(
+        Heartbeat(
+            uav="uav1", t=1.0, mode="wbe", battery=1.0, home=(0.0, 0.0), partition_version="v"
+        )
+    )
+    assert b.update(LOG_NS, 1.0) == before
+
+
+def test_ids_are_stable_across_updates(
+    scenario: Scenario, log: list[tuple[float, Message]]
+) -> None:
+    b = scene.SceneBuilder(scenario)
+    feed_until(b, log, log[-1][0])
+    a, c = b.update(LOG_NS, 20.0), b.update(LOG_NS + 10**9, 30.0)
+    assert [e["id"] for e in a["entities"]] == [e["id"] for e in c["entities"]]
+
+
+def test_timestamps_split_into_sec_and_nsec(scenario: Scenario) -> None:
+    update = scene.SceneBuilder(scenario).update(LOG_NS, 0.0)
+    assert update["entities"]
+    for e in update["entities"]:
+        assert e["timestamp"] == {"sec": 1_700_000_000, "nsec": 123_456_789}
+        assert isinstance(e["timestamp"]["sec"], int)
+    assert scene.stamp(0) == {"sec": 0, "nsec": 0}
+    assert scene.stamp(999_999_999) == {"sec": 0, "nsec": 999_999_999}
+    assert scene.stamp(1_000_000_000) == {"sec": 1, "nsec": 0}
+    with pytest.raises(ValueError):
+        scene.stamp(-1)
+
+
+def test_encode_is_compact_valid_json(scenario: Scenario, log: list[tuple[float, Message]]) -> None:
+    update = built(scenario, log, log[-1][0])
+    data = scene.encode(update)
+    assert isinstance(data, bytes)
+    assert b"\n" not in data and b", " not in data and b'": ' not in data
+    decoded = json.loads(data)
+    assert decoded == update
+    assert_valid(decoded)
+
+
+@pytest.mark.parametrize(
+    "breakage",
+    [
+        "float_timestamp",
+        "missing_texts",
+        "color_as_list",
+        "bad_line_type",
+        "negative_nsec",
+        "string_position",
+    ],
+)
+def test_validator_rejects_broken_updates(scenario: Scenario, breakage: str) -> None:
+    b = scene.SceneBuilder(scenario)
+    b.take(
+        Plan(uav="uav1", t=0.0, mode="lawnmower", start=(0, 0), t_start=0, speed=1, waypoints=[])
+    )
+    update = copy.deepcopy(b.update(LOG_NS, 0.0))
+    assert_valid(update)
+    ents = by_id(update)
+    match breakage:
+        case "float_timestamp":
+            ents["area"]["timestamp"] = 1_700_000_000.123
+        case "missing_texts":
+            del ents["uav/uav1"]["texts"]
+        case "color_as_list":
+            ents["uav/uav1"]["spheres"][0]["color"] = [1.0, 0.0, 0.0, 1.0]
+        case "bad_line_type":
+            ents["plan/uav1"]["lines"][0]["type"] = 7
+        case "negative_nsec":
+            ents["area"]["timestamp"]["nsec"] = -1
+        case "string_position":
+            ents["uav/uav1"]["spheres"][0]["pose"]["position"]["x"] = "0"
+    with pytest.raises(jsonschema.ValidationError):
+        VALIDATOR.validate(update)
