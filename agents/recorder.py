@@ -7,6 +7,8 @@ second; a clean stop writes the summary and index.
 
 from __future__ import annotations
 
+import resource
+import sys
 import threading
 import time
 from collections import deque
@@ -89,4 +91,11 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
             stop.wait(LOOP_PERIOD)
         drain()
         writer.finish()
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    print(
+        f"recorder: {writer.count} messages, {writer.bytes} message bytes, "
+        f"{out.stat().st_size} file bytes, {inbox.error_total()} undecodable, "
+        f"cpu {usage.ru_utime + usage.ru_stime:.2f} s -> {out}",
+        file=sys.stderr,
+    )
     return 0
