@@ -78,7 +78,7 @@ class AgentContext:
 class Inbox:
     """Collects decoded messages from zenoh callbacks; bad payloads are counted, never raised."""
 
-    items: deque[tuple[str, Message]] = field(default_factory=deque)
+    items: deque[tuple[str, Message, float]] = field(default_factory=deque)
     errors: Counter[str] = field(default_factory=Counter)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
@@ -88,10 +88,14 @@ class Inbox:
         except codec.DecodeError:
             self.count("decode")
             return
-        self.items.append((key, msg))
+        self.items.append((key, msg, time.time()))
 
     def drain(self) -> list[tuple[str, Message]]:
-        out: list[tuple[str, Message]] = []
+        return [(key, msg) for key, msg, _ in self.drain_stamped()]
+
+    def drain_stamped(self) -> list[tuple[str, Message, float]]:
+        """Messages with their receive wall time."""
+        out: list[tuple[str, Message, float]] = []
         while self.items:
             out.append(self.items.popleft())
         return out

@@ -23,6 +23,7 @@ from typing import Any, TextIO
 import msgspec
 
 from agents.common import Inbox
+from agents.faults import Convergence, Pending
 from agents.node import Node, free_port, make_config
 from schemas.messages import (
     Alert,
@@ -33,7 +34,7 @@ from schemas.messages import (
     Partition,
     Start,
 )
-from schemas.scenario import Scenario
+from schemas.scenario import Fault, Scenario, UavSpec
 from swarm import codec
 from swarm.coverage import from_runs
 from swarm.grid import Cell
@@ -126,8 +127,9 @@ class Tracker:
             case _:
                 pass
 
-    def all_done(self) -> bool:
-        ids = [u.id for u in self.scenario.uavs]
+    def all_done(self, up: set[str]) -> bool:
+        """Every UAV that is up says it has nothing left to do."""
+        ids = [u.id for u in self.scenario.uavs if u.id in up]
         return all(u in self.heartbeats and self.heartbeats[u].mode == "done" for u in ids)
 
 
@@ -261,6 +263,7 @@ def main(
     stop: threading.Event | None = None,
     out: TextIO = sys.stdout,
     external: list[str] | None = None,
+    faults: list[Fault] | None = None,
     record: bool = True,
     report: bool = True,
 ) -> int:
@@ -314,6 +317,25 @@ def main(
             )
         )
         roster.append(("recorder", "recorder"))
+
+    def relaunch(p: AgentProc, *extra_args: str) -> None:
+        """Start `p` again on a new port. Peers dialled its old endpoint, so it dials them."""
+        if p.log is not None:
+            p.log.close()
+        p.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        dial = [q.endpoint for q in procs if q is not p and q.alive()][:DIAL_FANOUT] + extra
+        cmd = _cmd(p.kind, p.ident, scenario_path, mission, ts, p.endpoint, dial, lease)
+        p.cmd = cmd + p.tail + list(extra_args)
+        p.expected_exit = False
+        p.start()
+
+    specs = {u.id: u for u in scenario.uavs}
+    pending = [Pending(f) for f in sorted([*scenario.faults, *(faults or [])], key=lambda f: f.t)]
+    conv = Convergence()
+    fault_log: list[dict[str, Any]] = []
+    respawn_at: dict[str, float] = {}
+    frozen: set[str] = set()
+    by_id = {p.ident: p for p in procs}
     own = listen or [f"tcp/127.0.0.1:{free_port()}"]
     inbox = Inbox()
     tr = Tracker(scenario)
@@ -355,13 +377,7 @@ def main(
                 if p.restarts >= SETUP_RESTARTS:
                     raise LaunchError(f"agent {p.ident} exited during set-up (see {p.log_path})")
                 p.restarts += 1
-                p.log.close()
-                # Peers dialled its old endpoint, so the new one dials them (gossip does the rest).
-                p.endpoint = f"tcp/127.0.0.1:{free_port()}"
-                dial = [q.endpoint for q in procs if q is not p][:DIAL_FANOUT] + extra
-                cmd = _cmd(p.kind, p.ident, scenario_path, mission, ts, p.endpoint, dial, lease)
-                p.cmd = cmd + p.tail
-                p.start()
+                relaunch(p)
             if time.monotonic() > deadline or stop.is_set():
                 if stop.is_set():
                     end_reason = "interrupted"
@@ -380,11 +396,44 @@ def main(
                 last_start = now
                 node.publish(keys.start, codec.encode(start))
             tr.t = max(0.0, (time.time() - epoch) * ts)
-            for key, msg in inbox.drain():
+            for key, msg, wall in inbox.drain_stamped():
                 tr.take(key, msg)
+                if isinstance(msg, (Heartbeat, Partition)):
+                    conv.saw(
+                        msg.uav,
+                        msg.version if isinstance(msg, Partition) else msg.partition_version,
+                        wall,
+                    )
+            changed = _inject(
+                pending, by_id, tr.t, frozen, fault_log, respawn_at, specs, node, keys, tr.lines
+            )
+            for ident, when in list(respawn_at.items()):
+                if time.time() >= when:
+                    del respawn_at[ident]
+                    relaunch(by_id[ident], "--epoch", repr(epoch))
+                    tr.lines.append(f"t={tr.t:7.1f}  launcher respawns {ident}")
+                    _event(node, keys, tr.t, "respawn", ident)
+                    changed.append(f"respawn {ident}")
+            if changed:
+                up = _up(scenario, by_id, frozen, respawn_at)
+                conv.expect("; ".join(changed), tr.t, time.time(), up)
             for line in tr.lines:
                 print(("\r\x1b[K" if tty else "") + line, file=out)
             tr.lines.clear()
+            for p in procs:
+                spec = specs.get(p.ident)
+                if (
+                    not p.alive()
+                    and spec is not None
+                    and spec.respawn
+                    and p.ident not in respawn_at
+                    and not p.expected_exit
+                ):
+                    p.expected_exit = True
+                    respawn_at[p.ident] = time.time() + spec.respawn_delay
+                    tr.lines.append(
+                        f"t={tr.t:7.1f}  {p.ident} died; respawn in {spec.respawn_delay:g}s"
+                    )
             died = [p for p in procs if not p.alive() and not p.expected_exit]
             if died and died[0].kind == "recorder":
                 # The swarm does not need the recorder: go on, and say so at the end.
@@ -404,7 +453,7 @@ def main(
             if n_surv and len(tr.found) == n_surv:
                 end_reason = "all_found"
                 break
-            if tr.all_done():
+            if tr.all_done(_up(scenario, by_id, frozen, respawn_at)):
                 end_reason = "coverage_complete"
                 break
             if tr.t >= t_max:
@@ -422,8 +471,15 @@ def main(
         end_reason = "setup_failed"
         reason_line = str(exc)
     finally:
+        for ident in frozen:
+            proc = by_id[ident].proc
+            if proc is not None and proc.poll() is None:
+                os.kill(proc.pid, signal.SIGCONT)
         # The recorder goes last, so that it keeps what the others said on their way out.
         _stop_all([p for p in procs if p.kind != "recorder"])
+        time.sleep(0.2)  # what the agents flushed on their way out (their last coverage)
+        for key, msg in inbox.drain():
+            tr.take(key, msg)
         _stop_all([p for p in procs if p.kind == "recorder"])
         node.close(timeout_s=2.0)
     if tty:
@@ -442,6 +498,8 @@ def main(
         alive_at_end,
         rec_path,
     )
+    doc["faults"] = fault_log
+    doc["convergence"] = conv.summary()
     print_summary(doc, out)
     if rec_path is not None:
         print(f"recording: {rec_path}", file=out)
@@ -456,6 +514,80 @@ def main(
     if end_reason == "interrupted":
         return 130
     return code
+
+
+def _up(
+    scenario: Scenario, procs: dict[str, AgentProc], frozen: set[str], respawning: dict[str, float]
+) -> set[str]:
+    """UAVs that are running and not frozen, killed or waiting to respawn."""
+    return {
+        u.id
+        for u in scenario.uavs
+        if u.id in procs
+        and procs[u.id].alive()
+        and not procs[u.id].expected_exit
+        and u.id not in frozen
+        and u.id not in respawning
+    }
+
+
+def _event(node: Node, keys: Keys, t: float, kind: str, detail: str) -> None:
+    ev = Event(agent="launcher", t=max(t, 0.0), kind=kind, detail=detail)
+    node.publish(keys.event("launcher"), codec.encode(ev))
+
+
+def _inject(
+    pending: list[Pending],
+    procs: dict[str, AgentProc],
+    t: float,
+    frozen: set[str],
+    log: list[dict[str, Any]],
+    respawn_at: dict[str, float],
+    specs: dict[str, UavSpec],
+    node: Node,
+    keys: Keys,
+    lines: list[str],
+) -> list[str]:
+    """Fire the faults due at sim time t and end the freezes that are over; say what changed."""
+    changed: list[str] = []
+    now = time.time()
+    for pf in pending:
+        f = pf.fault
+        p = procs.get(f.agent)
+        if p is None or p.proc is None:
+            continue
+        if pf.fired_wall is None and t >= f.t:
+            pf.fired_wall = now
+            if f.kind == "kill":
+                p.expected_exit = True
+                if p.alive():
+                    p.proc.kill()
+                spec = specs.get(f.agent)
+                if spec is not None and spec.respawn:
+                    respawn_at[f.agent] = now + spec.respawn_delay
+            elif f.kind == "freeze":
+                os.kill(p.proc.pid, signal.SIGSTOP)
+                frozen.add(f.agent)
+            log.append({"kind": f.kind, "agent": f.agent, "t": round(t, 3), "duration": f.duration})
+            lines.append(
+                f"t={t:7.1f}  launcher injects {f.kind} {f.agent}"
+                + (f" for {f.duration:g}s" if f.duration else "")
+            )
+            _event(node, keys, t, "fault", f"{f.kind} {f.agent} {f.duration:g}")
+            changed.append(f"{f.kind} {f.agent}")
+        elif (
+            pf.fired_wall is not None
+            and pf.healed_wall is None
+            and f.kind == "freeze"
+            and now >= pf.fired_wall + f.duration
+        ):
+            pf.healed_wall = now
+            os.kill(p.proc.pid, signal.SIGCONT)
+            frozen.discard(f.agent)
+            lines.append(f"t={t:7.1f}  launcher resumes {f.agent}")
+            _event(node, keys, t, "fault", f"resume {f.agent}")
+            changed.append(f"resume {f.agent}")
+    return changed
 
 
 def _report(recording: Path, out_dir: Path) -> list[Path]:

@@ -1,20 +1,28 @@
-"""`swarm agent uav`: one UAV as a process, a thin shell around `swarm.uav`."""
+"""`swarm agent uav`: one UAV as a process, a thin shell around `swarm.uav`.
+
+Membership comes from the peers' liveliness tokens and heartbeats (wall time);
+a change re-partitions the area through the state machine. The UAV serves what
+it knows on a queryable, and asks its peers the same when it (re)starts.
+"""
 
 from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 
 from agents.common import AgentContext, Clock, ErrorReporter, Inbox, follow_start, run_loop
-from schemas.messages import Coverage, Message
+from schemas.messages import Coverage, Event, Heartbeat, Message, MissionState
 from swarm import codec
 from swarm import uav as sm
 from swarm.coverage import from_runs, to_runs
 from swarm.grid import Cell
+from swarm.membership import Membership, describe
 
 POSE_PERIOD = 0.1
 HEARTBEAT_PERIOD = 0.2
 COVERAGE_PERIOD = 1.0
+STATE_QUERY_TIMEOUT = 1.0
 
 
 def main(ctx: AgentContext, stop: threading.Event) -> int:
@@ -23,17 +31,37 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     clock = Clock(ctx.epoch, ctx.time_scale)
     inbox = Inbox()
     cfg = sm.UavConfig.from_scenario(ctx.scenario, ctx.ident)
+    roster = frozenset(u.id for u in ctx.scenario.uavs)
+    tokens: deque[tuple[str, bool]] = deque()
+    holder: dict[str, sm.UavState] = {}
+    lock = threading.Lock()
     with ctx.open() as node:
         follow_start(node, k, clock, inbox)
-        for expr in ("survivor/*/truth", "observer/*/alert", "uav/*/detection", "uav/*/coverage"):
+        for expr in (
+            "survivor/*/truth",
+            "observer/*/alert",
+            "uav/*/detection",
+            "uav/*/coverage",
+            "uav/*/heartbeat",
+        ):
             node.subscribe(f"{k.prefix}/{expr}", inbox.push)
+        node.watch_liveliness(
+            k.alive_all("uav"), lambda key, up: tokens.append((key.rsplit("/", 1)[-1], up))
+        )
+
+        def serve_state(key: str, payload: bytes | None) -> bytes | None:
+            with lock:
+                state = holder.get("s")
+                return None if state is None else codec.encode(sm.mission_state(state, state.t))
+
+        node.queryable(k.state(ctx.ident), serve_state)
         node.liveliness_token(k.alive("uav", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         if not clock.wait_ready(stop):
             return 0 if stop.is_set() else 1
-        state: sm.UavState | None = None
+        members = Membership(ctx.ident, roster, ctx.scenario.heartbeat_timeout, time.time())
         pending: set[Cell] = set()
-        last = {"pose": -1e9, "hb": -1e9, "cov": -1e9}
+        last = {"pose": -1e9, "hb": -1e9, "cov": -1e9, "tick": time.time()}
         seq = 0
 
         def send(msgs: list[Message]) -> None:
@@ -49,14 +77,58 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 pending.clear()
                 node.publish(k.coverage(ctx.ident), codec.encode(cov))
 
-        def tick(t: float) -> None:
-            nonlocal state, seq
-            wall = time.monotonic()
-            if state is None:
-                state, out = sm.init(cfg, t)
-                send(out)
-            state, out = sm.step(state, sm.Inputs(messages=[m for _, m in inbox.drain()]), t)
+        def start(t: float) -> sm.UavState:
+            """Join: who holds a token now, and what do the peers know already?"""
+            for key in node.alive(k.alive_all("uav"), timeout_s=STATE_QUERY_TIMEOUT):
+                members.token(key.rsplit("/", 1)[-1], True)
+            for peer in roster - {ctx.ident}:
+                members.tokens.setdefault(peer, False)
+            prior: list[Message] = []
+            for key, payload in node.get(f"{k.prefix}/state/*", timeout_s=STATE_QUERY_TIMEOUT):
+                if key == k.state(ctx.ident):
+                    continue
+                try:
+                    msg = codec.decode_as(MissionState, payload)
+                except codec.DecodeError:
+                    inbox.count("decode")
+                    continue
+                prior.append(msg)
+            members.current = members.alive(time.time())
+            state, out = sm.init(cfg, t, alive=members.current, prior=prior)
+            if prior:
+                out.append(
+                    Event(
+                        agent=ctx.ident, t=t, kind="rejoin", detail=f"state from {len(prior)} peers"
+                    )
+                )
             send(out)
+            return state
+
+        def tick(t: float) -> None:
+            nonlocal seq
+            wall_now = time.time()
+            if wall_now - last["tick"] > members.timeout:
+                members.woke(wall_now)
+            last["tick"] = wall_now
+            if "s" not in holder:
+                first = start(t)
+                with lock:
+                    holder["s"] = first
+            state = holder["s"]
+            msgs = [m for _, m in inbox.drain()]
+            for m in msgs:
+                if isinstance(m, Heartbeat):
+                    members.heartbeat(m.uav, wall_now)
+            while tokens:
+                members.token(*tokens.popleft())
+            alive, lost, back = members.update(wall_now)
+            if alive is not None:
+                detail = f"{describe(lost, back)} members={','.join(sorted(alive))}"
+                send([Event(agent=ctx.ident, t=t, kind="membership", detail=detail)])
+            with lock:
+                state, out = sm.step(state, sm.Inputs(messages=msgs, alive=alive), t)
+            send(out)
+            wall = time.monotonic()
             if wall - last["pose"] >= POSE_PERIOD * 0.99:
                 last["pose"] = wall
                 node.publish(k.pose(ctx.ident), codec.encode(sm.pose(state, t)))
@@ -70,6 +142,6 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             errors.tick(t)
 
         run_loop(stop, clock, ctx.rate, ctx.parent, tick)
-        if state is not None:
-            flush_coverage(state.t)
+        if "s" in holder:
+            flush_coverage(holder["s"].t)
     return 0

@@ -145,8 +145,22 @@ class Liveliness(_Msg, tag="liveliness", frozen=True):
     alive: bool
 
 
+class MissionState(_Msg, tag="mission_state", frozen=True):
+    """What a UAV knows of the mission, served to a (re)starting UAV through a queryable."""
+
+    uav: Id
+    t: SimTime
+    alerts: list[Alert] = []
+    detections: list[Detection] = []
+    survivors: list[SurvivorState] = []
+    covered: list[
+        tuple[Annotated[int, Meta(ge=0)], Annotated[int, Meta(ge=0)], Annotated[int, Meta(ge=0)]]
+    ] = []
+
+
 Message = (
     Start
+    | MissionState
     | Liveliness
     | Pose
     | Heartbeat
@@ -160,6 +174,7 @@ Message = (
 )
 MESSAGE_TYPES: tuple[type[_Msg], ...] = (
     Start,
+    MissionState,
     Liveliness,
     Pose,
     Heartbeat,

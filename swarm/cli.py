@@ -163,10 +163,22 @@ def _launch(args: argparse.Namespace) -> int:
     sc = launcher.with_overrides(load_scenario(path), args.mission)
     if args.time_scale is not None and args.time_scale <= 0:
         raise UsageError("--time-scale must be positive")
+    from agents import faults as fault_args
+
     ids = {u.id for u in sc.uavs} | {v.id for v in sc.survivors} | {o.id for o in sc.observers}
     for ident in args.external:
         if ident not in ids:
             raise UsageError(f"--external: {ident!r} is not an agent of {path}")
+    injected = []
+    for kind in ("kill", "freeze", "cut"):
+        for text in getattr(args, kind):
+            try:
+                f = fault_args.parse(kind, text)
+            except fault_args.FaultSyntaxError as exc:
+                raise UsageError(str(exc)) from None
+            if f.agent not in ids and f.agent != "recorder":
+                raise UsageError(f"--{kind}: {f.agent!r} is not an agent of {path}")
+            injected.append(f)
     stop = threading.Event()
 
     def on_signal(signum: int, frame: object) -> None:
@@ -185,6 +197,7 @@ def _launch(args: argparse.Namespace) -> int:
         connect=args.connect,
         stop=stop,
         external=args.external,
+        faults=injected,
         record=not args.no_record,
         report=not args.no_report,
     )
@@ -267,6 +280,23 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="ID",
         help="an agent started elsewhere: wait for it instead of starting it",
+    )
+    la.add_argument(
+        "--kill", action="append", default=[], metavar="ID@T", help="SIGKILL agent ID at sim time T"
+    )
+    la.add_argument(
+        "--freeze",
+        action="append",
+        default=[],
+        metavar="ID@T+D",
+        help="SIGSTOP agent ID at sim time T, SIGCONT D wall seconds later",
+    )
+    la.add_argument(
+        "--cut",
+        action="append",
+        default=[],
+        metavar="ID@T+D",
+        help="cut agent ID's network at sim time T for D wall seconds (root)",
     )
     la.add_argument("--no-record", action="store_true", help="do not start the recorder")
     la.add_argument("--no-report", action="store_true", help="do not draw figures at the end")

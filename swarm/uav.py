@@ -25,6 +25,7 @@ from schemas.messages import (
     Event,
     Heartbeat,
     Message,
+    MissionState,
     Mode,
     Partition,
     Plan,
@@ -373,9 +374,15 @@ def _absorb(s: UavState, msg: Message) -> None:
 
 
 def init(
-    cfg: UavConfig, t0: float, alive: frozenset[str] | None = None
+    cfg: UavConfig,
+    t0: float,
+    alive: frozenset[str] | None = None,
+    prior: Sequence[Message] = (),
 ) -> tuple[UavState, list[Message]]:
-    """A UAV at home at t0, sweeping its cell of the partition among `alive` (default: roster)."""
+    """A UAV at home at t0, sweeping its cell of the partition among `alive` (default: roster).
+
+    `prior` is what peers told a (re)starting UAV: their alerts, finds, coverage and survivors.
+    """
     members = alive if alive is not None else frozenset(cfg.homes)
     homes = {u: cfg.homes[u] for u in members if u in cfg.homes}
     homes.setdefault(cfg.id, cfg.home)
@@ -400,8 +407,17 @@ def init(
         own=part.cells_of(cfg.id),
         covered_at=np.full(cfg.grid.shape, -np.inf),
     )
+    for msg in prior:
+        if isinstance(msg, MissionState):
+            known: list[Message] = [*msg.alerts, *msg.detections, *msg.survivors]
+            for m in known:
+                _absorb(s, m)
+            _absorb(s, Coverage(uav=msg.uav, t=msg.t, runs=msg.covered))
+        else:
+            _absorb(s, msg)
     out: list[Message] = [_partition_msg(s, t0)]
     _sweep(s, t0, "lawnmower", out)
+    _decide_alerts(s, t0, out)
     if s.newly:
         out.append(Coverage(uav=cfg.id, t=t0, runs=to_runs(s.newly)))
         s.newly = set()
@@ -489,4 +505,19 @@ def heartbeat(s: UavState, t: float, seq: int = 0) -> Heartbeat:
         partition_version=s.partition.version,
         seq=seq,
         distance=s.distance,
+    )
+
+
+def mission_state(s: UavState, t: float) -> MissionState:
+    """Everything this UAV knows that a restarting peer needs, for the state queryable."""
+    return MissionState(
+        uav=s.cfg.id,
+        t=t,
+        alerts=list(s.alerts.values()),
+        detections=list(s.found.values()),
+        survivors=[
+            SurvivorState(survivor=sid, t=t, position=path.at(t), velocity=path.velocity(t))
+            for sid, path in s.survivors.items()
+        ],
+        covered=to_runs(s.covered()),
     )

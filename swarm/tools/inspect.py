@@ -21,6 +21,8 @@ TIMELINE_KINDS = {
     "decode_errors",
     "target_found_by_peer",
     "fault",
+    "rejoin",
+    "respawn",
 }
 
 

@@ -1,0 +1,84 @@
+"""Who is alive: liveliness tokens plus heartbeats, judged on wall time passed in.
+
+A peer is alive while its token exists and its last heartbeat is younger than
+the timeout. Until a peer has been heard at all it gets a grace period from
+our own start, so the mission does not begin by partitioning among one UAV.
+Pure: the caller supplies every wall time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+
+@dataclass
+class Membership:
+    """The alive set of one UAV's view of the team (itself always included)."""
+
+    me: str
+    roster: frozenset[str]
+    timeout: float
+    started: float
+    grace: float = 3.0
+    tokens: dict[str, bool] = field(default_factory=dict)
+    last_beat: dict[str, float] = field(default_factory=dict)
+    current: frozenset[str] = field(default_factory=frozenset)
+    tokens_ignored_until: float = -1e300
+    trusted: frozenset[str] = field(default_factory=frozenset)
+
+    def __post_init__(self) -> None:
+        if not self.current:
+            self.current = self.roster | {self.me}
+
+    def token(self, peer: str, alive: bool) -> None:
+        """A liveliness token of `peer` appeared (True) or vanished (False)."""
+        if peer in self.roster:
+            self.tokens[peer] = alive
+
+    def heartbeat(self, peer: str, wall: float) -> None:
+        if peer in self.roster:
+            prev = self.last_beat.get(peer, -1e300)
+            self.last_beat[peer] = max(prev, wall)
+
+    def is_alive(self, peer: str, wall: float) -> bool:
+        if peer == self.me:
+            return True
+        if self.tokens.get(peer) is False and not (
+            peer in self.trusted and wall < self.tokens_ignored_until
+        ):
+            return False
+        beat = self.last_beat.get(peer)
+        if beat is None:
+            return wall - self.started < self.grace
+        return wall - beat <= self.timeout
+
+    def woke(self, wall: float) -> None:
+        """We were frozen or starved: our own links timed out, not the peers. Judge them by
+        heartbeats alone for a while, starting afresh."""
+        self.trusted = self.current
+        for peer in self.last_beat:
+            if peer in self.trusted:
+                self.last_beat[peer] = wall
+        self.tokens_ignored_until = wall + 2 * self.timeout
+
+    def alive(self, wall: float) -> frozenset[str]:
+        return frozenset(p for p in self.roster | {self.me} if self.is_alive(p, wall))
+
+    def update(self, wall: float) -> tuple[frozenset[str] | None, list[str], list[str]]:
+        """(new alive set or None if unchanged, peers lost, peers back) as of `wall`."""
+        now = self.alive(wall)
+        if now == self.current:
+            return None, [], []
+        lost = sorted(self.current - now)
+        back = sorted(now - self.current)
+        self.current = now
+        return now, lost, back
+
+
+def describe(lost: Iterable[str], back: Iterable[str]) -> str:
+    parts = [f"lost={','.join(lost)}"] if lost else []
+    back = list(back)
+    if back:
+        parts.append(f"back={','.join(back)}")
+    return " ".join(parts)
