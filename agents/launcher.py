@@ -15,6 +15,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -24,6 +25,7 @@ import msgspec
 
 from agents.common import Inbox
 from agents.faults import Convergence, Pending
+from agents.netns import CutNet
 from agents.node import Node, free_port, make_config
 from schemas.messages import (
     Alert,
@@ -64,6 +66,8 @@ class AgentProc:
     expected_exit: bool = False
     restarts: int = 0
     tail: list[str] = field(default_factory=list)
+    net: CutNet | None = None
+    net_dial: list[str] = field(default_factory=list)
 
     def start(self) -> None:
         self.log = self.log_path.open("ab")
@@ -318,19 +322,26 @@ def main(
         )
         roster.append(("recorder", "recorder"))
 
+    def configure(p: AgentProc, *extra_args: str) -> None:
+        """Give `p` a new port and its command. Peers dialled its old endpoint, so it dials them."""
+        host = p.net.ns_ip if p.net is not None else "127.0.0.1"
+        p.endpoint = f"tcp/{host}:{free_port()}"
+        dial = p.net_dial or [q.endpoint for q in procs if q is not p and q.alive()][:DIAL_FANOUT]
+        cmd = _cmd(p.kind, p.ident, scenario_path, mission, ts, p.endpoint, dial + extra, lease)
+        cmd = cmd + p.tail + list(extra_args)
+        p.cmd = p.net.wrap(cmd) if p.net is not None else cmd
+
     def relaunch(p: AgentProc, *extra_args: str) -> None:
-        """Start `p` again on a new port. Peers dialled its old endpoint, so it dials them."""
+        """Start `p` again, on a new port."""
         if p.log is not None:
             p.log.close()
-        p.endpoint = f"tcp/127.0.0.1:{free_port()}"
-        dial = [q.endpoint for q in procs if q is not p and q.alive()][:DIAL_FANOUT] + extra
-        cmd = _cmd(p.kind, p.ident, scenario_path, mission, ts, p.endpoint, dial, lease)
-        p.cmd = cmd + p.tail + list(extra_args)
+        configure(p, *extra_args)
         p.expected_exit = False
         p.start()
 
     specs = {u.id: u for u in scenario.uavs}
     pending = [Pending(f) for f in sorted([*scenario.faults, *(faults or [])], key=lambda f: f.t)]
+    nets = _isolate({pf.fault.agent for pf in pending if pf.fault.kind == "cut"}, procs, configure)
     conv = Convergence()
     fault_log: list[dict[str, Any]] = []
     respawn_at: dict[str, float] = {}
@@ -477,6 +488,8 @@ def main(
                 os.kill(proc.pid, signal.SIGCONT)
         # The recorder goes last, so that it keeps what the others said on their way out.
         _stop_all([p for p in procs if p.kind != "recorder"])
+        for net in nets:
+            net.delete()
         time.sleep(0.2)  # what the agents flushed on their way out (their last coverage)
         for key, msg in inbox.drain():
             tr.take(key, msg)
@@ -514,6 +527,28 @@ def main(
     if end_reason == "interrupted":
         return 130
     return code
+
+
+def _isolate(
+    agents: set[str], procs: list[AgentProc], configure: Callable[[AgentProc], None]
+) -> list[CutNet]:
+    """Move each agent to be cut into its own namespace before anything starts.
+
+    It listens on its namespace address and dials a few root agents on an extra
+    listener on the veth's root side; the rest find it by gossip.
+    """
+    nets: list[CutNet] = []
+    hosts = [q for q in procs if q.ident not in agents]
+    for k, p in enumerate(q for q in procs if q.ident in agents):
+        net = CutNet.create(k)
+        nets.append(net)
+        p.net = net
+        for q in hosts[:DIAL_FANOUT]:
+            ep = f"tcp/{net.root_ip}:{free_port()}"
+            q.cmd += ["--listen", ep]
+            p.net_dial.append(ep)
+        configure(p)
+    return nets
 
 
 def _up(
@@ -568,6 +603,9 @@ def _inject(
             elif f.kind == "freeze":
                 os.kill(p.proc.pid, signal.SIGSTOP)
                 frozen.add(f.agent)
+            elif f.kind == "cut" and p.net is not None:
+                p.net.plug(False)
+                frozen.add(f.agent)
             log.append({"kind": f.kind, "agent": f.agent, "t": round(t, 3), "duration": f.duration})
             lines.append(
                 f"t={t:7.1f}  launcher injects {f.kind} {f.agent}"
@@ -578,11 +616,14 @@ def _inject(
         elif (
             pf.fired_wall is not None
             and pf.healed_wall is None
-            and f.kind == "freeze"
+            and f.kind in ("freeze", "cut")
             and now >= pf.fired_wall + f.duration
         ):
             pf.healed_wall = now
-            os.kill(p.proc.pid, signal.SIGCONT)
+            if f.kind == "freeze":
+                os.kill(p.proc.pid, signal.SIGCONT)
+            elif p.net is not None:
+                p.net.plug(True)
             frozen.discard(f.agent)
             lines.append(f"t={t:7.1f}  launcher resumes {f.agent}")
             _event(node, keys, t, "fault", f"resume {f.agent}")

@@ -7,6 +7,7 @@ it knows on a queryable, and asks its peers the same when it (re)starts.
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections import deque
@@ -61,15 +62,20 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             return 0 if stop.is_set() else 1
         members = Membership(ctx.ident, roster, ctx.scenario.heartbeat_timeout, time.time())
         pending: set[Cell] = set()
+        mine: set[Cell] = set()  # everything this UAV has covered, resent to peers coming back
         last = {"pose": -1e9, "hb": -1e9, "cov": -1e9, "tick": time.time()}
         seq = 0
 
         def send(msgs: list[Message]) -> None:
             for m in msgs:
                 if isinstance(m, Coverage):
-                    pending.update(from_runs(m.runs))
-                else:
-                    node.publish(k.for_message(m), codec.encode(m))
+                    cells = from_runs(m.runs)
+                    pending.update(cells)
+                    mine.update(cells)
+                    continue
+                if isinstance(m, Event):
+                    print(f"t={m.t:.1f} {m.kind} {m.detail}", file=sys.stderr, flush=True)
+                node.publish(k.for_message(m), codec.encode(m))
 
         def flush_coverage(t: float) -> None:
             if pending:
@@ -122,6 +128,10 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             while tokens:
                 members.token(*tokens.popleft())
             alive, lost, back = members.update(wall_now)
+            if back:
+                # Coverage deltas sent while they could not hear us are lost: send it all again.
+                pending.update(mine)
+                last["cov"] = -1e9
             if alive is not None:
                 detail = f"{describe(lost, back)} members={','.join(sorted(alive))}"
                 send([Event(agent=ctx.ident, t=t, kind="membership", detail=detail)])

@@ -179,6 +179,12 @@ def _launch(args: argparse.Namespace) -> int:
             if f.agent not in ids and f.agent != "recorder":
                 raise UsageError(f"--{kind}: {f.agent!r} is not an agent of {path}")
             injected.append(f)
+    if any(f.kind == "cut" for f in [*injected, *sc.faults]):
+        from agents import netns
+
+        why = netns.available()
+        if why is not None:
+            raise UsageError(why)
     stop = threading.Event()
 
     def on_signal(signum: int, frame: object) -> None:
@@ -186,21 +192,30 @@ def _launch(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    return launcher.main(
-        sc,
-        path,
-        time_scale=args.time_scale,
-        out_dir=Path(args.out),
-        timeout=args.timeout,
-        summary_path=Path(args.summary) if args.summary else None,
-        listen=args.listen or None,
-        connect=args.connect,
-        stop=stop,
-        external=args.external,
-        faults=injected,
-        record=not args.no_record,
-        report=not args.no_report,
-    )
+    from agents.netns import NetnsError
+
+    try:
+        return launcher.main(
+            sc,
+            path,
+            time_scale=args.time_scale,
+            out_dir=Path(args.out),
+            timeout=args.timeout,
+            summary_path=Path(args.summary) if args.summary else None,
+            listen=args.listen or None,
+            connect=args.connect,
+            stop=stop,
+            external=args.external,
+            faults=injected,
+            record=not args.no_record,
+            report=not args.no_report,
+        )
+    except NetnsError as exc:
+        print(
+            f"swarm launch: error: cannot make the network namespace for --cut: {exc}",
+            file=sys.stderr,
+        )
+        return 1
 
 
 def _read_recording(path: str) -> Recording:

@@ -1,0 +1,76 @@
+"""Network namespaces for `--cut`: an agent runs behind a veth pair that can be unplugged.
+
+The namespace side gets 10.231.x.y+2, the root side +1, in a /30 of its own;
+traffic goes only between this machine's root namespace and that namespace.
+Needs root and iproute2's `ip`.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from dataclasses import dataclass
+
+
+class NetnsError(RuntimeError):
+    """An `ip` command failed."""
+
+
+def _ip(*args: str) -> None:
+    proc = subprocess.run(["ip", *args], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise NetnsError(f"ip {' '.join(args)}: {proc.stderr.strip()}")
+
+
+def available() -> str | None:
+    """None if cuts can be made here, else why not."""
+    if os.geteuid() != 0:
+        return "--cut needs root (it runs the agent in its own network namespace)"
+    try:
+        subprocess.run(["ip", "-V"], capture_output=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return "--cut needs iproute2's `ip` command"
+    return None
+
+
+@dataclass(frozen=True)
+class CutNet:
+    """One namespace joined to the root namespace by a veth pair."""
+
+    name: str
+    veth: str
+    root_ip: str
+    ns_ip: str
+
+    @classmethod
+    def create(cls, k: int) -> CutNet:
+        tag = f"{os.getpid() % 100000}{k}"
+        idx = ((os.getpid() % 4000) * 16 + k * 4) % 65536
+        base = f"10.231.{idx // 256}"
+        net = cls(f"sar{tag}", f"vs{tag}", f"{base}.{idx % 256 + 1}", f"{base}.{idx % 256 + 2}")
+        _ip("netns", "add", net.name)
+        try:
+            _ip("link", "add", net.veth, "type", "veth", "peer", "name", f"vn{tag}")
+            _ip("link", "set", f"vn{tag}", "netns", net.name)
+            _ip("addr", "add", f"{net.root_ip}/30", "dev", net.veth)
+            _ip("link", "set", net.veth, "up")
+            _ip("-n", net.name, "addr", "add", f"{net.ns_ip}/30", "dev", f"vn{tag}")
+            _ip("-n", net.name, "link", "set", f"vn{tag}", "up")
+            _ip("-n", net.name, "link", "set", "lo", "up")
+        except NetnsError:
+            net.delete()
+            raise
+        return net
+
+    def wrap(self, cmd: list[str]) -> list[str]:
+        """Run `cmd` inside the namespace."""
+        return ["ip", "netns", "exec", self.name, *cmd]
+
+    def plug(self, up: bool) -> None:
+        """Unplug (False) or plug back (True) the namespace's link."""
+        _ip("link", "set", self.veth, "up" if up else "down")
+
+    def delete(self) -> None:
+        """Remove the namespace; its end of the veth pair goes with it."""
+        subprocess.run(["ip", "netns", "del", self.name], capture_output=True)
+        subprocess.run(["ip", "link", "del", self.veth], capture_output=True)
