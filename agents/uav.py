@@ -23,6 +23,8 @@ from swarm.membership import Membership, describe
 POSE_PERIOD = 0.1
 HEARTBEAT_PERIOD = 0.2
 COVERAGE_PERIOD = 1.0
+# Deltas are lossy across a cut: now and then send everything this UAV has covered.
+COVERAGE_FULL_PERIOD = 5.0
 STATE_QUERY_TIMEOUT = 1.0
 
 
@@ -63,7 +65,13 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         members = Membership(ctx.ident, roster, ctx.scenario.heartbeat_timeout, time.time())
         pending: set[Cell] = set()
         mine: set[Cell] = set()  # everything this UAV has covered, resent to peers coming back
-        last = {"pose": -1e9, "hb": -1e9, "cov": -1e9, "tick": time.time()}
+        last = {
+            "pose": -1e9,
+            "hb": -1e9,
+            "cov": -1e9,
+            "full": time.monotonic(),
+            "tick": time.time(),
+        }
         seq = 0
 
         def send(msgs: list[Message]) -> None:
@@ -146,6 +154,9 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 last["hb"] = wall
                 seq += 1
                 node.publish(k.heartbeat(ctx.ident), codec.encode(sm.heartbeat(state, t, seq)))
+            if wall - last["full"] >= COVERAGE_FULL_PERIOD:
+                last["full"] = wall
+                pending.update(mine)
             if wall - last["cov"] >= COVERAGE_PERIOD:
                 last["cov"] = wall
                 flush_coverage(t)

@@ -367,7 +367,12 @@ def _absorb(s: UavState, msg: Message) -> None:
             if msg.survivor not in s.found:
                 s.found[msg.survivor] = msg
         case Coverage() if msg.uav != s.cfg.id:
-            cells = {c for c in from_runs(msg.runs) if s.cfg.grid.contains(c)}
+            # Peers resend what they covered; keep the time we first heard of a cell.
+            cells = {
+                c
+                for c in from_runs(msg.runs)
+                if s.cfg.grid.contains(c) and not math.isfinite(s.covered_at[c])
+            }
             _mark_covered(s, cells, msg.t)
         case _:
             pass

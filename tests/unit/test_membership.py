@@ -1,0 +1,82 @@
+"""Membership from tokens and heartbeats, on wall times passed in."""
+
+from __future__ import annotations
+
+from swarm.membership import Membership, describe
+
+ROSTER = frozenset({"uav1", "uav2", "uav3"})
+
+
+def team(t0: float = 100.0) -> Membership:
+    m = Membership("uav1", ROSTER, timeout=1.0, started=t0)
+    for p in ROSTER:
+        m.token(p, True)
+    return m
+
+
+def test_everyone_alive_while_beating() -> None:
+    m = team()
+    for w in (100.2, 100.4, 100.6):
+        m.heartbeat("uav2", w)
+        m.heartbeat("uav3", w)
+    assert m.update(101.0) == (None, [], [])
+    assert m.alive(101.0) == ROSTER
+
+
+def test_silent_peer_is_lost_after_the_timeout_and_back_when_it_beats() -> None:
+    m = team()
+    m.heartbeat("uav2", 100.5)
+    m.heartbeat("uav3", 100.5)
+    m.heartbeat("uav3", 101.4)
+    alive, lost, back = m.update(101.6)
+    assert alive == {"uav1", "uav3"} and lost == ["uav2"] and back == []
+    m.heartbeat("uav2", 101.7)
+    alive, lost, back = m.update(101.7)
+    assert alive == ROSTER and back == ["uav2"]
+
+
+def test_vanished_token_is_lost_at_once() -> None:
+    m = team()
+    m.heartbeat("uav2", 100.5)
+    m.heartbeat("uav3", 100.5)
+    m.token("uav3", False)
+    alive, lost, _ = m.update(100.6)
+    assert alive == {"uav1", "uav2"} and lost == ["uav3"]
+
+
+def test_grace_before_first_heartbeat_then_lost() -> None:
+    m = team()
+    assert m.alive(101.0) == ROSTER  # nobody has beaten yet: still in the start-up grace
+    m.heartbeat("uav2", 102.0)
+    assert m.alive(103.5) == {"uav1"}  # uav3 never beat; uav2 went quiet
+
+
+def test_unknown_peers_are_ignored_and_self_is_always_alive() -> None:
+    m = team()
+    m.token("intruder", True)
+    m.heartbeat("intruder", 100.1)
+    m.token("uav1", False)
+    assert "intruder" not in m.alive(100.2)
+    assert "uav1" in m.alive(1e9)
+
+
+def test_waking_from_a_freeze_does_not_lose_the_team() -> None:
+    m = team()
+    m.heartbeat("uav2", 100.5)
+    m.heartbeat("uav3", 100.5)
+    m.token("uav3", False)
+    m.update(100.6)  # uav3 really lost before the freeze
+    # Frozen for 3 s: our own links timed out, so every token seems gone and beats are old.
+    m.token("uav2", False)
+    m.woke(104.0)
+    assert m.alive(104.1) == {"uav1", "uav2"}
+    m.heartbeat("uav2", 104.2)
+    m.token("uav2", True)
+    assert m.update(104.5) == (None, [], [])
+    # uav3, lost before, is not brought back by the wake-up.
+    assert "uav3" not in m.alive(104.5)
+
+
+def test_describe() -> None:
+    assert describe(["uav2"], []) == "lost=uav2"
+    assert describe([], ["uav2", "uav3"]) == "back=uav2,uav3"
