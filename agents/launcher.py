@@ -126,7 +126,14 @@ class Tracker:
                     )
             case Coverage():
                 self.covered |= from_runs(msg.runs)
-            case Event() if msg.kind in ("mode", "wbe_start", "wbe_exhausted", "decode_errors"):
+            case Event() if msg.kind in (
+                "mode",
+                "wbe_start",
+                "wbe_exhausted",
+                "decode_errors",
+                "membership",
+                "rejoin",
+            ):
                 self.lines.append(f"t={msg.t:7.1f}  {msg.agent} {msg.kind} {msg.detail}")
             case _:
                 pass
