@@ -338,6 +338,15 @@ def main(
         cmd = cmd + p.tail + list(extra_args)
         p.cmd = p.net.wrap(cmd) if p.net is not None else cmd
 
+    def respawn(p: AgentProc) -> None:
+        """Start `p` again on the endpoint it had, which every peer still dials."""
+        if p.log is not None:
+            p.log.close()
+        if "--epoch" not in p.cmd:
+            p.cmd = [*p.cmd, "--epoch", repr(epoch)]
+        p.expected_exit = False
+        p.start()
+
     def relaunch(p: AgentProc, *extra_args: str) -> None:
         """Start `p` again, on a new port."""
         if p.log is not None:
@@ -428,7 +437,7 @@ def main(
             for ident, when in list(respawn_at.items()):
                 if time.time() >= when:
                     del respawn_at[ident]
-                    relaunch(by_id[ident], "--epoch", repr(epoch))
+                    respawn(by_id[ident])
                     tr.lines.append(f"t={tr.t:7.1f}  launcher respawns {ident}")
                     _event(node, keys, tr.t, "respawn", ident)
                     changed.append(f"respawn {ident}")
