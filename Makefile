@@ -16,7 +16,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 venv: $(STAMP)
 
 lint: $(STAMP)
-	$(BIN)/ruff check swarm schemas agents tests
+	$(BIN)/ruff check swarm schemas agents tests bench
 	$(BIN)/mypy
 
 test: lint

@@ -297,17 +297,26 @@ def main(
     )
     procs: list[AgentProc] = []
     outside = set(external or [])
+    # UAVs dial every other UAV: membership needs direct links, and a link dropped by a
+    # freeze or a cut is then re-dialled from both ends. Everyone else dials a few.
+    uav_eps = {
+        ident: f"tcp/127.0.0.1:{free_port()}"
+        for kind, ident in roster
+        if kind == "uav" and ident not in outside
+    }
     for kind, ident in roster:
         if ident in outside:
             continue
-        ep = f"tcp/127.0.0.1:{free_port()}"
-        dial = [p.endpoint for p in procs[-DIAL_FANOUT:]] + extra
+        ep = uav_eps.get(ident) or f"tcp/127.0.0.1:{free_port()}"
+        dial = [p.endpoint for p in procs[-DIAL_FANOUT:]]
+        if kind == "uav":
+            dial += [e for u, e in uav_eps.items() if u != ident and e not in dial]
         procs.append(
             AgentProc(
                 kind,
                 ident,
                 ep,
-                _cmd(kind, ident, scenario_path, mission, ts, ep, dial, lease),
+                _cmd(kind, ident, scenario_path, mission, ts, ep, dial + extra, lease),
                 log_dir / f"{ident}.log",
             )
         )

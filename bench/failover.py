@@ -32,8 +32,9 @@ FREEZE_FOR = 2.0
 
 def scenario_text(timeout: float) -> str:
     text = (ROOT / "launch" / "paper_5uav.toml").read_text()
-    text = text.replace('after_find = "return"', 'after_find = "resume"\nrespawn = true\n'
-                        'respawn_delay = 1.0')
+    text = text.replace(
+        'after_find = "return"', 'after_find = "resume"\nrespawn = true\nrespawn_delay = 1.0'
+    )
     text = text.replace("speed = 1.5", "speed = 0.1")  # a sweep that outlasts the faults
     text = text.replace("timeout = 300.0", f"timeout = {timeout}")
     return text.replace("time_scale = 10.0", "time_scale = 1.0")
@@ -49,6 +50,10 @@ def stats(xs: list[float]) -> dict[str, float | int | None]:
         "p90": round(xs[min(len(xs) - 1, int(0.9 * len(xs)))], 4),
         "max": round(xs[-1], 4),
     }
+
+
+def _fmt(v: float | None) -> str:
+    return "-" if v is None else f"{v:.3f}"
 
 
 def main(kills: int, freezes: int, seed: int, out: Path) -> dict[str, object]:
@@ -68,9 +73,23 @@ def main(kills: int, freezes: int, seed: int, out: Path) -> dict[str, object]:
         summary = Path(tmp) / "s.json"
         t0 = time.monotonic()
         proc = subprocess.run(
-            [sys.executable, "-m", "swarm.cli", "launch", str(path), "--out", tmp,
-             "--summary", str(summary), "--no-report", "--no-record", *args],
-            cwd=ROOT, capture_output=True, text=True,
+            [
+                sys.executable,
+                "-m",
+                "swarm.cli",
+                "launch",
+                str(path),
+                "--out",
+                tmp,
+                "--summary",
+                str(summary),
+                "--no-report",
+                "--no-record",
+                *args,
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
         )
         wall = time.monotonic() - t0
         if not summary.exists():
@@ -95,16 +114,20 @@ def main(kills: int, freezes: int, seed: int, out: Path) -> dict[str, object]:
         "launch_exit": proc.returncode,
         "heartbeat_timeout_s": 1.0,
         "results": {k: {**stats(v), "unconverged": unconverged[k]} for k, v in by.items()},
+        "convergence": doc["convergence"],
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"failover on {result['machine']}, seed {seed}, {wall:.0f} s wall "
-          "(wall seconds from the fault until all UAVs that are up agree)")
+    print(
+        f"failover on {result['machine']}, seed {seed}, {wall:.0f} s wall "
+        "(wall seconds from the fault until all UAVs that are up agree)"
+    )
     print(f"{'event':<10}{'n':>4}{'median':>9}{'p90':>9}{'max':>9}{'unconverged':>13}")
     for k, r in result["results"].items():  # type: ignore[union-attr]
-        fmt = (lambda v: "-" if v is None else f"{v:.3f}")
-        print(f"{k:<10}{r['n']:>4}{fmt(r['median']):>9}{fmt(r['p90']):>9}{fmt(r['max']):>9}"
-              f"{r['unconverged']:>13}")
+        print(
+            f"{k:<10}{r['n']:>4}{_fmt(r['median']):>9}{_fmt(r['p90']):>9}{_fmt(r['max']):>9}"
+            f"{r['unconverged']:>13}"
+        )
     return result
 
 
