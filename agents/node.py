@@ -74,6 +74,9 @@ def make_config(
             "period_max_ms": 1000,
             "period_increase_factor": 2,
         },
+        # Route through other peers, so that one broken peer-to-peer link (a freeze, or
+        # two peers that dialled each other at once) does not split the team.
+        "routing/peer": {"mode": "linkstate"},
         "transport/link/tx/lease": lease_ms,
         "transport/link/tx/keep_alive": _KEEP_ALIVES_PER_LEASE,
         "timestamping/enabled": timestamping,

@@ -23,11 +23,14 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         node.liveliness_token(k.alive("survivor", ctx.ident))
         if not clock.wait_ready(stop):
             return 0 if stop.is_set() else 1
-        last = {"wall": -1e9, "t": -1e9}
+        last = {"wall": -1e9, "t": -1e9, "t_pub": -1e9}
 
         def tick(t: float) -> None:
             wall = time.monotonic()
-            if wall - last["wall"] >= TRUTH_PERIOD or sm.changed_between(path, last["t"], t):
+            # 1 Hz wall, but at least once per sim second, so a lost message costs little.
+            due = wall - last["wall"] >= TRUTH_PERIOD or t - last["t_pub"] >= 1.0
+            if due or sm.changed_between(path, last["t"], t):
+                last["t_pub"] = t
                 last["wall"] = wall
                 node.publish(k.truth(ctx.ident), codec.encode(sm.state_at(ctx.ident, path, t)))
             last["t"] = t

@@ -26,6 +26,9 @@ COVERAGE_PERIOD = 1.0
 # Deltas are lossy across a cut: now and then send everything this UAV has covered.
 COVERAGE_FULL_PERIOD = 5.0
 STATE_QUERY_TIMEOUT = 1.0
+# Starting later than this (wall s after the epoch) means joining a running mission.
+LATE_JOIN_T = 1.0
+JOIN_WAIT_S = 5.0
 
 
 def main(ctx: AgentContext, stop: threading.Event) -> int:
@@ -91,30 +94,42 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 pending.clear()
                 node.publish(k.coverage(ctx.ident), codec.encode(cov))
 
-        def start(t: float) -> sm.UavState:
-            """Join: who holds a token now, and what do the peers know already?"""
-            for key in node.alive(k.alive_all("uav"), timeout_s=STATE_QUERY_TIMEOUT):
-                members.token(key.rsplit("/", 1)[-1], True)
-            for peer in roster - {ctx.ident}:
-                members.tokens.setdefault(peer, False)
+        def query_state() -> list[Message]:
             prior: list[Message] = []
             for key, payload in node.get(f"{k.prefix}/state/*", timeout_s=STATE_QUERY_TIMEOUT):
                 if key == k.state(ctx.ident):
                     continue
                 try:
-                    msg = codec.decode_as(MissionState, payload)
+                    prior.append(codec.decode_as(MissionState, payload))
                 except codec.DecodeError:
                     inbox.count("decode")
-                    continue
-                prior.append(msg)
+            return prior
+
+        def start(t: float) -> sm.UavState:
+            """Join: who holds a token now, and what do the peers know already?
+
+            A UAV that starts into a running mission (a respawn) waits until a peer
+            answers, so that it does not begin as a team of one that re-flies everything.
+            """
+            late = t > LATE_JOIN_T * ctx.time_scale
+            deadline = time.monotonic() + (JOIN_WAIT_S if late else 0.0)
+            while True:
+                holders = node.alive(k.alive_all("uav"), timeout_s=STATE_QUERY_TIMEOUT)
+                prior = query_state()
+                if prior or not late or time.monotonic() > deadline or stop.is_set():
+                    break
+                stop.wait(0.1)
+            for key in holders:
+                members.token(key.rsplit("/", 1)[-1], True)
+            for peer in roster - {ctx.ident}:
+                members.tokens.setdefault(peer, False)
             members.current = members.alive(time.time())
             state, out = sm.init(cfg, t, alive=members.current, prior=prior)
-            if prior:
-                out.append(
-                    Event(
-                        agent=ctx.ident, t=t, kind="rejoin", detail=f"state from {len(prior)} peers"
-                    )
+            if late:
+                detail = (
+                    f"state from {len(prior)} peers, members={','.join(sorted(members.current))}"
                 )
+                out.append(Event(agent=ctx.ident, t=t, kind="rejoin", detail=detail))
             send(out)
             return state
 
