@@ -297,8 +297,8 @@ def main(
     )
     procs: list[AgentProc] = []
     outside = set(external or [])
-    # UAVs dial every other UAV: membership needs direct links, and a link dropped by a
-    # freeze or a cut is then re-dialled from both ends. Everyone else dials a few.
+    # UAVs dial every earlier UAV, so each pair has one dialler that re-dials a link
+    # dropped by a freeze or a cut. Everyone else dials a few.
     uav_eps = {
         ident: f"tcp/127.0.0.1:{free_port()}"
         for kind, ident in roster
@@ -310,7 +310,10 @@ def main(
         ep = uav_eps.get(ident) or f"tcp/127.0.0.1:{free_port()}"
         dial = [p.endpoint for p in procs[-DIAL_FANOUT:]]
         if kind == "uav":
-            dial += [e for u, e in uav_eps.items() if u != ident and e not in dial]
+            # Only toward earlier UAVs: two peers dialling each other at once can leave
+            # their session split for good (seen after freezes).
+            earlier = list(uav_eps)[: list(uav_eps).index(ident)]
+            dial += [uav_eps[u] for u in earlier if uav_eps[u] not in dial]
         procs.append(
             AgentProc(
                 kind,

@@ -38,7 +38,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     inbox = Inbox()
     cfg = sm.UavConfig.from_scenario(ctx.scenario, ctx.ident)
     roster = frozenset(u.id for u in ctx.scenario.uavs)
-    tokens: deque[tuple[str, bool]] = deque()
+    tokens: deque[tuple[str, bool, float]] = deque()
     holder: dict[str, sm.UavState] = {}
     lock = threading.Lock()
     with ctx.open() as node:
@@ -52,7 +52,8 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         ):
             node.subscribe(f"{k.prefix}/{expr}", inbox.push)
         node.watch_liveliness(
-            k.alive_all("uav"), lambda key, up: tokens.append((key.rsplit("/", 1)[-1], up))
+            k.alive_all("uav"),
+            lambda key, up: tokens.append((key.rsplit("/", 1)[-1], up, time.time())),
         )
 
         def serve_state(key: str, payload: bytes | None) -> bytes | None:
@@ -144,10 +145,12 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 with lock:
                     holder["s"] = first
             state = holder["s"]
-            msgs = [m for _, m in inbox.drain()]
-            for m in msgs:
+            stamped = inbox.drain_stamped()
+            msgs = [m for _, m, _ in stamped]
+            # Tokens and heartbeats in the order they arrived, with their receive times.
+            for _, m, received in stamped:
                 if isinstance(m, Heartbeat):
-                    members.heartbeat(m.uav, wall_now)
+                    members.heartbeat(m.uav, received)
             while tokens:
                 members.token(*tokens.popleft())
             alive, lost, back = members.update(wall_now)

@@ -22,6 +22,7 @@ class Membership:
     started: float
     grace: float = 3.0
     tokens: dict[str, bool] = field(default_factory=dict)
+    token_gone: dict[str, float] = field(default_factory=dict)
     last_beat: dict[str, float] = field(default_factory=dict)
     current: frozenset[str] = field(default_factory=frozenset)
     tokens_ignored_until: float = -1e300
@@ -31,10 +32,12 @@ class Membership:
         if not self.current:
             self.current = self.roster | {self.me}
 
-    def token(self, peer: str, alive: bool) -> None:
-        """A liveliness token of `peer` appeared (True) or vanished (False)."""
+    def token(self, peer: str, alive: bool, wall: float | None = None) -> None:
+        """A liveliness token of `peer` appeared (True) or vanished (False) at `wall`."""
         if peer in self.roster:
             self.tokens[peer] = alive
+            if not alive:
+                self.token_gone[peer] = float("inf") if wall is None else wall
 
     def heartbeat(self, peer: str, wall: float) -> None:
         if peer in self.roster:
@@ -44,11 +47,14 @@ class Membership:
     def is_alive(self, peer: str, wall: float) -> bool:
         if peer == self.me:
             return True
-        if self.tokens.get(peer) is False and not (
-            peer in self.trusted and wall < self.tokens_ignored_until
-        ):
-            return False
         beat = self.last_beat.get(peer)
+        # A vanished token means lost at once, unless the peer has been heard since: a
+        # token can go missing on one broken link while its heartbeats still get through.
+        gone = self.tokens.get(peer) is False and (
+            beat is None or beat <= self.token_gone.get(peer, self.started)
+        )
+        if gone and not (peer in self.trusted and wall < self.tokens_ignored_until):
+            return False
         if beat is None:
             return wall - self.started < self.grace
         return wall - beat <= self.timeout

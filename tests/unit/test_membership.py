@@ -39,9 +39,21 @@ def test_vanished_token_is_lost_at_once() -> None:
     m = team()
     m.heartbeat("uav2", 100.5)
     m.heartbeat("uav3", 100.5)
-    m.token("uav3", False)
+    m.token("uav3", False, 100.55)
     alive, lost, _ = m.update(100.6)
     assert alive == {"uav1", "uav2"} and lost == ["uav3"]
+
+
+def test_heartbeats_after_a_vanished_token_keep_the_peer() -> None:
+    """A token can go missing on one broken link while the peer is heard through others."""
+    m = team()
+    m.heartbeat("uav2", 100.5)
+    m.heartbeat("uav3", 100.5)
+    m.token("uav3", False, 100.55)
+    assert "uav3" not in m.alive(100.6)
+    m.heartbeat("uav3", 100.7)
+    assert "uav3" in m.alive(100.8)
+    assert "uav3" not in m.alive(101.8)  # and lost again once it falls silent
 
 
 def test_grace_before_first_heartbeat_then_lost() -> None:
@@ -64,10 +76,10 @@ def test_waking_from_a_freeze_does_not_lose_the_team() -> None:
     m = team()
     m.heartbeat("uav2", 100.5)
     m.heartbeat("uav3", 100.5)
-    m.token("uav3", False)
+    m.token("uav3", False, 100.55)
     m.update(100.6)  # uav3 really lost before the freeze
     # Frozen for 3 s: our own links timed out, so every token seems gone and beats are old.
-    m.token("uav2", False)
+    m.token("uav2", False, 103.9)
     m.woke(104.0)
     assert m.alive(104.1) == {"uav1", "uav2"}
     m.heartbeat("uav2", 104.2)
