@@ -109,11 +109,16 @@ def test_kill_uav_pursuing_an_alert(tmp_path: Path, scenario_copy) -> None:  # t
 
 
 def test_kill_two_at_once(tmp_path: Path, scenario_copy) -> None:  # type: ignore[no-untyped-def]
-    """uav2 and uav4 die together: the three left agree and still cover everything."""
+    """uav2 and uav4 die together: the three left agree and still cover everything.
+
+    uav4's kill comes from the scenario's [[faults]] table, uav2's from the command line."""
     path = scenario_copy("paper_5uav.toml", RESUME, stem="kill_two")
-    run = launch(
-        path, tmp_path, "fault_kill_two", "--kill", "uav2@10", "--kill", "uav4@10", *HIDE_S4
-    )
+    path.write_text(path.read_text() + '\n[[faults]]\nkind = "kill"\nagent = "uav4"\nt = 10.0\n')
+    run = launch(path, tmp_path, "fault_kill_two", "--kill", "uav2@10", *HIDE_S4)
+    assert {(f["kind"], f["agent"]) for f in run.doc["faults"]} >= {
+        ("kill", "uav2"),
+        ("kill", "uav4"),
+    }
     print_common(run, "kill uav2@10 + uav4@10")
     rest = others("uav2", "uav4")
     three = [c for c in run.doc["convergence"] if c["members"] == rest]
