@@ -77,6 +77,10 @@ def make_config(
         # Route through other peers, so that one broken peer-to-peer link (a freeze, or
         # two peers that dialled each other at once) does not split the team.
         "routing/peer": {"mode": "linkstate"},
+        # A handshake with a frozen peer (the kernel still accepts its TCP connection) must
+        # not block re-dialling for zenoh's default 10 s.
+        "transport/unicast/open_timeout": max(1000, 2 * lease_ms),
+        "transport/unicast/accept_timeout": max(1000, 2 * lease_ms),
         "transport/link/tx/lease": lease_ms,
         "transport/link/tx/keep_alive": _KEEP_ALIVES_PER_LEASE,
         "timestamping/enabled": timestamping,
