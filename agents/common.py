@@ -35,7 +35,12 @@ def add_common_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--connect", action="append", default=[], help="Zenoh locator to dial")
     ap.add_argument("--lease", type=float, default=None, help="link lease, s (default: scenario)")
     ap.add_argument("--parent", type=int, default=0, help="exit when this process is gone")
-    ap.add_argument("--rate", type=float, default=10.0, help="tick rate, Hz wall")
+    ap.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        help="tick rate, Hz wall (default: 10, more at high time scales, at most 50)",
+    )
 
 
 @dataclass
@@ -65,7 +70,7 @@ class AgentContext:
             connect=list(args.connect),
             lease=args.lease if args.lease is not None else sc.heartbeat_timeout,
             parent=args.parent,
-            rate=args.rate,
+            rate=args.rate or tick_rate(args.time_scale or sc.time_scale),
             epoch=args.epoch,
             time_scale=args.time_scale or sc.time_scale,
         )
@@ -174,6 +179,11 @@ class ErrorReporter:
                 counts["callback"] = self.node.errors
             ev = error_event(self.ident, t, counts)
             self.node.publish(self.keys.event(self.ident), codec.encode(ev))
+
+
+def tick_rate(time_scale: float) -> float:
+    """Ticks per wall second: at least one per 0.5 sim s (reaction lag), 10 to 50 Hz."""
+    return min(50.0, max(10.0, 2.0 * time_scale))
 
 
 def parent_gone(parent: int) -> bool:

@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -14,6 +15,34 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCH = ROOT / "launch"
+
+
+class Tap:
+    """An independent peer that keeps every payload of a mission with its receive wall time."""
+
+    def __init__(self, mission: str, endpoint: str) -> None:
+        from agents.node import Node, free_port, make_config
+        from swarm.keys import Keys
+
+        self.lock = threading.Lock()
+        self.seen: list[tuple[str, bytes, float]] = []
+        self.node = Node(make_config([f"tcp/127.0.0.1:{free_port()}"], [endpoint]))
+        self.node.subscribe(Keys(mission).all, self._take)
+
+    def _take(self, key: str, payload: bytes) -> None:
+        with self.lock:
+            self.seen.append((key, payload, time.time()))
+
+    def messages(self, kind: type) -> list[Any]:
+        """The decoded messages of one type, in arrival order."""
+        from swarm import codec
+
+        with self.lock:
+            out = [codec.decode(p) for _, p, _ in self.seen]
+        return [m for m in out if isinstance(m, kind)]
+
+    def close(self) -> None:
+        self.node.close()
 
 
 def swarm_cmd(*args: str) -> list[str]:

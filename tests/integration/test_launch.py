@@ -10,42 +10,27 @@ import json
 import os
 import signal
 import subprocess
-import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from agents.node import Node, free_port, make_config
-from swarm import codec
+from agents.node import free_port
+from schemas.messages import Alert, Detection
 from swarm.cli import load_scenario
-from swarm.keys import Keys
 from swarm.partition import compute
 from swarm.uav import grid_of
 
-from .conftest import LAUNCH, ROOT, agent_pids, run_launch, start_launch, swarm_cmd, wait_for_agents
-
-
-class Listener:
-    """An independent peer that records every detection and alert of one mission."""
-
-    def __init__(self, mission: str, endpoint: str) -> None:
-        self.keys = Keys(mission)
-        self.lock = threading.Lock()
-        self.detections: list = []
-        self.alerts: list = []
-        port = free_port()
-        self.node = Node(make_config([f"tcp/127.0.0.1:{port}"], [endpoint]))
-        self.node.subscribe(f"{self.keys.prefix}/uav/*/detection", self._take)
-        self.node.subscribe(f"{self.keys.prefix}/observer/*/alert", self._take)
-
-    def _take(self, key: str, payload: bytes) -> None:
-        msg = codec.decode(payload)
-        with self.lock:
-            (self.detections if "detection" in key else self.alerts).append(msg)
-
-    def close(self) -> None:
-        self.node.close()
+from .conftest import (
+    LAUNCH,
+    ROOT,
+    Tap,
+    agent_pids,
+    run_launch,
+    start_launch,
+    swarm_cmd,
+    wait_for_agents,
+)
 
 
 @pytest.mark.parametrize("name", ["paper_3uav", "paper_4uav", "paper_5uav"])
@@ -54,7 +39,7 @@ def test_paper_team_missions(name: str, tmp_path: Path) -> None:
     sc = load_scenario(path)
     mission = f"{name}_{os.getpid()}"
     ep = f"tcp/127.0.0.1:{free_port()}"
-    listener = Listener(mission, ep)
+    listener = Tap(mission, ep)
     try:
         doc, proc = run_launch(
             path, tmp_path, "--time-scale", "20", "--mission", mission, "--listen", ep
@@ -68,7 +53,7 @@ def test_paper_team_missions(name: str, tmp_path: Path) -> None:
     assert set(alerted) == scheduled
     print(f"\n{name}: end {doc['end_reason']} at t={doc['sim_time']}s, wall {doc['wall_time']}s")
     for sid, s in alerted.items():
-        lkp = next(a.lkp for a in listener.alerts if a.survivor == sid)
+        lkp = next(a.lkp for a in listener.messages(Alert) if a.survivor == sid)
         owner = part.owner_at(*lkp)
         print(f"  {sid}: alert t={s['t_alert']}, found by {s['found_by']} at t={s['t_found']}")
         assert s["found"], f"{sid} was alerted but not found"
@@ -76,7 +61,7 @@ def test_paper_team_missions(name: str, tmp_path: Path) -> None:
         assert s["t_found"] > s["t_alert"]
     # The summary agrees with what the UAV processes published.
     published = {}
-    for d in listener.detections:
+    for d in listener.messages(Detection):
         if d.survivor not in published or d.t_seen < published[d.survivor].t_seen:
             published[d.survivor] = d
     for s in doc["survivors"]:

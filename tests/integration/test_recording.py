@@ -6,37 +6,18 @@ import json
 import os
 import signal
 import subprocess
-import threading
 import time
 from collections import Counter
 from pathlib import Path
 
 import jsonschema
 
-from agents.node import Node, free_port, make_config
+from agents.node import free_port
 from schemas.messages import MESSAGE_TYPES, Liveliness
 from swarm import codec
-from swarm.keys import Keys
 from swarm.tools import recording
 
-from .conftest import LAUNCH, ROOT, agent_pids, run_launch, start_launch, swarm_cmd
-
-
-class Tap:
-    """An independent peer that keeps every payload of a mission with its receive wall time."""
-
-    def __init__(self, mission: str, endpoint: str) -> None:
-        self.lock = threading.Lock()
-        self.seen: list[tuple[str, bytes, float]] = []
-        self.node = Node(make_config([f"tcp/127.0.0.1:{free_port()}"], [endpoint]))
-        self.node.subscribe(Keys(mission).all, self._take)
-
-    def _take(self, key: str, payload: bytes) -> None:
-        with self.lock:
-            self.seen.append((key, payload, time.time()))
-
-    def close(self) -> None:
-        self.node.close()
+from .conftest import LAUNCH, ROOT, Tap, agent_pids, run_launch, start_launch, swarm_cmd
 
 
 def read_file(path: str | Path) -> recording.Recording:
