@@ -1,8 +1,17 @@
 """The scenario file: a mission's environment, agents, strategy and faults.
 
 Types and ranges are checked by msgspec while decoding; checks that relate
-fields to each other (positions inside the area, unique ids) live in
-`swarm.scenario`, which turns every failure into one line naming the field.
+fields to each other (positions inside the area, unique ids, home spacing) live
+in `swarm.scenario`, which turns every failure into one line naming the field.
+
+Ranges: lengths, speeds, durations and rates are > 0 wherever 0 would make the
+mission meaningless (area, cell, UAV speed, altitude, footprint, endurance,
+time scale, timeout, heartbeat timeout); >= 0 where 0 means something (a
+survivor's speed 0: it stays put; observer radius 0: scheduled alerts only;
+noise 0: exact reports; respawn delay 0: at once; times t = 0: at the start).
+The camera FOV lies strictly inside (0, 180) degrees, bearings in [0, 360),
+angular noise (a standard deviation) in [0, 180]. The seed is a non-negative
+64-bit integer (what numpy's generators accept, TOML's integer range).
 """
 
 from __future__ import annotations
@@ -18,6 +27,9 @@ Positive = Annotated[float, Meta(gt=0.0)]
 NonNeg = Annotated[float, Meta(ge=0.0)]
 Point = tuple[float, float]
 Bearing = Annotated[float, Meta(ge=0.0, lt=360.0, description="compass bearing, deg")]
+Fov = Annotated[float, Meta(gt=0.0, lt=180.0, description="full camera FOV, deg")]
+AngleNoise = Annotated[float, Meta(ge=0.0, le=180.0, description="bearing noise std, deg")]
+Seed = Annotated[int, Meta(ge=0, le=2**63 - 1)]
 
 
 class _Spec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -33,13 +45,16 @@ class Environment(_Spec, frozen=True):
 
 
 class UavSpec(_Spec, frozen=True):
-    """One UAV: home (its Voronoi generator), flight and camera parameters."""
+    """One UAV: home (its Voronoi generator), flight and camera parameters.
+
+    Homes must be at least `swarm.scenario.MIN_HOME_SEPARATION` (0.5 m) apart.
+    """
 
     id: Id
     home: Point
     speed: Positive
     altitude: Positive = 2.0
-    fov_deg: Annotated[float, Meta(gt=0.0, lt=180.0)] = 45.0
+    fov_deg: Fov = 45.0
     footprint_m: Positive | None = None
     endurance: Positive = 1800.0
     after_find: Literal["resume", "return"] = "resume"
@@ -72,11 +87,14 @@ class ObserverSpec(_Spec, frozen=True):
     radius: NonNeg = 0.0
     alerts: list[ScheduledAlert] = []
     noise_m: NonNeg = 0.0
-    noise_deg: NonNeg = 0.0
+    noise_deg: AngleNoise = 0.0
 
 
 class Fault(_Spec, frozen=True):
-    """An injected fault: kill at `t`, or freeze/cut at `t` for `duration` wall s."""
+    """An injected fault: kill at `t`, or freeze/cut at `t` for `duration` wall s.
+
+    A freeze or cut needs `duration` > 0; a kill takes none (0, the default).
+    """
 
     kind: Literal["kill", "freeze", "cut"]
     agent: Id
@@ -89,7 +107,9 @@ class MonteCarlo(_Spec, frozen=True):
 
     observers: Annotated[int, Meta(ge=0)] = 30
     observer_radius: NonNeg = 30.0
-    survivor_speeds: list[NonNeg] = msgspec.field(default_factory=lambda: [0.6, 2.0])
+    survivor_speeds: Annotated[list[NonNeg], Meta(min_length=1)] = msgspec.field(
+        default_factory=lambda: [0.6, 2.0]
+    )
 
 
 class Scenario(_Spec, frozen=True):
@@ -105,6 +125,6 @@ class Scenario(_Spec, frozen=True):
     time_scale: Positive = 1.0
     timeout: Positive = 600.0
     heartbeat_timeout: Positive = 1.0
-    seed: int = 0
+    seed: Seed = 0
     montecarlo: MonteCarlo | None = None
     description: str = ""

@@ -1,7 +1,9 @@
 """Parse and validate scenario files; every failure names its field.
 
 `parse` takes the file's bytes (the caller reads the file), so the core stays
-free of I/O and tests can feed bytes directly.
+free of I/O and tests can feed bytes directly. Whatever the bytes, `parse`
+either returns a Scenario or raises ScenarioError; a file that is not a TOML
+document at all (binary, JSON, empty, too deeply nested) has the path `<file>`.
 """
 
 from __future__ import annotations
@@ -24,12 +26,26 @@ class ScenarioError(ValueError):
         self.message = message
 
 
+# UAVs take off from their homes, and the homes are the Voronoi generators. Two homes
+# nearer than this would put two airframes (a small quadrotor spans about 0.5 m) on
+# one spot, and split the area along a sliver-thin border that hangs on round-off.
+# It is a fixed distance, not "one grid cell": the cell may be derived from the UAVs'
+# footprints (tens of metres) and the partition is well defined at any spacing above
+# zero; what must not happen is two UAVs starting on top of each other.
+MIN_HOME_SEPARATION = 0.5  # m
+
 _FIELD = re.compile(r"^Object (?:contains unknown|missing required) field `([^`]+)`")
 _AT = re.compile(r"^(?P<msg>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
 
 
 def parse(data: bytes | str, name: str = "scenario") -> Scenario:
     """Decode and validate a scenario TOML document; `name` is the default mission id."""
+    if isinstance(data, str):
+        data = data.removeprefix("\ufeff")
+    else:
+        data = data.removeprefix(b"\xef\xbb\xbf")  # a UTF-8 byte-order mark
+    if not data.strip():
+        raise ScenarioError("<file>", "empty file, not a scenario")
     try:
         scenario = msgspec.toml.decode(data, type=Scenario)
     except msgspec.ValidationError as exc:
@@ -43,6 +59,12 @@ def parse(data: bytes | str, name: str = "scenario") -> Scenario:
         raise ScenarioError(path or "<root>", msg) from None
     except msgspec.DecodeError as exc:
         raise ScenarioError("<file>", f"not a valid TOML document ({exc})") from None
+    except UnicodeError as exc:  # a str holding lone surrogates
+        raise ScenarioError("<file>", f"not a valid TOML document ({exc})") from None
+    except RecursionError:  # the TOML parser recurses into nested arrays and tables
+        raise ScenarioError(
+            "<file>", "not a scenario: arrays or tables nested too deeply"
+        ) from None
     if scenario.mission is None:
         stem = re.sub(r"[^A-Za-z0-9_-]", "_", name)[:32] or "mission"
         scenario = msgspec.structs.replace(scenario, mission=stem)
@@ -94,14 +116,17 @@ def validate(s: Scenario) -> None:
     _check_unique("uavs", (u.id for u in s.uavs), taken)
     _check_unique("survivors", (v.id for v in s.survivors), taken)
     _check_unique("observers", (o.id for o in s.observers), taken)
-    homes: dict[tuple[float, float], int] = {}
     for k, u in enumerate(s.uavs):
         _check_point(f"uavs[{k}].home", u.home, w, h)
-        if u.home in homes:
-            raise ScenarioError(
-                f"uavs[{k}].home", f"{_fmt(u.home)} is also uavs[{homes[u.home]}].home"
-            )
-        homes[u.home] = k
+        for j, other in enumerate(s.uavs[:k]):
+            gap = math.dist(u.home, other.home)
+            if gap < MIN_HOME_SEPARATION:
+                where = "is also" if gap == 0 else f"is {gap:.3g} m from"
+                raise ScenarioError(
+                    f"uavs[{k}].home",
+                    f"{_fmt(u.home)} {where} uavs[{j}].home {_fmt(other.home)}; "
+                    f"homes must be at least {MIN_HOME_SEPARATION:g} m apart",
+                )
     for k, v in enumerate(s.survivors):
         _check_point(f"survivors[{k}].start", v.start, w, h)
     survivor_ids = {v.id for v in s.survivors}
@@ -118,3 +143,7 @@ def validate(s: Scenario) -> None:
             raise ScenarioError(f"faults[{k}].agent", f"unknown agent {f.agent!r}")
         if f.kind in ("freeze", "cut") and f.duration <= 0:
             raise ScenarioError(f"faults[{k}].duration", f"a {f.kind} needs a duration > 0")
+        if f.kind == "kill" and f.duration != 0:
+            raise ScenarioError(
+                f"faults[{k}].duration", "a kill takes no duration (a freeze or cut does)"
+            )

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-from swarm.scenario import ScenarioError, parse
+from swarm.scenario import MIN_HOME_SEPARATION, ScenarioError, parse
 
 LAUNCH = sorted((Path(__file__).resolve().parents[2] / "launch").glob("*.toml"))
 
@@ -260,6 +263,147 @@ BAD = [
     ("home-inf", edit("home = [0.0, 19.0]", "home = [0.0, inf]"), "uavs[1].home[1]", None),
     ("width-inf", edit("width = 20.0", "width = inf"), "environment.width", None),
     ("timeout-nan", edit("timeout = 300.0", "timeout = nan"), "timeout", None),
+    # sizes, speeds, durations: > 0 where 0 is meaningless
+    ("cell-zero", edit("cell = 1.0", "cell = 0.0"), "environment.cell", None),
+    ("cell-negative", edit("cell = 1.0", "cell = -1.0"), "environment.cell", None),
+    ("altitude-zero", edit("altitude = 2.0", "altitude = 0.0"), "uavs[0].altitude", None),
+    ("footprint-zero", edit("footprint_m = 1.2", "footprint_m = 0"), "uavs[0].footprint_m", None),
+    ("endurance-zero", edit("endurance = 1800.0", "endurance = 0.0"), "uavs[0].endurance", None),
+    (
+        "respawn-delay-negative",
+        edit("respawn_delay = 1.0", "respawn_delay = -1.0"),
+        "uavs[0].respawn_delay",
+        None,
+    ),
+    ("timeout-zero", edit("timeout = 300.0", "timeout = 0"), "timeout", None),
+    (
+        "heartbeat-timeout-zero",
+        edit("heartbeat_timeout = 1.0", "heartbeat_timeout = 0.0"),
+        "heartbeat_timeout",
+        None,
+    ),
+    ("time-scale-negative", edit("time_scale = 10.0", "time_scale = -2.0"), "time_scale", None),
+    (
+        "observer-radius-negative",
+        edit("radius = 3.0", "radius = -3.0"),
+        "observers[0].radius",
+        None,
+    ),
+    ("noise-m-negative", edit("noise_m = 0.1", "noise_m = -0.1"), "observers[0].noise_m", None),
+    (
+        "noise-deg-over-180",
+        edit("noise_deg = 2.0", "noise_deg = 181.0"),
+        "observers[0].noise_deg",
+        "<= 180",
+    ),
+    ("alert-t-negative", edit("t = 5.0,", "t = -5.0,"), "observers[0].alerts[0].t", None),
+    ("fault-t-negative", edit("t = 30.0", "t = -1.0"), "faults[0].t", None),
+    ("kill-with-duration", edit('kind = "freeze"', 'kind = "kill"'), "faults[0].duration", "kill"),
+    (
+        "mc-observers-negative",
+        edit("observers = 30", "observers = -1"),
+        "montecarlo.observers",
+        None,
+    ),
+    (
+        "mc-observers-float",
+        edit("observers = 30", "observers = 2.5"),
+        "montecarlo.observers",
+        "int",
+    ),
+    (
+        "mc-speeds-empty",
+        edit("survivor_speeds = [0.6, 2.0]", "survivor_speeds = []"),
+        "montecarlo.survivor_speeds",
+        None,
+    ),
+    (
+        "mc-speed-negative",
+        edit("survivor_speeds = [0.6, 2.0]", "survivor_speeds = [0.6, -2.0]"),
+        "montecarlo.survivor_speeds[1]",
+        None,
+    ),
+    (
+        "seed-negative",
+        edit("heartbeat_timeout = 1.0", "heartbeat_timeout = 1.0\nseed = -1"),
+        "seed",
+        None,
+    ),
+    (
+        "seed-huge",
+        edit("heartbeat_timeout = 1.0", "heartbeat_timeout = 1.0\nseed = 99999999999999999999"),
+        "seed",
+        None,
+    ),
+    # angles
+    ("fov-negative", edit("fov_deg = 45.0", "fov_deg = -5.0"), "uavs[0].fov_deg", None),
+    ("fov-over-180", edit("fov_deg = 45.0", "fov_deg = 270.0"), "uavs[0].fov_deg", None),
+    (
+        "bearing-negative",
+        edit("bearing_deg = 180.0", "bearing_deg = -90.0"),
+        "survivors[0].bearing_deg",
+        None,
+    ),
+    # ids and homes
+    (
+        "duplicate-uav-observer",
+        edit('id = "obs1"', 'id = "uav1"'),
+        "observers[0].id",
+        "also uavs[0]",
+    ),
+    (
+        "homes-too-close",
+        edit("home = [19.0, 19.0]", "home = [0.3, 18.8]"),
+        "uavs[2].home",
+        "from uavs[1].home (0, 19); homes must be at least 0.5 m apart",
+    ),
+    (
+        "homes-close-to-first",
+        edit("home = [0.0, 19.0]", "home = [0.2, 0.2]"),
+        "uavs[1].home",
+        "uavs[0].home",
+    ),
+    # wrong types and shapes
+    ("wrong-type-bool", edit("speed = 1.6", "speed = true"), "uavs[1].speed", "bool"),
+    ("wrong-type-id", edit('id = "uav2"', "id = 2"), "uavs[1].id", "int"),
+    ("wrong-type-date", edit("speed = 1.6", "speed = 2024-01-01"), "uavs[1].speed", "date"),
+    (
+        "list-for-table",
+        edit(
+            "[environment]\nwidth = 20.0\nheight = 20.0\ncell = 1.0\n",
+            "environment = [20.0, 20.0]\n",
+        ),
+        "environment",
+        "array",
+    ),
+    (
+        "table-for-list",
+        BASE.replace("[[uavs]]", "[uavs]", 1).split("[[uavs]]")[0],
+        "uavs",
+        "object",
+    ),
+    ("table-for-number", edit("speed = 1.5", "speed = { value = 1.5 }"), "uavs[0].speed", None),
+    (
+        "unknown-key-alert",
+        edit("bearing_deg = 90.0 }", "bearing_deg = 90.0, bearng = 1.0 }"),
+        "observers[0].alerts[0].bearng",
+        "bearng",
+    ),
+    ("unknown-section", BASE + "\n[enviroment]\nwidth = 1.0\n", "enviroment", "enviroment"),
+    # not a TOML document at all
+    ("empty", "", "<file>", "empty"),
+    ("blank", " \n\t\n", "<file>", "empty"),
+    ("json", json.dumps({"environment": {"width": 20.0, "height": 20.0}}), "<file>", "TOML"),
+    ("garbage-bytes", bytes(range(256)), "<file>", None),
+    ("nul-bytes", b"\x00" * 64, "<file>", None),
+    (
+        "directory-listing",
+        "total 8\ndrwxr-xr-x 2 user user 4096 Jan 1 00:00 launch/\n",
+        "<file>",
+        None,
+    ),
+    ("latin-1", "description = 'caf\xe9'\n".encode("latin-1"), "<file>", "utf-8"),
+    ("deep-nesting", "x = " + "[" * 5000 + "]" * 5000, "<file>", "nested"),
 ]
 
 
@@ -325,3 +469,108 @@ def test_error_carries_message_and_path():
     assert err.path == "uavs[2].home"
     assert err.message == "(30, 19) is outside the 20 x 20 m environment"
     assert str(err) == "uavs[2].home: (30, 19) is outside the 20 x 20 m environment"
+
+
+def test_homes_at_the_minimum_separation_are_fine():
+    assert MIN_HOME_SEPARATION == 0.5
+    s = parse(edit("home = [19.0, 19.0]", "home = [0.0, 18.5]").encode())
+    assert s.uavs[2].home == (0.0, 18.5)
+
+
+@pytest.mark.parametrize(
+    "old,new",
+    [
+        ("speed = 0.5", "speed = 0.0"),  # a survivor that stays put
+        ("radius = 3.0", "radius = 0.0"),  # scheduled alerts only
+        ("noise_m = 0.1", "noise_m = 0.0"),
+        ("noise_deg = 2.0", "noise_deg = 180.0"),
+        ("respawn_delay = 1.0", "respawn_delay = 0.0"),
+        ("t = 5.0,", "t = 0.0,"),
+        ("observers = 30", "observers = 0"),
+        ("fov_deg = 45.0", "fov_deg = 179.9"),
+        ("speed = 1.5", "speed = 2"),  # an integer where a float is expected
+        ("bearing_deg = 180.0", "bearing_deg = 0.0"),
+    ],
+)
+def test_boundary_values_that_mean_something_are_accepted(old, new):
+    parse(edit(old, new).encode())
+
+
+def test_byte_order_mark_is_accepted():
+    assert parse(b"\xef\xbb\xbf" + BASE.encode()).mission == "base"
+    assert parse("\ufeff" + BASE).mission == "base"
+
+
+def test_kill_without_duration_is_fine():
+    s = parse(edit('kind = "freeze"', 'kind = "kill"', "duration = 2.0\n", ""))
+    assert s.faults[0].kind == "kill" and s.faults[0].duration == 0.0
+
+
+# --------------------------------------------------------------------------- properties
+# Whatever the input, `parse` returns a Scenario or raises ScenarioError, nothing else.
+
+FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def _parse_or_reject(data: bytes | str) -> None:
+    try:
+        parse(data, "fuzz")
+    except ScenarioError as exc:
+        assert exc.path  # every rejection names a field, or <root>, or <file>
+
+
+@FUZZ
+@given(st.binary(max_size=2000))
+def test_arbitrary_bytes_raise_only_scenario_error(data):
+    _parse_or_reject(data)
+
+
+@FUZZ
+@given(st.text(max_size=2000))
+def test_arbitrary_text_raises_only_scenario_error(text):
+    _parse_or_reject(text)
+
+
+@FUZZ
+@given(st.binary(max_size=64), st.integers(0, len(BASE)), st.integers(0, 64))
+def test_corrupted_base_raises_only_scenario_error(junk, at, cut):
+    data = BASE.encode()
+    _parse_or_reject(data[:at] + junk + data[at + cut :])
+
+
+def _toml(value: object) -> str:
+    """An inline TOML rendering of a JSON-like value."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return {"nan": "nan", "inf": "inf", "-inf": "-inf"}.get(str(value), repr(value))
+    if isinstance(value, (int, str)):
+        return json.dumps(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    assert isinstance(value, dict)
+    return "{" + ", ".join(f"{json.dumps(k)} = {_toml(v)}" for k, v in value.items()) + "}"
+
+
+TOML_VALUES = st.recursive(
+    st.booleans() | st.integers(-(2**70), 2**70) | st.floats() | st.text(max_size=10),
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=3)
+    ),
+    max_leaves=8,
+)
+ASSIGNMENTS = [
+    line.split(" = ", 1)[0]
+    for line in BASE.splitlines()
+    if " = " in line and not line.startswith("alerts")
+]
+
+
+@FUZZ
+@given(st.sampled_from(sorted(set(ASSIGNMENTS))), TOML_VALUES, st.integers(0, 2))
+def test_any_value_in_any_field_raises_only_scenario_error(key, value, which):
+    lines = BASE.splitlines()
+    hits = [k for k, line in enumerate(lines) if line.startswith(f"{key} = ")]
+    k = hits[which % len(hits)]
+    lines[k] = f"{key} = {_toml(value)}"
+    _parse_or_reject("\n".join(lines) + "\n")
