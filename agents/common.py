@@ -22,6 +22,11 @@ from schemas.scenario import Scenario
 from swarm import codec
 from swarm.keys import Keys
 from swarm.scenario import parse
+from swarm.validate import Limits, Rejected, Validator
+
+# A Start whose epoch is this far from our wall clock is junk or a replay from another day.
+START_SKEW_S = 3600.0
+REPORT_PERIOD = 1.0
 
 
 def add_common_args(ap: argparse.ArgumentParser) -> None:
@@ -81,19 +86,43 @@ class AgentContext:
 
 @dataclass
 class Inbox:
-    """Collects decoded messages from zenoh callbacks; bad payloads are counted, never raised."""
+    """Collects checked messages from zenoh callbacks; bad payloads are counted per reason.
 
+    Every payload goes through the mission's Validator (size, type for the key,
+    sender, finite numbers, in-area positions, time window, replays) at the
+    receiver's sim time; nothing a sender does can raise out of `push`.
+    """
+
+    validator: Validator
+    now: Callable[[], float | None] = lambda: None
     items: deque[tuple[str, Message, float]] = field(default_factory=deque)
     errors: Counter[str] = field(default_factory=Counter)
     lock: threading.Lock = field(default_factory=threading.Lock)
+    check_lock: threading.Lock = field(default_factory=threading.Lock)
+
+    @classmethod
+    def for_mission(cls, ctx: AgentContext, clock: Clock | None = None) -> Inbox:
+        limits = Limits.for_scenario(ctx.scenario, ctx.time_scale)
+        now: Callable[[], float | None] = (
+            (lambda: None) if clock is None else (lambda: clock.now_or_none())
+        )
+        return cls(Validator(ctx.scenario, ctx.keys, limits), now)
+
+    def accept(self, key: str, payload: bytes) -> Message | None:
+        """The checked message, or None after counting why it was dropped."""
+        try:
+            with self.check_lock:
+                return self.validator.check(key, payload, self.now())
+        except Rejected as exc:
+            self.count(exc.reason)
+        except Exception:  # a validator bug must not take the agent down either
+            self.count("internal")
+        return None
 
     def push(self, key: str, payload: bytes) -> None:
-        try:
-            msg = codec.decode(payload)
-        except codec.DecodeError:
-            self.count("decode")
-            return
-        self.items.append((key, msg, time.time()))
+        msg = self.accept(key, payload)
+        if msg is not None:
+            self.items.append((key, msg, time.time()))
 
     def drain(self) -> list[tuple[str, Message]]:
         return [(key, msg) for key, msg, _ in self.drain_stamped()]
@@ -108,6 +137,10 @@ class Inbox:
     def count(self, reason: str) -> None:
         with self.lock:
             self.errors[reason] += 1
+
+    def counts(self) -> Counter[str]:
+        with self.lock:
+            return Counter(self.errors)
 
     def error_total(self) -> int:
         with self.lock:
@@ -124,11 +157,15 @@ class Clock:
         if epoch is not None:
             self._ready.set()
 
-    def on_start(self, msg: Start) -> None:
+    def on_start(self, msg: Start) -> bool:
+        """Take the first plausible Start; False if it was implausible (and ignored)."""
+        if abs(msg.epoch - time.time()) > START_SKEW_S:
+            return False
         if self.epoch is None:
             self.epoch = msg.epoch
             self.time_scale = msg.time_scale
             self._ready.set()
+        return True
 
     def wait_ready(self, stop: threading.Event, timeout: float = 120.0) -> bool:
         deadline = time.monotonic() + timeout
@@ -141,6 +178,10 @@ class Clock:
         assert self.epoch is not None
         return (time.time() - self.epoch) * self.time_scale
 
+    def now_or_none(self) -> float | None:
+        """Sim time, or None before the epoch is known (receivers then skip time checks)."""
+        return None if self.epoch is None else max(self.now(), 0.0)
+
     def wall_until(self, t_sim: float) -> float:
         """Wall seconds from now until sim time t_sim."""
         assert self.epoch is not None
@@ -151,33 +192,33 @@ def follow_start(node: Node, keys: Keys, clock: Clock, inbox: Inbox) -> None:
     """Take the epoch from the launcher's Start message unless `--epoch` gave it."""
 
     def on_start(key: str, payload: bytes) -> None:
-        try:
-            msg = codec.decode_as(Start, payload)
-        except codec.DecodeError:
-            inbox.count("decode")
-            return
-        clock.on_start(msg)
+        msg = inbox.accept(key, payload)
+        if isinstance(msg, Start) and not clock.on_start(msg):
+            inbox.count("stale")
 
     node.subscribe(keys.start, on_start)
 
 
 class ErrorReporter:
-    """Publishes an Event when the decode-error count changes, at most once per second."""
+    """Publishes a `dropped` Event with per-reason counts when they change, at most 1/s."""
 
     def __init__(self, node: Node, keys: Keys, ident: str, inbox: Inbox) -> None:
         self.node, self.keys, self.ident, self.inbox = node, keys, ident, inbox
         self.reported = 0
         self.last = -1e9
 
+    def counts(self) -> Counter[str]:
+        counts = self.inbox.counts()
+        if self.node.errors:
+            counts["callback"] = self.node.errors
+        return counts
+
     def tick(self, t: float) -> None:
         total = self.inbox.error_total() + self.node.errors
         now = time.monotonic()
-        if total != self.reported and now - self.last >= 1.0:
+        if total != self.reported and now - self.last >= REPORT_PERIOD:
             self.reported, self.last = total, now
-            counts = Counter(self.inbox.errors)
-            if self.node.errors:
-                counts["callback"] = self.node.errors
-            ev = error_event(self.ident, t, counts)
+            ev = error_event(self.ident, t, self.counts())
             self.node.publish(self.keys.event(self.ident), codec.encode(ev))
 
 
@@ -191,8 +232,21 @@ def parent_gone(parent: int) -> bool:
 
 
 def error_event(ident: str, t: float, counts: Counter[str]) -> Event:
-    detail = " ".join(f"{k}={v}" for k, v in sorted(counts.items()))
-    return Event(agent=ident, t=max(t, 0.0), kind="decode_errors", detail=detail)
+    """Cumulative drop counts, e.g. `total=12 decode=7 spoofed=5`."""
+    detail = " ".join(
+        [f"total={sum(counts.values())}"] + [f"{k}={v}" for k, v in sorted(counts.items())]
+    )
+    return Event(agent=ident, t=max(t, 0.0), kind="dropped", detail=detail)
+
+
+def parse_counts(detail: str) -> dict[str, int]:
+    """The counts of a `dropped` Event's detail."""
+    out: dict[str, int] = {}
+    for part in detail.split():
+        k, _, v = part.partition("=")
+        if v.isdigit():
+            out[k] = int(v)
+    return out
 
 
 def run_loop(

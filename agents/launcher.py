@@ -42,6 +42,7 @@ from swarm.coverage import from_runs
 from swarm.grid import Cell
 from swarm.keys import Keys
 from swarm.uav import grid_of
+from swarm.validate import Limits, Validator
 
 STOP_GRACE_S = 3.0
 SETUP_TIMEOUT_S = 90.0
@@ -131,6 +132,7 @@ class Tracker:
                 "wbe_start",
                 "wbe_exhausted",
                 "decode_errors",
+                "dropped",
                 "membership",
                 "rejoin",
             ):
@@ -376,7 +378,9 @@ def main(
     frozen: set[str] = set()
     by_id = {p.ident: p for p in procs}
     own = listen or [f"tcp/127.0.0.1:{free_port()}"]
-    inbox = Inbox()
+    # The launcher is a receiver too: it checks what it hears at its sim time once started.
+    clock_t: list[float | None] = [None]
+    inbox = Inbox(Validator(scenario, keys, Limits.for_scenario(scenario, ts)), lambda: clock_t[0])
     tr = Tracker(scenario)
     tty = out.isatty()
     wall0 = time.monotonic()
@@ -435,6 +439,7 @@ def main(
                 last_start = now
                 node.publish(keys.start, codec.encode(start))
             tr.t = max(0.0, (time.time() - epoch) * ts)
+            clock_t[0] = tr.t
             for key, msg, wall in inbox.drain_stamped():
                 tr.take(key, msg)
                 if isinstance(msg, (Heartbeat, Partition)):

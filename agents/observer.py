@@ -18,7 +18,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     spec = next(o for o in ctx.scenario.observers if o.id == ctx.ident)
     index = [o.id for o in ctx.scenario.observers].index(ctx.ident)
     clock = Clock(ctx.epoch, ctx.time_scale)
-    inbox = Inbox()
+    inbox = Inbox.for_mission(ctx, clock)
     with ctx.open() as node:
         follow_start(node, k, clock, inbox)
         node.subscribe(f"{k.prefix}/survivor/*/truth", inbox.push)

@@ -30,8 +30,8 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
     """Record until stopped; returns 0 after writing the summary."""
     k = ctx.keys
     queue: deque[tuple[str, bytes, int]] = deque()
-    inbox = Inbox()
     clock = Clock(ctx.epoch, ctx.time_scale)
+    inbox = Inbox.for_mission(ctx, clock)
     scene = SceneBuilder(ctx.scenario)
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("wb") as stream, ctx.open() as node:
@@ -58,16 +58,20 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
         def drain() -> None:
             while queue:
                 key, data, log_ns = queue.popleft()
-                try:
-                    msg = codec.decode(data)
-                except codec.DecodeError:
-                    inbox.count("decode")
+                # Liveliness records are made here; everything else came off the bus.
+                msg = (
+                    codec.decode_as(Liveliness, data)
+                    if "/@alive/" in key
+                    else inbox.accept(key, data)
+                )
+                if msg is None:
                     continue
                 t = getattr(msg, "t", 0.0)
                 publish_ns = 0 if isinstance(msg, Liveliness) else int(t * 1e9)
                 writer.write(key, type(msg).__name__, data, log_ns, publish_ns)
-                if isinstance(msg, Start):
-                    clock.on_start(msg)
+                if isinstance(msg, Start) and not clock.on_start(msg):
+                    inbox.count("stale")
+                    continue
                 scene.take(msg)
 
         while not stop.is_set() and not parent_gone(ctx.parent):
@@ -94,7 +98,7 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
     usage = resource.getrusage(resource.RUSAGE_SELF)
     print(
         f"recorder: {writer.count} messages, {writer.bytes} message bytes, "
-        f"{out.stat().st_size} file bytes, {inbox.error_total()} undecodable, "
+        f"{out.stat().st_size} file bytes, {inbox.error_total()} dropped {dict(inbox.counts())}, "
         f"cpu {usage.ru_utime + usage.ru_stime:.2f} s -> {out}",
         file=sys.stderr,
     )

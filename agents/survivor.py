@@ -19,7 +19,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     path = sm.track(spec, env.width, env.height)
     clock = Clock(ctx.epoch, ctx.time_scale)
     with ctx.open() as node:
-        follow_start(node, k, clock, Inbox())
+        follow_start(node, k, clock, Inbox.for_mission(ctx, clock))
         node.liveliness_token(k.alive("survivor", ctx.ident))
         if not clock.wait_ready(stop):
             return 0 if stop.is_set() else 1

@@ -35,7 +35,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     """Fly one UAV until stopped. Publishes pose 10 Hz, heartbeat 5 Hz, coverage 1 Hz (wall)."""
     k = ctx.keys
     clock = Clock(ctx.epoch, ctx.time_scale)
-    inbox = Inbox()
+    inbox = Inbox.for_mission(ctx, clock)
     cfg = sm.UavConfig.from_scenario(ctx.scenario, ctx.ident)
     roster = frozenset(u.id for u in ctx.scenario.uavs)
     tokens: deque[tuple[str, bool, float]] = deque()
@@ -100,10 +100,9 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             for key, payload in node.get(f"{k.prefix}/state/*", timeout_s=STATE_QUERY_TIMEOUT):
                 if key == k.state(ctx.ident):
                     continue
-                try:
-                    prior.append(codec.decode_as(MissionState, payload))
-                except codec.DecodeError:
-                    inbox.count("decode")
+                msg = inbox.accept(key, payload)
+                if isinstance(msg, MissionState):
+                    prior.append(msg)
             return prior
 
         def start(t: float) -> sm.UavState:

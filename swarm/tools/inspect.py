@@ -19,6 +19,7 @@ TIMELINE_KINDS = {
     "repartition",
     "membership",
     "decode_errors",
+    "dropped",
     "target_found_by_peer",
     "fault",
     "rejoin",

@@ -1,0 +1,212 @@
+"""Seeded hostile traffic for a mission's keys: what `swarm agent noise` sends.
+
+Every payload made here is meant to be dropped by a receiver's Validator, each
+kind for its own reason, so a flood can load a mission without steering it.
+(A well-formed message from a roster id on its own key cannot be told from the
+real thing without `--secure`; that is not noise, it is forgery.) Pure: the
+caller passes in sim time and what it captured for replays.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import msgspec
+
+from schemas.messages import (
+    Alert,
+    Detection,
+    Event,
+    Heartbeat,
+    Message,
+    Partition,
+    Plan,
+    Pose,
+    SurvivorState,
+)
+from schemas.scenario import Scenario
+from swarm import codec
+from swarm.keys import Keys
+from swarm.validate import Limits, sender_of
+
+KINDS = (
+    "bytes",
+    "wrong_type",
+    "non_finite",
+    "out_of_area",
+    "spoofed",
+    "stale",
+    "future",
+    "replay",
+    "huge",
+)
+"""Noise kinds, each aimed at one Validator reason (replay: `stale`/`replay`)."""
+
+# What each kind should be dropped for.
+EXPECTED: dict[str, frozenset[str]] = {
+    "bytes": frozenset({"decode", "size"}),
+    "wrong_type": frozenset({"wrong_type"}),
+    "non_finite": frozenset({"non_finite", "decode"}),
+    "out_of_area": frozenset({"out_of_area"}),
+    "spoofed": frozenset({"spoofed", "unknown_sender"}),
+    # Early in a mission nothing can be stale yet: those come from the future instead.
+    "stale": frozenset({"stale", "future"}),
+    "future": frozenset({"future"}),
+    "replay": frozenset({"stale", "replay", "future"}),
+    "huge": frozenset({"size"}),
+}
+
+Maker = Callable[[str, float, tuple[float, float]], Message]
+
+
+@dataclass
+class Noise:
+    """A seeded source of (key, payload) pairs for one mission."""
+
+    scenario: Scenario
+    keys: Keys
+    seed: int = 0
+    kinds: Sequence[str] = KINDS
+    limits: Limits = field(default_factory=Limits)
+
+    def __post_init__(self) -> None:
+        bad = [k for k in self.kinds if k not in KINDS]
+        if bad or not self.kinds:
+            raise ValueError(f"unknown noise kinds {bad}; choose from {', '.join(KINDS)}")
+        self.rng = random.Random(self.seed)
+        s = self.scenario
+        self.uavs = [u.id for u in s.uavs]
+        self.survivors = [v.id for v in s.survivors] or ["s1"]
+        self.observers = [o.id for o in s.observers] or ["o1"]
+        self.w, self.h = s.environment.width, s.environment.height
+
+    # -- well-formed messages, each for the key of its sender ------------------
+    def _inside(self) -> tuple[float, float]:
+        return (self.rng.uniform(0, self.w), self.rng.uniform(0, self.h))
+
+    def _any(self, t: float, p: tuple[float, float]) -> tuple[str, Message]:
+        r = self.rng
+        u, v, o = r.choice(self.uavs), r.choice(self.survivors), r.choice(self.observers)
+        pick = r.randrange(8)
+        msg: Message
+        if pick == 0:
+            msg = Pose(uav=u, t=t, x=p[0], y=p[1], z=5.0, yaw=0.5, mode="lawnmower")
+        elif pick == 1:
+            msg = Heartbeat(uav=u, t=t, mode="wbe", battery=0.5, home=p, partition_version="x")
+        elif pick == 2:
+            msg = Plan(uav=u, t=t, mode="wbe", start=p, t_start=t, speed=1.0, waypoints=[p, p])
+        elif pick == 3:
+            msg = Partition(uav=u, t=t, members=[u], version="x", polygon=[p, p, p])
+        elif pick == 4:
+            msg = Detection(uav=u, t=t, survivor=v, position=p, t_seen=t, distance=0.5)
+        elif pick == 5:
+            msg = SurvivorState(survivor=v, t=t, position=p, velocity=(0.1, 0.1))
+        elif pick == 6:
+            msg = Alert(observer=o, t=t, survivor=v, lkp=p, heading=1.0, speed=0.5, t_seen=t)
+        else:
+            msg = Event(agent=u, t=t, kind="mode", detail="noise")
+        return self.keys.for_message(msg), msg
+
+    def _far(self) -> tuple[float, float]:
+        r = self.rng
+        d = 10.0 * max(self.w, self.h) + 100.0
+        return (r.choice((-d, self.w + d)), r.uniform(-d, self.h + d))
+
+    # -- one payload per kind ---------------------------------------------------
+    def make(
+        self, kind: str, t_now: float, captured: Sequence[tuple[str, bytes]] = ()
+    ) -> tuple[str, bytes]:
+        """One hostile (key, payload) of `kind` at the receivers' sim time `t_now`."""
+        r = self.rng
+        t = max(t_now, 0.0)
+        match kind:
+            case "bytes":
+                key, _ = self._any(t, self._inside())
+                if r.random() < 0.1:
+                    key = self.keys.start
+                return key, r.randbytes(r.randint(0, 256))
+            case "wrong_type":
+                key, msg = self._any(t, self._inside())
+                while True:
+                    _, other = self._any(t, self._inside())
+                    if type(other) is not type(msg):
+                        return key, codec.encode(other)
+            case "non_finite":
+                key, msg = self._any(t, self._inside())
+                while isinstance(msg, Event):
+                    key, msg = self._any(t, self._inside())
+                text = codec.encode(msg).decode()
+                value = r.choice(("1e999", "-1e999", "NaN", "Infinity"))
+                # Replace the first number after a position or time field.
+                for name in ('"x":', '"home":[', '"start":[', '"position":[', '"lkp":[', '"t":'):
+                    at = text.find(name)
+                    if at >= 0:
+                        at += len(name)
+                        end = at
+                        while text[end] not in ",]}":
+                            end += 1
+                        return key, (text[:at] + value + text[end:]).encode()
+                raise AssertionError("no number to spoil")  # pragma: no cover
+            case "out_of_area":
+                key, msg = self._any(t, self._far())
+                while isinstance(msg, Event):
+                    key, msg = self._any(t, self._far())
+                return key, codec.encode(msg)
+            case "spoofed":
+                key, msg = self._any(t, self._inside())
+                roster = self.uavs + self.survivors + self.observers
+                if r.random() < 0.5:
+                    # A stranger's id, on a key of its own.
+                    fake = f"{r.choice(('uav', 's', 'o', 'x'))}{r.randint(90, 999)}"
+                    while fake in roster:
+                        fake += "x"
+                    msg = _with_sender(msg, fake)
+                    return self.keys.for_message(msg), codec.encode(msg)
+                # A roster member's key, carrying someone else's id.
+                others = [a for a in roster if a != sender_of(msg)]
+                return key, codec.encode(_with_sender(msg, r.choice(others or ["intruder"])))
+            case "stale":
+                key, msg = self._any(max(t - 2 * self.limits.stale_s - 10.0, 0.0), self._inside())
+                if t - self.limits.stale_s <= 0.0:
+                    # Nothing can be stale yet: make it from the future instead.
+                    return self.make("future", t_now)
+                return key, codec.encode(msg)
+            case "future":
+                key, msg = self._any(t + 2 * self.limits.future_s + 10.0, self._inside())
+                return key, codec.encode(msg)
+            case "replay":
+                old = [c for c in captured if _t_of(c[1]) < t - self.limits.stale_s]
+                if not old:
+                    return self.make("stale", t_now)
+                return r.choice(old)
+            case "huge":
+                key, msg = self._any(t, self._inside())
+                size = self.limits.max_bytes + r.randint(1, 4096)
+                raw = codec.encode(msg)
+                # The real message, padded past the size limit with an unknown field.
+                return key, raw[:-1] + b',"pad":"' + b"z" * size + b'"}'
+        raise ValueError(f"unknown noise kind {kind!r}")
+
+    def next(self, t_now: float, captured: Sequence[tuple[str, bytes]] = ()) -> tuple[str, bytes]:
+        """One payload of a kind picked at random from `kinds`."""
+        return self.make(self.rng.choice(list(self.kinds)), t_now, captured)
+
+
+def _with_sender(msg: Message, ident: str) -> Message:
+    field_name = {
+        SurvivorState: "survivor",
+        Alert: "observer",
+        Event: "agent",
+    }.get(type(msg), "uav")
+    return msgspec.structs.replace(msg, **{field_name: ident})
+
+
+def _t_of(payload: bytes) -> float:
+    try:
+        t = getattr(codec.decode(payload), "t", math.inf)
+    except codec.DecodeError:
+        return math.inf
+    return float(t)

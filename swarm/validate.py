@@ -1,0 +1,274 @@
+"""Check every received payload against the mission before it reaches a state machine.
+
+A receiver must not be steerable by junk: a payload is accepted only if it is
+small enough, decodes as the one type its key carries, comes from a roster id
+that matches the key, holds finite numbers and in-area positions, and is
+neither from the future nor stale. Each failure has one reason, so that
+receivers can count drops per reason. Pure: the receiver passes in its sim time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import msgspec
+
+from schemas.messages import (
+    Alert,
+    Coverage,
+    Detection,
+    Event,
+    Heartbeat,
+    Message,
+    MissionState,
+    Partition,
+    Plan,
+    Pose,
+    Start,
+    SurvivorState,
+)
+from schemas.scenario import Scenario
+from swarm import codec
+from swarm.keys import Keys
+from swarm.uav import grid_of
+
+REASONS = (
+    "size",
+    "decode",
+    "key",
+    "wrong_type",
+    "unknown_sender",
+    "spoofed",
+    "non_finite",
+    "out_of_area",
+    "future",
+    "stale",
+    "replay",
+)
+"""Why a payload was dropped, in the order the checks run."""
+
+_UAV_TOPICS: dict[str, type] = {
+    "pose": Pose,
+    "heartbeat": Heartbeat,
+    "plan": Plan,
+    "partition": Partition,
+    "coverage": Coverage,
+    "detection": Detection,
+}
+# Agents that are not in the roster but may speak on event keys.
+_SERVICE_IDS = frozenset({"launcher", "recorder"})
+# Streams whose sender time only ever grows; an older one is a replay.
+_MONOTONIC = (Heartbeat, Pose)
+
+
+class Rejected(ValueError):
+    """A payload that failed a check; `reason` is one of REASONS."""
+
+    def __init__(self, reason: str, detail: str = "") -> None:
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+        self.reason = reason
+        self.detail = detail
+
+
+@dataclass(frozen=True)
+class Limits:
+    """How much a receiver tolerates. Times are sim seconds."""
+
+    max_bytes: int = 64 * 1024
+    # Mission-state replies carry alerts, detections and coverage: allow more.
+    max_state_bytes: int = 1024 * 1024
+    future_s: float = 5.0
+    stale_s: float = 30.0
+    margin_m: float = 1.0
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario, time_scale: float) -> Limits:
+        """Windows of a few wall seconds at the mission's time scale; a margin of 1% of the area."""
+        env = scenario.environment
+        return cls(
+            future_s=2.0 * time_scale + 1.0,
+            stale_s=max(3.0 * scenario.heartbeat_timeout, 5.0) * time_scale + 1.0,
+            margin_m=max(1.0, 0.01 * max(env.width, env.height)),
+        )
+
+
+@dataclass
+class Validator:
+    """Checks payloads of one mission for one receiver; remembers senders' latest times."""
+
+    scenario: Scenario
+    keys: Keys
+    limits: Limits = field(default_factory=Limits)
+    _last: dict[str, float] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        s = self.scenario
+        self.uavs = frozenset(u.id for u in s.uavs)
+        self.survivors = frozenset(v.id for v in s.survivors)
+        self.observers = frozenset(o.id for o in s.observers)
+        self.agents = self.uavs | self.survivors | self.observers | _SERVICE_IDS
+        grid = grid_of(s)
+        self.nx, self.ny = grid.nx, grid.ny
+        m = self.limits.margin_m
+        self.box = (-m, -m, s.environment.width + m, s.environment.height + m)
+
+    def expected(self, key: str) -> tuple[type, str | None]:
+        """The message type a key carries and the sender id the key names."""
+        if key == self.keys.start:
+            return Start, None
+        parsed = self.keys.parse(key)
+        if parsed is not None:
+            kind, ident, topic = parsed
+            if kind == "uav" and topic in _UAV_TOPICS:
+                return _UAV_TOPICS[topic], ident
+            if kind == "survivor" and topic == "truth":
+                return SurvivorState, ident
+            if kind == "observer" and topic == "alert":
+                return Alert, ident
+            if kind == "event":
+                return Event, ident
+            if kind == "state":
+                return MissionState, ident
+        raise Rejected("key", key[:80])
+
+    def check(self, key: str, payload: bytes, t_now: float | None) -> Message:
+        """The decoded message, or Rejected. `t_now` is the receiver's sim time (None: unknown)."""
+        kind, ident = self.expected(key)
+        limit = self.limits.max_state_bytes if kind is MissionState else self.limits.max_bytes
+        if len(payload) > limit:
+            raise Rejected("size", f"{len(payload)} bytes > {limit}")
+        try:
+            msg = codec.decode(payload)
+        except codec.DecodeError as exc:
+            raise Rejected("decode", str(exc)[:80]) from None
+        if type(msg) is not kind:
+            raise Rejected("wrong_type", f"{type(msg).__name__} on {kind.__name__} key")
+        if ident is not None:
+            self._check_sender(msg, ident)
+        bad = _first_non_finite(msg)
+        if bad is not None:
+            raise Rejected("non_finite", bad)
+        self._check_content(msg)
+        if t_now is not None and not isinstance(msg, Start):
+            t = msg.t
+            if t > t_now + self.limits.future_s:
+                raise Rejected("future", f"t={t:.1f} at {t_now:.1f}")
+            if t < t_now - self.limits.stale_s:
+                raise Rejected("stale", f"t={t:.1f} at {t_now:.1f}")
+        if isinstance(msg, _MONOTONIC):
+            last = self._last.get(key)
+            if last is not None and msg.t < last:
+                raise Rejected("replay", f"t={msg.t:.2f} after {last:.2f}")
+            self._last[key] = msg.t
+        return msg
+
+    def _check_sender(self, msg: Message, ident: str) -> None:
+        sender = sender_of(msg)
+        roster = (
+            self.agents
+            if isinstance(msg, Event)
+            else self.survivors
+            if isinstance(msg, SurvivorState)
+            else self.observers
+            if isinstance(msg, Alert)
+            else self.uavs
+        )
+        if ident not in roster:
+            raise Rejected("unknown_sender", ident)
+        if sender != ident:
+            raise Rejected("spoofed", f"{sender} on {ident}'s key")
+
+    def _check_content(self, msg: Message) -> None:
+        match msg:
+            case Pose():
+                self._point((msg.x, msg.y))
+            case Heartbeat():
+                self._point(msg.home)
+            case Plan():
+                self._points([msg.start, *msg.waypoints])
+                if msg.lkp is not None:
+                    self._point(msg.lkp)
+                if msg.target is not None:
+                    self._known(msg.target, self.survivors)
+            case Partition():
+                self._points(msg.polygon)
+                for m in msg.members:
+                    self._known(m, self.uavs)
+            case Coverage():
+                self._runs(msg.runs)
+            case Detection():
+                self._point(msg.position)
+                self._known(msg.survivor, self.survivors)
+            case SurvivorState():
+                self._point(msg.position)
+            case Alert():
+                self._point(msg.lkp)
+                self._known(msg.survivor, self.survivors)
+            case MissionState():
+                self._known(msg.uav, self.uavs)
+                for a in msg.alerts:
+                    self._check_sender(a, a.observer)
+                    self._check_content(a)
+                for d in msg.detections:
+                    self._check_sender(d, d.uav)
+                    self._check_content(d)
+                for v in msg.survivors:
+                    self._check_sender(v, v.survivor)
+                    self._check_content(v)
+                self._runs(msg.covered)
+            case _:
+                pass
+
+    def _point(self, p: tuple[float, float]) -> None:
+        x0, y0, x1, y1 = self.box
+        if not (x0 <= p[0] <= x1 and y0 <= p[1] <= y1):
+            raise Rejected("out_of_area", f"({p[0]:.1f}, {p[1]:.1f})")
+
+    def _points(self, ps: Iterable[tuple[float, float]]) -> None:
+        for p in ps:
+            self._point(p)
+
+    def _runs(self, runs: Iterable[tuple[int, int, int]]) -> None:
+        for i, j0, j1 in runs:
+            if i >= self.nx or j1 >= self.ny or j0 > j1:
+                raise Rejected("out_of_area", f"run ({i}, {j0}, {j1}) outside {self.nx}x{self.ny}")
+
+    @staticmethod
+    def _known(ident: str, roster: frozenset[str]) -> None:
+        if ident not in roster:
+            raise Rejected("unknown_sender", f"names unknown {ident}")
+
+
+def sender_of(msg: Message) -> str | None:
+    """The id a message claims to come from."""
+    match msg:
+        case Pose() | Heartbeat() | Plan() | Partition() | Coverage() | Detection():
+            return msg.uav
+        case MissionState():
+            return msg.uav
+        case SurvivorState():
+            return msg.survivor
+        case Alert():
+            return msg.observer
+        case Event():
+            return msg.agent
+    return None
+
+
+def _first_non_finite(value: object, path: str = "") -> str | None:
+    """The path of the first NaN or infinity anywhere in a message, else None."""
+    if isinstance(value, float):
+        return None if math.isfinite(value) else (path or "value")
+    if isinstance(value, msgspec.Struct):
+        for name in value.__struct_fields__:
+            bad = _first_non_finite(getattr(value, name), f"{path}.{name}" if path else name)
+            if bad is not None:
+                return bad
+    elif isinstance(value, (list, tuple)):
+        for k, item in enumerate(value):
+            bad = _first_non_finite(item, f"{path}[{k}]")
+            if bad is not None:
+                return bad
+    return None

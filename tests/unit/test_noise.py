@@ -1,0 +1,78 @@
+"""The noise source: seeded, and every payload it makes is dropped for the reason it aims at."""
+
+from __future__ import annotations
+
+import os
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from swarm import codec
+from swarm.keys import Keys
+from swarm.noise import EXPECTED, KINDS, Noise
+from swarm.scenario import parse
+from swarm.sim.mission import run
+from swarm.validate import Limits, Rejected, Validator
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = parse((ROOT / "launch" / "paper_5uav.toml").read_bytes(), "paper_5uav")
+KEYS = Keys(SCENARIO.mission or "paper_5uav")
+LIMITS = Limits.for_scenario(SCENARIO, 10.0)
+SEED = int(os.environ.get("SWARM_TEST_SEED", "7"))
+
+
+def verdicts(kind: str, t_now: float, n: int = 300, captured: list | None = None) -> Counter[str]:
+    print(f"seed={SEED}")
+    noise = Noise(SCENARIO, KEYS, seed=SEED, limits=LIMITS)
+    v = Validator(SCENARIO, KEYS, LIMITS)
+    out: Counter[str] = Counter()
+    for _ in range(n):
+        key, payload = noise.make(kind, t_now, captured or [])
+        assert key.startswith(KEYS.prefix + "/")
+        try:
+            v.check(key, payload, t_now)
+        except Rejected as exc:
+            out[exc.reason] += 1
+        else:
+            out["accepted"] += 1
+    return out
+
+
+@pytest.mark.parametrize("t_now", [0.0, 3.0, 250.0])
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_kind_is_dropped_for_its_reason(kind: str, t_now: float) -> None:
+    got = verdicts(kind, t_now)
+    assert "accepted" not in got, got
+    assert set(got) <= EXPECTED[kind], got
+
+
+def test_replays_come_from_captured_traffic() -> None:
+    log = run(SCENARIO, keep_log=True, t_max=200.0).log
+    assert log
+    captured = [(KEYS.for_message(m), codec.encode(m)) for _, m in log]
+    got = verdicts("replay", 200.0, captured=captured)
+    assert got == Counter(stale=300)
+    noise = Noise(SCENARIO, KEYS, seed=SEED, limits=LIMITS)
+    assert noise.make("replay", 200.0, captured) in captured
+
+
+def test_mixed_noise_is_seeded_and_covers_every_reason() -> None:
+    a = Noise(SCENARIO, KEYS, seed=3, limits=LIMITS)
+    b = Noise(SCENARIO, KEYS, seed=3, limits=LIMITS)
+    first = [a.next(100.0) for _ in range(500)]
+    assert first == [b.next(100.0) for _ in range(500)]
+    assert first != [Noise(SCENARIO, KEYS, seed=4, limits=LIMITS).next(100.0) for _ in range(500)]
+    v = Validator(SCENARIO, KEYS, LIMITS)
+    reasons: Counter[str] = Counter()
+    for key, payload in first:
+        with pytest.raises(Rejected) as info:
+            v.check(key, payload, 100.0)
+        reasons[info.value.reason] += 1
+    assert {"decode", "wrong_type", "out_of_area", "spoofed", "unknown_sender"} <= set(reasons)
+    assert {"stale", "future", "size"} <= set(reasons)
+
+
+def test_unknown_kind() -> None:
+    with pytest.raises(ValueError, match="unknown noise kinds"):
+        Noise(SCENARIO, KEYS, kinds=["bytes", "lasers"])
