@@ -34,6 +34,8 @@ def parse(kind: str, text: str) -> Fault:
         d = float(m.group("d")) if m.group("d") else 0.0
     except ValueError:
         raise FaultSyntaxError(f"--{kind}: bad number in {text!r}") from None
+    if kind == "kill" and m.group("d"):
+        raise FaultSyntaxError(f"--kill: a kill has no duration (ID@T), got {text!r}")
     if kind in ("freeze", "cut") and d <= 0:
         raise FaultSyntaxError(f"--{kind}: needs a duration, ID@T+D with D > 0, got {text!r}")
     return Fault(kind=kind, agent=m.group("agent"), t=t, duration=d)  # type: ignore[arg-type]

@@ -23,6 +23,7 @@ def test_parse_forms() -> None:
         ("freeze", "uav2@3"),
         ("cut", "uav2@3+0"),
         ("kill", "uav 2@3"),
+        ("kill", "uav2@30+3"),
         ("freeze", "uav2@x+1"),
     ],
 )
