@@ -239,16 +239,6 @@ def error_event(ident: str, t: float, counts: Counter[str]) -> Event:
     return Event(agent=ident, t=max(t, 0.0), kind="dropped", detail=detail)
 
 
-def parse_counts(detail: str) -> dict[str, int]:
-    """The counts of a `dropped` Event's detail."""
-    out: dict[str, int] = {}
-    for part in detail.split():
-        k, _, v = part.partition("=")
-        if v.isdigit():
-            out[k] = int(v)
-    return out
-
-
 def run_loop(
     stop: threading.Event,
     clock: Clock,

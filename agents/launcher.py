@@ -42,7 +42,7 @@ from swarm.coverage import from_runs
 from swarm.grid import Cell
 from swarm.keys import Keys
 from swarm.uav import grid_of
-from swarm.validate import Limits, Validator
+from swarm.validate import Limits, Validator, parse_counts
 
 STOP_GRACE_S = 3.0
 SETUP_TIMEOUT_S = 90.0
@@ -98,6 +98,7 @@ class Tracker:
     alive: set[str] = field(default_factory=set)
     lines: list[str] = field(default_factory=list)
     t: float = 0.0
+    dropped: dict[str, dict[str, int]] = field(default_factory=dict)
 
     def take(self, key: str, msg: Any) -> None:
         match msg:
@@ -127,12 +128,13 @@ class Tracker:
                     )
             case Coverage():
                 self.covered |= from_runs(msg.runs)
+            case Event() if msg.kind == "dropped":
+                self.dropped[msg.agent] = parse_counts(msg.detail)
             case Event() if msg.kind in (
                 "mode",
                 "wbe_start",
                 "wbe_exhausted",
                 "decode_errors",
-                "dropped",
                 "membership",
                 "rejoin",
             ):
@@ -233,6 +235,7 @@ def summary(
         ],
         "coverage": round(len({c for c in tr.covered if grid.contains(c)}) / total, 4),
         "partitions": tr.partitions,
+        "dropped": dict(sorted(tr.dropped.items())),
         "recording": recording,
     }
 
@@ -254,6 +257,16 @@ def print_summary(doc: dict[str, Any], out: TextIO) -> None:
             f"{'yes' if s['found'] else 'no':>7}{s['found_by'] or '-':>7}{tf:>9}",
             file=out,
         )
+    if doc.get("noise"):
+        n = doc["noise"]
+        print(
+            f"noise: {n['sent']} junk payloads at {n['rate']:.0f} msg/s (seed {n['seed']})",
+            file=out,
+        )
+    if doc["dropped"]:
+        total = sum(c.get("total", 0) for c in doc["dropped"].values())
+        worst = ", ".join(f"{a} {c.get('total', 0)}" for a, c in doc["dropped"].items())
+        print(f"dropped by receivers: {total} ({worst})", file=out)
     print(f"{'uav':<10}{'mode':>10}{'distance':>10}{'alive':>7}", file=out)
     for u in doc["uavs"]:
         print(
@@ -279,6 +292,8 @@ def main(
     faults: list[Fault] | None = None,
     record: bool = True,
     report: bool = True,
+    noise_rate: float | None = None,
+    noise_seed: int | None = None,
 ) -> int:
     """Run the mission; return the exit code (0 ended, 1 set-up failed or an agent died)."""
     stop = stop or threading.Event()
@@ -369,6 +384,16 @@ def main(
         p.expected_exit = False
         p.start()
 
+    noise: AgentProc | None = None
+    if noise_rate:
+        # An intruder, not a member: no token to wait for, started once the mission is up.
+        ep = f"tcp/127.0.0.1:{free_port()}"
+        dial = [p.endpoint for p in procs[:DIAL_FANOUT]] + extra
+        seed = scenario.seed if noise_seed is None else noise_seed
+        cmd = _cmd("noise", "noise", scenario_path, mission, ts, ep, dial, lease)
+        cmd += ["--noise-rate", repr(noise_rate), "--seed", str(seed)]
+        noise = AgentProc("noise", "noise", ep, cmd, log_dir / "noise.log")
+
     specs = {u.id: u for u in scenario.uavs}
     pending = [Pending(f) for f in sorted([*scenario.faults, *(faults or [])], key=lambda f: f.t)]
     nets = _isolate({pf.fault.agent for pf in pending if pf.fault.kind == "cut"}, procs, configure)
@@ -428,6 +453,10 @@ def main(
                 missing = sorted(want - tr.alive)
                 raise LaunchError(f"agents not up after {SETUP_TIMEOUT_S:.0f}s: {missing}")
             time.sleep(0.05)
+        if noise is not None:
+            noise.start()
+            procs.append(noise)
+            print(f"noise: flooding {mission} at {noise_rate:g} msg/s", file=out)
         epoch = time.time() + 0.3
         start = Start(t=0.0, epoch=epoch, time_scale=ts)
         last_start = 0.0
@@ -479,7 +508,11 @@ def main(
                         f"t={tr.t:7.1f}  {p.ident} died; respawn in {spec.respawn_delay:g}s"
                     )
             died = [p for p in procs if not p.alive() and not p.expected_exit]
-            if died and died[0].kind == "recorder":
+            if died and died[0].kind == "noise":
+                died[0].expected_exit = True
+                code = 1
+                reason_line = f"the noise agent died (see {died[0].log_path})"
+            elif died and died[0].kind == "recorder":
                 # The swarm does not need the recorder: go on, and say so at the end.
                 died[0].expected_exit = True
                 code = 1
@@ -519,6 +552,7 @@ def main(
             proc = by_id[ident].proc
             if proc is not None and proc.poll() is None:
                 os.kill(proc.pid, signal.SIGCONT)
+        _stop_all([p for p in procs if p.kind == "noise"])
         # The recorder goes last, so that it keeps what the others said on their way out.
         _stop_all([p for p in procs if p.kind != "recorder"])
         for net in nets:
@@ -545,6 +579,7 @@ def main(
         rec_path,
     )
     doc["faults"] = fault_log
+    doc["noise"] = _noise_report(noise.log_path) if noise is not None else None
     doc["convergence"] = conv.summary()
     print_summary(doc, out)
     if rec_path is not None:
@@ -560,6 +595,20 @@ def main(
     if end_reason == "interrupted":
         return 130
     return code
+
+
+def _noise_report(log_path: Path) -> dict[str, Any] | None:
+    """The JSON line the noise agent prints when it stops."""
+    if not log_path.exists():
+        return None
+    for line in reversed(log_path.read_text(errors="replace").splitlines()):
+        if line.startswith("{"):
+            try:
+                doc: dict[str, Any] = json.loads(line)
+            except ValueError:
+                continue
+            return doc
+    return None
 
 
 def _isolate(

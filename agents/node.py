@@ -266,6 +266,11 @@ class Node:
                     self._publishers[key] = pub
         pub.put(payload)
 
+    def put(self, key: str, payload: bytes) -> None:
+        """One-off put without a cached publisher (for keys used once, such as noise)."""
+        self._check_open()
+        self._session.put(key, payload)
+
     def subscribe(
         self,
         key_expr: str,

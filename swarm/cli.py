@@ -122,9 +122,11 @@ def _agent(args: argparse.Namespace) -> int:
     from agents.node import install_stop_handlers
 
     if args.id is None:
-        if args.kind != "recorder":
+        if args.kind not in ("recorder", "noise"):
             raise UsageError(f"agent {args.kind} needs --id")
-        args.id = "recorder"
+        args.id = args.kind
+    if args.kind == "noise":
+        return _noise(args)
     stop = install_stop_handlers()
     ctx = AgentContext.from_args(args)
     if args.kind == "recorder":
@@ -153,6 +155,25 @@ def _agent(args: argparse.Namespace) -> int:
     return agent.main(ctx, stop)
 
 
+def _noise(args: argparse.Namespace) -> int:
+    from agents import noise
+    from agents.common import AgentContext
+    from agents.node import install_stop_handlers
+    from swarm.noise import KINDS
+
+    if args.noise_rate <= 0:
+        raise UsageError("--noise-rate must be positive")
+    kinds = [k.strip() for k in args.kinds.split(",")] if args.kinds else list(KINDS)
+    bad = [k for k in kinds if k not in KINDS]
+    if bad:
+        raise UsageError(f"--kinds: unknown {', '.join(bad)} (choose from {', '.join(KINDS)})")
+    if not args.connect:
+        raise UsageError("agent noise needs --connect (a mission peer to flood)")
+    stop = install_stop_handlers()
+    ctx = AgentContext.from_args(args)
+    return noise.main(ctx, stop, args.noise_rate, args.seed, kinds, args.duration)
+
+
 def _launch(args: argparse.Namespace) -> int:
     import signal
     import threading
@@ -163,6 +184,8 @@ def _launch(args: argparse.Namespace) -> int:
     sc = launcher.with_overrides(load_scenario(path), args.mission)
     if args.time_scale is not None and args.time_scale <= 0:
         raise UsageError("--time-scale must be positive")
+    if args.noise is not None and args.noise <= 0:
+        raise UsageError("--noise must be positive")
     from agents import faults as fault_args
 
     ids = {u.id for u in sc.uavs} | {v.id for v in sc.survivors} | {o.id for o in sc.observers}
@@ -209,6 +232,8 @@ def _launch(args: argparse.Namespace) -> int:
             faults=injected,
             record=not args.no_record,
             report=not args.no_report,
+            noise_rate=args.noise,
+            noise_seed=args.noise_seed,
         )
     except NetnsError as exc:
         print(
@@ -313,15 +338,29 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ID@T+D",
         help="cut agent ID's network at sim time T for D wall seconds (root)",
     )
+    la.add_argument(
+        "--noise",
+        type=float,
+        default=None,
+        metavar="RATE",
+        help="also flood the mission with RATE junk payloads per wall second (swarm agent noise)",
+    )
+    la.add_argument("--noise-seed", type=int, default=None, help="noise seed (default: scenario)")
     la.add_argument("--no-record", action="store_true", help="do not start the recorder")
     la.add_argument("--no-report", action="store_true", help="do not draw figures at the end")
     la.set_defaults(func=_launch)
 
     ag = sub.add_parser("agent", help="run one agent (what launch starts)")
-    ag.add_argument("kind", choices=["uav", "survivor", "observer", "recorder"])
+    ag.add_argument("kind", choices=["uav", "survivor", "observer", "recorder", "noise"])
     ag.add_argument(
         "--out", help="recorder: the .mcap to write (default recordings/<mission>-<UTC>.mcap)"
     )
+    ag.add_argument(
+        "--noise-rate", type=float, default=1000.0, help="noise: payloads per wall second"
+    )
+    ag.add_argument("--seed", type=int, default=0, help="noise: random seed")
+    ag.add_argument("--kinds", help="noise: comma-separated kinds (default: all)")
+    ag.add_argument("--duration", type=float, help="noise: stop after this many wall seconds")
     from agents.common import add_common_args
 
     add_common_args(ag)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import random
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import msgspec
@@ -59,7 +59,9 @@ EXPECTED: dict[str, frozenset[str]] = {
     "huge": frozenset({"size"}),
 }
 
-Maker = Callable[[str, float, tuple[float, float]], Message]
+Captured = tuple[float, str, bytes]
+"""A real message seen on the bus: its sender time, key and payload."""
+REPLAY_DRAWS = 16
 
 
 @dataclass
@@ -116,9 +118,7 @@ class Noise:
         return (r.choice((-d, self.w + d)), r.uniform(-d, self.h + d))
 
     # -- one payload per kind ---------------------------------------------------
-    def make(
-        self, kind: str, t_now: float, captured: Sequence[tuple[str, bytes]] = ()
-    ) -> tuple[str, bytes]:
+    def make(self, kind: str, t_now: float, captured: Sequence[Captured] = ()) -> tuple[str, bytes]:
         """One hostile (key, payload) of `kind` at the receivers' sim time `t_now`."""
         r = self.rng
         t = max(t_now, 0.0)
@@ -178,10 +178,12 @@ class Noise:
                 key, msg = self._any(t + 2 * self.limits.future_s + 10.0, self._inside())
                 return key, codec.encode(msg)
             case "replay":
-                old = [c for c in captured if _t_of(c[1]) < t - self.limits.stale_s]
-                if not old:
-                    return self.make("stale", t_now)
-                return r.choice(old)
+                # A few random draws: the capture is mostly recent, and this runs per payload.
+                for _ in range(REPLAY_DRAWS if captured else 0):
+                    t_sent, key, payload = captured[r.randrange(len(captured))]
+                    if t_sent < t - self.limits.stale_s:
+                        return key, payload
+                return self.make("stale", t_now)
             case "huge":
                 key, msg = self._any(t, self._inside())
                 size = self.limits.max_bytes + r.randint(1, 4096)
@@ -190,7 +192,7 @@ class Noise:
                 return key, raw[:-1] + b',"pad":"' + b"z" * size + b'"}'
         raise ValueError(f"unknown noise kind {kind!r}")
 
-    def next(self, t_now: float, captured: Sequence[tuple[str, bytes]] = ()) -> tuple[str, bytes]:
+    def next(self, t_now: float, captured: Sequence[Captured] = ()) -> tuple[str, bytes]:
         """One payload of a kind picked at random from `kinds`."""
         return self.make(self.rng.choice(list(self.kinds)), t_now, captured)
 
@@ -204,9 +206,6 @@ def _with_sender(msg: Message, ident: str) -> Message:
     return msgspec.structs.replace(msg, **{field_name: ident})
 
 
-def _t_of(payload: bytes) -> float:
-    try:
-        t = getattr(codec.decode(payload), "t", math.inf)
-    except codec.DecodeError:
-        return math.inf
-    return float(t)
+def captured(key: str, msg: Message) -> Captured:
+    """What to keep of a real message for replaying it later."""
+    return (float(getattr(msg, "t", math.inf)), key, codec.encode(msg))

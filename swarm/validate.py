@@ -43,6 +43,7 @@ REASONS = (
     "spoofed",
     "non_finite",
     "out_of_area",
+    "early",
     "future",
     "stale",
     "replay",
@@ -134,7 +135,7 @@ class Validator:
         raise Rejected("key", key[:80])
 
     def check(self, key: str, payload: bytes, t_now: float | None) -> Message:
-        """The decoded message, or Rejected. `t_now` is the receiver's sim time (None: unknown)."""
+        """The decoded message, or Rejected; `t_now` is our sim time (None: no epoch yet)."""
         kind, ident = self.expected(key)
         limit = self.limits.max_state_bytes if kind is MissionState else self.limits.max_bytes
         if len(payload) > limit:
@@ -151,8 +152,11 @@ class Validator:
         if bad is not None:
             raise Rejected("non_finite", bad)
         self._check_content(msg)
-        if t_now is not None and not isinstance(msg, Start):
+        if not isinstance(msg, Start):
             t = msg.t
+            if t_now is None:
+                # No clock yet, so no way to judge it; nobody real speaks before the epoch.
+                raise Rejected("early", f"t={t:.1f} before the epoch is known")
             if t > t_now + self.limits.future_s:
                 raise Rejected("future", f"t={t:.1f} at {t_now:.1f}")
             if t < t_now - self.limits.stale_s:
@@ -272,3 +276,13 @@ def _first_non_finite(value: object, path: str = "") -> str | None:
             if bad is not None:
                 return bad
     return None
+
+
+def parse_counts(detail: str) -> dict[str, int]:
+    """The per-reason counts of a `dropped` Event's detail, e.g. `total=12 decode=7`."""
+    out: dict[str, int] = {}
+    for part in detail.split():
+        k, _, v = part.partition("=")
+        if v.isdigit():
+            out[k] = int(v)
+    return out

@@ -9,6 +9,7 @@ from typing import Any
 
 from schemas.messages import Alert, Detection, Event, Liveliness
 from swarm.tools.recording import Recording
+from swarm.validate import parse_counts
 
 # Event kinds worth a line in the timeline (mode changes are summarised by wbe_start etc.).
 TIMELINE_KINDS = {
@@ -19,7 +20,6 @@ TIMELINE_KINDS = {
     "repartition",
     "membership",
     "decode_errors",
-    "dropped",
     "target_found_by_peer",
     "fault",
     "rejoin",
@@ -104,6 +104,16 @@ def events(rec: Recording) -> list[dict[str, Any]]:
     return out
 
 
+def dropped(rec: Recording) -> dict[str, dict[str, int]]:
+    """Each agent's last `dropped` Event: what its receivers refused, per reason."""
+    out: dict[str, dict[str, int]] = {}
+    for r in rec.records:
+        m = r.message
+        if isinstance(m, Event) and m.kind == "dropped":
+            out[m.agent] = parse_counts(m.detail)
+    return dict(sorted(out.items()))
+
+
 def survivors(rec: Recording) -> list[dict[str, Any]]:
     """Each survivor's first alert and first find, as in the launch summary."""
     found: dict[str, Detection] = {}
@@ -139,6 +149,7 @@ def report(rec: Recording) -> dict[str, Any]:
         "channels": channels(rec),
         "events": events(rec),
         "survivors": survivors(rec),
+        "dropped": dropped(rec),
         "messages": len(rec.records),
         "complete": rec.complete,
         "error": rec.error,
@@ -178,6 +189,11 @@ def text(doc: dict[str, Any]) -> str:
             f"{'yes' if s['found'] else 'no':>7}{s['found_by'] or '-':>8}"
             f"{_t(s['t_found']):>9}"
         )
+    if doc["dropped"]:
+        lines.append("\ndropped payloads (receivers' counts per reason)")
+        for agent, counts in doc["dropped"].items():
+            reasons = " ".join(f"{k}={v}" for k, v in counts.items() if k != "total")
+            lines.append(f"  {agent:<12}{counts.get('total', 0):>8}  {reasons}")
     return "\n".join(lines)
 
 

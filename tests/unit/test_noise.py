@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from swarm import codec
 from swarm.keys import Keys
 from swarm.noise import EXPECTED, KINDS, Noise
+from swarm.noise import captured as noise_captured
 from swarm.scenario import parse
 from swarm.sim.mission import run
 from swarm.validate import Limits, Rejected, Validator
@@ -50,11 +50,11 @@ def test_every_kind_is_dropped_for_its_reason(kind: str, t_now: float) -> None:
 def test_replays_come_from_captured_traffic() -> None:
     log = run(SCENARIO, keep_log=True, t_max=200.0).log
     assert log
-    captured = [(KEYS.for_message(m), codec.encode(m)) for _, m in log]
+    captured = [noise_captured(KEYS.for_message(m), m) for _, m in log]
     got = verdicts("replay", 200.0, captured=captured)
     assert got == Counter(stale=300)
     noise = Noise(SCENARIO, KEYS, seed=SEED, limits=LIMITS)
-    assert noise.make("replay", 200.0, captured) in captured
+    assert (*noise.make("replay", 200.0, captured),) in [(k, p) for _, k, p in captured]
 
 
 def test_mixed_noise_is_seeded_and_covers_every_reason() -> None:
@@ -76,3 +76,14 @@ def test_mixed_noise_is_seeded_and_covers_every_reason() -> None:
 def test_unknown_kind() -> None:
     with pytest.raises(ValueError, match="unknown noise kinds"):
         Noise(SCENARIO, KEYS, kinds=["bytes", "lasers"])
+
+
+def test_receivers_without_an_epoch_take_no_noise() -> None:
+    """Before Start a receiver cannot judge time, so nothing but Start gets in (found by the
+    launcher's tracker taking a far-future Partition before the epoch)."""
+    noise = Noise(SCENARIO, KEYS, seed=SEED, limits=LIMITS)
+    v = Validator(SCENARIO, KEYS, LIMITS)
+    for _ in range(2000):
+        key, payload = noise.next(0.0)
+        with pytest.raises(Rejected):
+            v.check(key, payload, None)

@@ -172,8 +172,9 @@ def test_time_window() -> None:
     assert reason(v, KEYS.pose("uav1"), enc(pose(t=16.0)), 10.0) == "future"
     assert reason(v, KEYS.pose("uav2"), enc(pose("uav2", t=100.0)), 169.0) == "stale"
     assert v.check(KEYS.pose("uav3"), enc(pose("uav3", t=100.0)), 129.0).t == 100.0
-    # Before the receiver knows the epoch it cannot judge time.
-    assert v.check(KEYS.pose("uav1"), enc(pose(t=1e6)), None).t == 1e6
+    # Before the receiver knows the epoch it cannot judge time: only Start gets in.
+    assert reason(v, KEYS.pose("uav1"), enc(pose(t=0.0)), None) == "early"
+    assert v.check(KEYS.start, enc(Start(t=0.0, epoch=1.7e9, time_scale=1.0)), None).epoch == 1.7e9
     start = Start(t=0.0, epoch=1.7e9, time_scale=10.0)
     assert v.check(KEYS.start, enc(start), 500.0) == start
 

@@ -1,0 +1,147 @@
+"""Junk on the bus: a mission flooded by `swarm agent noise` flies as if it were not there.
+
+Each flood is seeded (the seed is printed). The noise agent reports the rate it sent at;
+the agents' `dropped` Events in the recording show what each receiver refused, and why.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from agents.node import free_port
+from schemas.messages import Start
+from swarm.keys import Keys
+from swarm.tools import recording as fmt
+from swarm.validate import parse_counts, sender_of
+from tests.integration.conftest import LAUNCH, start_launch, wait_for_agents
+
+from .conftest import HIDE_S4, Run, launch
+
+PAPER_5UAV = LAUNCH / "paper_5uav.toml"
+SEED = int(os.environ.get("SWARM_TEST_SEED", "6"))
+RATE = 2000.0
+UAVS = {"uav1", "uav2", "uav3", "uav4", "uav5"}
+SERVICES = {"launcher", "recorder"}
+
+
+def found(run: Run) -> set[str]:
+    return {s["id"] for s in run.doc["survivors"] if s["found"]}
+
+
+def lost_events(run: Run) -> list[str]:
+    out = []
+    for r in run.events("membership"):
+        fields = dict(tok.split("=", 1) for tok in r.message.detail.split() if "=" in tok)
+        if fields.get("lost"):
+            out.append(f"{r.message.agent} t={r.message.t:.1f} {r.message.detail}")
+    return out
+
+
+def last_drops(run: Run) -> dict[str, dict[str, int]]:
+    out: dict[str, dict[str, int]] = {}
+    for r in run.events("dropped"):
+        out[r.message.agent] = parse_counts(r.message.detail)
+    return out
+
+
+def test_paper_mission_under_a_2000_msg_s_flood(tmp_path: Path) -> None:
+    print(f"\nseed={SEED}")
+    base = launch(PAPER_5UAV, tmp_path / "base", "noise_base", *HIDE_S4)
+    noisy = launch(
+        PAPER_5UAV,
+        tmp_path / "noisy",
+        "noise_flood",
+        "--noise",
+        repr(RATE),
+        "--noise-seed",
+        str(SEED),
+        *HIDE_S4,
+    )
+    n = noisy.doc["noise"]
+    drops = last_drops(noisy)
+    print(
+        f"noise: {n['sent']} payloads in {n['wall_s']} s = {n['rate']} msg/s "
+        f"(target {RATE:g}); by kind {n['by_kind']}"
+    )
+    for agent, counts in drops.items():
+        print(f"  {agent:<9} dropped {counts}")
+    print(f"found without noise {sorted(found(base))}, with {sorted(found(noisy))}")
+
+    # The flood really happened, at a high rate, for the whole mission.
+    assert n["sent"] >= 0.5 * RATE * n["wall_s"], n
+    assert n["wall_s"] >= 0.8 * noisy.doc["wall_time"] - 3.0, (n, noisy.doc["wall_time"])
+    # The mission did not notice: same finds, nobody lost, everyone still up.
+    assert found(noisy) == found(base) == {"s1", "s2", "s3", "s5"}
+    assert lost_events(noisy) == []
+    assert all(u["alive"] for u in noisy.doc["uavs"])
+    assert noisy.doc["end_reason"] == base.doc["end_reason"]
+    # The recording shows every UAV's drop counters, with the reasons the junk was made for.
+    assert UAVS | {"recorder"} <= set(drops), sorted(drops)
+    for agent in UAVS | {"recorder"}:
+        assert drops[agent]["total"] > 0.1 * n["sent"], (agent, drops[agent])
+    reasons = set().union(*drops.values())
+    assert {"decode", "wrong_type", "out_of_area", "spoofed", "unknown_sender", "size"} <= reasons
+    assert {"future", "stale"} & reasons
+    assert last_drops(base) == {}
+    # And none of the junk made it into the recording.
+    roster = {u.id for u in noisy.scenario.uavs} | {v.id for v in noisy.scenario.survivors}
+    roster |= {o.id for o in noisy.scenario.observers} | SERVICES
+    senders = {sender_of(r.message) for r in noisy.rec.records if r.message is not None}
+    assert senders - {None} <= roster, senders - roster
+
+
+def test_missions_sharing_a_mesh_and_ids_never_mix_under_noise(tmp_path: Path) -> None:
+    """Mission A and B run paper_3uav (same ids) in one mesh; B is flooded. A sees none of it."""
+    print(f"\nseed={SEED}")
+    a, b = f"iso_quiet_{os.getpid()}", f"iso_noisy_{os.getpid()}"
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    path = LAUNCH / "paper_3uav.toml"
+    pa = start_launch(path, tmp_path / "a", a, "--listen", ep, time_scale=4.0)
+    try:
+        wait_for_agents(a, 9)  # 8 agents and the recorder
+        pb = start_launch(
+            path,
+            tmp_path / "b",
+            b,
+            "--connect",
+            ep,
+            "--noise",
+            repr(RATE),
+            "--noise-seed",
+            str(SEED),
+            time_scale=10.0,
+        )
+        text_b, _ = pb.communicate(timeout=240)
+        assert pb.returncode == 0, text_b
+        text_a, _ = pa.communicate(timeout=240)
+        assert pa.returncode == 0, text_a
+    finally:
+        if pa.poll() is None:
+            pa.kill()
+    sa = json.loads((tmp_path / "a" / "s.json").read_text())
+    sb = json.loads((tmp_path / "b" / "s.json").read_text())
+    print(f"B's noise: {sb['noise']}")
+    print(f"A dropped {sa['dropped']}; B dropped (recorder) {sb['dropped'].get('recorder')}")
+    for name, doc in (("A", sa), ("B", sb)):
+        finds = [v["id"] for v in doc["survivors"] if v["found"]]
+        print(
+            f"{name}: {doc['end_reason']} t={doc['sim_time']} wall={doc['wall_time']} "
+            f"partitions={doc['partitions']} found={finds}"
+        )
+    assert sb["noise"]["sent"] > 1000
+    # B's receivers were flooded; A's saw nothing to drop at all.
+    assert sum(c["total"] for c in sb["dropped"].values()) > sb["noise"]["sent"]
+    assert sa["dropped"] == {}
+    for doc in (sa, sb):
+        assert [p["members"] for p in doc["partitions"]] == [["uav1", "uav2", "uav3"]]
+        assert all(s["found"] for s in doc["survivors"] if s["alerted"])
+    for mission, doc in ((a, sa), (b, sb)):
+        with Path(doc["recording"]).open("rb") as f:
+            rec = fmt.read(f)
+        prefix = Keys(mission).prefix + "/"
+        topics = {r.topic for r in rec.records}
+        assert all(t.startswith(prefix) or t == "/scene" for t in topics), topics
+        starts = {r.message.epoch for r in rec.records if isinstance(r.message, Start)}
+        assert len(starts) == 1, starts
