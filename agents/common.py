@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from agents import secure
 from agents.node import Node, make_config
 from schemas.messages import Event, Message, Start
 from schemas.scenario import Scenario
@@ -41,6 +42,13 @@ def add_common_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--lease", type=float, default=None, help="link lease, s (default: scenario)")
     ap.add_argument("--parent", type=int, default=0, help="exit when this process is gone")
     ap.add_argument(
+        "--tls",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="mutual TLS with ca.pem, ID.pem and ID.key from DIR (what launch --secure makes)",
+    )
+    ap.add_argument(
         "--rate",
         type=float,
         default=None,
@@ -62,6 +70,7 @@ class AgentContext:
     rate: float
     epoch: float | None
     time_scale: float
+    tls: Path | None = None
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> AgentContext:
@@ -78,10 +87,22 @@ class AgentContext:
             rate=args.rate or tick_rate(args.time_scale or sc.time_scale),
             epoch=args.epoch,
             time_scale=args.time_scale or sc.time_scale,
+            tls=args.tls,
         )
 
     def open(self) -> Node:
-        return Node(make_config(self.listen, self.connect, lease_s=self.lease))
+        if self.tls is None:
+            return Node(make_config(self.listen, self.connect, lease_s=self.lease))
+        files = secure.TlsFiles.in_dir(self.tls, self.ident)
+        return Node(
+            make_config(
+                self.listen,
+                self.connect,
+                lease_s=self.lease,
+                tls=secure.tls_settings(files),
+                access_control=secure.acl(self.scenario, self.keys),
+            )
+        )
 
 
 @dataclass

@@ -23,6 +23,7 @@ from typing import Any, TextIO
 
 import msgspec
 
+from agents import secure
 from agents.common import Inbox
 from agents.faults import Convergence, Pending
 from agents.netns import CutNet
@@ -157,6 +158,7 @@ def _cmd(
     listen: str,
     connect: list[str],
     lease: float,
+    tls: Path | None = None,
 ) -> list[str]:
     cmd = [
         sys.executable,
@@ -181,6 +183,8 @@ def _cmd(
     ]
     for c in connect:
         cmd += ["--connect", c]
+    if tls is not None:
+        cmd += ["--tls", str(tls)]
     return cmd
 
 
@@ -292,6 +296,7 @@ def main(
     faults: list[Fault] | None = None,
     record: bool = True,
     report: bool = True,
+    secure_links: bool = False,
     noise_rate: float | None = None,
     noise_seed: int | None = None,
 ) -> int:
@@ -306,6 +311,8 @@ def main(
     log_dir.mkdir(parents=True, exist_ok=True)
     extra = list(connect or [])
     lease = scenario.heartbeat_timeout
+    proto = "tls" if secure_links else "tcp"
+    tls_dir = out_dir / "pki" / f"{mission}-{stamp}" if secure_links else None
 
     roster = (
         [("uav", u.id) for u in scenario.uavs]
@@ -317,14 +324,14 @@ def main(
     # UAVs dial every earlier UAV, so each pair has one dialler that re-dials a link
     # dropped by a freeze or a cut. Everyone else dials a few.
     uav_eps = {
-        ident: f"tcp/127.0.0.1:{free_port()}"
+        ident: f"{proto}/127.0.0.1:{free_port()}"
         for kind, ident in roster
         if kind == "uav" and ident not in outside
     }
     for kind, ident in roster:
         if ident in outside:
             continue
-        ep = uav_eps.get(ident) or f"tcp/127.0.0.1:{free_port()}"
+        ep = uav_eps.get(ident) or f"{proto}/127.0.0.1:{free_port()}"
         dial = [p.endpoint for p in procs[-DIAL_FANOUT:]]
         if kind == "uav":
             # Only toward earlier UAVs: two peers dialling each other at once can leave
@@ -336,16 +343,16 @@ def main(
                 kind,
                 ident,
                 ep,
-                _cmd(kind, ident, scenario_path, mission, ts, ep, dial + extra, lease),
+                _cmd(kind, ident, scenario_path, mission, ts, ep, dial + extra, lease, tls_dir),
                 log_dir / f"{ident}.log",
             )
         )
     recording: Path | None = None
     if record:
         recording = out_dir / f"{mission}-{stamp}.mcap"
-        ep = f"tcp/127.0.0.1:{free_port()}"
+        ep = f"{proto}/127.0.0.1:{free_port()}"
         dial = [p.endpoint for p in procs[:DIAL_FANOUT]] + extra
-        cmd = _cmd("recorder", "recorder", scenario_path, mission, ts, ep, dial, lease)
+        cmd = _cmd("recorder", "recorder", scenario_path, mission, ts, ep, dial, lease, tls_dir)
         procs.append(
             AgentProc(
                 "recorder",
@@ -361,9 +368,11 @@ def main(
     def configure(p: AgentProc, *extra_args: str) -> None:
         """Give `p` a new port and its command. Peers dialled its old endpoint, so it dials them."""
         host = p.net.ns_ip if p.net is not None else "127.0.0.1"
-        p.endpoint = f"tcp/{host}:{free_port()}"
+        p.endpoint = f"{proto}/{host}:{free_port()}"
         dial = p.net_dial or [q.endpoint for q in procs if q is not p and q.alive()][:DIAL_FANOUT]
-        cmd = _cmd(p.kind, p.ident, scenario_path, mission, ts, p.endpoint, dial + extra, lease)
+        cmd = _cmd(
+            p.kind, p.ident, scenario_path, mission, ts, p.endpoint, dial + extra, lease, tls_dir
+        )
         cmd = cmd + p.tail + list(extra_args)
         p.cmd = p.net.wrap(cmd) if p.net is not None else cmd
 
@@ -387,6 +396,7 @@ def main(
     noise: AgentProc | None = None
     if noise_rate:
         # An intruder, not a member: no token to wait for, started once the mission is up.
+        # It never gets a certificate: with --secure it dials the TLS links and is refused.
         ep = f"tcp/127.0.0.1:{free_port()}"
         dial = [p.endpoint for p in procs[:DIAL_FANOUT]] + extra
         seed = scenario.seed if noise_seed is None else noise_seed
@@ -396,13 +406,21 @@ def main(
 
     specs = {u.id: u for u in scenario.uavs}
     pending = [Pending(f) for f in sorted([*scenario.faults, *(faults or [])], key=lambda f: f.t)]
-    nets = _isolate({pf.fault.agent for pf in pending if pf.fault.kind == "cut"}, procs, configure)
+    nets = _isolate(
+        {pf.fault.agent for pf in pending if pf.fault.kind == "cut"}, procs, configure, proto
+    )
+    files: dict[str, secure.TlsFiles] = {}
+    if tls_dir is not None:
+        hosts = ("127.0.0.1", *(ip for n in nets for ip in (n.ns_ip, n.root_ip)))
+        ids = [ident for _, ident in roster] + [secure.LAUNCHER]
+        files = secure.make_pki(tls_dir, mission, ids, hosts)
+        print(f"secure: mutual TLS, a new CA and {len(ids)} certificates in {tls_dir}", file=out)
     conv = Convergence()
     fault_log: list[dict[str, Any]] = []
     respawn_at: dict[str, float] = {}
     frozen: set[str] = set()
     by_id = {p.ident: p for p in procs}
-    own = listen or [f"tcp/127.0.0.1:{free_port()}"]
+    own = listen or [f"{proto}/127.0.0.1:{free_port()}"]
     # The launcher is a receiver too: it checks what it hears at its sim time once started.
     clock_t: list[float | None] = [None]
     inbox = Inbox(Validator(scenario, keys, Limits.for_scenario(scenario, ts)), lambda: clock_t[0])
@@ -413,7 +431,15 @@ def main(
     code = 0
     reason_line = ""
     alive_at_end: set[str] = set()
-    node = Node(make_config(own, [p.endpoint for p in procs] + extra, lease_s=max(lease, 2.0)))
+    node = Node(
+        make_config(
+            own,
+            [p.endpoint for p in procs] + extra,
+            lease_s=max(lease, 2.0),
+            tls=secure.tls_settings(files[secure.LAUNCHER]) if files else None,
+            access_control=secure.acl(scenario, keys) if files else None,
+        )
+    )
     try:
         for expr in (
             "uav/*/heartbeat",
@@ -579,6 +605,7 @@ def main(
         rec_path,
     )
     doc["faults"] = fault_log
+    doc["secure"] = {"pki": str(tls_dir)} if tls_dir is not None else None
     doc["noise"] = _noise_report(noise.log_path) if noise is not None else None
     doc["convergence"] = conv.summary()
     print_summary(doc, out)
@@ -612,7 +639,10 @@ def _noise_report(log_path: Path) -> dict[str, Any] | None:
 
 
 def _isolate(
-    agents: set[str], procs: list[AgentProc], configure: Callable[[AgentProc], None]
+    agents: set[str],
+    procs: list[AgentProc],
+    configure: Callable[[AgentProc], None],
+    proto: str = "tcp",
 ) -> list[CutNet]:
     """Move each agent to be cut into its own namespace before anything starts.
 
@@ -626,7 +656,7 @@ def _isolate(
         nets.append(net)
         p.net = net
         for q in hosts[:DIAL_FANOUT]:
-            ep = f"tcp/{net.root_ip}:{free_port()}"
+            ep = f"{proto}/{net.root_ip}:{free_port()}"
             q.cmd += ["--listen", ep]
             p.net_dial.append(ep)
         configure(p)

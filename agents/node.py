@@ -48,6 +48,8 @@ def make_config(
     lease_s: float = 1.0,
     *,
     timestamping: bool = True,
+    tls: dict[str, Any] | None = None,
+    access_control: dict[str, Any] | None = None,
 ) -> zenoh.Config:
     """Build a peer-mode config with explicit endpoints and a short link lease.
 
@@ -57,7 +59,9 @@ def make_config(
     A link is declared dead when nothing was received for ``lease_s``
     (keep-alives are sent 4 times per lease).  Configured ``connect``
     endpoints are retried in the background (fast back-off), so peers may be
-    started in any order and a restarted peer is re-dialled.
+    started in any order and a restarted peer is re-dialled. With `tls` (the
+    `transport/link/tls` section) only TLS links are allowed; `access_control`
+    is Zenoh's ACL section (see agents/secure.py).
     """
     if lease_s <= 0:
         raise ValueError("lease_s must be > 0")
@@ -85,6 +89,11 @@ def make_config(
         "transport/link/tx/keep_alive": _KEEP_ALIVES_PER_LEASE,
         "timestamping/enabled": timestamping,
     }
+    if tls is not None:
+        settings["transport/link/tls"] = tls
+        settings["transport/link/protocols"] = ["tls"]
+    if access_control is not None:
+        settings["access_control"] = access_control
     for key, value in settings.items():
         conf.insert_json5(key, json.dumps(value))
     return conf

@@ -232,6 +232,7 @@ def _launch(args: argparse.Namespace) -> int:
             faults=injected,
             record=not args.no_record,
             report=not args.no_report,
+            secure_links=args.secure,
             noise_rate=args.noise,
             noise_seed=args.noise_seed,
         )
@@ -346,6 +347,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="also flood the mission with RATE junk payloads per wall second (swarm agent noise)",
     )
     la.add_argument("--noise-seed", type=int, default=None, help="noise seed (default: scenario)")
+    la.add_argument(
+        "--secure",
+        action="store_true",
+        help="mutual TLS on every link with a new per-mission CA, and a per-agent ACL",
+    )
     la.add_argument("--no-record", action="store_true", help="do not start the recorder")
     la.add_argument("--no-report", action="store_true", help="do not draw figures at the end")
     la.set_defaults(func=_launch)

@@ -1,0 +1,164 @@
+"""Noise benchmark: how much junk a 5-UAV mission takes before it notices.
+
+Runs the paper's 5-UAV mission once per noise rate (`swarm launch --noise R`, the
+same seed each time) and reports, side by side: the rate the noise agent reached,
+what the receivers dropped, the worst gap between two heartbeats of one UAV at the
+recorder, false "lost" membership events, and whether the finds match the run
+without noise. The highest rate with the same finds, nobody lost and a heartbeat
+gap under the lease is the rate the mission sustained.
+
+    .venv/bin/python bench/noise.py [--rates 0,2000,4000,8000] [--time-scale 2.5] [--seed 6]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from schemas.messages import Event, Heartbeat  # noqa: E402
+from swarm.scenario import parse  # noqa: E402
+from swarm.tools import recording as fmt  # noqa: E402
+
+SCENARIO = ROOT / "launch" / "paper_5uav.toml"
+
+
+def one(rate: float, seed: int, time_scale: float, tmp: Path) -> dict[str, Any]:
+    out = tmp / f"rate{int(rate)}"
+    summary = out / "s.json"
+    cmd = [
+        sys.executable,
+        "-m",
+        "swarm.cli",
+        "launch",
+        str(SCENARIO),
+        "--mission",
+        f"bench_noise_{int(rate)}_{os.getpid()}",
+        "--time-scale",
+        repr(time_scale),
+        "--out",
+        str(out),
+        "--summary",
+        str(summary),
+        "--no-report",
+        # s4 walks to the edge and is found or not by a hair (seen at 0 and at 2000 msg/s alike):
+        # hide it, as the fault tests do, so that "same finds" compares like with like.
+        "--kill",
+        "s4@0",
+    ]
+    if rate > 0:
+        cmd += ["--noise", repr(rate), "--noise-seed", str(seed)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=600)
+    if proc.returncode != 0:
+        raise SystemExit(f"launch failed at rate {rate}:\n{proc.stdout}\n{proc.stderr}")
+    doc = json.loads(summary.read_text())
+    with Path(doc["recording"]).open("rb") as f:
+        rec = fmt.read(f)
+    beats: dict[str, list[int]] = {}
+    lost = 0
+    for r in rec.records:
+        m = r.message
+        if isinstance(m, Heartbeat):
+            beats.setdefault(m.uav, []).append(r.log_ns)
+        elif isinstance(m, Event) and m.kind == "membership" and "lost=" in m.detail:
+            fields = dict(tok.split("=", 1) for tok in m.detail.split() if "=" in tok)
+            lost += bool(fields.get("lost"))
+    gaps = [(b - a) / 1e9 for ns in beats.values() for a, b in zip(ns, ns[1:], strict=False)]
+    noise = doc.get("noise") or {}
+    drops = doc.get("dropped") or {}
+    return {
+        "target_rate": rate,
+        "sent": noise.get("sent", 0),
+        "rate": noise.get("rate", 0.0),
+        "noise_wall_s": noise.get("wall_s", 0.0),
+        "mission_wall_s": doc["wall_time"],
+        "end_reason": doc["end_reason"],
+        "found": sorted(s["id"] for s in doc["survivors"] if s["found"]),
+        "false_lost_events": lost,
+        "max_heartbeat_gap_s": round(max(gaps, default=0.0), 3),
+        "heartbeats": sum(len(v) for v in beats.values()),
+        "dropped_total": sum(c.get("total", 0) for c in drops.values()),
+        "dropped_by_agent": {a: c.get("total", 0) for a, c in drops.items()},
+        "dropped_by_reason": _by_reason(drops),
+    }
+
+
+def _by_reason(drops: dict[str, dict[str, int]]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for counts in drops.values():
+        for k, v in counts.items():
+            if k != "total":
+                out[k] = out.get(k, 0) + v
+    return dict(sorted(out.items()))
+
+
+def main(rates: list[float], seed: int, time_scale: float, out: Path) -> dict[str, Any]:
+    lease = parse(SCENARIO.read_bytes(), SCENARIO.stem).heartbeat_timeout
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for rate in rates:
+            rows.append(one(rate, seed, time_scale, Path(tmp)))
+            r = rows[-1]
+            print(
+                f"rate {rate:>7g}: sent {r['rate']:>8.1f}/s  found {','.join(r['found'])}  "
+                f"lost {r['false_lost_events']}  max hb gap {r['max_heartbeat_gap_s']:.3f}s  "
+                f"dropped {r['dropped_total']}",
+                flush=True,
+            )
+    base = next((r["found"] for r in rows if r["target_rate"] == 0), rows[0]["found"])
+    for r in rows:
+        r["same_finds"] = r["found"] == base
+        r["sustained"] = (
+            r["same_finds"]
+            and r["false_lost_events"] == 0
+            and r["max_heartbeat_gap_s"] < lease
+            and (r["target_rate"] == 0 or r["rate"] >= 0.9 * r["target_rate"])
+        )
+    ok = [r["rate"] for r in rows if r["sustained"] and r["target_rate"] > 0]
+    doc = {
+        "benchmark": "noise",
+        "when": datetime.now(UTC).isoformat(timespec="seconds"),
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "scenario": str(SCENARIO.relative_to(ROOT)),
+        "time_scale": time_scale,
+        "seed": seed,
+        "lease_s": lease,
+        "rows": rows,
+        "sustained_rate": max(ok, default=0.0),
+    }
+    print()
+    print(
+        f"{'target/s':>9}{'sent/s':>9}{'finds same':>11}{'lost':>6}{'hb gap s':>10}"
+        f"{'dropped':>9}{'sustained':>10}"
+    )
+    for r in rows:
+        print(
+            f"{r['target_rate']:>9g}{r['rate']:>9.0f}{'yes' if r['same_finds'] else 'NO':>11}"
+            f"{r['false_lost_events']:>6}{r['max_heartbeat_gap_s']:>10.3f}{r['dropped_total']:>9}"
+            f"{'yes' if r['sustained'] else 'no':>10}"
+        )
+    print(f"\nsustained: {doc['sustained_rate']:.0f} msg/s (lease {lease:g} s)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=2) + "\n")
+    print(f"wrote {out}")
+    return doc
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--rates", default="0,2000,4000,8000", help="comma-separated msg/s")
+    ap.add_argument("--seed", type=int, default=6)
+    ap.add_argument("--time-scale", type=float, default=2.5)
+    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "noise.json")
+    a = ap.parse_args()
+    main([float(x) for x in a.rates.split(",")], a.seed, a.time_scale, a.out)
