@@ -393,12 +393,14 @@ def main(
         p.expected_exit = False
         p.start()
 
+    own = listen or [f"{proto}/127.0.0.1:{free_port()}"]
     noise: AgentProc | None = None
     if noise_rate:
         # An intruder, not a member: no token to wait for, started once the mission is up.
         # It never gets a certificate: with --secure it dials the TLS links and is refused.
         ep = f"tcp/127.0.0.1:{free_port()}"
-        dial = [p.endpoint for p in procs[:DIAL_FANOUT]] + extra
+        # It dials the launcher too: peers do not relay, so the Start must come directly.
+        dial = own + [p.endpoint for p in procs[:DIAL_FANOUT]] + extra
         seed = scenario.seed if noise_seed is None else noise_seed
         cmd = _cmd("noise", "noise", scenario_path, mission, ts, ep, dial, lease)
         cmd += ["--noise-rate", repr(noise_rate), "--seed", str(seed)]
@@ -420,7 +422,6 @@ def main(
     respawn_at: dict[str, float] = {}
     frozen: set[str] = set()
     by_id = {p.ident: p for p in procs}
-    own = listen or [f"{proto}/127.0.0.1:{free_port()}"]
     # The launcher is a receiver too: it checks what it hears at its sim time once started.
     clock_t: list[float | None] = [None]
     inbox = Inbox(Validator(scenario, keys, Limits.for_scenario(scenario, ts)), lambda: clock_t[0])

@@ -78,9 +78,8 @@ def make_config(
             "period_max_ms": 1000,
             "period_increase_factor": 2,
         },
-        # Route through other peers, so that one broken peer-to-peer link (a freeze, or
-        # two peers that dialled each other at once) does not split the team.
-        "routing/peer": {"mode": "linkstate"},
+        # No "routing/peer" linkstate: zenoh 1.10 ignores it (peers never relay; gossip makes
+        # them a clique), and the ACL of --secure relies on that: a receiver's link is the sender.
         # A handshake with a frozen peer (the kernel still accepts its TCP connection) must
         # not block re-dialling for zenoh's default 10 s.
         "transport/unicast/open_timeout": max(1000, 2 * lease_ms),

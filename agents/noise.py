@@ -61,7 +61,7 @@ def main(
             target = int(rate * elapsed)
             # Behind after a stall (or a slow put): skip the backlog rather than burst.
             done = max(done, target - int(rate * MAX_BURST_S))
-            t_now = clock.now_or_none() or 0.0
+            t_now = clock.now_or_none()
             snapshot = list(captured) if target > done and "replay" in kinds else []
             while done < target:
                 kind = noise.rng.choice(list(noise.kinds))
@@ -85,6 +85,7 @@ def main(
         "by_kind": dict(sorted(sent.items())),
         "put_errors": errors,
         "captured_for_replay": len(captured),
+        "heard_start": clock.epoch is not None,
     }
     print(json.dumps(report), flush=True)
     print(

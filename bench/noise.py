@@ -81,6 +81,7 @@ def one(rate: float, seed: int, time_scale: float, tmp: Path) -> dict[str, Any]:
         "sent": noise.get("sent", 0),
         "rate": noise.get("rate", 0.0),
         "noise_wall_s": noise.get("wall_s", 0.0),
+        "noise_heard_start": noise.get("heard_start"),
         "mission_wall_s": doc["wall_time"],
         "end_reason": doc["end_reason"],
         "found": sorted(s["id"] for s in doc["survivors"] if s["found"]),

@@ -62,6 +62,7 @@ EXPECTED: dict[str, frozenset[str]] = {
 Captured = tuple[float, str, bytes]
 """A real message seen on the bus: its sender time, key and payload."""
 REPLAY_DRAWS = 16
+FAR_FUTURE = 1e9
 
 
 @dataclass
@@ -118,10 +119,16 @@ class Noise:
         return (r.choice((-d, self.w + d)), r.uniform(-d, self.h + d))
 
     # -- one payload per kind ---------------------------------------------------
-    def make(self, kind: str, t_now: float, captured: Sequence[Captured] = ()) -> tuple[str, bytes]:
-        """One hostile (key, payload) of `kind` at the receivers' sim time `t_now`."""
+    def make(
+        self, kind: str, t_now: float | None, captured: Sequence[Captured] = ()
+    ) -> tuple[str, bytes]:
+        """One hostile (key, payload) of `kind` at the receivers' sim time `t_now`.
+
+        With `t_now` None (we have not heard the epoch) the time-based kinds come from
+        far in the future: a "future" relative to a wrong clock could land in the window.
+        """
         r = self.rng
-        t = max(t_now, 0.0)
+        t = 0.0 if t_now is None else max(t_now, 0.0)
         match kind:
             case "bytes":
                 key, _ = self._any(t, self._inside())
@@ -170,12 +177,13 @@ class Noise:
                 return key, codec.encode(_with_sender(msg, r.choice(others or ["intruder"])))
             case "stale":
                 key, msg = self._any(max(t - 2 * self.limits.stale_s - 10.0, 0.0), self._inside())
-                if t - self.limits.stale_s <= 0.0:
+                if t_now is None or t - self.limits.stale_s <= 0.0:
                     # Nothing can be stale yet: make it from the future instead.
                     return self.make("future", t_now)
                 return key, codec.encode(msg)
             case "future":
-                key, msg = self._any(t + 2 * self.limits.future_s + 10.0, self._inside())
+                ahead = FAR_FUTURE if t_now is None else t + 2 * self.limits.future_s + 10.0
+                key, msg = self._any(ahead, self._inside())
                 return key, codec.encode(msg)
             case "replay":
                 # A few random draws: the capture is mostly recent, and this runs per payload.
@@ -192,7 +200,7 @@ class Noise:
                 return key, raw[:-1] + b',"pad":"' + b"z" * size + b'"}'
         raise ValueError(f"unknown noise kind {kind!r}")
 
-    def next(self, t_now: float, captured: Sequence[Captured] = ()) -> tuple[str, bytes]:
+    def next(self, t_now: float | None, captured: Sequence[Captured] = ()) -> tuple[str, bytes]:
         """One payload of a kind picked at random from `kinds`."""
         return self.make(self.rng.choice(list(self.kinds)), t_now, captured)
 

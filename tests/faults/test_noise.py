@@ -71,6 +71,7 @@ def test_paper_mission_under_a_2000_msg_s_flood(tmp_path: Path) -> None:
 
     # The flood really happened, at a high rate, for the whole mission.
     assert n["sent"] >= 0.5 * RATE * n["wall_s"], n
+    assert n["heard_start"], n
     assert n["wall_s"] >= 0.8 * noisy.doc["wall_time"] - 3.0, (n, noisy.doc["wall_time"])
     # The mission did not notice: same finds, nobody lost, everyone still up.
     assert found(noisy) == found(base) == {"s1", "s2", "s3", "s5"}

@@ -87,3 +87,15 @@ def test_receivers_without_an_epoch_take_no_noise() -> None:
         key, payload = noise.next(0.0)
         with pytest.raises(Rejected):
             v.check(key, payload, None)
+
+
+@pytest.mark.parametrize("t_receiver", [0.0, 20.0, 60.0, 500.0])
+def test_noise_without_an_epoch_is_dropped_at_any_receiver_time(t_receiver: float) -> None:
+    """A flooder that has not heard Start must not make "future" junk that a receiver's
+    clock later finds timely (seen: a forged find of s4 got through at 2,000 msg/s)."""
+    noise = Noise(SCENARIO, KEYS, seed=SEED, limits=LIMITS)
+    v = Validator(SCENARIO, KEYS, LIMITS)
+    for _ in range(3000):
+        key, payload = noise.next(None)
+        with pytest.raises(Rejected):
+            v.check(key, payload, t_receiver)
