@@ -104,3 +104,38 @@ def test_schemas_command_writes_every_type(tmp_path: Path) -> None:
     assert main(["schemas", "--out", str(tmp_path)]) == 0
     names = sorted(p.stem for p in tmp_path.glob("*.json"))
     assert "Alert" in names and "Pose" in names and len(names) == 12
+
+
+PAPER_3 = str(ROOT / "launch" / "paper_3uav.toml")
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["agent", "noise", "--scenario", PAPER_3], "needs --connect"),
+        (
+            [
+                "agent",
+                "noise",
+                "--scenario",
+                PAPER_3,
+                "--connect",
+                "tcp/127.0.0.1:1",
+                "--kinds",
+                "x",
+            ],
+            "--kinds: unknown x",
+        ),
+        (
+            ["agent", "noise", "--scenario", PAPER_3, "--connect", "tcp/127.0.0.1:1"]
+            + ["--noise-rate", "0"],
+            "--noise-rate must be positive",
+        ),
+        (["launch", PAPER_3, "--noise", "-5"], "--noise must be positive"),
+    ],
+)
+def test_bad_noise_flags_exit_2(
+    argv: list[str], fragment: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(argv) == 2
+    assert fragment in capsys.readouterr().err
