@@ -24,7 +24,7 @@ from typing import Any, TextIO
 import msgspec
 
 from agents import secure
-from agents.common import Inbox
+from agents.common import Clock, Inbox
 from agents.faults import Convergence, Pending
 from agents.netns import CutNet
 from agents.node import Node, free_port, make_config
@@ -423,8 +423,8 @@ def main(
     frozen: set[str] = set()
     by_id = {p.ident: p for p in procs}
     # The launcher is a receiver too: it checks what it hears at its sim time once started.
-    clock_t: list[float | None] = [None]
-    inbox = Inbox(Validator(scenario, keys, Limits.for_scenario(scenario, ts)), lambda: clock_t[0])
+    started = Clock(None, ts)
+    inbox = Inbox(Validator(scenario, keys, Limits.for_scenario(scenario, ts)), started.now_or_none)
     tr = Tracker(scenario)
     tty = out.isatty()
     wall0 = time.monotonic()
@@ -486,6 +486,7 @@ def main(
             print(f"noise: flooding {mission} at {noise_rate:g} msg/s", file=out)
         epoch = time.time() + 0.3
         start = Start(t=0.0, epoch=epoch, time_scale=ts)
+        started.on_start(start)
         last_start = 0.0
         n_uav = len(scenario.uavs)
         n_surv = len(scenario.survivors)
@@ -495,7 +496,6 @@ def main(
                 last_start = now
                 node.publish(keys.start, codec.encode(start))
             tr.t = max(0.0, (time.time() - epoch) * ts)
-            clock_t[0] = tr.t
             for key, msg, wall in inbox.drain_stamped():
                 tr.take(key, msg)
                 if isinstance(msg, (Heartbeat, Partition)):

@@ -176,10 +176,12 @@ class Noise:
                 others = [a for a in roster if a != sender_of(msg)]
                 return key, codec.encode(_with_sender(msg, r.choice(others or ["intruder"])))
             case "stale":
-                key, msg = self._any(max(t - 2 * self.limits.stale_s - 10.0, 0.0), self._inside())
-                if t_now is None or t - self.limits.stale_s <= 0.0:
+                # Well clear of the edge: a receiver's clock may lag ours a little.
+                old = t - 2 * self.limits.stale_s - 10.0
+                if t_now is None or old < 0.0:
                     # Nothing can be stale yet: make it from the future instead.
                     return self.make("future", t_now)
+                key, msg = self._any(old, self._inside())
                 return key, codec.encode(msg)
             case "future":
                 ahead = FAR_FUTURE if t_now is None else t + 2 * self.limits.future_s + 10.0
@@ -189,7 +191,7 @@ class Noise:
                 # A few random draws: the capture is mostly recent, and this runs per payload.
                 for _ in range(REPLAY_DRAWS if captured else 0):
                     t_sent, key, payload = captured[r.randrange(len(captured))]
-                    if t_sent < t - self.limits.stale_s:
+                    if t_sent < t - 2 * self.limits.stale_s - 10.0:
                         return key, payload
                 return self.make("stale", t_now)
             case "huge":

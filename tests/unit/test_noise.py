@@ -60,14 +60,14 @@ def test_replays_come_from_captured_traffic() -> None:
 def test_mixed_noise_is_seeded_and_covers_every_reason() -> None:
     a = Noise(SCENARIO, KEYS, seed=3, limits=LIMITS)
     b = Noise(SCENARIO, KEYS, seed=3, limits=LIMITS)
-    first = [a.next(100.0) for _ in range(500)]
-    assert first == [b.next(100.0) for _ in range(500)]
-    assert first != [Noise(SCENARIO, KEYS, seed=4, limits=LIMITS).next(100.0) for _ in range(500)]
+    first = [a.next(300.0) for _ in range(500)]
+    assert first == [b.next(300.0) for _ in range(500)]
+    assert first != [Noise(SCENARIO, KEYS, seed=4, limits=LIMITS).next(300.0) for _ in range(500)]
     v = Validator(SCENARIO, KEYS, LIMITS)
     reasons: Counter[str] = Counter()
     for key, payload in first:
         with pytest.raises(Rejected) as info:
-            v.check(key, payload, 100.0)
+            v.check(key, payload, 300.0)
         reasons[info.value.reason] += 1
     assert {"decode", "wrong_type", "out_of_area", "spoofed", "unknown_sender"} <= set(reasons)
     assert {"stale", "future", "size"} <= set(reasons)
@@ -99,3 +99,20 @@ def test_noise_without_an_epoch_is_dropped_at_any_receiver_time(t_receiver: floa
         key, payload = noise.next(None)
         with pytest.raises(Rejected):
             v.check(key, payload, t_receiver)
+
+
+@pytest.mark.parametrize("t_noise", [None, 0.0, 14.0, 30.0, 80.0, 400.0])
+def test_receivers_whose_clock_lags_or_leads_still_drop_everything(t_noise: float | None) -> None:
+    """Receivers read their clocks at other moments than the flooder (the launcher's lags by
+    a loop period): junk must sit well clear of the window's edges (seen: a stale alert
+    at t=0 taken at t=13.4 with a 13.5 s window)."""
+    noise = Noise(SCENARIO, KEYS, seed=SEED, limits=LIMITS)
+    log = run(SCENARIO, keep_log=True, t_max=60.0).log or []
+    captured = [noise_captured(KEYS.for_message(m), m) for _, m in log]
+    skew = LIMITS.future_s / 2
+    base = 0.0 if t_noise is None else t_noise
+    for k in range(2000):
+        key, payload = noise.next(t_noise, captured)
+        t_receiver = max(0.0, base + skew * ((k % 5) - 2) / 2)
+        with pytest.raises(Rejected):
+            Validator(SCENARIO, KEYS, LIMITS).check(key, payload, t_receiver)
