@@ -75,6 +75,16 @@ def test_paper_mission_under_a_2000_msg_s_flood(tmp_path: Path) -> None:
     assert n["wall_s"] >= 0.8 * noisy.doc["wall_time"] - 3.0, (n, noisy.doc["wall_time"])
     # The mission did not notice: same finds, nobody lost, everyone still up.
     assert found(noisy) == found(base) == {"s1", "s2", "s3", "s5"}
+    alerted = [
+        {s["id"]: s["t_alert"] for s in r.doc["survivors"] if s["alerted"]} for r in (base, noisy)
+    ]
+    assert alerted[0] == alerted[1], alerted
+    finders = [{s["id"]: s["found_by"] for s in r.doc["survivors"]} for r in (base, noisy)]
+    assert finders[0] == finders[1], finders
+    wbe = [
+        sorted(e.message.detail.split()[0] for e in r.events("wbe_start")) for r in (base, noisy)
+    ]
+    assert wbe[0] == wbe[1], wbe
     assert lost_events(noisy) == []
     assert all(u["alive"] for u in noisy.doc["uavs"])
     assert noisy.doc["end_reason"] == base.doc["end_reason"]
