@@ -17,37 +17,82 @@ from swarm.grid import Cell, Grid
 Run = tuple[int, int, int]
 
 
-def _dist_to_segment(
-    px: NDArray[np.float64], py: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]
+# Segments whose cell box is at most this many cells a side are done together, in one array.
+_BATCH_CELLS = 6
+
+
+def _seg_dist(
+    px: NDArray[np.float64],
+    py: NDArray[np.float64],
+    ax: NDArray[np.float64],
+    ay: NDArray[np.float64],
+    dx: NDArray[np.float64],
+    dy: NDArray[np.float64],
+    dd: NDArray[np.float64],
 ) -> NDArray[np.float64]:
-    d = b - a
-    dd = float(d @ d)
-    if dd <= 0.0:
-        return np.asarray(np.hypot(px - a[0], py - a[1]))
-    u = np.clip(((px - a[0]) * d[0] + (py - a[1]) * d[1]) / dd, 0.0, 1.0)
-    return np.asarray(np.hypot(px - (a[0] + u * d[0]), py - (a[1] + u * d[1])))
+    """Distance from points to segments a + u*d, broadcast over leading axes."""
+    safe = np.where(dd > 0.0, dd, 1.0)
+    u = np.where(dd > 0.0, np.clip(((px - ax) * dx + (py - ay) * dy) / safe, 0.0, 1.0), 0.0)
+    return np.asarray(np.hypot(px - (ax + u * dx), py - (ay + u * dy)))
+
+
+def _hits(
+    grid: Grid,
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    box: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]],
+    size: int,
+    radius: float,
+) -> NDArray[np.int64]:
+    """Flat indices (i * ny + j) of the cells swept by segments a[k]-b[k] within their boxes
+    (i0, j0, i1, j1), tried on a `size` x `size` window of cells from (i0, j0)."""
+    i0, j0, i1, j1 = box
+    c = grid.cell
+    off = np.arange(size)
+    ii, jj = np.broadcast_arrays(
+        i0[:, None, None] + off[None, :, None], j0[:, None, None] + off[None, None, :]
+    )
+    valid = (ii <= i1[:, None, None]) & (jj <= j1[:, None, None])
+    ax, ay = a[:, 0, None, None], a[:, 1, None, None]
+    dx, dy = (b[:, 0] - a[:, 0])[:, None, None], (b[:, 1] - a[:, 1])[:, None, None]
+    dd = dx * dx + dy * dy
+    x0, y0 = (ii * c).astype(np.float64), (jj * c).astype(np.float64)
+    x1 = np.minimum(x0 + c, grid.width).astype(np.float64)
+    y1 = np.minimum(y0 + c, grid.height).astype(np.float64)
+    worst = np.zeros(ii.shape)
+    for cx, cy in ((x0, y0), (x0, y1), (x1, y0), (x1, y1)):
+        worst = np.maximum(worst, _seg_dist(cx, cy, ax, ay, dx, dy, dd))
+    hit = valid & (worst <= radius + 1e-9)
+    return np.asarray(ii[hit] * grid.ny + jj[hit], dtype=np.int64)
 
 
 def swept_cells(grid: Grid, path: NDArray[np.float64], radius: float) -> set[Cell]:
     """Cells wholly inside the footprint of radius `radius` swept along polyline `path`."""
-    out: set[Cell] = set()
+    if len(path) < 2:
+        return set()
     c = grid.cell
-    for a, b in zip(path[:-1], path[1:], strict=True):
-        lo = np.minimum(a, b) - radius
-        hi = np.maximum(a, b) + radius
-        i0, i1 = max(int(lo[0] // c), 0), min(int(hi[0] // c), grid.nx - 1)
-        j0, j1 = max(int(lo[1] // c), 0), min(int(hi[1] // c), grid.ny - 1)
-        if i1 < i0 or j1 < j0:
-            continue
-        ii, jj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
-        x0, y0 = (ii * c).astype(np.float64), (jj * c).astype(np.float64)
-        x1, y1 = np.minimum(x0 + c, grid.width), np.minimum(y0 + c, grid.height)
-        worst = np.zeros(ii.shape)
-        for cx, cy in ((x0, y0), (x0, y1), (x1, y0), (x1, y1)):
-            worst = np.maximum(worst, _dist_to_segment(cx, cy, a, b))
-        hit = worst <= radius + 1e-9
-        out.update(zip(ii[hit].tolist(), jj[hit].tolist(), strict=True))
-    return out
+    a, b = path[:-1], path[1:]
+    lo = np.minimum(a, b) - radius
+    hi = np.maximum(a, b) + radius
+    i0 = np.maximum((lo[:, 0] // c).astype(np.int64), 0)
+    i1 = np.minimum((hi[:, 0] // c).astype(np.int64), grid.nx - 1)
+    j0 = np.maximum((lo[:, 1] // c).astype(np.int64), 0)
+    j1 = np.minimum((hi[:, 1] // c).astype(np.int64), grid.ny - 1)
+    span = np.maximum(i1 - i0, j1 - j0) + 1
+    ok = (i1 >= i0) & (j1 >= j0)
+    small = ok & (span <= _BATCH_CELLS)
+    found = []
+    k = np.nonzero(small)[0]
+    if len(k):
+        found.append(_hits(grid, a[k], b[k], (i0[k], j0[k], i1[k], j1[k]), _BATCH_CELLS, radius))
+    for n in np.nonzero(ok & ~small)[0]:
+        one = slice(n, n + 1)
+        box = (i0[one], j0[one], i1[one], j1[one])
+        found.append(_hits(grid, a[one], b[one], box, int(span[n]), radius))
+    if not found:
+        return set()
+    flat = np.unique(np.concatenate(found))
+    return set(zip((flat // grid.ny).tolist(), (flat % grid.ny).tolist(), strict=True))
 
 
 def to_runs(cells: Iterable[Cell]) -> list[Run]:

@@ -8,26 +8,25 @@ starts at the end nearest the UAV and avoids long jumps between lanes.
 
 from __future__ import annotations
 
-from collections import defaultdict
 from collections.abc import Collection, Iterable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from swarm.grid import Cell, Grid
 
 
-def _serpentine(cells: list[Cell], axis: int, lanes_reversed: bool, first_up: bool) -> list[Cell]:
-    """Group cells into lanes along `axis` (0: columns i, 1: rows j) and snake through them."""
-    lanes: dict[int, list[int]] = defaultdict(list)
-    for c in cells:
-        lanes[c[axis]].append(c[1 - axis])
-    keys = sorted(lanes, reverse=lanes_reversed)
-    out: list[Cell] = []
-    for n, lane in enumerate(keys):
-        up = first_up if n % 2 == 0 else not first_up
-        for along in sorted(lanes[lane], reverse=not up):
-            out.append((lane, along) if axis == 0 else (along, lane))
-    return out
+def _serpentine(
+    todo: NDArray[np.int64], axis: int, lanes_reversed: bool, first_up: bool
+) -> NDArray[np.int64]:
+    """Indices into `todo` (n x 2 cells) grouped into lanes along `axis` (0: columns i,
+    1: rows j), the lanes snaked through alternately."""
+    lane, along = todo[:, axis], todo[:, 1 - axis]
+    keys, rank = np.unique(lane, return_inverse=True)
+    if lanes_reversed:
+        rank = len(keys) - 1 - rank
+    up = (rank % 2 == 0) == first_up
+    return np.lexsort((np.where(up, along, -along), rank))
 
 
 def path_length(grid: Grid, start: tuple[float, float], order: list[Cell]) -> float:
@@ -48,13 +47,18 @@ def plan(
     todo = sorted(c for c in set(cells) if c not in covered)
     if not todo:
         return []
-    best: list[Cell] = []
+    arr = np.array(todo, dtype=np.int64)
+    centres = grid.centers[arr[:, 0], arr[:, 1]]
+    best: NDArray[np.int64] | None = None
     best_len = float("inf")
     for axis in (0, 1):
         for lanes_reversed in (False, True):
             for first_up in (True, False):
-                order = _serpentine(todo, axis, lanes_reversed, first_up)
-                length = path_length(grid, start, order)
+                order = _serpentine(arr, axis, lanes_reversed, first_up)
+                pts = centres[order]
+                hop = pts[0] - np.asarray(start, dtype=np.float64)
+                length = float(np.hypot(*hop) + np.hypot(*np.diff(pts, axis=0).T).sum())
                 if length < best_len - 1e-9:
                     best, best_len = order, length
-    return best
+    assert best is not None
+    return [(int(i), int(j)) for i, j in arr[best]]
