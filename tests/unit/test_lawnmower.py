@@ -7,6 +7,7 @@ from collections import Counter
 from itertools import pairwise
 
 import hypothesis.strategies as st
+import numpy as np
 import pytest
 from hypothesis import given, settings
 
@@ -89,10 +90,11 @@ def test_paper_partition_known_jump():
     assert max(gaps) == 2
     assert gaps.count(2) == 1
     # every one of the eight serpentines has such a jump: it is the cell set, not the planner
+    arr = np.array(cells)
     for axis in (0, 1):
         for rev in (False, True):
             for up in (True, False):
-                o = lawnmower._serpentine(cells, axis, rev, up)
+                o = [tuple(c) for c in arr[lawnmower._serpentine(arr, axis, rev, up)]]
                 assert max(cheb(a, b) for a, b in pairwise(o)) == 2
 
 
