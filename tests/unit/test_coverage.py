@@ -138,3 +138,39 @@ def test_runs_explicit():
     assert to_runs(cells) == [(0, 0, 2), (0, 4, 4), (1, 1, 1), (3, 3, 4)]
     assert to_runs([]) == []
     assert from_runs([]) == set()
+
+
+def _reference_swept(grid: Grid, path: np.ndarray, radius: float) -> set[tuple[int, int]]:
+    """The plain per-segment, per-cell definition that the vectorised version must match."""
+    out = set()
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        for i in range(grid.nx):
+            for j in range(grid.ny):
+                x0, y0, x1, y1 = grid.bounds((i, j))
+                d = b - a
+                worst = 0.0
+                for px, py in ((x0, y0), (x0, y1), (x1, y0), (x1, y1)):
+                    dd = float(d @ d)
+                    u = (
+                        0.0
+                        if dd == 0
+                        else min(1.0, max(0.0, ((px - a[0]) * d[0] + (py - a[1]) * d[1]) / dd))
+                    )
+                    worst = max(worst, math.hypot(px - a[0] - u * d[0], py - a[1] - u * d[1]))
+                if worst <= radius + 1e-9:
+                    out.add((i, j))
+    return out
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    w=st.floats(3, 40),
+    h=st.floats(3, 40),
+    cell=st.floats(0.7, 6),
+    radius=st.floats(0.1, 12),
+    pts=st.lists(st.tuples(st.floats(-5, 45), st.floats(-5, 45)), min_size=2, max_size=6),
+)
+def test_swept_cells_matches_the_definition(w, h, cell, radius, pts) -> None:  # type: ignore[no-untyped-def]
+    grid = Grid(w, h, cell)
+    path = np.array(pts, dtype=float)
+    assert swept_cells(grid, path, radius) == _reference_swept(grid, path, radius)
