@@ -174,6 +174,49 @@ def _noise(args: argparse.Namespace) -> int:
     return noise.main(ctx, stop, args.noise_rate, args.seed, kinds, args.duration)
 
 
+def _bench_search(args: argparse.Namespace) -> int:
+    import json
+    import math
+
+    from swarm.tools import search
+
+    sc = load_scenario(args.scenario)
+    if sc.montecarlo is None:
+        raise UsageError(f"{args.scenario}: no [montecarlo] table: nothing to randomise")
+    strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
+    bad = [s for s in strategies if s not in search.STRATEGIES]
+    if bad or not strategies:
+        raise UsageError(f"--strategies: unknown {', '.join(bad) or '(none)'} (wbe, lawnmower)")
+    if args.trials < 1:
+        raise UsageError("--trials must be at least 1")
+    jobs = args.jobs or search.default_jobs()
+    if jobs < 1:
+        raise UsageError("--jobs must be at least 1")
+    rows, results, wall = search.main(sc, args.trials, strategies, args.seed, jobs)
+    rate = len(results) / wall if wall > 0 else math.inf
+    if args.json:
+        doc = {
+            "scenario": args.scenario,
+            "seed": args.seed,
+            "trials": args.trials,
+            "jobs": jobs,
+            "wall_s": round(wall, 3),
+            "trials_per_s": round(rate, 1),
+            "results": rows,
+        }
+        print(json.dumps(doc, indent=2))
+    else:
+        print(
+            f"{args.scenario}: {args.trials} trials x {len(strategies)} strategies, seed "
+            f"{args.seed}, {jobs} jobs: {wall:.1f} s ({rate:.0f} trials/s)"
+        )
+        print(search.table(rows))
+    if args.png:
+        path = search.cdf_png(results, strategies, search.flight_time(sc), Path(args.png))
+        print(f"figure: {path}", file=sys.stderr)
+    return 0
+
+
 def _launch(args: argparse.Namespace) -> int:
     import signal
     import threading
@@ -371,6 +414,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_common_args(ag)
     ag.set_defaults(func=_agent)
+
+    be = sub.add_parser("bench", help="benchmarks that run in this process")
+    bsub = be.add_subparsers(dest="bench", required=True)
+    bs = bsub.add_parser("search", help="Monte-Carlo time-to-find study, WBE vs lawnmower")
+    bs.add_argument("--scenario", required=True, help="scenario with a [montecarlo] table")
+    bs.add_argument("--trials", type=int, default=1000)
+    bs.add_argument("--strategies", default="wbe,lawnmower")
+    bs.add_argument("--seed", type=int, default=0)
+    bs.add_argument("--jobs", type=int, default=None, help="processes (default: one per core)")
+    bs.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    bs.add_argument("--png", help="draw the CDF of time-to-find here")
+    bs.set_defaults(func=_bench_search)
 
     ins = sub.add_parser("inspect", help="channels, counts, event timeline and finds of a run")
     ins.add_argument("recording")

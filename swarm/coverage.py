@@ -7,6 +7,7 @@ cell is inside it exactly when all four of its corners are.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 
 import numpy as np
@@ -17,6 +18,8 @@ from swarm.grid import Cell, Grid
 Run = tuple[int, int, int]
 
 
+# Paths this short go through the plain-Python version.
+_FEW_POINTS = 4
 # Segments whose cell box is at most this many cells a side are done together, in one array.
 _BATCH_CELLS = 6
 
@@ -59,17 +62,48 @@ def _hits(
     x0, y0 = (ii * c).astype(np.float64), (jj * c).astype(np.float64)
     x1 = np.minimum(x0 + c, grid.width).astype(np.float64)
     y1 = np.minimum(y0 + c, grid.height).astype(np.float64)
-    worst = np.zeros(ii.shape)
-    for cx, cy in ((x0, y0), (x0, y1), (x1, y0), (x1, y1)):
-        worst = np.maximum(worst, _seg_dist(cx, cy, ax, ay, dx, dy, dd))
+    cx, cy = np.stack([x0, x0, x1, x1]), np.stack([y0, y1, y0, y1])
+    worst = _seg_dist(cx, cy, ax, ay, dx, dy, dd).max(axis=0)
     hit = valid & (worst <= radius + 1e-9)
     return np.asarray(ii[hit] * grid.ny + jj[hit], dtype=np.int64)
+
+
+def _swept_few(grid: Grid, pts: list[list[float]], radius: float) -> set[Cell]:
+    """`swept_cells` for a short path in plain Python (numpy's overhead dominates there)."""
+    c, w, h, lim = grid.cell, grid.width, grid.height, radius + 1e-9
+    out: set[Cell] = set()
+    for (ax, ay), (bx, by) in zip(pts[:-1], pts[1:], strict=False):
+        dx, dy = bx - ax, by - ay
+        dd = dx * dx + dy * dy
+        i0 = max(int((min(ax, bx) - radius) // c), 0)
+        i1 = min(int((max(ax, bx) + radius) // c), grid.nx - 1)
+        j0 = max(int((min(ay, by) - radius) // c), 0)
+        j1 = min(int((max(ay, by) + radius) // c), grid.ny - 1)
+        for i in range(i0, i1 + 1):
+            x0 = i * c
+            x1 = min(x0 + c, w)
+            for j in range(j0, j1 + 1):
+                if (i, j) in out:
+                    continue
+                y0 = j * c
+                y1 = min(y0 + c, h)
+                for px, py in ((x0, y0), (x0, y1), (x1, y0), (x1, y1)):
+                    u = 0.0
+                    if dd > 0.0:
+                        u = min(max(((px - ax) * dx + (py - ay) * dy) / dd, 0.0), 1.0)
+                    if math.hypot(px - (ax + u * dx), py - (ay + u * dy)) > lim:
+                        break
+                else:
+                    out.add((i, j))
+    return out
 
 
 def swept_cells(grid: Grid, path: NDArray[np.float64], radius: float) -> set[Cell]:
     """Cells wholly inside the footprint of radius `radius` swept along polyline `path`."""
     if len(path) < 2:
         return set()
+    if len(path) <= _FEW_POINTS and (np.ptp(path, axis=0).max() + 2 * radius) < 4 * grid.cell:
+        return _swept_few(grid, path.tolist(), radius)
     c = grid.cell
     a, b = path[:-1], path[1:]
     lo = np.minimum(a, b) - radius

@@ -62,6 +62,13 @@ class Grid:
         x0, y0, x1, y1 = self.bounds(c)
         return ((x0 + x1) / 2.0, (y0 + y1) / 2.0)
 
+    def centres_of(self, cells: NDArray[np.int64]) -> NDArray[np.float64]:
+        """Centres of an (n, 2) array of cells, bit for bit as `center` computes them."""
+        c = self.cell
+        lo = cells.astype(np.float64) * c
+        hi = np.minimum((cells + 1).astype(np.float64) * c, [self.width, self.height])
+        return np.asarray((lo + hi) / 2.0)
+
     @cached_property
     def centers(self) -> NDArray[np.float64]:
         """Centres of all cells, shape (nx, ny, 2)."""

@@ -48,7 +48,7 @@ def plan(
     if not todo:
         return []
     arr = np.array(todo, dtype=np.int64)
-    centres = grid.centers[arr[:, 0], arr[:, 1]]
+    centres = grid.centres_of(arr)
     best: NDArray[np.int64] | None = None
     best_len = float("inf")
     for axis in (0, 1):

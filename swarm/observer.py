@@ -113,3 +113,27 @@ def step(
                 state.in_view.discard(sid)
     state.t = t
     return state, out
+
+
+def next_event(
+    state: ObserverState, survivors: Mapping[str, Track], horizon: float, interval: float = 1.0
+) -> float:
+    """The earliest time after `state.t` at which `step` would do something, or inf.
+
+    That is a scheduled alert, a survivor entering the view circle, or the next
+    repeat for one in view; the event-driven runner jumps straight there.
+    """
+    best = math.inf
+    spec = state.spec
+    if state.next_scheduled < len(spec.alerts):
+        best = max(spec.alerts[state.next_scheduled].t, state.t)
+    if spec.radius > 0:
+        me = stationary(spec.position)
+        for sid, path in survivors.items():
+            if sid in state.in_view:
+                best = min(best, state.last_alert.get(sid, state.t) + interval)
+            elif best > state.t:
+                tc = first_contact(path, me, state.t, min(horizon, best), spec.radius)
+                if tc is not None:
+                    best = min(best, tc)
+    return best

@@ -201,7 +201,10 @@ def _set_plan(
 
 
 def _centres(s: UavState, cells: list[Cell]) -> list[Point]:
-    return [s.cfg.grid.center(c) for c in cells]
+    if not cells:
+        return []
+    xy = s.cfg.grid.centres_of(np.array(cells, dtype=np.int64))
+    return [(float(x), float(y)) for x, y in xy.tolist()]
 
 
 def _sweep(s: UavState, t: float, mode: Mode, out: list[Message]) -> None:

@@ -174,3 +174,21 @@ def test_swept_cells_matches_the_definition(w, h, cell, radius, pts) -> None:  #
     grid = Grid(w, h, cell)
     path = np.array(pts, dtype=float)
     assert swept_cells(grid, path, radius) == _reference_swept(grid, path, radius)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    cell=st.floats(5, 20),
+    radius=st.floats(0.1, 15),
+    x=st.floats(-5, 65),
+    y=st.floats(-5, 65),
+    steps=st.lists(st.tuples(st.floats(-6, 6), st.floats(-6, 6)), min_size=1, max_size=3),
+)
+def test_short_paths_match_the_definition(cell, radius, x, y, steps) -> None:  # type: ignore[no-untyped-def]
+    """Short paths take the plain-Python route; it must agree with the definition too."""
+    grid = Grid(60.0, 60.0, cell)
+    pts = [(x, y)]
+    for dx, dy in steps:
+        pts.append((pts[-1][0] + dx, pts[-1][1] + dy))
+    path = np.array(pts, dtype=float)
+    assert swept_cells(grid, path, radius) == _reference_swept(grid, path, radius)
