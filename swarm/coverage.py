@@ -118,7 +118,8 @@ def swept_cells(grid: Grid, path: NDArray[np.float64], radius: float) -> set[Cel
     found = []
     k = np.nonzero(small)[0]
     if len(k):
-        found.append(_hits(grid, a[k], b[k], (i0[k], j0[k], i1[k], j1[k]), _BATCH_CELLS, radius))
+        size = int(span[k].max())
+        found.append(_hits(grid, a[k], b[k], (i0[k], j0[k], i1[k], j1[k]), size, radius))
     for n in np.nonzero(ok & ~small)[0]:
         one = slice(n, n + 1)
         box = (i0[one], j0[one], i1[one], j1[one])

@@ -9,6 +9,7 @@ starts at the end nearest the UAV and avoids long jumps between lanes.
 from __future__ import annotations
 
 from collections.abc import Collection, Iterable
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,9 +45,15 @@ def plan(
     covered: Collection[Cell] = (),
 ) -> list[Cell]:
     """Cells of `cells` not in `covered`, in lawnmower order beginning nearest `start`."""
-    todo = sorted(c for c in set(cells) if c not in covered)
+    todo = tuple(sorted(c for c in set(cells) if c not in covered))
     if not todo:
         return []
+    return list(_plan(grid, todo, (float(start[0]), float(start[1]))))
+
+
+@lru_cache(maxsize=256)
+def _plan(grid: Grid, todo: tuple[Cell, ...], start: tuple[float, float]) -> tuple[Cell, ...]:
+    """The pure core of `plan`, remembered: Monte-Carlo trials start from the same sweep."""
     arr = np.array(todo, dtype=np.int64)
     centres = grid.centres_of(arr)
     best: NDArray[np.int64] | None = None
@@ -61,4 +68,4 @@ def plan(
                 if length < best_len - 1e-9:
                     best, best_len = order, length
     assert best is not None
-    return [(int(i), int(j)) for i, j in arr[best]]
+    return tuple((int(i), int(j)) for i, j in arr[best])

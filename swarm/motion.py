@@ -68,10 +68,15 @@ class Track:
             k -= 1
         return default
 
+    def inside(self, t0: float, t1: float) -> NDArray[np.float64]:
+        """Breakpoint times strictly between t0 and t1 (a slice: times are sorted)."""
+        lo = int(np.searchsorted(self.times, t0, side="right"))
+        hi = int(np.searchsorted(self.times, t1, side="left"))
+        return self.times[lo:hi]
+
     def path_between(self, t0: float, t1: float) -> NDArray[np.float64]:
         """The polyline flown between t0 and t1 (at least two points)."""
-        inner = self.times[(self.times > t0) & (self.times < t1)]
-        ts = np.concatenate([[t0], inner, [t1]])
+        ts = np.concatenate([[t0], self.inside(t0, t1), [t1]])
         return self.at_many(ts)
 
 
@@ -112,9 +117,7 @@ def _pieces(
     a: Track, b: Track, t0: float, t1: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Split [t0, t1] at both tracks' breakpoints; return piece start times, r0 and dr."""
-    inner = np.concatenate([a.times, b.times])
-    inner = inner[(inner > t0) & (inner < t1)]
-    ts = np.unique(np.concatenate([[t0, t1], inner]))
+    ts = np.unique(np.concatenate([[t0, t1], a.inside(t0, t1), b.inside(t0, t1)]))
     rel = a.at_many(ts) - b.at_many(ts)
     return ts, rel[:-1], np.diff(rel, axis=0)
 

@@ -125,6 +125,7 @@ class UavState:
     distance: float = 0.0
     plan_done: bool = False
     newly: set[Cell] = field(default_factory=set)
+    contact: tuple[tuple[object, ...], float] | None = None
 
     @property
     def position(self) -> Point:
@@ -204,7 +205,7 @@ def _centres(s: UavState, cells: list[Cell]) -> list[Point]:
     if not cells:
         return []
     xy = s.cfg.grid.centres_of(np.array(cells, dtype=np.int64))
-    return [(float(x), float(y)) for x, y in xy.tolist()]
+    return list(map(tuple, xy.tolist()))
 
 
 def _sweep(s: UavState, t: float, mode: Mode, out: list[Message]) -> None:
@@ -493,8 +494,29 @@ def _decide_alerts(s: UavState, t: float, out: list[Message]) -> None:
 
 
 def next_wakeup(s: UavState) -> float:
-    """The next sim time at which the UAV changes by itself (its plan ends), or inf."""
-    return s.track.t_end if not s.plan_done and s.track.t_end > s.t else math.inf
+    """The next sim time at which the UAV changes by itself, or inf.
+
+    That is when its plan ends or when it first sees a survivor it knows of; between
+    now and then a step with no messages would only fly. The contact time is kept
+    until the plan or the known survivors change.
+    """
+    end = s.track.t_end if not s.plan_done and s.track.t_end > s.t else math.inf
+    key = (len(s.found), s.track, *s.survivors.values())
+    old = s.contact
+    fresh = (
+        old is not None
+        and old[1] >= s.t
+        and len(old[0]) == len(key)
+        and old[0][0] == key[0]
+        and all(a is b for a, b in zip(old[0][1:], key[1:], strict=True))
+    )
+    if not fresh:
+        # Once both tracks have ended they stand still: a contact comes by then or never.
+        horizon = max([s.track.t_end, s.t, *(p.t_end for p in s.survivors.values())])
+        det = _next_detection(s, horizon)
+        s.contact = (key, det[0] if det is not None else math.inf)
+    assert s.contact is not None
+    return min(end, s.contact[1])
 
 
 def pose(s: UavState, t: float) -> Pose:

@@ -133,7 +133,7 @@ def plan(
             -weight_map[sel_i, sel_j].astype(np.float64),
         )
     )
-    order = [(int(sel_i[k]), int(sel_j[k])) for k in keys]
+    order = list(zip(sel_i[keys].tolist(), sel_j[keys].tolist(), strict=True))
     return WbePlan(lkp_cell, heading, w, order, weight_map, quad, ring)
 
 

@@ -14,12 +14,15 @@ import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
-from schemas.messages import Detection, Message, Plan
+import numpy as np
+from numpy.typing import NDArray
+
+from schemas.messages import Alert, Detection, Message, Plan
 from schemas.scenario import Scenario
 from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
-from swarm.motion import Track, closest_approach, stationary
+from swarm.motion import Track
 
 # A find reaches the other UAVs this long after it (sim s), as over a network.
 LATENCY = 0.05
@@ -50,11 +53,23 @@ def _truth_times(paths: dict[str, Track]) -> list[tuple[float, str]]:
     return sorted((float(t), sid) for sid, p in paths.items() for t in p.times[1:])
 
 
-def _ever_near(
-    where: tuple[float, float], radius: float, paths: Iterable[Track], t_max: float
-) -> bool:
-    me = stationary(where)
-    return radius > 0 and any(closest_approach(p, me, 0.0, t_max)[1] <= radius for p in paths)
+def _near(
+    where: NDArray[np.float64], radius: NDArray[np.float64], paths: Iterable[Track], t_max: float
+) -> NDArray[np.bool_]:
+    """Which of the points `where` (n x 2) some path passes within `radius` of by t_max.
+
+    Generous by a micrometre: keeping an observer that never fires changes nothing.
+    """
+    near = np.zeros(len(where), dtype=bool)
+    for p in paths:
+        pts = p.path_between(0.0, t_max)
+        a, d = pts[:-1], np.diff(pts, axis=0)
+        dd = (d * d).sum(axis=1)
+        rel = where[:, None, :] - a[None, :, :]
+        u = np.clip((rel * d[None]).sum(axis=2) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+        gap = np.hypot(*(rel - u[:, :, None] * d[None]).transpose(2, 0, 1)).min(axis=1)
+        near |= gap <= radius + 1e-6
+    return near
 
 
 def run(
@@ -62,17 +77,29 @@ def run(
     t_max: float | None = None,
     timer: Callable[[], float] | None = None,
     stop_when_found: bool = True,
+    lazy: bool = True,
 ) -> Trial:
-    """Run `scenario` from t = 0 to the end; `timer` (e.g. perf_counter) times the decisions."""
+    """Run `scenario` from t = 0 to the end; `timer` (e.g. perf_counter) times the decisions.
+
+    `lazy` skips steps that could only fly (the default); without it every UAV steps
+    at every event, which must give the same finds (a test holds the two together).
+    """
     env = scenario.environment
     t_max = scenario.timeout if t_max is None else t_max
     paths = {v.id: survivor_sm.track(v, env.width, env.height) for v in scenario.survivors}
     # An observer with no scheduled alert that no survivor ever comes near cannot act:
     # leave it out (exact, and most of a Monte-Carlo trial's observers are such).
+    specs = scenario.observers
+    near = _near(
+        np.array([o.position for o in specs], dtype=np.float64).reshape(-1, 2),
+        np.array([o.radius for o in specs], dtype=np.float64),
+        paths.values(),
+        t_max,
+    )
     observers = [
         observer_sm.init(o, env.width, env.height, seed=scenario.seed + k)
-        for k, o in enumerate(scenario.observers)
-        if o.alerts or _ever_near(o.position, o.radius, paths.values(), t_max)
+        for k, o in enumerate(specs)
+        if o.alerts or (o.radius > 0 and near[k])
     ]
     uavs: dict[str, uav_sm.UavState] = {}
     found: dict[str, Detection] = {}
@@ -116,8 +143,17 @@ def run(
         delivered, inbox = inbox + outbox, []
         outbox.clear()
         for uid, state in uavs.items():
+            # A lawnmower UAV ignores alerts; with nothing else for it and nothing due by
+            # itself, a step would only fly, which its next step does just as exactly.
+            msgs = (
+                delivered
+                if state.cfg.strategy == "wbe"
+                else [m for m in delivered if not isinstance(m, Alert)]
+            )
+            if lazy and not msgs and uav_sm.next_wakeup(state) > t and t < t_max:
+                continue
             t0 = timer() if timer else 0.0
-            _, out = uav_sm.step(state, uav_sm.Inputs(messages=delivered), t)
+            _, out = uav_sm.step(state, uav_sm.Inputs(messages=msgs), t)
             if timer and any(isinstance(m, Plan) for m in out):
                 trial.plan_s += timer() - t0
                 trial.decisions += 1
@@ -139,5 +175,8 @@ def run(
         )
         t = max(nxt, math.nextafter(t, math.inf))
     trial.t_end = t
+    for state in uavs.values():
+        if state.t < t:  # skipped steps: fly the rest of the way
+            uav_sm.step(state, uav_sm.Inputs(), t)
     trial.distance = {uid: s.distance for uid, s in uavs.items()}
     return trial

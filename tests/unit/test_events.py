@@ -1,0 +1,96 @@
+"""The event-driven engine: the same missions as the tick runner, far fewer steps."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import pytest
+
+from swarm import uav as sm
+from swarm.scenario import parse
+from swarm.sim import events, mission
+from swarm.tools import search
+
+ROOT = Path(__file__).resolve().parents[2]
+SEED = int(os.environ.get("SWARM_TEST_SEED", "11"))
+
+
+def load(name: str):  # type: ignore[no-untyped-def]
+    return parse((ROOT / "launch" / f"{name}.toml").read_bytes(), name)
+
+
+@pytest.mark.parametrize(
+    "name", ["table2_18m_v06", "table2_18m_v03", "table2_20m_v06", "table2_20m_v03"]
+)
+def test_table2_finds_match_the_tick_runner_exactly(name: str) -> None:
+    """The alert comes at t = 0, so no tick delay: both runners must agree to the digit."""
+    sc = load(name)
+    ticks = mission.run(sc)
+    jumps = events.run(sc)
+    assert set(jumps.found) == set(ticks.found) == {"s1"}
+    assert jumps.found["s1"].t_seen == pytest.approx(ticks.found["s1"].t_seen, abs=1e-6)
+    assert jumps.events < 10
+
+
+@pytest.mark.parametrize("name", ["paper_3uav", "paper_4uav", "paper_5uav"])
+def test_team_missions_find_the_same_survivors(name: str) -> None:
+    """Team missions differ only by the tick runner's delivery delay (up to a tick)."""
+    sc = load(name)
+    ticks = mission.run(sc)
+    jumps = events.run(sc, stop_when_found=False)
+    assert set(jumps.found) == set(ticks.found)
+    for sid, d in ticks.found.items():
+        assert jumps.found[sid].t_seen == pytest.approx(d.t_seen, abs=1.0), sid
+        assert jumps.found[sid].uav == d.uav
+
+
+def test_skipping_idle_steps_changes_nothing() -> None:
+    """Lazy stepping (only when a UAV has input or is due) gives the same finds as stepping
+    every UAV at every event, over seeded Monte-Carlo draws of both strategies."""
+    print(f"seed={SEED}")
+    base = load("montecarlo_600m")
+    for k in range(12):
+        for strategy in ("wbe", "lawnmower"):
+            sc = search.draw(base, SEED, k, strategy)
+            lazy = events.run(sc, t_max=1800.0)
+            eager = events.run(sc, t_max=1800.0, lazy=False)
+            assert lazy.time_to_find("s1") == eager.time_to_find("s1"), (k, strategy)
+            assert lazy.alerted == eager.alerted
+            assert lazy.events == eager.events
+            assert lazy.distance["uav1"] == pytest.approx(eager.distance["uav1"], rel=1e-9)
+
+
+def test_next_wakeup_includes_the_next_sighting() -> None:
+    sc = load("table2_18m_v06")
+    trial = events.run(sc, t_max=1.0)
+    state = trial.uavs["uav1"]
+    due = sm.next_wakeup(state)
+    full = events.run(sc)
+    assert due == pytest.approx(full.found["s1"].t_seen, abs=1e-9)
+    assert due < state.track.t_end
+
+
+def test_draws_are_seeded_and_shared_by_strategies() -> None:
+    base = load("montecarlo_600m")
+    a = search.draw(base, 5, 3, "wbe")
+    b = search.draw(base, 5, 3, "lawnmower")
+    assert a.survivors == b.survivors and a.observers == b.observers
+    assert (a.strategy, b.strategy) == ("wbe", "lawnmower")
+    assert search.draw(base, 5, 4, "wbe").survivors != a.survivors
+    assert len(a.observers) == 30 and all(o.radius == 30.0 for o in a.observers)
+    v = a.survivors[0]
+    assert 0 <= v.start[0] <= 600 and 0 <= v.start[1] <= 600 and v.speed in (0.6, 2.0)
+
+
+def test_summary_rows() -> None:
+    base = load("montecarlo_600m")
+    results = search.run(base, 6, ["wbe", "lawnmower"], seed=SEED, jobs=1)
+    rows = search.summarise(results, ["wbe", "lawnmower"])
+    assert [r["strategy"] for r in rows] == ["wbe", "lawnmower"]
+    for r in rows:
+        assert r["trials"] == 6
+        assert 0.0 <= r["found_fraction"] <= 1.0
+        assert r["median_time"] <= r["p90_time"] or math.isinf(r["p90_time"])
+    assert rows[1]["median_vs_lawnmower"] == 1.0
