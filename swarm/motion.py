@@ -137,6 +137,9 @@ def closest_approach(a: Track, b: Track, t0: float, t1: float) -> tuple[float, f
     return float(ts[k] + u[k] * (ts[k + 1] - ts[k])), float(d[k])
 
 
+_FEW_PIECES = 16
+
+
 def first_contact(a: Track, b: Track, t0: float, t1: float, radius: float) -> float | None:
     """The earliest t in [t0, t1] with |a(t) - b(t)| <= radius, or None."""
     if t1 < t0:
@@ -149,7 +152,16 @@ def first_contact(a: Track, b: Track, t0: float, t1: float, radius: float) -> fl
     c = (r0 * r0).sum(axis=1) - r2
     aa = (dr * dr).sum(axis=1)
     bb = 2.0 * (r0 * dr).sum(axis=1)
-    for k in range(len(c)):
+    if len(c) > _FEW_PIECES:
+        # Long tracks: find the first piece that can hold a contact without a Python loop.
+        disc = bb * bb - 4.0 * aa * c
+        maybe = (c <= 0.0) | ((aa > 0.0) & (disc >= 0.0))
+        if not maybe.any():
+            return None
+        start = int(np.argmax(maybe))
+    else:
+        start = 0
+    for k in range(start, len(c)):
         if c[k] <= 0.0:
             return float(ts[k])
         if aa[k] <= 0.0:

@@ -22,6 +22,8 @@ from swarm.grid import Cell, Grid
 _EPS = 1e-9
 # Direction of each quadrant's centre relative to the heading: along, left, right, opposite.
 _QUADRANT_CENTRE = {1: 0.0, 2: math.pi / 2, 3: -math.pi / 2, 4: math.pi}
+# The same by quadrant number 0..5, for indexing a quadrant map (0 and 5: no sweep angle).
+_CENTRE_OF = np.array([_QUADRANT_CENTRE.get(q, 0.0) for q in range(6)])
 
 
 @dataclass(frozen=True)
@@ -108,7 +110,9 @@ def plan(
     di, dj = ii - lkp_cell[0], jj - lkp_cell[1]
     ring = np.maximum(np.abs(di), np.abs(dj)).astype(np.int64)
     quad = quadrants(di, dj, heading)
-    qw = np.array([0, w.W1, w.W2, w.W3, w.W4, w.W5], dtype=object)[quad]
+    # Weights grow as N^4: int64 holds them exactly far beyond any grid we fly.
+    exact = np.int64 if w.W5 * (n + 1) < 2**62 else object
+    qw = np.array([0, w.W1, w.W2, w.W3, w.W4, w.W5], dtype=exact)[quad]
     weight = np.where(quad == 5, qw, qw * (n + 1 - ring))
     allowed = np.zeros(grid.shape, dtype=bool)
     if cells is None:
@@ -118,7 +122,7 @@ def plan(
             allowed[c] = True
     weight_map = np.where(allowed, weight, 0).astype(np.int64)
 
-    centre = np.array([_QUADRANT_CENTRE.get(int(q), 0.0) for q in quad.ravel()]).reshape(quad.shape)
+    centre = _CENTRE_OF[quad]
     along = _wrap(np.arctan2(dj, di) - heading - centre)
     direction = np.where(ring % 2 == 1, 1.0, -1.0)
     keep = allowed.copy()

@@ -89,17 +89,19 @@ def run(
     paths = {v.id: survivor_sm.track(v, env.width, env.height) for v in scenario.survivors}
     # An observer with no scheduled alert that no survivor ever comes near cannot act:
     # leave it out (exact, and most of a Monte-Carlo trial's observers are such).
-    specs = scenario.observers
+    specs = scenario.observers if scenario.strategy == "wbe" else []
     near = _near(
         np.array([o.position for o in specs], dtype=np.float64).reshape(-1, 2),
         np.array([o.radius for o in specs], dtype=np.float64),
         paths.values(),
         t_max,
     )
+    # Only a WBE UAV acts on alerts: a lawnmower team's search is the same without them.
+    listens = scenario.strategy == "wbe"
     observers = [
         observer_sm.init(o, env.width, env.height, seed=scenario.seed + k)
         for k, o in enumerate(specs)
-        if o.alerts or (o.radius > 0 and near[k])
+        if listens and (o.alerts or (o.radius > 0 and near[k]))
     ]
     uavs: dict[str, uav_sm.UavState] = {}
     found: dict[str, Detection] = {}
