@@ -120,6 +120,8 @@ class Inbox:
     errors: Counter[str] = field(default_factory=Counter)
     lock: threading.Lock = field(default_factory=threading.Lock)
     check_lock: threading.Lock = field(default_factory=threading.Lock)
+    wake: threading.Event = field(default_factory=threading.Event)
+    wake_on: tuple[type, ...] = ()
 
     @classmethod
     def for_mission(cls, ctx: AgentContext, clock: Clock | None = None) -> Inbox:
@@ -144,6 +146,8 @@ class Inbox:
         msg = self.accept(key, payload)
         if msg is not None:
             self.items.append((key, msg, time.time()))
+            if isinstance(msg, self.wake_on):
+                self.wake.set()
 
     def drain(self) -> list[tuple[str, Message]]:
         return [(key, msg) for key, msg, _ in self.drain_stamped()]
@@ -266,8 +270,13 @@ def run_loop(
     rate: float,
     parent: int,
     tick: Callable[[float], None],
+    wake: threading.Event | None = None,
 ) -> None:
-    """Call `tick(t_sim)` at `rate` Hz wall from the epoch until stopped (or orphaned)."""
+    """Call `tick(t_sim)` at `rate` Hz wall from the epoch until stopped (or orphaned).
+
+    Setting `wake` runs a tick at once, between the periodic ones: an alert should not
+    wait for the next tick to change the plan.
+    """
     period = 1.0 / rate
     wait = clock.wall_until(0.0)
     if wait > 0:
@@ -277,9 +286,13 @@ def run_loop(
         if parent_gone(parent):
             break
         tick(max(clock.now(), 0.0))
-        next_wall += period
-        delay = next_wall - time.monotonic()
-        if delay < 0:
-            next_wall = time.monotonic()
-            delay = 0.0
-        stop.wait(delay)
+        now = time.monotonic()
+        if next_wall <= now:
+            next_wall += period
+            if next_wall <= now:  # fell behind: carry on from now rather than burst
+                next_wall = now
+        delay = next_wall - now
+        if wake is None:
+            stop.wait(delay)
+        elif wake.wait(delay):
+            wake.clear()

@@ -13,7 +13,7 @@ import time
 from collections import deque
 
 from agents.common import AgentContext, Clock, ErrorReporter, Inbox, follow_start, run_loop
-from schemas.messages import Coverage, Event, Heartbeat, Message, MissionState
+from schemas.messages import Alert, Coverage, Detection, Event, Heartbeat, Message, MissionState
 from swarm import codec
 from swarm import uav as sm
 from swarm.coverage import from_runs, to_runs
@@ -36,6 +36,8 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     k = ctx.keys
     clock = Clock(ctx.epoch, ctx.time_scale)
     inbox = Inbox.for_mission(ctx, clock)
+    # What can change a decision now: decide at once rather than at the next tick.
+    inbox.wake_on = (Alert, Detection)
     cfg = sm.UavConfig.from_scenario(ctx.scenario, ctx.ident)
     roster = frozenset(u.id for u in ctx.scenario.uavs)
     tokens: deque[tuple[str, bool, float]] = deque()
@@ -51,10 +53,12 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             "uav/*/heartbeat",
         ):
             node.subscribe(f"{k.prefix}/{expr}", inbox.push)
-        node.watch_liveliness(
-            k.alive_all("uav"),
-            lambda key, up: tokens.append((key.rsplit("/", 1)[-1], up, time.time())),
-        )
+
+        def on_token(key: str, up: bool) -> None:
+            tokens.append((key.rsplit("/", 1)[-1], up, time.time()))
+            inbox.wake.set()
+
+        node.watch_liveliness(k.alive_all("uav"), on_token)
 
         def serve_state(key: str, payload: bytes | None) -> bytes | None:
             with lock:
@@ -179,7 +183,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 flush_coverage(t)
             errors.tick(t)
 
-        run_loop(stop, clock, ctx.rate, ctx.parent, tick)
+        run_loop(stop, clock, ctx.rate, ctx.parent, tick, inbox.wake)
         if "s" in holder:
             flush_coverage(holder["s"].t)
     return 0

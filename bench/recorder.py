@@ -1,0 +1,151 @@
+"""Recorder throughput: the message rate it records with no loss, and its CPU per 1,000 msg/s.
+
+One real recorder process (`swarm agent recorder`) records a 5-UAV mission while this
+process publishes valid poses for uav1..uav5 at rising rates, a few seconds per
+step. Each pose carries its step number in `z`, so the recording tells how many of
+each step arrived. The recorder's CPU time comes from /proc, per step.
+
+    .venv/bin/python bench/recorder.py [--rates 500,1000,2000,4000,8000] [--seconds 4]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from agents.node import Node, free_port, make_config  # noqa: E402
+from schemas.messages import Pose  # noqa: E402
+from swarm import codec  # noqa: E402
+from swarm.keys import Keys  # noqa: E402
+from swarm.tools import recording as fmt  # noqa: E402
+
+SCENARIO = ROOT / "launch" / "paper_5uav.toml"
+UAVS = ["uav1", "uav2", "uav3", "uav4", "uav5"]
+TICK = 0.005
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return 0.0
+
+
+def main(rates: list[float], seconds: float, out: Path) -> dict[str, Any]:
+    mission = f"bench_recorder_{os.getpid()}"
+    keys = Keys(mission)
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    epoch = time.time() + 1.0
+    with tempfile.TemporaryDirectory() as tmp:
+        mcap = Path(tmp) / "bench.mcap"
+        log = (Path(tmp) / "recorder.log").open("wb")
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "swarm.cli", "agent", "recorder", "--scenario", str(SCENARIO)]
+            + ["--mission", mission, "--listen", ep, "--epoch", repr(epoch)]
+            + ["--time-scale", "1.0", "--out", str(mcap), "--parent", str(os.getpid())],
+            cwd=ROOT,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
+        steps: list[dict[str, Any]] = []
+        try:
+            with Node(make_config([], [ep], lease_s=1.0)) as node:
+                deadline = time.monotonic() + 30
+                while not node.alive(keys.alive("recorder", "recorder")) and (
+                    time.monotonic() < deadline
+                ):
+                    time.sleep(0.05)
+                while time.time() < epoch + 0.5:
+                    time.sleep(0.05)
+                for step, rate in enumerate(rates):
+                    c0, w0 = cpu_seconds(proc.pid), time.monotonic()
+                    sent = 0
+                    while (elapsed := time.monotonic() - w0) < seconds:
+                        due = int(rate * elapsed)
+                        while sent < due:
+                            uav = UAVS[sent % len(UAVS)]
+                            t = time.time() - epoch
+                            pose = Pose(
+                                uav=uav, t=t, x=5.0, y=5.0, z=float(step), yaw=0.0, mode="wbe"
+                            )
+                            node.publish(keys.pose(uav), codec.encode(pose))
+                            sent += 1
+                        time.sleep(TICK)
+                    wall = time.monotonic() - w0
+                    time.sleep(0.5)  # let the recorder catch up before reading its CPU
+                    cpu = cpu_seconds(proc.pid) - c0
+                    steps.append(
+                        {
+                            "target_rate": rate,
+                            "sent": sent,
+                            "rate": round(sent / wall, 1),
+                            "cpu_s": round(cpu, 3),
+                            "cpu_pct": round(100 * cpu / (wall + 0.5), 1),
+                            "rss_mb": round(rss_mb(proc.pid), 1),
+                        }
+                    )
+                    print(f"step {step}: {sent} poses at {sent / wall:.0f}/s", flush=True)
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+            log.close()
+        with mcap.open("rb") as f:
+            rec = fmt.read(f)
+        got = Counter(int(r.message.z) for r in rec.records if isinstance(r.message, Pose))
+    for k, s in enumerate(steps):
+        s["recorded"] = got.get(k, 0)
+        s["lost"] = s["sent"] - s["recorded"]
+        # Percent of one core per 1,000 msg/s (includes the idle cost: scene, flushes).
+        s["cpu_pct_per_1000_msg_s"] = round(s["cpu_pct"] / max(s["rate"] / 1000, 1e-9), 2)
+    clean = [s["rate"] for s in steps if s["lost"] == 0]
+    doc = {
+        "benchmark": "recorder",
+        "when": datetime.now(UTC).isoformat(timespec="seconds"),
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "seconds_per_step": seconds,
+        "steps": steps,
+        "max_lossless_rate": max(clean, default=0.0),
+    }
+    head = f"{'target/s':>9}{'sent/s':>9}{'recorded':>10}{'lost':>7}{'cpu %':>7}{'%/1k msg/s':>11}"
+    print("\n" + head)
+    for s in steps:
+        print(
+            f"{s['target_rate']:>9g}{s['rate']:>9.0f}{s['recorded']:>10}{s['lost']:>7}"
+            f"{s['cpu_pct']:>7.1f}{s['cpu_pct_per_1000_msg_s']:>11.2f}"
+        )
+    print(f"\nrecorded with no loss up to {doc['max_lossless_rate']:.0f} msg/s")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=2) + "\n")
+    print(f"wrote {out}")
+    return doc
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--rates", default="500,1000,2000,4000,8000")
+    ap.add_argument("--seconds", type=float, default=4.0)
+    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "recorder.json")
+    a = ap.parse_args()
+    main([float(x) for x in a.rates.split(",")], a.seconds, a.out)
