@@ -463,7 +463,9 @@ def main(
         if outside:
             print(f"waiting for external agents: {', '.join(sorted(outside))}", file=out)
         want = {ident for _, ident in roster}
-        deadline = time.monotonic() + SETUP_TIMEOUT_S
+        # Python start-up is ~1 s of CPU per agent: big teams on 2 cores need longer.
+        setup_s = SETUP_TIMEOUT_S + 1.0 * len(procs)
+        deadline = time.monotonic() + setup_s
         while not want <= tr.alive:
             for p in procs:
                 if p.alive():
@@ -478,7 +480,7 @@ def main(
                     end_reason = "interrupted"
                     break
                 missing = sorted(want - tr.alive)
-                raise LaunchError(f"agents not up after {SETUP_TIMEOUT_S:.0f}s: {missing}")
+                raise LaunchError(f"agents not up after {setup_s:.0f}s: {missing}")
             time.sleep(0.05)
         if noise is not None:
             noise.start()

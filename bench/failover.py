@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import random
 import statistics
@@ -106,9 +107,12 @@ def main(kills: int, freezes: int, seed: int, out: Path) -> dict[str, object]:
         else:
             by[kind].append(c["converged_s"])
     result = {
-        "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "machine": f"{platform.node()} {platform.machine()} {platform.processor() or ''}".strip(),
-        "python": platform.python_version(),
+        "when": datetime.now(UTC).isoformat(timespec="seconds"),
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "arch": platform.machine(),
+        },
         "seed": seed,
         "wall_s": round(wall, 1),
         "launch_exit": proc.returncode,

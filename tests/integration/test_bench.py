@@ -1,0 +1,130 @@
+"""Every benchmark runs from the command line, at toy sizes: structure only, never speed."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.integration.conftest import ROOT, swarm_cmd
+
+
+def bench(script: str, *args: str, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / script), *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert proc.returncode == 0, f"{script} failed:\n{proc.stdout}\n{proc.stderr}"
+    return proc
+
+
+def load(path: Path) -> dict[str, Any]:
+    doc: dict[str, Any] = json.loads(path.read_text())
+    assert doc["when"] and doc["machine"]["cpus"] >= 1
+    return doc
+
+
+def test_bench_search_json_and_png(tmp_path: Path) -> None:
+    png = tmp_path / "cdf.png"
+    proc = subprocess.run(
+        swarm_cmd(
+            "bench",
+            "search",
+            "--scenario",
+            "launch/montecarlo_600m.toml",
+            "--trials",
+            "6",
+            "--strategies",
+            "wbe,lawnmower",
+            "--seed",
+            "3",
+            "--jobs",
+            "2",
+            "--json",
+            "--png",
+            str(png),
+        ),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    rows = doc["results"]
+    assert [r["strategy"] for r in rows] == ["wbe", "lawnmower"]
+    for r in rows:
+        assert r["trials"] == 6
+        for k in ("found_fraction", "median_time", "p90_time", "mean_time", "planning_ms"):
+            assert k in r
+    assert png.stat().st_size > 1000
+    assert "search:" in proc.stderr  # the progress report
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["--scenario", "launch/paper_5uav.toml"], "no [montecarlo] table"),
+        (["--scenario", "launch/montecarlo_600m.toml", "--strategies", "greedy"], "--strategies"),
+        (["--scenario", "launch/montecarlo_600m.toml", "--trials", "0"], "--trials"),
+    ],
+)
+def test_bench_search_bad_input_exits_2(argv: list[str], fragment: str) -> None:
+    proc = subprocess.run(
+        swarm_cmd("bench", "search", *argv), cwd=ROOT, capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 2
+    assert fragment in proc.stderr
+
+
+def test_paper_and_montecarlo_scripts(tmp_path: Path) -> None:
+    bench("paper.py", "--trials", "4", "--jobs", "1", "--out", str(tmp_path))
+    doc = load(tmp_path / "paper.json")
+    assert [r["case"] for r in doc["table2"]][:4] == [
+        "table2_18m_v06",
+        "table2_20m_v06",
+        "table2_18m_v03",
+        "table2_20m_v03",
+    ]
+    assert {"T_L", "T_W", "paper_T_L", "paper_T_W"} <= set(doc["table2"][0])
+    md = (tmp_path / "paper.md").read_text()
+    assert "| 18 x 18 m, 0.6 m/s |" in md and "624" in md
+    out = tmp_path / "mc.json"
+    bench("montecarlo.py", "--trials", "4", "--single", "2", "--jobs", "1", "--out", str(out))
+    doc = load(out)
+    assert doc["trials_per_s_per_core"] > 0 and len(doc["results"]) == 2
+
+
+def test_latency_and_recorder_scripts(tmp_path: Path) -> None:
+    out = tmp_path / "lat.json"
+    bench("latency.py", "--alerts", "10", "--out", str(out))
+    doc = load(out)
+    assert doc["alert_to_replan"]["n"] + doc["alert_to_replan"]["missed"] == 10
+    assert doc["zenoh_round_trip"]["n"] > 0
+    out = tmp_path / "rec.json"
+    bench("recorder.py", "--rates", "200", "--seconds", "1", "--out", str(out))
+    doc = load(out)
+    (step,) = doc["steps"]
+    assert step["sent"] > 0 and step["recorded"] + step["lost"] == step["sent"]
+
+
+def test_scale_noise_and_failover_scripts(tmp_path: Path) -> None:
+    out = tmp_path / "scale.json"
+    bench("scale.py", "--sizes", "2", "--seconds", "4", "--observers", "2", "--out", str(out))
+    (row,) = load(out)["rows"]
+    assert row["uavs"] == 2 and row["heartbeats"] > 0 and "uav" in row["per_kind"]
+    out = tmp_path / "noise.json"
+    bench("noise.py", "--rates", "0,200", "--time-scale", "10", "--out", str(out))
+    doc = load(out)
+    assert [r["target_rate"] for r in doc["rows"]] == [0.0, 200.0]
+    out = tmp_path / "failover.json"
+    bench("failover.py", "--kills", "1", "--freezes", "1", "--out", str(out))
+    doc = load(out)
+    assert "kill" in json.dumps(doc)
