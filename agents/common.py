@@ -16,7 +16,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from agents import secure
 from agents.node import Node, make_config
 from schemas.messages import Event, Message, Start
 from schemas.scenario import Scenario
@@ -93,6 +92,8 @@ class AgentContext:
     def open(self) -> Node:
         if self.tls is None:
             return Node(make_config(self.listen, self.connect, lease_s=self.lease))
+        from agents import secure  # only --secure runs need cryptography loaded
+
         files = secure.TlsFiles.in_dir(self.tls, self.ident)
         return Node(
             make_config(

@@ -47,6 +47,9 @@ from swarm.validate import Limits, Validator, parse_counts
 
 STOP_GRACE_S = 3.0
 SETUP_TIMEOUT_S = 90.0
+# Agents started at once, and how long to wait for a wave's tokens before the next.
+START_WAVE = 16
+WAVE_WAIT_S = 20.0
 SETUP_RESTARTS = 2
 # How many earlier agents each agent dials; gossip finds the rest.
 DIAL_FANOUT = 3
@@ -457,9 +460,17 @@ def main(
             (tr.alive.add if up else tr.alive.discard)(ident)
 
         node.watch_liveliness(f"{keys.prefix}/@alive/**", on_alive)
-        for p in procs:
-            p.start()
         print(f"launching {len(procs)} agents of {mission} (logs in {log_dir})", file=out)
+        # In waves: dozens of interpreters and handshakes at once starve a small machine.
+        for k in range(0, len(procs), START_WAVE):
+            wave = procs[k : k + START_WAVE]
+            for p in wave:
+                p.start()
+            wave_end = time.monotonic() + WAVE_WAIT_S
+            while time.monotonic() < wave_end and not stop.is_set():
+                if {p.ident for p in wave} <= tr.alive or any(not p.alive() for p in wave):
+                    break
+                time.sleep(0.05)
         if outside:
             print(f"waiting for external agents: {', '.join(sorted(outside))}", file=out)
         want = {ident for _, ident in roster}

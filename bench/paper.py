@@ -116,6 +116,10 @@ def main(trials: int, seed: int, jobs: int, out_dir: Path) -> dict[str, Any]:
 def markdown(doc: dict[str, Any]) -> str:
     t1 = doc["table1"]
     m = doc["machine"]
+    t2 = [r for r in doc["table2"] if r["case"].startswith("table2")]
+    ours = [r["T_W"] / r["T_L"] for r in t2]
+    theirs = [r["paper_T_W"] / r["paper_T_L"] for r in t2]
+    lo, hi, plo, phi = min(ours), max(ours), min(theirs), max(theirs)
     lines = [
         "# sar-swarm against the paper",
         "",
@@ -141,25 +145,30 @@ def markdown(doc: dict[str, Any]) -> str:
         "",
         "Why the numbers differ:",
         "",
-        "- **Dynamics.** Our UAV is a point that flies its polyline at constant speed and turns",
-        "  on the spot. The paper's Gazebo and PX4 vehicles accelerate, overshoot and settle,",
-        "  so every leg costs them more than its length over the speed.",
-        "- **Stops at waypoints.** A PX4 mission slows to each waypoint and often holds there;",
-        "  a 1 m-cell lawnmower over 18 x 18 m has 324 waypoints, so the stops alone add",
-        "  minutes to T_L. WBE reaches the survivor in far fewer waypoints, so it loses less",
-        "  to stops, and our T_L/T_W ratio comes out differently from the paper's.",
+        "- **Speed, fitted.** The paper does not give the UAV's speed. We chose 0.5 m/s",
+        f"  because it puts our 18 m T_L ({t2[0]['T_L']:.0f} s) near the paper's "
+        f"{t2[0]['paper_T_L']:.0f} s, so that agreement",
+        f"  is by construction; the same speed gives {t2[1]['T_L']:.0f} s against "
+        f"{t2[1]['paper_T_L']:.0f} s at 20 m.",
+        "- **Dynamics and stops at waypoints.** Our UAV is a point that flies its polyline",
+        "  at constant speed and turns on the spot. Gazebo and PX4 vehicles accelerate,",
+        "  brake into every waypoint and settle; a 1 m-cell sweep is mostly such turns, so",
+        "  their time per metre differs from ours and from one pattern to the other.",
+        "- **Where the UAV starts, and the boundary.** Ours starts at (0, 0), 12.7 m from",
+        "  the LKP: 25 s before WBE even reaches it. Our survivors stop at the area's edge,",
+        "  which a survivor leaving the centre south-east reaches after 21 s (0.6 m/s) or",
+        "  42 s (0.3 m/s), so both speeds give us the same times. The paper's T_W of 63 s",
+        "  and 66 s at 0.3 m/s mean its UAV met the survivor a few metres from the LKP:",
+        "  it started nearer or flew faster than our reading of the setup.",
         "- **Footprint.** We count a sighting when the survivor comes within the camera's",
-        "  ground radius (h tan(FOV/2) = 0.83 m at 2 m and 45 deg) at any instant; the paper",
-        "  detects from images at a frame rate, and its UAV speed and height are not all",
-        "  given. The survivor's start and heading come from the paper's Fig. 3 example.",
-        "- **The boundary.** Our survivors stop at the area's edge. From the centre heading",
-        "  south-east they reach it after 21 s (0.6 m/s) or 42 s (0.3 m/s), long before a",
-        "  0.5 m/s UAV gets there, so both speeds give us the same times; the paper's 63 s",
-        "  and 66 s at 0.3 m/s mean its UAV met the survivor well before the edge, i.e. it",
-        "  was faster or started nearer than our reading of the setup.",
+        "  ground radius (h tan(FOV/2) = 0.83 m at 2 m and 45 deg) at any instant; the",
+        "  paper detects in camera frames.",
         "- **The physical test** counts take-off, climb and PX4's waypoint handling; ours",
         "  starts in the air at (0, 0), so WBE's straight run to the stationary survivor at",
         "  (5, 5) takes 7.1 m / 0.4 m/s = 18 s less the footprint radius.",
+        "",
+        f"T_W / T_L over the four Table 2 cases: ours {lo:.2f} to {hi:.2f}, the paper's "
+        f"{plo:.2f} to {phi:.2f} (the target is at most 0.33).",
         "",
         "## Table 1: Monte-Carlo, 600 x 600 m, one UAV at 12 m/s, 30 observers (r = 30 m)",
         "",

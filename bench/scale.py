@@ -182,8 +182,10 @@ def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> di
     wall = time.monotonic() - t0
     sampler.stop.set()
     sampler.join(timeout=10)
-    if proc.returncode != 0:
-        raise SystemExit(f"{n} UAVs: launch failed\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    if proc.returncode != 0 or not summary.exists():
+        why = (proc.stderr.strip().splitlines() or ["launch failed"])[-1][:300]
+        print(f"{n:>4} UAVs: FAILED: {why}", flush=True)
+        return {"uavs": n, "agents": 2 * n + observers + 1, "error": why, "per_kind": {}}
     doc = json.loads(summary.read_text())
     with Path(doc["recording"]).open("rb") as f:
         rec = fmt.read(f)
@@ -255,6 +257,9 @@ def main(
         f"{'uav cpu%':>9}{'uav MB':>8}{'rec cpu%':>9}{'rec MB':>8}"
     )
     for r in rows:
+        if "error" in r:
+            print(f"{r['uavs']:>5}{r['agents']:>8}  failed: {r['error'][:60]}")
+            continue
         u = r["per_kind"].get("uav", {})
         c = r["per_kind"].get("recorder", {})
         print(
