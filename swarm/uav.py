@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
+from itertools import chain
 from typing import Literal
 
 import numpy as np
@@ -140,7 +142,17 @@ class UavState:
         return set(zip(ii.tolist(), jj.tolist(), strict=True))
 
     def own_uncovered(self) -> set[Cell]:
-        return {c for c in self.own if not math.isfinite(self.covered_at[c])}
+        arr = _cell_array(self.own)
+        if not len(arr):
+            return set()
+        open_ = ~np.isfinite(self.covered_at[arr[:, 0], arr[:, 1]])
+        return set(zip(arr[open_, 0].tolist(), arr[open_, 1].tolist(), strict=True))
+
+
+@lru_cache(maxsize=64)
+def _cell_array(cells: frozenset[Cell]) -> NDArray[np.int64]:
+    """A cell set as a sorted (n, 2) array; partitions repeat, so this is remembered."""
+    return np.array(sorted(cells), dtype=np.int64).reshape(-1, 2)
 
 
 def _event(s: UavState, t: float, kind: str, detail: str) -> Event:
@@ -204,7 +216,8 @@ def _set_plan(
 def _centres(s: UavState, cells: list[Cell]) -> list[Point]:
     if not cells:
         return []
-    xy = s.cfg.grid.centres_of(np.array(cells, dtype=np.int64))
+    flat = np.fromiter(chain.from_iterable(cells), dtype=np.int64, count=2 * len(cells))
+    xy = s.cfg.grid.centres_of(flat.reshape(-1, 2))
     return list(map(tuple, xy.tolist()))
 
 

@@ -45,7 +45,6 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     lock = threading.Lock()
     sent = 0
     with Node(make_config([], list(args.connect), lease_s=1.0, tls=tls)) as node:
-
         own = keys.alert(args.observer)
 
         def on_sample(key: str, payload: bytes) -> None:
