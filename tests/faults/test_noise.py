@@ -17,7 +17,7 @@ from swarm.tools import recording as fmt
 from swarm.validate import parse_counts, sender_of
 from tests.integration.conftest import LAUNCH, start_launch, wait_for_agents
 
-from .conftest import HIDE_S4, Run, launch
+from .conftest import HIDE_S4, TIME_SCALE, Run, launch
 
 PAPER_5UAV = LAUNCH / "paper_5uav.toml"
 SEED = int(os.environ.get("SWARM_TEST_SEED", "6"))
@@ -72,7 +72,10 @@ def test_paper_mission_under_a_2000_msg_s_flood(tmp_path: Path) -> None:
     # The flood really happened, at a high rate, for the whole mission.
     assert n["sent"] >= 0.5 * RATE * n["wall_s"], n
     assert n["heard_start"], n
-    assert n["wall_s"] >= 0.8 * noisy.doc["wall_time"] - 3.0, (n, noisy.doc["wall_time"])
+    # ...until the end: receivers still counted new drops in the mission's last sim seconds
+    # (drop reports go out at most once a wall second, i.e. every 10 sim s here).
+    last_report = max(r.message.t for r in noisy.events("dropped") if r.message.agent in UAVS)
+    assert last_report >= noisy.doc["sim_time"] - 1.5 * TIME_SCALE, (last_report, noisy.doc)
     # The mission did not notice: same finds, nobody lost, everyone still up.
     assert found(noisy) == found(base) == {"s1", "s2", "s3", "s5"}
     alerted = [
