@@ -14,16 +14,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import random
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
-from datetime import UTC, datetime
 from pathlib import Path
+
+from results_file import stamp, write
 
 ROOT = Path(__file__).resolve().parents[1]
 KILL_EVERY = 4.0  # sim s = wall s at time scale 1
@@ -107,12 +106,7 @@ def main(kills: int, freezes: int, seed: int, out: Path) -> dict[str, object]:
         else:
             by[kind].append(c["converged_s"])
     result = {
-        "when": datetime.now(UTC).isoformat(timespec="seconds"),
-        "machine": {
-            "cpus": os.cpu_count(),
-            "python": platform.python_version(),
-            "arch": platform.machine(),
-        },
+        **stamp(),
         "seed": seed,
         "wall_s": round(wall, 1),
         "launch_exit": proc.returncode,
@@ -120,8 +114,7 @@ def main(kills: int, freezes: int, seed: int, out: Path) -> dict[str, object]:
         "results": {k: {**stats(v), "unconverged": unconverged[k]} for k, v in by.items()},
         "convergence": doc["convergence"],
     }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
+    write(result, out)
     print(
         f"failover on {result['machine']}, seed {seed}, {wall:.0f} s wall "
         "(wall seconds from the fault until all UAVs that are up agree)"

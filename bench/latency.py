@@ -13,15 +13,12 @@ an echo process with the same payload. Both are round trips seen from here.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
 import threading
 import time
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +26,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from results_file import stamp, write  # noqa: E402
 
 from agents.node import Node, free_port, make_config  # noqa: E402
 from schemas.messages import Alert, Plan, Start  # noqa: E402
@@ -173,8 +172,7 @@ def main(n: int, out: Path) -> dict[str, Any]:
     bare = bare_round_trips(n, codec.encode(sample))
     doc = {
         "benchmark": "latency",
-        "when": datetime.now(UTC).isoformat(timespec="seconds"),
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        **stamp(),
         "alerts": n,
         "alert_to_replan": stats(lat) | {"missed": missed},
         "zenoh_round_trip": stats(bare),
@@ -190,9 +188,7 @@ def main(n: int, out: Path) -> dict[str, Any]:
             f"{s['max_ms']:>9.2f}"
         )
     print(f"alerts with no plan within 1 s: {missed}")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=2) + "\n")
-    print(f"wrote {out}")
+    write(doc, out)
     return doc
 
 

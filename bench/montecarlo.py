@@ -11,17 +11,15 @@ per core for the full study, whose wall time is the figure to beat (60 s for
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import sys
 import time
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from results_file import stamp, write  # noqa: E402
 
 from swarm.scenario import parse  # noqa: E402
 from swarm.tools import search  # noqa: E402
@@ -44,8 +42,7 @@ def main(trials: int, single: int, jobs: int, seed: int, out: Path) -> dict[str,
     full_wall, rows = timed(trials, jobs, seed)
     doc = {
         "benchmark": "montecarlo",
-        "when": datetime.now(UTC).isoformat(timespec="seconds"),
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        **stamp(),
         "scenario": str(SCENARIO.relative_to(ROOT)),
         "seed": seed,
         "single_process": {"trials": single, "strategies": 2, "wall_s": round(one_wall, 2)},
@@ -66,9 +63,7 @@ def main(trials: int, single: int, jobs: int, seed: int, out: Path) -> dict[str,
         f"({2 * trials / full_wall:.0f} trials/s; target 60 s)"
     )
     print(search.table(rows))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=2) + "\n")
-    print(f"wrote {out}")
+    write(doc, out)
     return doc
 
 

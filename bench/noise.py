@@ -15,16 +15,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from results_file import stamp, write  # noqa: E402
 
 from schemas.messages import Event, Heartbeat  # noqa: E402
 from swarm.scenario import parse  # noqa: E402
@@ -128,8 +128,7 @@ def main(rates: list[float], seed: int, time_scale: float, out: Path) -> dict[st
     ok = [r["rate"] for r in rows if r["sustained"] and r["target_rate"] > 0]
     doc = {
         "benchmark": "noise",
-        "when": datetime.now(UTC).isoformat(timespec="seconds"),
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        **stamp(),
         "scenario": str(SCENARIO.relative_to(ROOT)),
         "time_scale": time_scale,
         "seed": seed,
@@ -149,9 +148,7 @@ def main(rates: list[float], seed: int, time_scale: float, out: Path) -> dict[st
             f"{'yes' if r['sustained'] else 'no':>10}"
         )
     print(f"\nsustained: {doc['sustained_rate']:.0f} msg/s (lease {lease:g} s)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=2) + "\n")
-    print(f"wrote {out}")
+    write(doc, out)
     return doc
 
 

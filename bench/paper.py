@@ -11,12 +11,8 @@ strategy on the event-driven engine: T_L with `strategy = "lawnmower"`, T_W with
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import sys
 import time
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +20,8 @@ import msgspec
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from results_file import stamp, write  # noqa: E402
 
 from swarm.scenario import parse  # noqa: E402
 from swarm.sim import events  # noqa: E402
@@ -90,12 +88,7 @@ def main(trials: int, seed: int, jobs: int, out_dir: Path) -> dict[str, Any]:
     print(search.table(mc))
     doc: dict[str, Any] = {
         "benchmark": "paper",
-        "when": datetime.now(UTC).isoformat(timespec="seconds"),
-        "machine": {
-            "cpus": os.cpu_count(),
-            "python": platform.python_version(),
-            "platform": platform.platform(),
-        },
+        **stamp(),
         "table2": rows,
         "table1": {
             "trials": trials,
@@ -106,8 +99,7 @@ def main(trials: int, seed: int, jobs: int, out_dir: Path) -> dict[str, Any]:
             "by_speed": by_speed,
         },
     }
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "paper.json").write_text(json.dumps(doc, indent=2) + "\n")
+    write(doc, out_dir / "paper.json")
     (out_dir / "paper.md").write_text(markdown(doc))
     print(f"wrote {out_dir / 'paper.md'}")
     return doc

@@ -11,21 +11,20 @@ each step arrived. The recorder's CPU time comes from /proc, per step.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import signal
 import subprocess
 import sys
 import tempfile
 import time
 from collections import Counter
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from results_file import stamp, write  # noqa: E402
 
 from agents.node import Node, free_port, make_config  # noqa: E402
 from schemas.messages import Pose  # noqa: E402
@@ -122,8 +121,7 @@ def main(rates: list[float], seconds: float, out: Path) -> dict[str, Any]:
     clean = [s["rate"] for s in steps if s["lost"] == 0]
     doc = {
         "benchmark": "recorder",
-        "when": datetime.now(UTC).isoformat(timespec="seconds"),
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        **stamp(),
         "seconds_per_step": seconds,
         "steps": steps,
         "max_lossless_rate": max(clean, default=0.0),
@@ -136,9 +134,7 @@ def main(rates: list[float], seconds: float, out: Path) -> dict[str, Any]:
             f"{s['cpu_pct']:>7.1f}{s['cpu_pct_per_1000_msg_s']:>11.2f}"
         )
     print(f"\nrecorded with no loss up to {doc['max_lossless_rate']:.0f} msg/s")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=2) + "\n")
-    print(f"wrote {out}")
+    write(doc, out)
     return doc
 
 

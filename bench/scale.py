@@ -14,14 +14,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 from collections import defaultdict
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +27,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from results_file import stamp, write  # noqa: E402
 
 from schemas.messages import Event, Heartbeat  # noqa: E402
 from swarm.tools import recording as fmt  # noqa: E402
@@ -245,8 +245,7 @@ def main(
             rows.append(one(n, seconds, seed, Path(tmp), observers))
     doc = {
         "benchmark": "scale",
-        "when": datetime.now(UTC).isoformat(timespec="seconds"),
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        **stamp(),
         "time_scale": TIME_SCALE,
         "seconds": seconds,
         "observers": observers,
@@ -268,9 +267,7 @@ def main(
             f"{u.get('cpu_pct_mean', 0):>9.1f}{u.get('rss_mb_mean', 0):>8.0f}"
             f"{c.get('cpu_pct_mean', 0):>9.1f}{c.get('rss_mb_mean', 0):>8.0f}"
         )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=2) + "\n")
-    print(f"wrote {out}")
+    write(doc, out)
     return doc
 
 
