@@ -719,6 +719,9 @@ def _inject(
             continue
         if pf.fired_wall is None and t >= f.t:
             pf.fired_wall = now
+            # Say it first: peers now react within milliseconds, and their events must not
+            # reach the recording before the fault that caused them.
+            _event(node, keys, t, "fault", f"{f.kind} {f.agent} {f.duration:g}")
             if f.kind == "kill":
                 p.expected_exit = True
                 if p.alive():
@@ -737,7 +740,6 @@ def _inject(
                 f"t={t:7.1f}  launcher injects {f.kind} {f.agent}"
                 + (f" for {f.duration:g}s" if f.duration else "")
             )
-            _event(node, keys, t, "fault", f"{f.kind} {f.agent} {f.duration:g}")
             changed.append(f"{f.kind} {f.agent}")
         elif (
             pf.fired_wall is not None
@@ -746,13 +748,13 @@ def _inject(
             and now >= pf.fired_wall + f.duration
         ):
             pf.healed_wall = now
+            _event(node, keys, t, "fault", f"resume {f.agent}")
             if f.kind == "freeze":
                 os.kill(p.proc.pid, signal.SIGCONT)
             elif p.net is not None:
                 p.net.plug(True)
             frozen.discard(f.agent)
             lines.append(f"t={t:7.1f}  launcher resumes {f.agent}")
-            _event(node, keys, t, "fault", f"resume {f.agent}")
             changed.append(f"resume {f.agent}")
     return changed
 

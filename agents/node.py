@@ -71,6 +71,11 @@ def make_config(
         "mode": "peer",
         "scouting/multicast/enabled": False,
         "scouting/gossip/enabled": True,
+        # Only one side of a pair autoconnects: two peers dialling each other at once (after
+        # a freeze, say) could leave the pair without a link for many seconds.
+        "scouting/gossip/autoconnect_strategy": {
+            "peer": {"to_peer": "greater-zid", "to_router": "always"}
+        },
         "listen/endpoints": list(listen),
         "connect/endpoints": list(connect),
         "connect/retry": {
