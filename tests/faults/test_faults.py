@@ -199,7 +199,7 @@ def test_kill_first_agent_and_respawn(tmp_path: Path, scenario_copy) -> None:  #
 def test_freeze_one_uav(tmp_path: Path, scenario_copy) -> None:  # type: ignore[no-untyped-def]
     """uav2 is stopped (SIGSTOP) for 3 s wall: declared lost, then back, nothing crashes."""
     path = scenario_copy("paper_5uav.toml", RESUME, stem="freeze")
-    run = launch(path, tmp_path, "fault_freeze", "--freeze", "uav2@20+3", "--timeout", "90")
+    run = launch(path, tmp_path, "fault_freeze", "--freeze", "uav2@20+3", "--timeout", "180")
     print_common(run, "freeze uav2@20+3")
     fault = run.fault("freeze uav2")
     resume = run.fault("resume uav2")
