@@ -174,9 +174,12 @@ def launch(scenario: Path, tmp: Path, name: str, *extra: str) -> Run:
 def detection(run: Run, fault: fmt.Record, who: str) -> tuple[dict[str, float], float]:
     """Per UAV, sim seconds from the fault to its "lost=who" membership event; and the worst
     wall delay (receive times at the recorder)."""
-    lost = {a: r for a, r in run.membership(who, "lost").items() if r.log_ns >= fault.log_ns}
+    # Judged by sim time, not by arrival at the recorder: peers now react within
+    # milliseconds, and their events may reach the recording before the fault's own.
+    since = fault.message.t - 1.0
+    lost = {a: r for a, r in run.membership(who, "lost").items() if r.message.t >= since}
     sim = {a: round(r.message.t - fault.message.t, 2) for a, r in lost.items()}
-    wall = max(((r.log_ns - fault.log_ns) / 1e9 for r in lost.values()), default=float("nan"))
+    wall = max((max(r.log_ns - fault.log_ns, 0) / 1e9 for r in lost.values()), default=float("nan"))
     return sim, wall
 
 
