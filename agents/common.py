@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from agents.node import Node, make_config
-from schemas.messages import Event, Message, Start
+from schemas.messages import Dropped, Message, Start
 from schemas.scenario import Scenario
 from swarm import codec
 from swarm.keys import Keys
@@ -226,7 +226,7 @@ def follow_start(node: Node, keys: Keys, clock: Clock, inbox: Inbox) -> None:
 
 
 class ErrorReporter:
-    """Publishes a `dropped` Event with per-reason counts when they change, at most 1/s."""
+    """Publishes a `Dropped` report with per-reason counts when they change, at most 1/s."""
 
     def __init__(self, node: Node, keys: Keys, ident: str, inbox: Inbox) -> None:
         self.node, self.keys, self.ident, self.inbox = node, keys, ident, inbox
@@ -244,8 +244,10 @@ class ErrorReporter:
         now = time.monotonic()
         if total != self.reported and now - self.last >= REPORT_PERIOD:
             self.reported, self.last = total, now
-            ev = error_event(self.ident, t, self.counts())
-            self.node.publish(self.keys.event(self.ident), codec.encode(ev))
+            ev = Dropped(
+                agent=self.ident, t=max(t, 0.0), counts=dict(sorted(self.counts().items()))
+            )
+            self.node.publish(self.keys.dropped(self.ident), codec.encode(ev))
 
 
 def tick_rate(time_scale: float) -> float:
@@ -255,14 +257,6 @@ def tick_rate(time_scale: float) -> float:
 
 def parent_gone(parent: int) -> bool:
     return parent > 0 and os.getppid() != parent
-
-
-def error_event(ident: str, t: float, counts: Counter[str]) -> Event:
-    """Cumulative drop counts, e.g. `total=12 decode=7 spoofed=5`."""
-    detail = " ".join(
-        [f"total={sum(counts.values())}"] + [f"{k}={v}" for k, v in sorted(counts.items())]
-    )
-    return Event(agent=ident, t=max(t, 0.0), kind="dropped", detail=detail)
 
 
 def run_loop(

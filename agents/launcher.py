@@ -32,7 +32,9 @@ from schemas.messages import (
     Alert,
     Coverage,
     Detection,
+    Dropped,
     Event,
+    EventKind,
     Heartbeat,
     Partition,
     Start,
@@ -40,10 +42,9 @@ from schemas.messages import (
 from schemas.scenario import Fault, Scenario, UavSpec
 from swarm import codec
 from swarm.coverage import from_runs
-from swarm.grid import Cell
+from swarm.grid import Cell, grid_of
 from swarm.keys import Keys
-from swarm.uav import grid_of
-from swarm.validate import Limits, Validator, parse_counts
+from swarm.validate import Limits, Validator
 
 STOP_GRACE_S = 3.0
 SETUP_TIMEOUT_S = 90.0
@@ -132,13 +133,12 @@ class Tracker:
                     )
             case Coverage():
                 self.covered |= from_runs(msg.runs)
-            case Event() if msg.kind == "dropped":
-                self.dropped[msg.agent] = parse_counts(msg.detail)
+            case Dropped():
+                self.dropped[msg.agent] = {"total": msg.total, **msg.counts}
             case Event() if msg.kind in (
                 "mode",
                 "wbe_start",
                 "wbe_exhausted",
-                "decode_errors",
                 "membership",
                 "rejoin",
             ):
@@ -452,6 +452,7 @@ def main(
             "uav/*/coverage",
             "observer/*/alert",
             "event/*",
+            "dropped/*",
         ):
             node.subscribe(f"{keys.prefix}/{expr}", inbox.push)
 
@@ -692,7 +693,7 @@ def _up(
     }
 
 
-def _event(node: Node, keys: Keys, t: float, kind: str, detail: str) -> None:
+def _event(node: Node, keys: Keys, t: float, kind: EventKind, detail: str) -> None:
     ev = Event(agent="launcher", t=max(t, 0.0), kind=kind, detail=detail)
     node.publish(keys.event("launcher"), codec.encode(ev))
 

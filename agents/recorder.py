@@ -15,11 +15,12 @@ from collections import deque
 from pathlib import Path
 
 from agents.common import AgentContext, Clock, ErrorReporter, Inbox, follow_start, parent_gone
+from agents.recording import RecordingWriter
+from schemas.foxglove import SCENE_SCHEMA, SCENE_TOPIC
 from schemas.messages import Liveliness, Start
 from swarm import codec
 from swarm.scene import SceneBuilder
 from swarm.scene import encode as encode_scene
-from swarm.tools.recording import SCENE_SCHEMA, SCENE_TOPIC, RecordingWriter
 
 FLUSH_PERIOD = 0.5
 SCENE_PERIOD = 0.2

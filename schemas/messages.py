@@ -21,6 +21,19 @@ NonNeg = Annotated[float, Meta(ge=0.0)]
 Angle = Annotated[float, Meta(ge=-2 * math.pi, le=2 * math.pi, description="radians, CCW from +x")]
 
 Mode = Literal["lawnmower", "wbe", "return", "resume", "done"]
+EventKind = Literal[
+    "mode",
+    "wbe_start",
+    "wbe_exhausted",
+    "detection",
+    "target_found_by_peer",
+    "repartition",
+    "membership",
+    "rejoin",
+    "fault",
+    "respawn",
+]
+"""Every kind of timeline Event; drop counts travel as `Dropped`, not as an Event."""
 
 
 class _Msg(msgspec.Struct, frozen=True, tag_field="type", forbid_unknown_fields=False):
@@ -125,8 +138,20 @@ class Event(_Msg, tag="event", frozen=True):
 
     agent: Id
     t: SimTime
-    kind: Annotated[str, Meta(pattern=r"^[a-z_]{1,40}$")]
+    kind: EventKind
     detail: str = ""
+
+
+class Dropped(_Msg, tag="dropped", frozen=True):
+    """An agent's cumulative count of payloads its receivers refused, per reason."""
+
+    agent: Id
+    t: SimTime
+    counts: dict[Annotated[str, Meta(pattern=r"^[a-z_]{1,40}$")], Annotated[int, Meta(ge=0)]]
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
 
 
 class Start(_Msg, tag="start", frozen=True):
@@ -171,6 +196,7 @@ Message = (
     | SurvivorState
     | Alert
     | Event
+    | Dropped
 )
 MESSAGE_TYPES: tuple[type[_Msg], ...] = (
     Start,
@@ -185,4 +211,5 @@ MESSAGE_TYPES: tuple[type[_Msg], ...] = (
     SurvivorState,
     Alert,
     Event,
+    Dropped,
 )

@@ -44,10 +44,9 @@ def _pair(text: str, sep: str, what: str) -> tuple[float, float]:
 
 def _plan(args: argparse.Namespace) -> int:
     from swarm import lawnmower, wbe
-    from swarm.grid import Grid
+    from swarm.grid import Grid, grid_of
     from swarm.partition import compute
     from swarm.tools import plan as tool
-    from swarm.uav import grid_of
 
     cells = None
     start = (0.0, 0.0)

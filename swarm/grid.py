@@ -9,6 +9,8 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
+from schemas.scenario import Scenario, UavSpec
+
 Cell = tuple[int, int]
 
 
@@ -88,3 +90,21 @@ class Grid:
 
     def contains(self, c: Cell) -> bool:
         return 0 <= c[0] < self.nx and 0 <= c[1] < self.ny
+
+
+def uav_radius(spec: UavSpec) -> float:
+    """Ground detection radius: a given square footprint's outer circle, else h*tan(FOV/2)."""
+    if spec.footprint_m is not None:
+        return spec.footprint_m / math.sqrt(2.0)
+    return footprint_radius(spec.altitude, spec.fov_deg)
+
+
+def grid_of(scenario: Scenario) -> Grid:
+    """The mission grid: the scenario's cell, else the smallest UAV footprint's inner square."""
+    env = scenario.environment
+    cell = (
+        env.cell
+        if env.cell is not None
+        else min(default_cell(uav_radius(u)) for u in scenario.uavs)
+    )
+    return Grid(env.width, env.height, cell)

@@ -8,6 +8,7 @@ from schemas.messages import (
     Alert,
     Coverage,
     Detection,
+    Dropped,
     Event,
     Heartbeat,
     Message,
@@ -65,6 +66,10 @@ class Keys:
     def event(self, agent: str) -> str:
         return f"{self.prefix}/event/{agent}"
 
+    def dropped(self, agent: str) -> str:
+        """Where an agent reports what its receivers refused."""
+        return f"{self.prefix}/dropped/{agent}"
+
     def alive(self, kind: str, ident: str) -> str:
         return f"{self.prefix}/@alive/{kind}/{ident}"
 
@@ -88,7 +93,7 @@ class Keys:
         parts = key[len(head) :].split("/")
         if len(parts) == 3 and parts[0] in ("uav", "survivor", "observer"):
             return (parts[0], parts[1], parts[2])
-        if len(parts) == 2 and parts[0] in ("event", "state"):
+        if len(parts) == 2 and parts[0] in ("event", "state", "dropped"):
             return (parts[0], parts[1], parts[0])
         if len(parts) == 3 and parts[0] == "@alive":
             return (parts[1], parts[2], "alive")
@@ -105,6 +110,8 @@ class Keys:
                 return self.alert(msg.observer)
             case Event():
                 return self.event(msg.agent)
+            case Dropped():
+                return self.dropped(msg.agent)
             case Start():
                 return self.start
         raise TypeError(f"no key for {type(msg).__name__}")

@@ -24,9 +24,9 @@ import msgspec
 
 from schemas.messages import Alert, Detection, Message, Partition, Plan, Pose, SurvivorState
 from schemas.scenario import Scenario
+from swarm.grid import uav_radius
 from swarm.motion import plan_track
 from swarm.survivor import track_from_state
-from swarm.uav import uav_radius
 
 FRAME = "map"
 LINE_STRIP = 0

@@ -25,6 +25,7 @@ from schemas.messages import (
     Coverage,
     Detection,
     Event,
+    EventKind,
     Heartbeat,
     Message,
     MissionState,
@@ -34,10 +35,10 @@ from schemas.messages import (
     Pose,
     SurvivorState,
 )
-from schemas.scenario import Scenario, UavSpec
+from schemas.scenario import Scenario
 from swarm import lawnmower, wbe
 from swarm.coverage import from_runs, swept_cells, to_runs
-from swarm.grid import Cell, Grid, default_cell, footprint_radius
+from swarm.grid import Cell, Grid, grid_of, uav_radius
 from swarm.motion import Track, first_contact, plan_track, stationary
 from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute as compute_partition
@@ -45,24 +46,6 @@ from swarm.survivor import track_from_state
 
 Strategy = Literal["wbe", "lawnmower"]
 Point = tuple[float, float]
-
-
-def uav_radius(spec: UavSpec) -> float:
-    """Ground detection radius: a given square footprint's outer circle, else h*tan(FOV/2)."""
-    if spec.footprint_m is not None:
-        return spec.footprint_m / math.sqrt(2.0)
-    return footprint_radius(spec.altitude, spec.fov_deg)
-
-
-def grid_of(scenario: Scenario) -> Grid:
-    """The mission grid: the scenario's cell, else the smallest UAV footprint's inner square."""
-    env = scenario.environment
-    cell = (
-        env.cell
-        if env.cell is not None
-        else min(default_cell(uav_radius(u)) for u in scenario.uavs)
-    )
-    return Grid(env.width, env.height, cell)
 
 
 @dataclass(frozen=True)
@@ -155,7 +138,7 @@ def _cell_array(cells: frozenset[Cell]) -> NDArray[np.int64]:
     return np.array(sorted(cells), dtype=np.int64).reshape(-1, 2)
 
 
-def _event(s: UavState, t: float, kind: str, detail: str) -> Event:
+def _event(s: UavState, t: float, kind: EventKind, detail: str) -> Event:
     return Event(agent=s.cfg.id, t=t, kind=kind, detail=detail)
 
 

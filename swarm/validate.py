@@ -19,6 +19,7 @@ from schemas.messages import (
     Alert,
     Coverage,
     Detection,
+    Dropped,
     Event,
     Heartbeat,
     Message,
@@ -31,8 +32,8 @@ from schemas.messages import (
 )
 from schemas.scenario import Scenario
 from swarm import codec
+from swarm.grid import grid_of
 from swarm.keys import Keys
-from swarm.uav import grid_of
 
 REASONS = (
     "size",
@@ -130,6 +131,8 @@ class Validator:
                 return Alert, ident
             if kind == "event":
                 return Event, ident
+            if kind == "dropped":
+                return Dropped, ident
             if kind == "state":
                 return MissionState, ident
         raise Rejected("key", key[:80])
@@ -172,7 +175,7 @@ class Validator:
         sender = sender_of(msg)
         roster = (
             self.agents
-            if isinstance(msg, Event)
+            if isinstance(msg, (Event, Dropped))
             else self.survivors
             if isinstance(msg, SurvivorState)
             else self.observers
@@ -256,7 +259,7 @@ def sender_of(msg: Message) -> str | None:
             return msg.survivor
         case Alert():
             return msg.observer
-        case Event():
+        case Event() | Dropped():
             return msg.agent
     return None
 
@@ -276,13 +279,3 @@ def _first_non_finite(value: object, path: str = "") -> str | None:
             if bad is not None:
                 return bad
     return None
-
-
-def parse_counts(detail: str) -> dict[str, int]:
-    """The per-reason counts of a `dropped` Event's detail, e.g. `total=12 decode=7`."""
-    out: dict[str, int] = {}
-    for part in detail.split():
-        k, _, v = part.partition("=")
-        if v.isdigit():
-            out[k] = int(v)
-    return out

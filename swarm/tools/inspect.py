@@ -7,9 +7,8 @@ import json
 from collections.abc import Iterator
 from typing import Any
 
-from schemas.messages import Alert, Detection, Event, Liveliness
+from schemas.messages import Alert, Detection, Dropped, Event, Liveliness
 from swarm.tools.recording import Recording
-from swarm.validate import parse_counts
 
 # Event kinds worth a line in the timeline (mode changes are summarised by wbe_start etc.).
 TIMELINE_KINDS = {
@@ -19,7 +18,6 @@ TIMELINE_KINDS = {
     "detection",
     "repartition",
     "membership",
-    "decode_errors",
     "target_found_by_peer",
     "fault",
     "rejoin",
@@ -105,12 +103,12 @@ def events(rec: Recording) -> list[dict[str, Any]]:
 
 
 def dropped(rec: Recording) -> dict[str, dict[str, int]]:
-    """Each agent's last `dropped` Event: what its receivers refused, per reason."""
+    """Each agent's last `Dropped` report: what its receivers refused, per reason."""
     out: dict[str, dict[str, int]] = {}
     for r in rec.records:
         m = r.message
-        if isinstance(m, Event) and m.kind == "dropped":
-            out[m.agent] = parse_counts(m.detail)
+        if isinstance(m, Dropped):
+            out[m.agent] = {"total": m.total, **m.counts}
     return dict(sorted(out.items()))
 
 

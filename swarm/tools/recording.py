@@ -1,4 +1,4 @@
-"""The MCAP recording format of a mission: writing (for the recorder) and reading (for the tools).
+"""Reading a mission's MCAP recording (the writer is `agents.recording`, used by the recorder).
 
 One channel per key, `message_encoding = "json"`, and a `jsonschema` schema per
 message type named after the type. Message bytes are stored exactly as they
@@ -12,7 +12,6 @@ import json
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from importlib import resources
 from typing import IO, Any
 
 import zstandard
@@ -20,79 +19,12 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, Footer, Metadata, Schema
 from mcap.records import Message as McapMessage
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
 
-from schemas.messages import MESSAGE_TYPES, Message
+from schemas.foxglove import SCENE_SCHEMA
+from schemas.messages import Message
 from schemas.scenario import Scenario
 from swarm import codec
 from swarm.scenario import parse
-
-SCENE_TOPIC = "/scene"
-SCENE_SCHEMA = "foxglove.SceneUpdate"
-_BY_NAME = {k.__name__: k for k in MESSAGE_TYPES}
-
-
-def foxglove_scene_schema() -> bytes:
-    """Foxglove's published JSON Schema for SceneUpdate (see schemas/json/*.VERSION)."""
-    return (resources.files("schemas") / "json" / f"{SCENE_SCHEMA}.json").read_bytes()
-
-
-class RecordingWriter:
-    """Writes a mission recording to a binary stream; `flush()` makes everything so far durable."""
-
-    def __init__(self, stream: IO[bytes], chunk_size: int = 256 * 1024) -> None:
-        self._stream = stream
-        self._writer = Writer(stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library="sar-swarm")
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[str, int] = {}
-        self._seq: dict[int, int] = {}
-        self.count = 0
-        self.bytes = 0
-
-    def _schema(self, name: str) -> int:
-        sid = self._schemas.get(name)
-        if sid is None:
-            data = (
-                foxglove_scene_schema()
-                if name == SCENE_SCHEMA
-                else json.dumps(codec.schema(_BY_NAME[name])).encode()
-            )
-            sid = self._writer.register_schema(name=name, encoding="jsonschema", data=data)
-            self._schemas[name] = sid
-        return sid
-
-    def write(self, topic: str, type_name: str, data: bytes, log_ns: int, publish_ns: int) -> None:
-        """Store one message on `topic`'s channel (created on first use) exactly as given."""
-        cid = self._channels.get(topic)
-        if cid is None:
-            cid = self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=self._schema(type_name)
-            )
-            self._channels[topic] = cid
-        seq = self._seq.get(cid, 0)
-        self._seq[cid] = seq + 1
-        self._writer.add_message(
-            channel_id=cid,
-            log_time=log_ns,
-            data=data,
-            publish_time=max(publish_ns, 0),
-            sequence=seq,
-        )
-        self.count += 1
-        self.bytes += len(data)
-
-    def metadata(self, name: str, data: dict[str, str]) -> None:
-        """A named string map, e.g. the scenario the run was launched from."""
-        self._writer.add_metadata(name, data)
-
-    def flush(self) -> None:
-        """Close the chunk in progress and flush the stream (at least once a second)."""
-        self._writer.flush()
-
-    def finish(self) -> None:
-        """Write the summary and index; the file is then complete."""
-        self._writer.finish()
 
 
 @dataclass(frozen=True)

@@ -45,13 +45,12 @@ from schemas.messages import (  # noqa: E402
 from schemas.scenario import Scenario  # noqa: E402
 from swarm import wbe  # noqa: E402
 from swarm.coverage import from_runs  # noqa: E402
-from swarm.grid import Cell, Grid  # noqa: E402
+from swarm.grid import Cell, Grid, grid_of  # noqa: E402
 from swarm.partition import compute as compute_partition  # noqa: E402
 from swarm.partition import sort_ids  # noqa: E402
 from swarm.tools.plan import draw_wbe  # noqa: E402
 from swarm.tools.plan import save as save_figure  # noqa: E402
 from swarm.tools.recording import Recording  # noqa: E402
-from swarm.uav import grid_of  # noqa: E402
 
 Point = tuple[float, float]
 M = TypeVar("M", bound=Message)

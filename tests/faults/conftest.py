@@ -17,12 +17,11 @@ import numpy as np
 from schemas.messages import Coverage, Event, Heartbeat, Partition, Plan, Pose
 from schemas.scenario import Scenario
 from swarm.coverage import from_runs, swept_cells
-from swarm.grid import Cell, Grid
+from swarm.grid import Cell, Grid, grid_of, uav_radius
 from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute
 from swarm.scenario import parse
 from swarm.tools import recording as fmt
-from swarm.uav import grid_of, uav_radius
 from tests.integration.conftest import run_launch, scenario_copy  # noqa: F401  (fixture)
 
 TIME_SCALE = 10.0

@@ -11,10 +11,10 @@ import os
 from pathlib import Path
 
 from agents.node import free_port
-from schemas.messages import Start
+from schemas.messages import Dropped, Start
 from swarm.keys import Keys
 from swarm.tools import recording as fmt
-from swarm.validate import parse_counts, sender_of
+from swarm.validate import sender_of
 from tests.integration.conftest import LAUNCH, start_launch, wait_for_agents
 
 from .conftest import HIDE_S4, TIME_SCALE, Run, launch
@@ -41,8 +41,9 @@ def lost_events(run: Run) -> list[str]:
 
 def last_drops(run: Run) -> dict[str, dict[str, int]]:
     out: dict[str, dict[str, int]] = {}
-    for r in run.events("dropped"):
-        out[r.message.agent] = parse_counts(r.message.detail)
+    for r in run.rec.messages(Dropped):
+        assert isinstance(r.message, Dropped)
+        out[r.message.agent] = {"total": r.message.total, **r.message.counts}
     return out
 
 
@@ -74,7 +75,11 @@ def test_paper_mission_under_a_2000_msg_s_flood(tmp_path: Path) -> None:
     assert n["heard_start"], n
     # ...until the end: receivers still counted new drops in the mission's last sim seconds
     # (drop reports go out at most once a wall second, i.e. every 10 sim s here).
-    last_report = max(r.message.t for r in noisy.events("dropped") if r.message.agent in UAVS)
+    last_report = max(
+        r.message.t
+        for r in noisy.rec.messages(Dropped)
+        if isinstance(r.message, Dropped) and r.message.agent in UAVS
+    )
     assert last_report >= noisy.doc["sim_time"] - 1.5 * TIME_SCALE, (last_report, noisy.doc)
     # The mission did not notice: same finds, nobody lost, everyone still up.
     assert found(noisy) == found(base) == {"s1", "s2", "s3", "s5"}

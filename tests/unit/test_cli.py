@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from swarm.cli import main
+from swarm.grid import grid_of
 from swarm.partition import compute
 from swarm.scenario import parse
-from swarm.uav import grid_of
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -103,7 +103,7 @@ def test_bad_scenario_names_field_and_exits_2(
 def test_schemas_command_writes_every_type(tmp_path: Path) -> None:
     assert main(["schemas", "--out", str(tmp_path)]) == 0
     names = sorted(p.stem for p in tmp_path.glob("*.json"))
-    assert "Alert" in names and "Pose" in names and len(names) == 12
+    assert "Alert" in names and "Pose" in names and len(names) == 13
 
 
 PAPER_3 = str(ROOT / "launch" / "paper_3uav.toml")

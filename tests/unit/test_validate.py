@@ -19,6 +19,7 @@ from schemas.messages import (
     Alert,
     Coverage,
     Detection,
+    Dropped,
     Event,
     Heartbeat,
     Message,
@@ -133,6 +134,11 @@ def test_senders_must_be_in_the_roster_and_match_the_key() -> None:
     # Events may also come from the launcher and the recorder.
     ev = Event(agent="launcher", t=1.0, kind="fault", detail="kill uav1")
     assert v.check(KEYS.event("launcher"), enc(ev), 1.0) == ev
+    drops = Dropped(agent="recorder", t=1.0, counts={"decode": 3, "spoofed": 1})
+    assert v.check(KEYS.dropped("recorder"), enc(drops), 1.0) == drops
+    with pytest.raises(Rejected) as exc:
+        v.check(KEYS.event("recorder"), enc(drops), 1.0)
+    assert exc.value.reason == "wrong_type"
 
 
 def test_positions_outside_the_area() -> None:
@@ -218,6 +224,7 @@ ALL_KEYS = [
     KEYS.alert("o7"),
     KEYS.event("uav2"),
     KEYS.event("launcher"),
+    KEYS.dropped("uav1"),
     KEYS.state("uav1"),
     KEYS.state("q"),
     "sar/other/uav/uav1/pose",
@@ -250,6 +257,8 @@ def hostile(info: Any) -> st.SearchStrategy[Any]:
         return st.one_of(*(hostile(x) for x in info.types))
     if isinstance(info, t.TupleType):
         return st.tuples(*(hostile(x) for x in info.item_types))
+    if isinstance(info, t.DictType):
+        return st.dictionaries(hostile(info.key_type), hostile(info.value_type), max_size=4)
     if isinstance(info, t.ListType):
         return st.lists(hostile(info.item_type), max_size=6)
     if isinstance(info, t.StructType):

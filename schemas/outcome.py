@@ -1,0 +1,40 @@
+"""A mission's outcome as the launch summary, `swarm inspect` and the sim engines report it."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import msgspec
+
+from schemas.messages import Id, Mode
+
+EndReason = Literal[
+    "all_found",
+    "coverage_complete",
+    "timeout",
+    "interrupted",
+    "agent_died",
+    "setup_failed",
+]
+"""Why a mission ended: every survivor found, every UAV up has nothing left to do, the sim
+timeout, Ctrl-C, an agent nobody asked to kill died, or the agents never all came up."""
+
+
+class SurvivorOutcome(msgspec.Struct, frozen=True):
+    """One survivor's fate: its earliest alert and its earliest find (by sim time seen)."""
+
+    id: Id
+    found: bool
+    found_by: Id | None
+    t_found: float | None
+    alerted: bool
+    t_alert: float | None
+
+
+class UavOutcome(msgspec.Struct, frozen=True):
+    """One UAV at the end: distance flown and mode, from its last heartbeat."""
+
+    id: Id
+    distance_m: float
+    final_mode: Mode | None
+    alive: bool
