@@ -9,15 +9,17 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import threading
 import time
 from collections import Counter, deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
 from agents.node import Node, make_config
-from schemas.messages import Dropped, Message, Start
+from schemas.messages import Dropped, Event, Message, Start
 from schemas.scenario import Scenario
 from swarm import codec
 from swarm.keys import Keys
@@ -257,6 +259,14 @@ def tick_rate(time_scale: float) -> float:
 
 def parent_gone(parent: int) -> bool:
     return parent > 0 and os.getppid() != parent
+
+
+def publish(node: Node, keys: Keys, msgs: Iterable[Message], log: TextIO = sys.stderr) -> None:
+    """Publish each message on its key; Events also go to the agent's log."""
+    for m in msgs:
+        if isinstance(m, Event):
+            print(f"t={m.t:.1f} {m.kind} {m.detail}", file=log, flush=True)
+        node.publish(keys.for_message(m), codec.encode(m))
 
 
 def run_loop(

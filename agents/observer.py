@@ -4,9 +4,16 @@ from __future__ import annotations
 
 import threading
 
-from agents.common import AgentContext, Clock, ErrorReporter, Inbox, follow_start, run_loop
+from agents.common import (
+    AgentContext,
+    Clock,
+    ErrorReporter,
+    Inbox,
+    follow_start,
+    publish,
+    run_loop,
+)
 from schemas.messages import SurvivorState
-from swarm import codec
 from swarm import observer as sm
 from swarm.motion import Track
 from swarm.survivor import track_from_state
@@ -34,8 +41,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 if isinstance(msg, SurvivorState):
                     tracks[msg.survivor] = track_from_state(msg, env.width, env.height)
             _, alerts = sm.step(state, tracks, t)
-            for a in alerts:
-                node.publish(k.alert(ctx.ident), codec.encode(a))
+            publish(node, k, alerts)
             errors.tick(t)
 
         run_loop(stop, clock, ctx.rate, ctx.parent, tick)

@@ -141,6 +141,18 @@ def to_runs(cells: Iterable[Cell]) -> list[Run]:
     return runs
 
 
+def mask_runs(mask: NDArray[np.bool_]) -> list[Run]:
+    """Column runs of the True cells of a grid mask: `to_runs` of its cells, without the set."""
+    ii, jj = np.nonzero(mask)
+    runs: list[Run] = []
+    for i, j in zip(ii.tolist(), jj.tolist(), strict=True):
+        if runs and runs[-1][0] == i and runs[-1][2] == j - 1:
+            runs[-1] = (i, runs[-1][1], j)
+        else:
+            runs.append((i, j, j))
+    return runs
+
+
 def from_runs(runs: Iterable[tuple[int, int, int]]) -> set[Cell]:
     """Decode column runs back into cells."""
     return {(i, j) for i, j0, j1 in runs for j in range(j0, j1 + 1)}

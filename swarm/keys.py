@@ -70,6 +70,13 @@ class Keys:
         """Where an agent reports what its receivers refused."""
         return f"{self.prefix}/dropped/{agent}"
 
+    def pattern(self, topic: str) -> str:
+        """The key expression matching every sender's `topic` key, e.g. all alerts."""
+        kind = {"truth": "survivor", "alert": "observer"}.get(topic, "uav")
+        if topic in ("event", "dropped", "state"):
+            return f"{self.prefix}/{topic}/*"
+        return f"{self.prefix}/{kind}/*/{topic}"
+
     def alive(self, kind: str, ident: str) -> str:
         return f"{self.prefix}/@alive/{kind}/{ident}"
 

@@ -3,6 +3,7 @@
 A peer is alive while its token exists and its last heartbeat is younger than
 the timeout. Until a peer has been heard at all it gets a grace period from
 our own start, so the mission does not begin by partitioning among one UAV.
+With `timeout=None` tokens alone decide (in-process engines without heartbeats).
 Pure: the caller supplies every wall time.
 """
 
@@ -18,7 +19,7 @@ class Membership:
 
     me: str
     roster: frozenset[str]
-    timeout: float
+    timeout: float | None
     started: float
     grace: float = 3.0
     tokens: dict[str, bool] = field(default_factory=dict)
@@ -47,6 +48,8 @@ class Membership:
     def is_alive(self, peer: str, wall: float) -> bool:
         if peer == self.me:
             return True
+        if self.timeout is None:
+            return self.tokens.get(peer, False)
         beat = self.last_beat.get(peer)
         # A vanished token means lost at once, unless the peer has been heard since: a
         # token can go missing on one broken link while its heartbeats still get through.
@@ -62,6 +65,8 @@ class Membership:
     def woke(self, wall: float) -> None:
         """We were frozen or starved: our own links timed out, not the peers. Judge them by
         heartbeats alone for a while, starting afresh."""
+        if self.timeout is None:
+            return
         self.trusted = self.current
         for peer in self.last_beat:
             if peer in self.trusted:

@@ -1,11 +1,13 @@
-"""The UAV's decision logic as a pure state machine: `step(state, inputs, t) -> (state, outputs)`.
+"""The UAV's decision logic as a state machine: `step(state, inputs, t) -> (state, outputs)`.
 
 Modes: `lawnmower` (sweep the own cell), `wbe` (pursue an alert in the own
 cell), `return` (fly home after a find, the paper's behaviour), `resume`
 (sweep what is still uncovered after a find or an exhausted WBE run) and
 `done` (nothing left to do: hold). The state changes on an alert in the own
 cell, a detection, an exhausted plan, or a new alive set. Time and messages
-come in as arguments; nothing here reads a clock or touches a socket.
+come in as arguments; nothing here reads a clock or touches a socket. `step`
+updates the state it is given in place (copying the grids every step would cost
+the Monte-Carlo engine dearly) and returns that same object.
 """
 
 from __future__ import annotations
@@ -101,6 +103,7 @@ class UavState:
     partition: PartitionMap
     own: frozenset[Cell]
     covered_at: NDArray[np.float64]
+    mine: NDArray[np.bool_]
     alerts: dict[str, Alert] = field(default_factory=dict)
     spent: dict[str, float] = field(default_factory=dict)
     found: dict[str, Detection] = field(default_factory=dict)
@@ -411,6 +414,7 @@ def init(
         partition=part,
         own=part.cells_of(cfg.id),
         covered_at=np.full(cfg.grid.shape, -np.inf),
+        mine=np.zeros(cfg.grid.shape, dtype=bool),
     )
     for msg in prior:
         if isinstance(msg, MissionState):
@@ -423,9 +427,7 @@ def init(
     out: list[Message] = [_partition_msg(s, t0)]
     _sweep(s, t0, "lawnmower", out)
     _decide_alerts(s, t0, out)
-    if s.newly:
-        out.append(Coverage(uav=cfg.id, t=t0, runs=to_runs(s.newly)))
-        s.newly = set()
+    _emit_coverage(s, t0, out)
     return s, out
 
 
@@ -450,7 +452,10 @@ def _fly_until(s: UavState, t: float, out: list[Message]) -> None:
 
 
 def step(s: UavState, inputs: Inputs, t: float) -> tuple[UavState, list[Message]]:
-    """Fly to time t, then take in what arrived at t and decide; return what to publish."""
+    """Fly to time t, then take in what arrived at t and decide; return what to publish.
+
+    Updates `s` in place and returns it.
+    """
     out: list[Message] = []
     _fly_until(s, t, out)
     target_found_before = s.target is not None and s.target in s.found
@@ -464,10 +469,17 @@ def step(s: UavState, inputs: Inputs, t: float) -> tuple[UavState, list[Message]
     _decide_alerts(s, t, out)
     if s.track.t_end <= t and not s.plan_done:
         _fly_until(s, t, out)
+    _emit_coverage(s, t, out)
+    return s, out
+
+
+def _emit_coverage(s: UavState, t: float, out: list[Message]) -> None:
+    """What this UAV newly covered since the last step: one Coverage, and into `mine`."""
     if s.newly:
         out.append(Coverage(uav=s.cfg.id, t=t, runs=to_runs(s.newly)))
+        ii, jj = zip(*s.newly, strict=True)
+        s.mine[ii, jj] = True
         s.newly = set()
-    return s, out
 
 
 def _decide_alerts(s: UavState, t: float, out: list[Message]) -> None:
@@ -493,8 +505,8 @@ def next_wakeup(s: UavState) -> float:
     """The next sim time at which the UAV changes by itself, or inf.
 
     That is when its plan ends or when it first sees a survivor it knows of; between
-    now and then a step with no messages would only fly. The contact time is kept
-    until the plan or the known survivors change.
+    now and then a step with no messages would only fly. The contact time is cached
+    in `s.contact` (the one write) until the plan or the known survivors change.
     """
     end = s.track.t_end if not s.plan_done and s.track.t_end > s.t else math.inf
     key = (len(s.found), s.track, *s.survivors.values())

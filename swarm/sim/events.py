@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +24,7 @@ from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
 from swarm.motion import Track
+from swarm.peer import PeerTiming, UavPeer
 
 # A find reaches the other UAVs this long after it (sim s), as over a network.
 LATENCY = 0.05
@@ -72,6 +74,110 @@ def _near(
     return near
 
 
+def mc_timing() -> PeerTiming:
+    """Peers in a Monte-Carlo trial: nobody fails, so tokens alone decide who is alive, and
+    only finds travel between UAVs (as before peers existed): no periodic output at all."""
+    inf = math.inf
+    return PeerTiming(
+        membership_timeout_s=None,
+        pose_period_s=inf,
+        heartbeat_period_s=inf,
+        coverage_period_s=inf,
+        coverage_resend_s=inf,
+    )
+
+
+@dataclass
+class _Engine:
+    """One trial in progress: the agents, what is in flight, and when things are due."""
+
+    scenario: Scenario
+    t_max: float
+    timer: Callable[[], float] | None
+    lazy: bool
+    trial: Trial
+    paths: dict[str, Track]
+    observers: list[observer_sm.ObserverState]
+    peers: dict[str, UavPeer]
+    inbox: list[Message] = field(default_factory=list)
+    outbox: list[Message] = field(default_factory=list)
+    changes: list[tuple[float, str]] = field(default_factory=list)
+    due: list[float] = field(default_factory=list)
+
+    def take(self, out: list[Message]) -> None:
+        for m in out:
+            if isinstance(m, Detection):
+                self.trial.found.setdefault(m.survivor, m)
+                if len(self.peers) > 1:
+                    self.outbox.append(m)
+
+    def timed(self, plan: Callable[[], list[Message]]) -> list[Message]:
+        """Run one UAV decision, timing it if a timer was given and it made a plan."""
+        t0 = self.timer() if self.timer else 0.0
+        out = plan()
+        if self.timer and any(isinstance(m, Plan) for m in out):
+            self.trial.plan_s += self.timer() - t0
+            self.trial.decisions += 1
+        return out
+
+    def start(self) -> None:
+        ids = list(self.peers)
+        for peer in self.peers.values():
+            self.take(self.timed(partial(_join, peer, ids)))
+        self.inbox = [survivor_sm.state_at(sid, p, 0.0) for sid, p in self.paths.items()]
+        self.changes = _truth_times(self.paths)
+        self.due = [0.0] * len(self.observers)
+
+    def observe(self, t: float) -> None:
+        """Survivors' velocity changes and the observers that are due, into the inbox."""
+        while self.changes and self.changes[0][0] <= t:
+            _, sid = self.changes.pop(0)
+            self.inbox.append(survivor_sm.state_at(sid, self.paths[sid], t))
+        for k, obs in enumerate(self.observers):
+            # One that is not due would do nothing: its next contact is later by definition.
+            if self.due[k] > t:
+                continue
+            _, alerts = observer_sm.step(obs, self.paths, t)
+            self.due[k] = observer_sm.next_event(obs, self.paths, self.t_max)
+            for a in alerts:
+                self.trial.alerted.setdefault(a.survivor, a.t_seen)
+            self.inbox.extend(alerts)
+
+    def step_uavs(self, t: float) -> None:
+        delivered, self.inbox = self.inbox + self.outbox, []
+        self.outbox.clear()
+        for peer in self.peers.values():
+            # A lawnmower UAV ignores alerts; with nothing else for it and nothing due by
+            # itself, a step would only fly, which its next step does just as exactly.
+            msgs = (
+                delivered
+                if peer.cfg.strategy == "wbe"
+                else [m for m in delivered if not isinstance(m, Alert)]
+            )
+            if self.lazy and not msgs and peer.next_wakeup() > t and t < self.t_max:
+                continue
+            for m in msgs:
+                peer.receive(m, t)
+            self.take(self.timed(partial(peer.tick, t, t)))
+
+    def next_time(self, t: float) -> float:
+        nxt = min(
+            [self.t_max]
+            + [p.next_wakeup() for p in self.peers.values()]
+            + self.due
+            + ([self.changes[0][0]] if self.changes else [])
+            + ([t + LATENCY] if self.outbox else [])
+        )
+        return max(nxt, math.nextafter(t, math.inf))
+
+    def end_reason(self, t: float, stop_when_found: bool) -> str | None:
+        if self.paths and len(self.trial.found) == len(self.paths) and stop_when_found:
+            return "all_found"
+        if all(s.mode == "done" for s in self.trial.uavs.values()):
+            return "coverage_complete"
+        return "timeout" if t >= self.t_max else None
+
+
 def run(
     scenario: Scenario,
     t_max: float | None = None,
@@ -83,12 +189,53 @@ def run(
 
     `lazy` skips steps that could only fly (the default); without it every UAV steps
     at every event, which must give the same finds (a test holds the two together).
+    Virtual wall time equals sim time here.
     """
     env = scenario.environment
     t_max = scenario.timeout if t_max is None else t_max
     paths = {v.id: survivor_sm.track(v, env.width, env.height) for v in scenario.survivors}
-    # An observer with no scheduled alert that no survivor ever comes near cannot act:
-    # leave it out (exact, and most of a Monte-Carlo trial's observers are such).
+    roster = frozenset(u.id for u in scenario.uavs)
+    timing = mc_timing()
+    peers = {
+        u.id: UavPeer(uav_sm.UavConfig.from_scenario(scenario, u.id), roster, timing, 0.0, 0.0)
+        for u in scenario.uavs
+    }
+    trial = Trial(0.0, "timeout", {}, {}, {})
+    eng = _Engine(
+        scenario, t_max, timer, lazy, trial, paths, _observers(scenario, paths, t_max), peers
+    )
+    eng.start()
+    trial.uavs = {uid: p.state for uid, p in peers.items() if p.state is not None}
+    t = 0.0
+    while True:
+        trial.events += 1
+        eng.observe(t)
+        eng.step_uavs(t)
+        reason = eng.end_reason(t, stop_when_found)
+        if reason is not None:
+            trial.end_reason = reason
+            break
+        t = eng.next_time(t)
+    trial.t_end = t
+    for peer in peers.values():
+        if peer.state is not None and peer.state.t < t:  # skipped steps: fly the rest
+            peer.tick(t, t)
+    trial.distance = {uid: s.distance for uid, s in trial.uavs.items()}
+    return trial
+
+
+def _join(peer: UavPeer, team: list[str]) -> list[Message]:
+    """A peer joins at t = 0 with the whole team's tokens up."""
+    return peer.join(0.0, 0.0, team, []) or []
+
+
+def _observers(
+    scenario: Scenario, paths: dict[str, Track], t_max: float
+) -> list[observer_sm.ObserverState]:
+    """The observers that can act: an observer with no scheduled alert that no survivor ever
+    comes near is left out (exact, and most of a Monte-Carlo trial's observers are such)."""
+    env = scenario.environment
+    # Only a WBE UAV acts on alerts: a lawnmower team's search is the same without them.
     specs = scenario.observers if scenario.strategy == "wbe" else []
     near = _near(
         np.array([o.position for o in specs], dtype=np.float64).reshape(-1, 2),
@@ -96,89 +243,8 @@ def run(
         paths.values(),
         t_max,
     )
-    # Only a WBE UAV acts on alerts: a lawnmower team's search is the same without them.
-    listens = scenario.strategy == "wbe"
-    observers = [
+    return [
         observer_sm.init(o, env.width, env.height, seed=scenario.seed + k)
         for k, o in enumerate(specs)
-        if listens and (o.alerts or (o.radius > 0 and near[k]))
+        if o.alerts or (o.radius > 0 and near[k])
     ]
-    uavs: dict[str, uav_sm.UavState] = {}
-    found: dict[str, Detection] = {}
-    alerted: dict[str, float] = {}
-    trial = Trial(0.0, "timeout", found, alerted, {}, uavs=uavs)
-    outbox: list[Message] = []
-
-    def take(uid: str, out: list[Message]) -> None:
-        for m in out:
-            if isinstance(m, Detection):
-                found.setdefault(m.survivor, m)
-                if len(scenario.uavs) > 1:
-                    outbox.append(m)
-
-    for u in scenario.uavs:
-        t0 = timer() if timer else 0.0
-        state, out = uav_sm.init(uav_sm.UavConfig.from_scenario(scenario, u.id), 0.0)
-        if timer:
-            trial.plan_s += timer() - t0
-            trial.decisions += 1
-        uavs[u.id] = state
-        take(u.id, out)
-    inbox: list[Message] = [survivor_sm.state_at(sid, p, 0.0) for sid, p in paths.items()]
-    changes = _truth_times(paths)
-    due = [0.0] * len(observers)
-    t = 0.0
-    while True:
-        trial.events += 1
-        while changes and changes[0][0] <= t:
-            _, sid = changes.pop(0)
-            inbox.append(survivor_sm.state_at(sid, paths[sid], t))
-        for k, obs in enumerate(observers):
-            # One that is not due would do nothing: its next contact is later by definition.
-            if due[k] > t:
-                continue
-            _, alerts = observer_sm.step(obs, paths, t)
-            due[k] = observer_sm.next_event(obs, paths, t_max)
-            for a in alerts:
-                alerted.setdefault(a.survivor, a.t_seen)
-            inbox.extend(alerts)
-        delivered, inbox = inbox + outbox, []
-        outbox.clear()
-        for uid, state in uavs.items():
-            # A lawnmower UAV ignores alerts; with nothing else for it and nothing due by
-            # itself, a step would only fly, which its next step does just as exactly.
-            msgs = (
-                delivered
-                if state.cfg.strategy == "wbe"
-                else [m for m in delivered if not isinstance(m, Alert)]
-            )
-            if lazy and not msgs and uav_sm.next_wakeup(state) > t and t < t_max:
-                continue
-            t0 = timer() if timer else 0.0
-            _, out = uav_sm.step(state, uav_sm.Inputs(messages=msgs), t)
-            if timer and any(isinstance(m, Plan) for m in out):
-                trial.plan_s += timer() - t0
-                trial.decisions += 1
-            take(uid, out)
-        if paths and len(found) == len(paths) and stop_when_found:
-            trial.end_reason = "all_found"
-            break
-        if all(s.mode == "done" for s in uavs.values()):
-            trial.end_reason = "coverage_complete"
-            break
-        if t >= t_max:
-            break
-        nxt = min(
-            [t_max]
-            + [uav_sm.next_wakeup(s) for s in uavs.values()]
-            + due
-            + ([changes[0][0]] if changes else [])
-            + ([t + LATENCY] if outbox else [])
-        )
-        t = max(nxt, math.nextafter(t, math.inf))
-    trial.t_end = t
-    for state in uavs.values():
-        if state.t < t:  # skipped steps: fly the rest of the way
-            uav_sm.step(state, uav_sm.Inputs(), t)
-    trial.distance = {uid: s.distance for uid, s in uavs.items()}
-    return trial

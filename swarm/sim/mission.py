@@ -1,7 +1,9 @@
 """Run a whole scenario in one process: the same state machines, an in-memory bus, virtual time.
 
-Used by tests and Monte-Carlo studies. Each tick delivers what was published in
-the previous one, so a message takes one tick to arrive, as over a network.
+Used by tests. Each UAV is a `swarm.peer.UavPeer`, the same object the UAV
+process runs, on a virtual wall clock (sim time / time scale); each tick delivers
+what was published in the previous one, so a message takes one tick to arrive,
+as over a network. A killed UAV's liveliness token goes at once.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
 from swarm.motion import Track
+from swarm.peer import PeerTiming, UavPeer
 from swarm.sim.bus import Bus
 
 
@@ -61,18 +64,19 @@ def run(
         observer_sm.init(o, env.width, env.height, seed=scenario.seed + k)
         for k, o in enumerate(scenario.observers)
     ]
-    uavs: dict[str, uav_sm.UavState] = {}
-    for u in scenario.uavs:
-        state, out = uav_sm.init(uav_sm.UavConfig.from_scenario(scenario, u.id), 0.0)
-        uavs[u.id] = state
-        for m in out:
+    # Virtual wall time runs at the scenario's time scale, as in a launched mission.
+    scale = scenario.time_scale
+    peers = start_peers(scenario, sim_timing(scenario))
+    for peer in peers.values():
+        for m in peer.join(0.0, 0.0, peers, []) or []:
             bus.publish(0.0, m)
     for sid, path in paths.items():
         bus.publish(0.0, survivor_sm.state_at(sid, path, 0.0))
     found: dict[str, Detection] = {}
     alerted: dict[str, float] = {}
     events: list[Event] = []
-    alive = set(uavs)
+    alive = set(peers)
+    states = {uid: p.state for uid, p in peers.items() if p.state is not None}
     t = 0.0
     end_reason = "timeout"
     last_truth = 0.0
@@ -91,10 +95,14 @@ def run(
                 bus.publish(t_next, a)
         dead = {u for u, tk in kills.items() if tk <= t_next and u in alive}
         alive -= dead
+        wall = t_next / scale
         for uid in sorted(alive):
-            state = uavs[uid]
-            inputs = uav_sm.Inputs(messages=inbox, alive=frozenset(alive) if dead else None)
-            _, out = uav_sm.step(state, inputs, t_next)
+            peer = peers[uid]
+            for d in dead:  # a killed process's token goes at once
+                peer.token(d, False, wall)
+            for m in inbox:
+                peer.receive(m, wall)
+            out = peer.tick(wall, t_next)
             for m in out:
                 if isinstance(m, Detection):
                     found.setdefault(m.survivor, m)
@@ -105,10 +113,32 @@ def run(
         if paths and len(found) == len(paths):
             end_reason = "all_found"
             break
-        if all(uavs[u].mode == "done" for u in alive):
+        if all(states[u].mode == "done" for u in alive):
             end_reason = "coverage_complete"
             break
-    return SimResult(t, end_reason, found, alerted, uavs, events, bus.log)
+    return SimResult(t, end_reason, found, alerted, states, events, bus.log)
+
+
+def sim_timing(scenario: Scenario) -> PeerTiming:
+    """Peers in one process: heartbeats as over the network, coverage every step, no poses.
+
+    The bus loses nothing, so the periodic full coverage resend is left out.
+    """
+    return PeerTiming(
+        membership_timeout_s=scenario.heartbeat_timeout,
+        pose_period_s=math.inf,
+        coverage_period_s=0.0,
+        coverage_resend_s=math.inf,
+    )
+
+
+def start_peers(scenario: Scenario, timing: PeerTiming) -> dict[str, UavPeer]:
+    """One peer per UAV, with the epoch at virtual wall time 0."""
+    roster = frozenset(u.id for u in scenario.uavs)
+    return {
+        u.id: UavPeer(uav_sm.UavConfig.from_scenario(scenario, u.id), roster, timing, 0.0, 0.0)
+        for u in scenario.uavs
+    }
 
 
 def time_to_find(result: SimResult, survivor: str) -> float:

@@ -1,0 +1,201 @@
+"""The sans-IO UAV peer: the state machine plus membership, coverage gossip and rejoin.
+
+A process shell (`agents/uav.py`) or an in-process engine (`swarm.sim`) feeds it
+wall time, sim time, checked messages and liveliness changes, and publishes what
+it returns. It decides everything a UAV decides: who is alive (and whether we
+were asleep ourselves), when to batch and resend coverage, and how to join a
+running mission. Nothing here reads a clock or touches a socket, so a test can
+freeze, cut and rejoin a UAV on the in-memory bus with a virtual clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from schemas.messages import Coverage, Event, Heartbeat, Message, MissionState
+from schemas.scenario import Scenario
+from swarm import uav as sm
+from swarm.coverage import mask_runs
+from swarm.membership import Membership, describe
+
+
+@dataclass(frozen=True)
+class PeerTiming:
+    """How often a peer speaks and how it judges the others; all wall seconds.
+
+    `membership_timeout_s=None` judges peers by liveliness tokens alone (engines that
+    model no heartbeats); a period of `inf` turns that output off.
+    """
+
+    membership_timeout_s: float | None = 1.0
+    pose_period_s: float = 0.1
+    heartbeat_period_s: float = 0.2
+    coverage_period_s: float = 1.0
+    # Deltas are lost across a cut: now and then send everything this UAV has covered.
+    coverage_resend_s: float = 5.0
+    # Starting later than this after the epoch means joining a running mission.
+    late_join_s: float = 1.0
+    # How long a late joiner waits for a peer's mission state before starting alone.
+    join_wait_s: float = 5.0
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario) -> PeerTiming:
+        """A process's timing: the scenario's membership timeout, the default periods."""
+        return cls(membership_timeout_s=scenario.heartbeat_timeout)
+
+
+@dataclass
+class UavPeer:
+    """One UAV's whole decision logic between the bus and its state machine."""
+
+    cfg: sm.UavConfig
+    roster: frozenset[str]
+    timing: PeerTiming
+    epoch_wall: float
+    wall0: float
+    state: sm.UavState | None = None
+    members: Membership = field(init=False)
+    _inbox: list[tuple[Message, float]] = field(default_factory=list)
+    _tokens: list[tuple[str, bool, float]] = field(default_factory=list)
+    _sent: NDArray[np.bool_] | None = None
+    _last_tick: float = 0.0
+    _join_deadline: float | None = None
+    _late: bool = False
+    _next: dict[str, float] = field(default_factory=dict)
+    _seq: int = 0
+
+    def __post_init__(self) -> None:
+        self.members = Membership(
+            self.cfg.id, self.roster, self.timing.membership_timeout_s, self.wall0
+        )
+        self._last_tick = self.wall0
+        self._next = {"pose": -math.inf, "beat": -math.inf, "cov": -math.inf}
+        self._next["resend"] = self.wall0 + self.timing.coverage_resend_s
+
+    @property
+    def joined(self) -> bool:
+        return self.state is not None
+
+    def join(
+        self, wall: float, t: float, holders: Iterable[str], states: Sequence[MissionState]
+    ) -> list[Message] | None:
+        """Start from who holds a token now and what the peers know; None: ask again.
+
+        A UAV that starts into a running mission (a respawn) waits until a peer
+        answers, so that it does not begin as a team of one that re-flies everything.
+        """
+        if self._join_deadline is None:
+            self._late = wall - self.epoch_wall > self.timing.late_join_s
+            self._join_deadline = wall + (self.timing.join_wait_s if self._late else 0.0)
+        if self._late and not states and wall <= self._join_deadline:
+            return None
+        for peer in holders:
+            self.members.token(peer, True)
+        for peer in self.roster - {self.cfg.id}:
+            self.members.tokens.setdefault(peer, False)
+        self.members.current = self.members.alive(wall)
+        self.state, out = sm.init(self.cfg, t, alive=self.members.current, prior=states)
+        self._sent = np.zeros(self.state.mine.shape, dtype=bool)
+        self._last_tick = wall
+        if self._late:
+            who = ",".join(sorted(self.members.current))
+            detail = f"state from {len(states)} peers, members={who}"
+            out.append(Event(agent=self.cfg.id, t=t, kind="rejoin", detail=detail))
+        return [m for m in out if not isinstance(m, Coverage)]
+
+    def receive(self, msg: Message, wall: float) -> None:
+        """A checked message off the bus, with its receive wall time."""
+        self._inbox.append((msg, wall))
+
+    def token(self, peer: str, up: bool, wall: float) -> None:
+        """A peer's liveliness token appeared or vanished at `wall`."""
+        self._tokens.append((peer, up, wall))
+
+    def tick(self, wall: float, t: float) -> list[Message]:
+        """Judge the team, step the state machine to t, and say what is due; joined only."""
+        s = self.state
+        assert s is not None, "join first"
+        alive, out = self._judge(wall, t)
+        msgs = [m for m, _ in self._inbox]
+        self._inbox.clear()
+        s, stepped = sm.step(s, sm.Inputs(messages=msgs, alive=alive), t)
+        # The state machine's own per-step Coverage is for its direct users: a peer batches.
+        out += [m for m in stepped if not isinstance(m, Coverage)]
+        return out + self._periodic(wall, t)
+
+    def _judge(self, wall: float, t: float) -> tuple[frozenset[str] | None, list[Message]]:
+        """Update membership from heartbeats and tokens: the new alive set (None: same)."""
+        timeout = self.members.timeout
+        if timeout is not None and wall - self._last_tick > timeout:
+            self.members.woke(wall)
+        self._last_tick = wall
+        for m, received in self._inbox:
+            if isinstance(m, Heartbeat):
+                self.members.heartbeat(m.uav, received)
+        for peer, up, at in self._tokens:
+            self.members.token(peer, up, at)
+        self._tokens.clear()
+        alive, lost, back = self.members.update(wall)
+        if back:
+            # Coverage deltas sent while they could not hear us are lost: send it all again.
+            self._resend()
+        if alive is None:
+            return None, []
+        detail = f"{describe(lost, back)} members={','.join(sorted(alive))}"
+        return alive, [Event(agent=self.cfg.id, t=t, kind="membership", detail=detail)]
+
+    def _resend(self) -> None:
+        if self._sent is not None:
+            self._sent[:] = False
+        self._next["cov"] = -math.inf
+
+    def _periodic(self, wall: float, t: float) -> list[Message]:
+        """Pose, heartbeat and coverage when their wall periods are due."""
+        s = self.state
+        assert s is not None
+        out: list[Message] = []
+        tm = self.timing
+        if self._due("pose", wall, tm.pose_period_s):
+            out.append(sm.pose(s, t))
+        if self._due("beat", wall, tm.heartbeat_period_s):
+            self._seq += 1
+            out.append(sm.heartbeat(s, t, self._seq))
+        if wall >= self._next["resend"]:
+            self._next["resend"] = wall + tm.coverage_resend_s
+            self._resend()
+        if wall >= self._next["cov"]:
+            self._next["cov"] = wall + tm.coverage_period_s
+            out += self.flush(t)
+        return out
+
+    def _due(self, what: str, wall: float, period: float) -> bool:
+        # A hair early counts: ticks land just before the period as often as just after.
+        if wall < self._next[what] or period == math.inf:
+            return False
+        self._next[what] = wall + period * 0.99
+        return True
+
+    def flush(self, t: float | None = None) -> list[Message]:
+        """Everything covered by this UAV and not yet sent, as one Coverage (or nothing)."""
+        s = self.state
+        if s is None or self._sent is None:
+            return []
+        t = s.t if t is None else t
+        pending = s.mine & ~self._sent
+        if not pending.any():
+            return []
+        self._sent |= pending
+        return [Coverage(uav=self.cfg.id, t=t, runs=mask_runs(pending))]
+
+    def mission_state(self) -> MissionState | None:
+        """What this UAV knows, for a (re)starting peer; None before it has joined."""
+        return None if self.state is None else sm.mission_state(self.state, self.state.t)
+
+    def next_wakeup(self) -> float:
+        """The next sim time at which the state machine changes by itself (inf: never)."""
+        return math.inf if self.state is None else sm.next_wakeup(self.state)
