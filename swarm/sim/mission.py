@@ -9,17 +9,16 @@ as over a network. A killed UAV's liveliness token goes at once.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from schemas.messages import Detection, Event, Message
-from schemas.scenario import Scenario
+from schemas.scenario import Fault, Scenario
 from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
-from swarm.motion import Track
 from swarm.peer import PeerTiming, UavPeer
 from swarm.sim.bus import Bus
 
@@ -45,43 +44,120 @@ class SimResult:
         return float(covered.mean())
 
 
+@dataclass
+class _Team:
+    """The UAV peers and the faults they suffer, on virtual wall time.
+
+    A kill takes a UAV's token away at once; a freeze or a cut takes it away after
+    the link lease, as a router expiring the link would, and a cut UAV loses sight
+    of everyone's tokens the same way. Nothing reaches or leaves a frozen, cut or
+    dead UAV. A killed UAV with `respawn` comes back as a new peer that joins late.
+    """
+
+    scenario: Scenario
+    peers: dict[str, UavPeer]
+    faults: list[Fault]
+    lease: float
+    timing: PeerTiming
+    seen: dict[tuple[str, str], bool] = field(default_factory=dict)
+    respawn_at: dict[str, float] = field(default_factory=dict)
+    fired: dict[int, float] = field(default_factory=dict)
+
+    def status(self, uid: str, wall: float) -> tuple[str, float]:
+        """("dead" | "frozen" | "cut" | "up", wall time the fault began)."""
+        for k, f in enumerate(self.faults):
+            since = self.fired.get(k)
+            if f.agent != uid or since is None:
+                continue
+            if f.kind == "kill" and uid not in self.respawn_at and uid not in self.peers:
+                return "dead", since
+            if f.kind in ("freeze", "cut") and since <= wall < since + f.duration:
+                return ("frozen" if f.kind == "freeze" else "cut"), since
+        return ("dead", 0.0) if uid not in self.peers else ("up", 0.0)
+
+    def fire(self, t: float, wall: float) -> None:
+        """Start the faults due by sim time t; respawn the UAVs whose delay is over."""
+        for k, f in enumerate(self.faults):
+            if k in self.fired or t < f.t or f.agent not in self.peers:
+                continue
+            self.fired[k] = wall
+            if f.kind == "kill":
+                del self.peers[f.agent]
+                spec = next(u for u in self.scenario.uavs if u.id == f.agent)
+                if spec.respawn:
+                    self.respawn_at[f.agent] = wall + spec.respawn_delay
+        for uid, when in list(self.respawn_at.items()):
+            if wall >= when:
+                del self.respawn_at[uid]
+                self.peers[uid] = _peer(self.scenario, uid, self.timing, wall)
+
+    def hears(self, uid: str, wall: float) -> bool:
+        return self.status(uid, wall)[0] == "up"
+
+    def tokens(self, wall: float) -> None:
+        """Tell each running peer of the tokens it can see change."""
+        for o, peer in self.peers.items():
+            mine, since = self.status(o, wall)
+            if mine == "frozen":
+                continue
+            for u in self.scenario.uavs:
+                if u.id == o:
+                    continue
+                state, began = self.status(u.id, wall)
+                gone = state == "dead" or (
+                    state in ("frozen", "cut") and wall >= began + self.lease
+                )
+                blind = mine == "cut" and wall >= since + self.lease
+                up = not (gone or blind)
+                if self.seen.get((o, u.id), True) != up:
+                    self.seen[(o, u.id)] = up
+                    peer.token(u.id, up, wall)
+
+
 def run(
     scenario: Scenario,
     dt: float = 0.25,
     t_max: float | None = None,
     kills: Mapping[str, float] | None = None,
     keep_log: bool = False,
+    faults: Sequence[Fault] = (),
 ) -> SimResult:
-    """Run `scenario` until all are found, all UAVs are done, or timeout; ticks of `dt` sim s."""
+    """Run `scenario` until all are found, all UAVs are done, or timeout; ticks of `dt` sim s.
+
+    `kills` (UAV -> sim time) and `faults` (kill, freeze, cut; durations in wall seconds)
+    come on top of the scenario's own `[[faults]]`.
+    """
     env = scenario.environment
     t_max = scenario.timeout if t_max is None else t_max
-    kills = dict(kills or {})
     bus = Bus(log=[] if keep_log else None)
-    paths: dict[str, Track] = {
-        v.id: survivor_sm.track(v, env.width, env.height) for v in scenario.survivors
-    }
+    paths = {v.id: survivor_sm.track(v, env.width, env.height) for v in scenario.survivors}
     observers = [
         observer_sm.init(o, env.width, env.height, seed=scenario.seed + k)
         for k, o in enumerate(scenario.observers)
     ]
     # Virtual wall time runs at the scenario's time scale, as in a launched mission.
     scale = scenario.time_scale
-    peers = start_peers(scenario, sim_timing(scenario))
-    for peer in peers.values():
-        for m in peer.join(0.0, 0.0, peers, []) or []:
+    timing = sim_timing(scenario)
+    extra = [Fault(kind="kill", agent=u, t=tk) for u, tk in (kills or {}).items()]
+    team = _Team(
+        scenario,
+        {u.id: _peer(scenario, u.id, timing, 0.0) for u in scenario.uavs},
+        sorted([*scenario.faults, *faults, *extra], key=lambda f: f.t),
+        scenario.heartbeat_timeout,
+        timing,
+    )
+    res = SimResult(0.0, "timeout", {}, {}, {}, [], bus.log)
+    for peer in team.peers.values():
+        for m in peer.join(0.0, 0.0, team.peers, []) or []:
             bus.publish(0.0, m)
+    res.uavs.update({u: p.state for u, p in team.peers.items() if p.state is not None})
     for sid, path in paths.items():
         bus.publish(0.0, survivor_sm.state_at(sid, path, 0.0))
-    found: dict[str, Detection] = {}
-    alerted: dict[str, float] = {}
-    events: list[Event] = []
-    alive = set(peers)
-    states = {uid: p.state for uid, p in peers.items() if p.state is not None}
     t = 0.0
-    end_reason = "timeout"
     last_truth = 0.0
     while t < t_max:
         t_next = min(t + dt, t_max)
+        wall = t_next / scale
         inbox = bus.deliver(t_next)
         for sid, path in paths.items():
             if survivor_sm.changed_between(path, t, t_next) or t_next - last_truth >= 1.0:
@@ -91,32 +167,58 @@ def run(
         for obs in observers:
             _, alerts = observer_sm.step(obs, paths, t_next)
             for a in alerts:
-                alerted.setdefault(a.survivor, a.t_seen)
+                res.alerted.setdefault(a.survivor, a.t_seen)
                 bus.publish(t_next, a)
-        dead = {u for u, tk in kills.items() if tk <= t_next and u in alive}
-        alive -= dead
-        wall = t_next / scale
-        for uid in sorted(alive):
-            peer = peers[uid]
-            for d in dead:  # a killed process's token goes at once
-                peer.token(d, False, wall)
-            for m in inbox:
-                peer.receive(m, wall)
-            out = peer.tick(wall, t_next)
+        team.fire(t_next, wall)
+        team.tokens(wall)
+        for uid in sorted(team.peers):
+            out = _step(team, uid, wall, t_next, inbox)
+            cut = team.status(uid, wall)[0] == "cut"
             for m in out:
-                if isinstance(m, Detection):
-                    found.setdefault(m.survivor, m)
-                if isinstance(m, Event):
-                    events.append(m)
-                bus.publish(t_next, m)
-        t = t_next
-        if paths and len(found) == len(paths):
-            end_reason = "all_found"
+                _record(res, m)  # a cut UAV's own log still has it
+                if not cut:
+                    bus.publish(t_next, m)
+        t = res.t_end = t_next
+        res.uavs.update({u: p.state for u, p in team.peers.items() if p.state is not None})
+        if paths and len(res.found) == len(paths):
+            res.end_reason = "all_found"
             break
-        if all(states[u].mode == "done" for u in alive):
-            end_reason = "coverage_complete"
+        if all(p.state is not None and p.state.mode == "done" for p in team.peers.values()):
+            res.end_reason = "coverage_complete"
             break
-    return SimResult(t, end_reason, found, alerted, states, events, bus.log)
+    return res
+
+
+def _step(team: _Team, uid: str, wall: float, t: float, inbox: list[Message]) -> list[Message]:
+    """One peer's turn: join (a respawn asks the peers it can reach), or hear and tick.
+
+    What a cut UAV says reaches nobody; the caller keeps it off the bus.
+    """
+    peer = team.peers[uid]
+    state = team.status(uid, wall)[0]
+    if state == "frozen":
+        return []
+    cut = state == "cut"
+    if not peer.joined:
+        reach = [] if cut else [u for u in team.peers if u != uid and team.hears(u, wall)]
+        known = [s for u in reach if (s := team.peers[u].mission_state()) is not None]
+        return peer.join(wall, t, [uid, *reach], known) or []
+    if not cut:  # nothing from a frozen, cut or dead UAV is on the bus
+        for m in inbox:
+            peer.receive(m, wall)
+    return peer.tick(wall, t)
+
+
+def _record(res: SimResult, m: Message) -> None:
+    if isinstance(m, Detection):
+        res.found.setdefault(m.survivor, m)
+    if isinstance(m, Event):
+        res.events.append(m)
+
+
+def _peer(scenario: Scenario, uid: str, timing: PeerTiming, wall: float) -> UavPeer:
+    roster = frozenset(u.id for u in scenario.uavs)
+    return UavPeer(uav_sm.UavConfig.from_scenario(scenario, uid), roster, timing, 0.0, wall)
 
 
 def sim_timing(scenario: Scenario) -> PeerTiming:
@@ -130,15 +232,6 @@ def sim_timing(scenario: Scenario) -> PeerTiming:
         coverage_period_s=0.0,
         coverage_resend_s=math.inf,
     )
-
-
-def start_peers(scenario: Scenario, timing: PeerTiming) -> dict[str, UavPeer]:
-    """One peer per UAV, with the epoch at virtual wall time 0."""
-    roster = frozenset(u.id for u in scenario.uavs)
-    return {
-        u.id: UavPeer(uav_sm.UavConfig.from_scenario(scenario, u.id), roster, timing, 0.0, 0.0)
-        for u in scenario.uavs
-    }
 
 
 def time_to_find(result: SimResult, survivor: str) -> float:

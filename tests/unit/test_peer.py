@@ -1,0 +1,201 @@
+"""The sans-IO UAV peer: membership, coverage gossip and rejoin, on the in-memory bus.
+
+The tick engine runs the same `UavPeer` the UAV process runs, on a virtual wall
+clock, so freezes, cuts and respawns are exact and repeatable here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from schemas.messages import Coverage, Event, Heartbeat, MissionState, Plan
+from schemas.scenario import Fault
+from swarm.coverage import from_runs
+from swarm.peer import PeerTiming, UavPeer
+from swarm.scenario import parse
+from swarm.sim.mission import SimResult, run
+from swarm.uav import UavConfig
+
+TEAM = ("uav1", "uav2", "uav3")
+
+
+def scenario(respawn: bool = False) -> str:
+    """Three UAVs sweeping 20 m x 20 m with nobody to find: the sweep ends the mission."""
+    uavs = "".join(
+        f"""
+[[uavs]]
+id = "{u}"
+home = [{x}, {y}]
+speed = 1.5
+after_find = "resume"
+respawn = {"true" if respawn and u == "uav1" else "false"}
+"""
+        for u, (x, y) in zip(TEAM, [(0.0, 0.0), (0.0, 19.0), (19.0, 19.0)], strict=True)
+    )
+    return f"""
+time_scale = 10.0
+timeout = 600.0
+heartbeat_timeout = 1.0
+[environment]
+width = 20.0
+height = 20.0
+cell = 1.0
+{uavs}"""
+
+
+def sim(*faults: Fault, respawn: bool = False) -> SimResult:
+    sc = parse(scenario(respawn).encode(), "peer_test")
+    return run(sc, faults=list(faults), keep_log=True)
+
+
+def membership(res: SimResult, agent: str) -> list[tuple[float, dict[str, str]]]:
+    """(t, fields) of an agent's membership events, e.g. {"lost": "uav2", "members": ...}."""
+    out = []
+    for ev in res.events:
+        if ev.agent == agent and ev.kind == "membership":
+            out.append((ev.t, dict(tok.split("=", 1) for tok in ev.detail.split())))
+    return out
+
+
+def covered(res: SimResult) -> float:
+    return res.coverage()
+
+
+def final_members(res: SimResult) -> dict[str, tuple[str, ...]]:
+    return {u: tuple(s.partition.members) for u, s in res.uavs.items()}
+
+
+def test_no_fault_no_membership_change() -> None:
+    res = sim()
+    assert res.end_reason == "coverage_complete"
+    assert covered(res) == 1.0
+    assert not [e for e in res.events if e.kind == "membership"]
+
+
+def test_a_frozen_uav_is_lost_then_back_and_does_not_judge_its_peers() -> None:
+    # Frozen at t = 10 (wall 1.0) for 3 wall s; lease and membership timeout are 1 wall s.
+    res = sim(Fault(kind="freeze", agent="uav2", t=10.0, duration=3.0))
+    for peer in ("uav1", "uav3"):
+        events = membership(res, peer)
+        lost = [t for t, f in events if f.get("lost") == "uav2"]
+        back = [t for t, f in events if f.get("back") == "uav2"]
+        print(f"{peer}: lost uav2 at {lost}, back at {back}")
+        # Lost within timeout + a tick of the freeze; back within a tick or two of the resume.
+        assert len(lost) == 1 and 10.0 + 5.0 <= lost[0] <= 10.0 + 10.0 + 0.5
+        assert len(back) == 1 and 40.0 <= back[0] <= 40.0 + 1.0
+    # On resume uav2 sees a wall gap: it was asleep, so it loses nobody.
+    assert not [f for _, f in membership(res, "uav2") if "lost" in f]
+    assert set(final_members(res).values()) == {TEAM}
+    assert covered(res) == 1.0
+
+
+def test_a_cut_uav_searches_alone_then_the_team_converges() -> None:
+    res = sim(Fault(kind="cut", agent="uav3", t=10.0, duration=3.0))
+    alone = [f for _, f in membership(res, "uav3") if f.get("members") == "uav3"]
+    assert alone, membership(res, "uav3")
+    for peer in ("uav1", "uav2"):
+        assert any(f.get("lost") == "uav3" for _, f in membership(res, peer))
+        assert any(f.get("back") == "uav3" for _, f in membership(res, peer))
+    repart = [e for e in res.events if e.agent == "uav3" and e.kind == "repartition"]
+    assert any(e.detail.startswith("3->1") for e in repart)
+    assert set(final_members(res).values()) == {TEAM}
+    assert covered(res) == 1.0
+
+
+def test_a_respawned_uav_rejoins_with_its_peers_state() -> None:
+    res = sim(Fault(kind="kill", agent="uav1", t=10.0), respawn=True)
+    rejoin = [e for e in res.events if e.agent == "uav1" and e.kind == "rejoin"]
+    assert len(rejoin) == 1 and rejoin[0].detail.startswith("state from 2 peers"), rejoin
+    t_rejoin = rejoin[0].t
+    # Its first plan after the rejoin flies no cell that the team knew covered by then
+    # (a message takes one 0.25 s tick to arrive).
+    assert res.log is not None
+    before = set()
+    for t, m in res.log:
+        if isinstance(m, Coverage) and t < t_rejoin - 0.25:
+            before |= from_runs(m.runs)
+    plan = next(m for t, m in res.log if isinstance(m, Plan) and m.uav == "uav1" and t >= t_rejoin)
+    cfg = res.uavs["uav1"].cfg
+    flown = {cfg.grid.cell_of(*w) for w in plan.waypoints}
+    assert flown and not flown & before
+    assert set(final_members(res).values()) == {TEAM}
+    assert covered(res) == 1.0
+
+
+def peer(wall0: float = 0.0, timing: PeerTiming | None = None, uid: str = "uav1") -> UavPeer:
+    sc = parse(scenario().encode(), "peer_test")
+    cfg = UavConfig.from_scenario(sc, uid)
+    return UavPeer(cfg, frozenset(TEAM), timing or PeerTiming(), 0.0, wall0)
+
+
+def test_a_late_joiner_waits_for_a_peers_state_then_gives_up() -> None:
+    p = peer(wall0=10.0)
+    assert p.join(10.0, 100.0, TEAM, []) is None and not p.joined
+    assert p.join(14.9, 149.0, TEAM, []) is None
+    out = p.join(15.1, 151.0, TEAM, [])
+    assert out is not None and p.joined
+    rejoin = [m for m in out if isinstance(m, Event) and m.kind == "rejoin"]
+    assert rejoin and rejoin[0].detail.startswith("state from 0 peers")
+
+
+def test_a_late_joiner_takes_a_peers_state_at_once() -> None:
+    other = peer(uid="uav2")
+    assert other.join(0.0, 0.0, TEAM, []) is not None
+    other.tick(1.0, 10.0)
+    state = other.mission_state()
+    assert isinstance(state, MissionState) and state.covered
+    p = peer(wall0=10.0)
+    out = p.join(10.0, 100.0, TEAM, [state])
+    assert out is not None and p.state is not None
+    assert from_runs(state.covered) <= p.state.covered()
+
+
+def test_an_early_joiner_starts_at_once_with_the_tokens_it_sees() -> None:
+    p = peer()
+    out = p.join(0.2, 2.0, ["uav1", "uav2"], [])
+    assert out is not None and p.state is not None
+    # uav3 holds no token: it is not a member of the first partition.
+    assert p.state.partition.members == ("uav1", "uav2")
+
+
+def test_coverage_is_batched_per_period_and_resent_in_full_to_a_peer_that_comes_back() -> None:
+    p = peer(timing=PeerTiming(coverage_period_s=1.0, coverage_resend_s=math.inf))
+    assert p.join(0.0, 0.0, TEAM, []) is not None
+    beat = {
+        u: Heartbeat(
+            uav=u, t=0.0, mode="lawnmower", battery=1.0, home=(0, 0), partition_version="v"
+        )
+        for u in ("uav2", "uav3")
+    }
+    sent: list[Coverage] = []
+    wall = 0.0
+    while wall < 3.0:
+        wall = round(wall + 0.1, 3)
+        for b in beat.values():
+            p.receive(b, wall)
+        sent += [m for m in p.tick(wall, 10 * wall) if isinstance(m, Coverage)]
+    # One Coverage per wall second (and the first at once), never the same cell twice.
+    assert 3 <= len(sent) <= 4
+    sent += [m for m in p.flush() if isinstance(m, Coverage)]
+    cells = [c for m in sent for c in from_runs(m.runs)]
+    assert len(cells) == len(set(cells))
+    assert p.state is not None
+    assert set(cells) == {tuple(c) for c in np.argwhere(p.state.mine).tolist()}
+    # uav3 falls silent, is lost, then beats again: everything is sent again at once.
+    for k in range(25):
+        wall = round(wall + 0.1, 3)
+        p.receive(beat["uav2"], wall)
+        if k >= 20:
+            p.receive(beat["uav3"], wall)
+        out = p.tick(wall, 10 * wall)
+        events = [m for m in out if isinstance(m, Event) and m.kind == "membership"]
+        if k >= 20 and events:
+            assert "back=uav3" in events[0].detail
+            resend = [m for m in out if isinstance(m, Coverage)]
+            assert resend and {tuple(c) for c in np.argwhere(p.state.mine).tolist()} <= set(
+                from_runs(resend[0].runs)
+            )
+            return
+    raise AssertionError("uav3 never came back")
