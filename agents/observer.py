@@ -21,7 +21,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     inbox = Inbox.for_mission(ctx, clock)
     with ctx.open() as node:
         follow_start(node, k, clock, inbox)
-        node.subscribe(f"{k.prefix}/survivor/*/truth", inbox.push)
+        node.subscribe(k.pattern("truth"), inbox.push)
         node.liveliness_token(k.alive("observer", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         if not clock.wait_ready(stop):

@@ -51,7 +51,7 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
 
         follow_start(node, k, clock, inbox)
         node.subscribe(k.all, on_sample)
-        node.watch_liveliness(f"{k.prefix}/@alive/**", on_alive)
+        node.watch_liveliness(k.all_alive, on_alive)
         node.liveliness_token(k.alive("recorder", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         last_flush = last_scene = time.monotonic()
@@ -62,7 +62,7 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
                 # Liveliness records are made here; everything else came off the bus.
                 msg = (
                     codec.decode_as(Liveliness, data)
-                    if "/@alive/" in key
+                    if k.is_alive(key)
                     else inbox.accept(key, data)
                 )
                 if msg is None:

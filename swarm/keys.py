@@ -1,8 +1,19 @@
-"""The key space: every Zenoh key a mission uses, under `sar/<mission>/`."""
+"""The key space: one table of every topic a mission uses, under `sar/<mission>/`.
+
+Each `Topic` row names a key pattern, the one message type it carries, the
+field holding the sender id and the roster that id must come from. Keys,
+subscription patterns, key lookup, `sender_of` and the Validator's type and
+sender checks all derive from `TOPICS`. To add a message kind: the Struct in
+`schemas/messages.py` (plus `Message` and `MESSAGE_TYPES`), one row here, then
+`swarm schemas --out schemas/json`; content checks in `swarm/validate.py` only
+if it carries positions or names other agents.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
+from typing import Literal
 
 from schemas.messages import (
     Alert,
@@ -12,6 +23,7 @@ from schemas.messages import (
     Event,
     Heartbeat,
     Message,
+    MissionState,
     Partition,
     Plan,
     Pose,
@@ -20,6 +32,110 @@ from schemas.messages import (
 )
 
 ROOT = "sar"
+ALIVE = "@alive"
+"""Liveliness tokens live at `@alive/<kind>/<id>`: keys, but not messages."""
+
+Role = Literal["uav", "survivor", "observer", "agent"]
+"""Which roster a sender id must be in; `agent` is any of them plus the service agents."""
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One row of the wire table: what a key pattern carries and who may send on it.
+
+    `pattern` is relative to the mission prefix; a `*` chunk stands for the
+    sender id, so the pattern is also the Zenoh subscription for every sender.
+    """
+
+    kind: str
+    pattern: str
+    message: type[Message]
+    sender: str | None
+    role: Role | None
+
+    @cached_property
+    def ident_at(self) -> int | None:
+        """Index of the sender-id chunk in the pattern, None if the key names no sender."""
+        chunks = self.pattern.split("/")
+        return chunks.index("*") if "*" in chunks else None
+
+    @cached_property
+    def _around(self) -> tuple[str, str] | None:
+        """The pattern before and after its `*`, for building keys by concatenation."""
+        if self.ident_at is None:
+            return None
+        before, after = self.pattern.split("*")
+        return before, after
+
+    def relative(self, ident: str | None = None) -> str:
+        """The key under the mission prefix, for sender `ident`."""
+        around = self._around
+        if around is None:
+            return self.pattern
+        if ident is None:
+            raise ValueError(f"topic {self.kind} needs a sender id")
+        return around[0] + ident + around[1]
+
+
+TOPICS: tuple[Topic, ...] = (
+    Topic("pose", "uav/*/pose", Pose, "uav", "uav"),
+    Topic("heartbeat", "uav/*/heartbeat", Heartbeat, "uav", "uav"),
+    Topic("plan", "uav/*/plan", Plan, "uav", "uav"),
+    Topic("partition", "uav/*/partition", Partition, "uav", "uav"),
+    Topic("coverage", "uav/*/coverage", Coverage, "uav", "uav"),
+    Topic("detection", "uav/*/detection", Detection, "uav", "uav"),
+    Topic("truth", "survivor/*/truth", SurvivorState, "survivor", "survivor"),
+    Topic("alert", "observer/*/alert", Alert, "observer", "observer"),
+    Topic("event", "event/*", Event, "agent", "agent"),
+    Topic("dropped", "dropped/*", Dropped, "agent", "agent"),
+    # A queryable: a UAV serves the mission state it knows here.
+    Topic("state", "state/*", MissionState, "uav", "uav"),
+    Topic("start", "control/start", Start, None, None),
+)
+"""The wire table: key pattern under `sar/<mission>/` -> message type -> sender."""
+
+
+def _checked(topics: tuple[Topic, ...]) -> tuple[Topic, ...]:
+    """The table, after making sure every lookup derived from it is unambiguous."""
+    for name, values in (
+        ("kind", [t.kind for t in topics]),
+        ("pattern", [t.pattern for t in topics]),
+        ("message type", [t.message for t in topics]),
+    ):
+        if len(set(values)) != len(values):
+            raise ValueError(f"two topics share a {name}")
+    for t in topics:
+        chunks = t.pattern.split("/")
+        wild = [c for c in chunks if "*" in c or "$" in c]
+        if wild not in ([], ["*"]) or ALIVE in chunks or "" in chunks:
+            raise ValueError(f"topic {t.kind}: pattern {t.pattern!r} needs one plain * at most")
+        if (t.ident_at is None) != (t.sender is None) or (t.sender is None) != (t.role is None):
+            raise ValueError(f"topic {t.kind}: a sender id needs a * chunk, a field and a role")
+        if t.sender is not None and t.sender not in t.message.__struct_fields__:
+            raise ValueError(f"topic {t.kind}: {t.message.__name__} has no field {t.sender}")
+    return topics
+
+
+_TOPICS = _checked(TOPICS)
+BY_KIND: dict[str, Topic] = {t.kind: t for t in _TOPICS}
+BY_TYPE: dict[type, Topic] = {t.message: t for t in _TOPICS}
+_BY_PATTERN: dict[str, Topic] = {t.pattern: t for t in _TOPICS}
+_FIXED: dict[str, Topic] = {t.pattern: t for t in _TOPICS if t.ident_at is None}
+_IDENT_AT: tuple[int, ...] = tuple(sorted({t.ident_at for t in _TOPICS if t.ident_at is not None}))
+
+
+def topic_of(msg: Message) -> Topic | None:
+    """The row a message travels under; None for types with no topic (Liveliness)."""
+    return BY_TYPE.get(type(msg))
+
+
+def sender_of(msg: Message) -> str | None:
+    """The id a message claims to come from, read from its row's sender field."""
+    row = BY_TYPE.get(type(msg))
+    if row is None or row.sender is None:
+        return None
+    sender: str = getattr(msg, row.sender)
+    return sender
 
 
 @dataclass(frozen=True)
@@ -28,90 +144,129 @@ class Keys:
 
     mission: str
 
-    @property
+    @cached_property
     def prefix(self) -> str:
         return f"{ROOT}/{self.mission}"
 
+    @cached_property
+    def _head(self) -> str:
+        return self.prefix + "/"
+
     @property
     def all(self) -> str:
+        """Every message key of the mission (Zenoh's `**` skips the `@alive` tokens)."""
         return f"{self.prefix}/**"
 
-    def uav(self, uav: str, topic: str) -> str:
-        return f"{self.prefix}/uav/{uav}/{topic}"
-
-    def pose(self, uav: str) -> str:
-        return self.uav(uav, "pose")
-
-    def heartbeat(self, uav: str) -> str:
-        return self.uav(uav, "heartbeat")
-
-    def plan(self, uav: str) -> str:
-        return self.uav(uav, "plan")
-
-    def partition(self, uav: str) -> str:
-        return self.uav(uav, "partition")
-
-    def coverage(self, uav: str) -> str:
-        return self.uav(uav, "coverage")
-
-    def detection(self, uav: str) -> str:
-        return self.uav(uav, "detection")
-
-    def truth(self, survivor: str) -> str:
-        return f"{self.prefix}/survivor/{survivor}/truth"
-
-    def alert(self, observer: str) -> str:
-        return f"{self.prefix}/observer/{observer}/alert"
-
-    def event(self, agent: str) -> str:
-        return f"{self.prefix}/event/{agent}"
-
-    def dropped(self, agent: str) -> str:
-        """Where an agent reports what its receivers refused."""
-        return f"{self.prefix}/dropped/{agent}"
-
-    def alive(self, kind: str, ident: str) -> str:
-        return f"{self.prefix}/@alive/{kind}/{ident}"
-
-    def alive_all(self, kind: str = "*") -> str:
-        return f"{self.prefix}/@alive/{kind}/*"
-
     @property
-    def start(self) -> str:
-        """Where the launcher announces the epoch and time scale."""
-        return f"{self.prefix}/control/start"
+    def all_alive(self) -> str:
+        """Every liveliness token of the mission, of any kind and depth."""
+        return f"{self.prefix}/{ALIVE}/**"
 
-    def state(self, uav: str) -> str:
-        """Queryable key where a UAV serves the mission state it knows."""
-        return f"{self.prefix}/state/{uav}"
+    def key(self, kind: str, ident: str | None = None) -> str:
+        """The key of topic `kind` for sender `ident` (no ident for sender-less topics)."""
+        return self._head + BY_KIND[kind].relative(ident)
 
-    def parse(self, key: str) -> tuple[str, str, str] | None:
-        """(kind, id, topic) of a mission key, e.g. ("uav", "uav1", "pose"); None if foreign."""
-        head = self.prefix + "/"
+    def pattern(self, kind: str) -> str:
+        """The subscription covering topic `kind` from every sender."""
+        return self._head + BY_KIND[kind].pattern
+
+    def patterns(self, *kinds: str) -> list[str]:
+        """Subscriptions for several topics, in the order given."""
+        return [self.pattern(k) for k in kinds]
+
+    def lookup(self, key: str) -> tuple[Topic, str | None] | None:
+        """(row, sender id) of a mission message key; None if foreign or not in the table."""
+        head = self._head
         if not key.startswith(head):
             return None
-        parts = key[len(head) :].split("/")
-        if len(parts) == 3 and parts[0] in ("uav", "survivor", "observer"):
-            return (parts[0], parts[1], parts[2])
-        if len(parts) == 2 and parts[0] in ("event", "state", "dropped"):
-            return (parts[0], parts[1], parts[0])
-        if len(parts) == 3 and parts[0] == "@alive":
-            return (parts[1], parts[2], "alive")
+        rest = key[len(head) :]
+        fixed = _FIXED.get(rest)
+        if fixed is not None:
+            return fixed, None
+        chunks = rest.split("/")
+        for at in _IDENT_AT:
+            if at < len(chunks):
+                ident, chunks[at] = chunks[at], "*"
+                row = _BY_PATTERN.get("/".join(chunks))
+                if row is not None:
+                    return row, ident
+                chunks[at] = ident
         return None
 
     def for_message(self, msg: Message) -> str:
         """The key a message is published on, from its type and sender."""
-        match msg:
-            case Pose() | Heartbeat() | Plan() | Partition() | Coverage() | Detection():
-                return self.uav(msg.uav, type(msg).__name__.lower())
-            case SurvivorState():
-                return self.truth(msg.survivor)
-            case Alert():
-                return self.alert(msg.observer)
-            case Event():
-                return self.event(msg.agent)
-            case Dropped():
-                return self.dropped(msg.agent)
-            case Start():
-                return self.start
-        raise TypeError(f"no key for {type(msg).__name__}")
+        row = BY_TYPE.get(type(msg))
+        if row is None:
+            raise TypeError(f"no key for {type(msg).__name__}")
+        return self._head + row.relative(sender_of(msg))
+
+    def uav(self, uav: str, topic: str) -> str:
+        """A UAV key for any topic name, also ones not in the table (for tests of junk)."""
+        return f"{self.prefix}/uav/{uav}/{topic}"
+
+    def pose(self, uav: str) -> str:
+        return self.key("pose", uav)
+
+    def heartbeat(self, uav: str) -> str:
+        return self.key("heartbeat", uav)
+
+    def plan(self, uav: str) -> str:
+        return self.key("plan", uav)
+
+    def partition(self, uav: str) -> str:
+        return self.key("partition", uav)
+
+    def coverage(self, uav: str) -> str:
+        return self.key("coverage", uav)
+
+    def detection(self, uav: str) -> str:
+        return self.key("detection", uav)
+
+    def truth(self, survivor: str) -> str:
+        return self.key("truth", survivor)
+
+    def alert(self, observer: str) -> str:
+        return self.key("alert", observer)
+
+    def event(self, agent: str) -> str:
+        return self.key("event", agent)
+
+    def dropped(self, agent: str) -> str:
+        """Where an agent reports what its receivers refused."""
+        return self.key("dropped", agent)
+
+    def state(self, uav: str) -> str:
+        """Queryable key where a UAV serves the mission state it knows."""
+        return self.key("state", uav)
+
+    @property
+    def start(self) -> str:
+        """Where the launcher announces the epoch and time scale."""
+        return self.key("start")
+
+    def alive(self, kind: str, ident: str) -> str:
+        return f"{self.prefix}/{ALIVE}/{kind}/{ident}"
+
+    def alive_all(self, kind: str = "*") -> str:
+        return f"{self.prefix}/{ALIVE}/{kind}/*"
+
+    def is_alive(self, key: str) -> bool:
+        """Whether a key is one of this mission's liveliness tokens."""
+        return key.startswith(self._head + ALIVE + "/")
+
+    def parse(self, key: str) -> tuple[str, str, str] | None:
+        """(kind, id, topic) of a mission key, e.g. ("uav", "uav1", "pose"); None if foreign.
+
+        `kind` is the pattern's first chunk, `topic` the row's kind; a token
+        `@alive/<kind>/<id>` gives (kind, id, "alive"); sender-less keys give None.
+        """
+        found = self.lookup(key)
+        if found is not None:
+            row, ident = found
+            return None if ident is None else (row.pattern.split("/", 1)[0], ident, row.kind)
+        head = self._head + ALIVE + "/"
+        if key.startswith(head):
+            parts = key[len(head) :].split("/")
+            if len(parts) == 2:
+                return (parts[0], parts[1], "alive")
+        return None

@@ -29,8 +29,8 @@ from schemas.messages import (
 )
 from schemas.scenario import Scenario
 from swarm import codec
-from swarm.keys import Keys
-from swarm.validate import Limits, sender_of
+from swarm.keys import Keys, sender_of, topic_of
+from swarm.validate import Limits
 
 KINDS = (
     "bytes",
@@ -208,12 +208,9 @@ class Noise:
 
 
 def _with_sender(msg: Message, ident: str) -> Message:
-    field_name = {
-        SurvivorState: "survivor",
-        Alert: "observer",
-        Event: "agent",
-    }.get(type(msg), "uav")
-    return msgspec.structs.replace(msg, **{field_name: ident})
+    row = topic_of(msg)
+    assert row is not None and row.sender is not None, f"{type(msg).__name__} names no sender"
+    return msgspec.structs.replace(msg, **{row.sender: ident})
 
 
 def captured(key: str, msg: Message) -> Captured:

@@ -19,8 +19,6 @@ from schemas.messages import (
     Alert,
     Coverage,
     Detection,
-    Dropped,
-    Event,
     Heartbeat,
     Message,
     MissionState,
@@ -33,7 +31,8 @@ from schemas.messages import (
 from schemas.scenario import Scenario
 from swarm import codec
 from swarm.grid import grid_of
-from swarm.keys import Keys
+from swarm.keys import BY_TYPE, Keys, Role
+from swarm.keys import sender_of as sender_of
 
 REASONS = (
     "size",
@@ -51,15 +50,7 @@ REASONS = (
 )
 """Why a payload was dropped, in the order the checks run."""
 
-_UAV_TOPICS: dict[str, type] = {
-    "pose": Pose,
-    "heartbeat": Heartbeat,
-    "plan": Plan,
-    "partition": Partition,
-    "coverage": Coverage,
-    "detection": Detection,
-}
-# Agents that are not in the roster but may speak on event keys.
+# Agents that are not in the roster but may speak on `agent` topics (events, drop reports).
 _SERVICE_IDS = frozenset({"launcher", "recorder"})
 # Streams whose sender time only ever grows; an older one is a replay.
 _MONOTONIC = (Heartbeat, Pose)
@@ -111,6 +102,12 @@ class Validator:
         self.survivors = frozenset(v.id for v in s.survivors)
         self.observers = frozenset(o.id for o in s.observers)
         self.agents = self.uavs | self.survivors | self.observers | _SERVICE_IDS
+        self.rosters: dict[Role, frozenset[str]] = {
+            "uav": self.uavs,
+            "survivor": self.survivors,
+            "observer": self.observers,
+            "agent": self.agents,
+        }
         grid = grid_of(s)
         self.nx, self.ny = grid.nx, grid.ny
         m = self.limits.margin_m
@@ -118,24 +115,11 @@ class Validator:
 
     def expected(self, key: str) -> tuple[type, str | None]:
         """The message type a key carries and the sender id the key names."""
-        if key == self.keys.start:
-            return Start, None
-        parsed = self.keys.parse(key)
-        if parsed is not None:
-            kind, ident, topic = parsed
-            if kind == "uav" and topic in _UAV_TOPICS:
-                return _UAV_TOPICS[topic], ident
-            if kind == "survivor" and topic == "truth":
-                return SurvivorState, ident
-            if kind == "observer" and topic == "alert":
-                return Alert, ident
-            if kind == "event":
-                return Event, ident
-            if kind == "dropped":
-                return Dropped, ident
-            if kind == "state":
-                return MissionState, ident
-        raise Rejected("key", key[:80])
+        found = self.keys.lookup(key)
+        if found is None:
+            raise Rejected("key", key[:80])
+        row, ident = found
+        return row.message, ident
 
     def check(self, key: str, payload: bytes, t_now: float | None) -> Message:
         """The decoded message, or Rejected; `t_now` is our sim time (None: no epoch yet)."""
@@ -172,17 +156,10 @@ class Validator:
         return msg
 
     def _check_sender(self, msg: Message, ident: str) -> None:
+        """The key's (or a nested message's) `ident` is in its topic's roster, and is the sender."""
+        row = BY_TYPE[type(msg)]
         sender = sender_of(msg)
-        roster = (
-            self.agents
-            if isinstance(msg, (Event, Dropped))
-            else self.survivors
-            if isinstance(msg, SurvivorState)
-            else self.observers
-            if isinstance(msg, Alert)
-            else self.uavs
-        )
-        if ident not in roster:
+        if row.role is None or ident not in self.rosters[row.role]:
             raise Rejected("unknown_sender", ident)
         if sender != ident:
             raise Rejected("spoofed", f"{sender} on {ident}'s key")
@@ -246,22 +223,6 @@ class Validator:
     def _known(ident: str, roster: frozenset[str]) -> None:
         if ident not in roster:
             raise Rejected("unknown_sender", f"names unknown {ident}")
-
-
-def sender_of(msg: Message) -> str | None:
-    """The id a message claims to come from."""
-    match msg:
-        case Pose() | Heartbeat() | Plan() | Partition() | Coverage() | Detection():
-            return msg.uav
-        case MissionState():
-            return msg.uav
-        case SurvivorState():
-            return msg.survivor
-        case Alert():
-            return msg.observer
-        case Event() | Dropped():
-            return msg.agent
-    return None
 
 
 def _first_non_finite(value: object, path: str = "") -> str | None:
