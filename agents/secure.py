@@ -177,7 +177,7 @@ def own_keys(scenario: Scenario, keys: Keys) -> dict[str, list[str]]:
 def acl(scenario: Scenario, keys: Keys) -> dict[str, Any]:
     """Zenoh `access_control`: deny by default; mission CNs may declare and ask anything
     in the mission, and put, reply and hold tokens only on their own keys."""
-    mission = [keys.all, f"{keys.prefix}/@alive/**"]
+    mission = [keys.all, keys.all_alive]
     owners = own_keys(scenario, keys)
     rules: list[dict[str, Any]] = [
         {

@@ -174,6 +174,10 @@ class Keys:
         """Subscriptions for several topics, in the order given."""
         return [self.pattern(k) for k in kinds]
 
+    def sent_by(self, role: Role, ident: str) -> list[str]:
+        """Every key a sender `ident` of `role` publishes on: its role's rows and `agent` rows."""
+        return [self.key(t.kind, ident) for t in TOPICS if t.role in (role, "agent")]
+
     def lookup(self, key: str) -> tuple[Topic, str | None] | None:
         """(row, sender id) of a mission message key; None if foreign or not in the table."""
         head = self._head

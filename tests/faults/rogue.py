@@ -66,7 +66,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
 
         node.subscribe(keys.all, on_sample)
         tokens: list[str] = []
-        node.watch_liveliness(f"{keys.prefix}/@alive/**", lambda k, up: tokens.append(k))
+        node.watch_liveliness(keys.all_alive, lambda k, up: tokens.append(k))
         x, y = (float(v) for v in args.lkp.split(","))
         deadline = time.monotonic() + args.duration
         while time.monotonic() < deadline:

@@ -33,7 +33,7 @@ def test_agents_exit_cleanly_on_sigterm_within_2s() -> None:
             (up.add if alive else up.discard)(key.rsplit("/", 1)[-1])
 
     node = Node(make_config([watch_ep], []))
-    node.watch_liveliness(f"{keys.prefix}/@alive/**", on_alive)
+    node.watch_liveliness(keys.all_alive, on_alive)
     procs = {}
     try:
         for kind, ident in (("uav", "uav1"), ("survivor", "s1"), ("observer", "obs1")):

@@ -196,3 +196,17 @@ def test_an_ambiguous_row_is_refused_at_import() -> None:
         with pytest.raises(ValueError, match="topic x"):
             _checked((*TOPICS, bad))
     assert _checked((*TOPICS, Topic("x", "thing/*", Liveliness, "key", "agent")))[-1].kind == "x"
+
+
+def test_keys_a_sender_publishes_on() -> None:
+    assert KEYS.sent_by("observer", "o1") == [
+        "sar/m/observer/o1/alert",
+        "sar/m/event/o1",
+        "sar/m/dropped/o1",
+    ]
+    assert KEYS.sent_by("agent", "recorder") == ["sar/m/event/recorder", "sar/m/dropped/recorder"]
+    found = [KEYS.lookup(k) for k in KEYS.sent_by("uav", "u1")]
+    assert [(f[0].kind, f[1]) for f in found if f] == [
+        (t.kind, "u1") for t in TOPICS if t.role in ("uav", "agent")
+    ]
+    assert len(found) == 9
