@@ -167,9 +167,15 @@ def own_keys(scenario: Scenario, keys: Keys) -> dict[str, list[str]]:
                 keys.event(ident),
                 keys.alive(kind, ident),
             ]
+            if kind in ("uav", "observer"):  # the agents that report refused payloads
+                out[ident].append(keys.dropped(ident))
             if kind == "uav":
                 out[ident].append(keys.state(ident))
-    out["recorder"] = [keys.event("recorder"), keys.alive("recorder", "recorder")]
+    out["recorder"] = [
+        keys.event("recorder"),
+        keys.dropped("recorder"),
+        keys.alive("recorder", "recorder"),
+    ]
     out[LAUNCHER] = [keys.event(LAUNCHER), keys.start]
     return out
 
@@ -177,7 +183,7 @@ def own_keys(scenario: Scenario, keys: Keys) -> dict[str, list[str]]:
 def acl(scenario: Scenario, keys: Keys) -> dict[str, Any]:
     """Zenoh `access_control`: deny by default; mission CNs may declare and ask anything
     in the mission, and put, reply and hold tokens only on their own keys."""
-    mission = [keys.all, f"{keys.prefix}/@alive/**"]
+    mission = [keys.all, keys.all_alive]
     owners = own_keys(scenario, keys)
     rules: list[dict[str, Any]] = [
         {

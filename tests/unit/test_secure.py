@@ -48,6 +48,13 @@ def test_acl_gives_each_cn_only_its_own_keys() -> None:
         "sar/m/@alive/survivor/s1",
     ]
     assert "sar/m/state/uav2" in own["own_uav2"]["key_exprs"]
+    # Drop reports are allowed for the agents that send them, on their own key only.
+    assert "sar/m/dropped/uav2" in own["own_uav2"]["key_exprs"]
+    assert "sar/m/dropped/obs1" in own["own_obs1"]["key_exprs"]
+    assert "sar/m/dropped/recorder" in own["own_recorder"]["key_exprs"]
+    assert not any(
+        "dropped/uav2" in k for r in own.values() if r["id"] != "own_uav2" for k in r["key_exprs"]
+    )
     assert own["own_launcher"]["key_exprs"] == ["sar/m/event/launcher", "sar/m/control/start"]
     assert all(r["flows"] == ["ingress"] for r in own.values())
     # Nobody but obs1 may put on obs1's alert key.
