@@ -38,3 +38,21 @@ class UavOutcome(msgspec.Struct, frozen=True):
     distance_m: float
     final_mode: Mode | None
     alive: bool
+
+
+class PartitionSeen(msgspec.Struct, frozen=True):
+    """A partition version the first time it was heard: when, and who it splits the area among."""
+
+    t: float
+    version: str
+    members: list[Id]
+
+
+class MissionOutcome(msgspec.Struct, frozen=True):
+    """The outcome rows together: what the launch summary and the sim engines report."""
+
+    survivors: list[SurvivorOutcome]
+    uavs: list[UavOutcome]
+    coverage: float | None
+    partitions: list[PartitionSeen]
+    dropped: dict[str, dict[str, int]]

@@ -7,7 +7,8 @@ import json
 from collections.abc import Iterator
 from typing import Any
 
-from schemas.messages import Alert, Detection, Dropped, Event, Liveliness
+from schemas.messages import Alert, Detection, Event, Liveliness
+from swarm.outcome import Outcome, survivor_doc
 from swarm.tools.recording import Recording
 
 # Event kinds worth a line in the timeline (mode changes are summarised by wbe_start etc.).
@@ -102,52 +103,35 @@ def events(rec: Recording) -> list[dict[str, Any]]:
     return out
 
 
-def dropped(rec: Recording) -> dict[str, dict[str, int]]:
+def outcome(rec: Recording) -> Outcome:
+    """The mission-outcome reducer fed the recording's messages in file order."""
+    out = Outcome(rec.scenario())
+    for r in rec.records:
+        if r.message is not None and not isinstance(r.message, dict):
+            out.take(r.message)
+    return out
+
+
+def dropped(rec: Recording, reduced: Outcome | None = None) -> dict[str, dict[str, int]]:
     """Each agent's last `Dropped` report: what its receivers refused, per reason."""
-    out: dict[str, dict[str, int]] = {}
-    for r in rec.records:
-        m = r.message
-        if isinstance(m, Dropped):
-            out[m.agent] = {"total": m.total, **m.counts}
-    return dict(sorted(out.items()))
+    reduced = outcome(rec) if reduced is None else reduced
+    return dict(sorted(reduced.dropped.items()))
 
 
-def survivors(rec: Recording) -> list[dict[str, Any]]:
-    """Each survivor's first alert and first find, as in the launch summary."""
-    found: dict[str, Detection] = {}
-    alerts: dict[str, Alert] = {}
-    for r in rec.records:
-        m = r.message
-        if isinstance(m, Detection) and (
-            m.survivor not in found or m.t_seen < found[m.survivor].t_seen
-        ):
-            found[m.survivor] = m
-        elif isinstance(m, Alert) and (
-            m.survivor not in alerts or m.t_seen < alerts[m.survivor].t_seen
-        ):
-            alerts[m.survivor] = m
-    sc = rec.scenario()
-    ids = [v.id for v in sc.survivors] if sc is not None else sorted(set(found) | set(alerts))
-    return [
-        {
-            "id": sid,
-            "found": sid in found,
-            "found_by": found[sid].uav if sid in found else None,
-            "t_found": round(found[sid].t_seen, 3) if sid in found else None,
-            "alerted": sid in alerts,
-            "t_alert": round(alerts[sid].t_seen, 3) if sid in alerts else None,
-        }
-        for sid in ids
-    ]
+def survivors(rec: Recording, reduced: Outcome | None = None) -> list[dict[str, Any]]:
+    """Each survivor's earliest alert and earliest find, as in the launch summary."""
+    reduced = outcome(rec) if reduced is None else reduced
+    return [survivor_doc(s) for s in reduced.survivors()]
 
 
 def report(rec: Recording) -> dict[str, Any]:
     """The `--json` document."""
+    reduced = outcome(rec)
     return {
         "channels": channels(rec),
         "events": events(rec),
-        "survivors": survivors(rec),
-        "dropped": dropped(rec),
+        "survivors": survivors(rec, reduced),
+        "dropped": dropped(rec, reduced),
         "messages": len(rec.records),
         "complete": rec.complete,
         "error": rec.error,
