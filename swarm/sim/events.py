@@ -24,6 +24,7 @@ from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
 from swarm.motion import Track
+from swarm.outcome import Outcome
 from swarm.peer import PeerTiming, UavPeer
 
 # A find reaches the other UAVs this long after it (sim s), as over a network.
@@ -43,6 +44,7 @@ class Trial:
     decisions: int = 0
     plan_s: float = 0.0
     uavs: dict[str, uav_sm.UavState] = field(default_factory=dict)
+    outcome: Outcome | None = None
 
     def time_to_find(self, survivor: str) -> float:
         """Sim seconds until `survivor` was first seen, or inf."""
@@ -103,13 +105,17 @@ class _Engine:
     outbox: list[Message] = field(default_factory=list)
     changes: list[tuple[float, str]] = field(default_factory=list)
     due: list[float] = field(default_factory=list)
+    outcome: Outcome = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.outcome = Outcome(self.scenario)
+        self.trial.found = self.outcome.found
 
     def take(self, out: list[Message]) -> None:
         for m in out:
-            if isinstance(m, Detection):
-                self.trial.found.setdefault(m.survivor, m)
-                if len(self.peers) > 1:
-                    self.outbox.append(m)
+            self.outcome.take(m)
+            if isinstance(m, Detection) and len(self.peers) > 1:
+                self.outbox.append(m)
 
     def timed(self, plan: Callable[[], list[Message]]) -> list[Message]:
         """Run one UAV decision, timing it if a timer was given and it made a plan."""
@@ -140,7 +146,7 @@ class _Engine:
             _, alerts = observer_sm.step(obs, self.paths, t)
             self.due[k] = observer_sm.next_event(obs, self.paths, self.t_max)
             for a in alerts:
-                self.trial.alerted.setdefault(a.survivor, a.t_seen)
+                self.outcome.take(a)
             self.inbox.extend(alerts)
 
     def step_uavs(self, t: float) -> None:
@@ -169,13 +175,6 @@ class _Engine:
             + ([t + LATENCY] if self.outbox else [])
         )
         return max(nxt, math.nextafter(t, math.inf))
-
-    def end_reason(self, t: float, stop_when_found: bool) -> str | None:
-        if self.paths and len(self.trial.found) == len(self.paths) and stop_when_found:
-            return "all_found"
-        if all(s.mode == "done" for s in self.trial.uavs.values()):
-            return "coverage_complete"
-        return "timeout" if t >= self.t_max else None
 
 
 def run(
@@ -211,7 +210,7 @@ def run(
         trial.events += 1
         eng.observe(t)
         eng.step_uavs(t)
-        reason = eng.end_reason(t, stop_when_found)
+        reason = eng.outcome.end_reason(t, t_max, peers, stop_when_found)
         if reason is not None:
             trial.end_reason = reason
             break
@@ -221,6 +220,8 @@ def run(
         if peer.state is not None and peer.state.t < t:  # skipped steps: fly the rest
             peer.tick(t, t)
     trial.distance = {uid: s.distance for uid, s in trial.uavs.items()}
+    trial.alerted = {sid: a.t_seen for sid, a in eng.outcome.alerts.items()}
+    trial.outcome = eng.outcome
     return trial
 
 

@@ -19,6 +19,7 @@ from schemas.scenario import Fault, Scenario
 from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
+from swarm.outcome import Outcome
 from swarm.peer import PeerTiming, UavPeer
 from swarm.sim.bus import Bus
 
@@ -34,6 +35,7 @@ class SimResult:
     uavs: dict[str, uav_sm.UavState]
     events: list[Event] = field(default_factory=list)
     log: list[tuple[float, Message]] | None = None
+    outcome: Outcome | None = None
 
     def coverage(self) -> float:
         """Fraction of grid cells covered by anyone (the union of every UAV's knowledge)."""
@@ -146,9 +148,11 @@ def run(
         scenario.heartbeat_timeout,
         timing,
     )
-    res = SimResult(0.0, "timeout", {}, {}, {}, [], bus.log)
+    outcome = Outcome(scenario)
+    res = SimResult(0.0, "timeout", outcome.found, {}, {}, [], bus.log, outcome)
     for peer in team.peers.values():
         for m in peer.join(0.0, 0.0, team.peers, []) or []:
+            _record(res, m)
             bus.publish(0.0, m)
     res.uavs.update({u: p.state for u, p in team.peers.items() if p.state is not None})
     for sid, path in paths.items():
@@ -167,7 +171,7 @@ def run(
         for obs in observers:
             _, alerts = observer_sm.step(obs, paths, t_next)
             for a in alerts:
-                res.alerted.setdefault(a.survivor, a.t_seen)
+                outcome.take(a)
                 bus.publish(t_next, a)
         team.fire(t_next, wall)
         team.tokens(wall)
@@ -180,12 +184,11 @@ def run(
                     bus.publish(t_next, m)
         t = res.t_end = t_next
         res.uavs.update({u: p.state for u, p in team.peers.items() if p.state is not None})
-        if paths and len(res.found) == len(paths):
-            res.end_reason = "all_found"
+        reason = outcome.end_reason(t, t_max, team.peers)
+        if reason is not None:
+            res.end_reason = reason
             break
-        if all(p.state is not None and p.state.mode == "done" for p in team.peers.values()):
-            res.end_reason = "coverage_complete"
-            break
+    res.alerted = {sid: a.t_seen for sid, a in outcome.alerts.items()}
     return res
 
 
@@ -210,8 +213,8 @@ def _step(team: _Team, uid: str, wall: float, t: float, inbox: list[Message]) ->
 
 
 def _record(res: SimResult, m: Message) -> None:
-    if isinstance(m, Detection):
-        res.found.setdefault(m.survivor, m)
+    assert res.outcome is not None
+    res.outcome.take(m)
     if isinstance(m, Event):
         res.events.append(m)
 
