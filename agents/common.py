@@ -23,7 +23,7 @@ from schemas.messages import Dropped, Event, Message, Start
 from schemas.scenario import Scenario
 from swarm import codec
 from swarm.keys import Keys
-from swarm.scenario import parse
+from swarm.scenario import parse, timing
 from swarm.validate import Limits, Rejected, Validator
 
 # A Start whose epoch is this far from our wall clock is junk or a replay from another day.
@@ -68,8 +68,9 @@ class AgentContext:
     connect: list[str]
     lease: float
     parent: int
-    rate: float
+    rate: float | None  # --rate; None: from the clock's time scale once it is known
     epoch: float | None
+    # The time scale until a Start says otherwise: after that only the Clock holds it.
     time_scale: float
     tls: Path | None = None
 
@@ -83,9 +84,9 @@ class AgentContext:
             ident=args.id,
             listen=list(args.listen),
             connect=list(args.connect),
-            lease=args.lease if args.lease is not None else sc.heartbeat_timeout,
+            lease=args.lease if args.lease is not None else timing(sc).link_lease_s,
             parent=args.parent,
-            rate=args.rate or tick_rate(args.time_scale or sc.time_scale),
+            rate=args.rate,
             epoch=args.epoch,
             time_scale=args.time_scale or sc.time_scale,
             tls=args.tls,
@@ -128,11 +129,17 @@ class Inbox:
 
     @classmethod
     def for_mission(cls, ctx: AgentContext, clock: Clock | None = None) -> Inbox:
-        limits = Limits.for_scenario(ctx.scenario, ctx.time_scale)
+        scale = ctx.time_scale if clock is None else clock.time_scale
+        limits = Limits.for_scenario(ctx.scenario, scale)
         now: Callable[[], float | None] = (
             (lambda: None) if clock is None else (lambda: clock.now_or_none())
         )
         return cls(Validator(ctx.scenario, ctx.keys, limits), now)
+
+    def retime(self, time_scale: float) -> None:
+        """The mission's time scale is known (from Start): size the time windows for it."""
+        v = self.validator
+        v.limits = Limits.for_scenario(v.scenario, time_scale)
 
     def accept(self, key: str, payload: bytes) -> Message | None:
         """The checked message, or None after counting why it was dropped."""
@@ -221,8 +228,11 @@ def follow_start(node: Node, keys: Keys, clock: Clock, inbox: Inbox) -> None:
 
     def on_start(key: str, payload: bytes) -> None:
         msg = inbox.accept(key, payload)
-        if isinstance(msg, Start) and not clock.on_start(msg):
-            inbox.count("stale")
+        if isinstance(msg, Start):
+            if clock.on_start(msg):
+                inbox.retime(clock.time_scale)
+            else:
+                inbox.count("stale")
 
     node.subscribe(keys.start, on_start)
 
@@ -272,17 +282,18 @@ def publish(node: Node, keys: Keys, msgs: Iterable[Message], log: TextIO = sys.s
 def run_loop(
     stop: threading.Event,
     clock: Clock,
-    rate: float,
+    rate: float | None,
     parent: int,
     tick: Callable[[float], None],
     wake: threading.Event | None = None,
 ) -> None:
-    """Call `tick(t_sim)` at `rate` Hz wall from the epoch until stopped (or orphaned).
+    """Call `tick(t_sim)` at `rate` Hz wall (None: as the clock's time scale needs) from the
+    epoch until stopped (or orphaned).
 
     Setting `wake` runs a tick at once, between the periodic ones: an alert should not
     wait for the next tick to change the plan.
     """
-    period = 1.0 / rate
+    period = 1.0 / (rate or tick_rate(clock.time_scale))
     wait = clock.wall_until(0.0)
     if wait > 0:
         stop.wait(wait)

@@ -44,6 +44,7 @@ from swarm import codec
 from swarm.coverage import from_runs
 from swarm.grid import Cell, grid_of
 from swarm.keys import Keys
+from swarm.scenario import timing
 from swarm.validate import Limits, Validator
 
 STOP_GRACE_S = 3.0
@@ -313,7 +314,7 @@ def main(
     log_dir = out_dir / "logs" / f"{mission}-{stamp}"
     log_dir.mkdir(parents=True, exist_ok=True)
     extra = list(connect or [])
-    lease = scenario.heartbeat_timeout
+    lease = timing(scenario).link_lease_s
     proto = "tls" if secure_links else "tcp"
     tls_dir = out_dir / "pki" / f"{mission}-{stamp}" if secure_links else None
 

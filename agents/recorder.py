@@ -70,9 +70,11 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
                 t = getattr(msg, "t", 0.0)
                 publish_ns = 0 if isinstance(msg, Liveliness) else int(t * 1e9)
                 writer.write(key, type(msg).__name__, data, log_ns, publish_ns)
-                if isinstance(msg, Start) and not clock.on_start(msg):
-                    inbox.count("stale")
-                    continue
+                if isinstance(msg, Start):
+                    if not clock.on_start(msg):
+                        inbox.count("stale")
+                        continue
+                    inbox.retime(clock.time_scale)
                 scene.take(msg)
 
         while not stop.is_set() and not parent_gone(ctx.parent):

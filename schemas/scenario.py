@@ -6,7 +6,7 @@ in `swarm.scenario`, which turns every failure into one line naming the field.
 
 Ranges: lengths, speeds, durations and rates are > 0 wherever 0 would make the
 mission meaningless (area, cell, UAV speed, altitude, footprint, endurance,
-time scale, timeout, heartbeat timeout); >= 0 where 0 means something (a
+time scale, timeout, membership timeout, link lease, stale window); >= 0 where 0 means something (a
 survivor's speed 0: it stays put; observer radius 0: scheduled alerts only;
 noise 0: exact reports; respawn delay 0: at once; times t = 0: at the start).
 The camera FOV lies strictly inside (0, 180) degrees, bearings in [0, 360),
@@ -124,7 +124,15 @@ class Scenario(_Spec, frozen=True):
     strategy: Literal["wbe", "lawnmower"] = "wbe"
     time_scale: Positive = 1.0
     timeout: Positive = 600.0
-    heartbeat_timeout: Positive = 1.0
+    # Wall seconds a UAV may go unheard before its peers count it lost (default 1).
+    membership_timeout_s: Positive | None = None
+    # Zenoh link lease, wall seconds (default: the membership timeout).
+    link_lease_s: Positive | None = None
+    # Receivers refuse messages older than this many wall seconds at the mission's time
+    # scale (default: 3 membership timeouts, at least 5 s).
+    stale_window_s: Positive | None = None
+    # The old name of membership_timeout_s, still read as it.
+    heartbeat_timeout: Positive | None = None
     seed: Seed = 0
     montecarlo: MonteCarlo | None = None
     description: str = ""

@@ -22,6 +22,7 @@ from schemas.scenario import Scenario
 from swarm import uav as sm
 from swarm.coverage import mask_runs
 from swarm.membership import Membership, describe
+from swarm.scenario import timing
 
 
 @dataclass(frozen=True)
@@ -46,7 +47,7 @@ class PeerTiming:
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> PeerTiming:
         """A process's timing: the scenario's membership timeout, the default periods."""
-        return cls(membership_timeout_s=scenario.heartbeat_timeout)
+        return cls(membership_timeout_s=timing(scenario).membership_timeout_s)
 
 
 @dataclass

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Iterable
+from dataclasses import dataclass
 
 import msgspec
 
@@ -105,9 +106,35 @@ def _check_finite(path: str, value: object) -> None:
             _check_finite(f"{path}[{k}]", item)
 
 
+@dataclass(frozen=True)
+class Timing:
+    """A mission's time settings, each with one meaning and its unit in its name."""
+
+    membership_timeout_s: float
+    link_lease_s: float
+    stale_window_s: float
+
+
+def timing(s: Scenario) -> Timing:
+    """The scenario's time settings with their defaults filled in.
+
+    `heartbeat_timeout`, the old name, is read as the membership timeout.
+    """
+    member = s.membership_timeout_s or s.heartbeat_timeout or 1.0
+    return Timing(
+        membership_timeout_s=member,
+        link_lease_s=s.link_lease_s or member,
+        stale_window_s=s.stale_window_s or max(3.0 * member, 5.0),
+    )
+
+
 def validate(s: Scenario) -> None:
     """Check what the types alone cannot: finiteness, positions in the area, ids, references."""
     _check_finite("", s)
+    if s.heartbeat_timeout is not None and s.membership_timeout_s is not None:
+        raise ScenarioError(
+            "heartbeat_timeout", "is the old name of membership_timeout_s: give only one"
+        )
     env = s.environment
     w, h = env.width, env.height
     if env.cell is not None and env.cell > max(w, h):

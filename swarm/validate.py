@@ -33,6 +33,7 @@ from swarm import codec
 from swarm.grid import grid_of
 from swarm.keys import BY_TYPE, Keys, Role
 from swarm.keys import sender_of as sender_of
+from swarm.scenario import timing
 
 REASONS = (
     "size",
@@ -82,7 +83,7 @@ class Limits:
         env = scenario.environment
         return cls(
             future_s=2.0 * time_scale + 1.0,
-            stale_s=max(3.0 * scenario.heartbeat_timeout, 5.0) * time_scale + 1.0,
+            stale_s=timing(scenario).stale_window_s * time_scale + 1.0,
             margin_m=max(1.0, 0.01 * max(env.width, env.height)),
         )
 

@@ -21,6 +21,7 @@ from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
 from swarm.outcome import Outcome
 from swarm.peer import PeerTiming, UavPeer
+from swarm.scenario import timing
 from swarm.sim.bus import Bus
 
 
@@ -139,14 +140,14 @@ def run(
     ]
     # Virtual wall time runs at the scenario's time scale, as in a launched mission.
     scale = scenario.time_scale
-    timing = sim_timing(scenario)
+    peer_timing = sim_timing(scenario)
     extra = [Fault(kind="kill", agent=u, t=tk) for u, tk in (kills or {}).items()]
     team = _Team(
         scenario,
-        {u.id: _peer(scenario, u.id, timing, 0.0) for u in scenario.uavs},
+        {u.id: _peer(scenario, u.id, peer_timing, 0.0) for u in scenario.uavs},
         sorted([*scenario.faults, *faults, *extra], key=lambda f: f.t),
-        scenario.heartbeat_timeout,
-        timing,
+        timing(scenario).link_lease_s,
+        peer_timing,
     )
     outcome = Outcome(scenario)
     res = SimResult(0.0, "timeout", outcome.found, {}, {}, [], bus.log, outcome)
@@ -230,7 +231,7 @@ def sim_timing(scenario: Scenario) -> PeerTiming:
     The bus loses nothing, so the periodic full coverage resend is left out.
     """
     return PeerTiming(
-        membership_timeout_s=scenario.heartbeat_timeout,
+        membership_timeout_s=timing(scenario).membership_timeout_s,
         pose_period_s=math.inf,
         coverage_period_s=0.0,
         coverage_resend_s=math.inf,

@@ -574,3 +574,39 @@ def test_any_value_in_any_field_raises_only_scenario_error(key, value, which):
     k = hits[which % len(hits)]
     lines[k] = f"{key} = {_toml(value)}"
     _parse_or_reject("\n".join(lines) + "\n")
+
+
+def test_time_settings_have_one_meaning_each() -> None:
+    from swarm.scenario import timing
+
+    # The old name is read as the membership timeout; the lease and window follow it.
+    old = timing(parse(BASE.replace("heartbeat_timeout = 1.0", "heartbeat_timeout = 2.0")))
+    assert (old.membership_timeout_s, old.link_lease_s, old.stale_window_s) == (2.0, 2.0, 6.0)
+    default = timing(parse(BASE.replace("heartbeat_timeout = 1.0\n", "")))
+    assert (default.membership_timeout_s, default.link_lease_s, default.stale_window_s) == (
+        1.0,
+        1.0,
+        5.0,
+    )
+    new = BASE.replace(
+        "heartbeat_timeout = 1.0",
+        "membership_timeout_s = 1.5\nlink_lease_s = 0.5\nstale_window_s = 20.0",
+    )
+    got = timing(parse(new))
+    assert (got.membership_timeout_s, got.link_lease_s, got.stale_window_s) == (1.5, 0.5, 20.0)
+
+
+def test_old_and_new_membership_timeout_together_is_an_error() -> None:
+    text = BASE.replace(
+        "heartbeat_timeout = 1.0", "heartbeat_timeout = 1.0\nmembership_timeout_s = 2.0"
+    )
+    with pytest.raises(ScenarioError) as exc:
+        parse(text)
+    assert exc.value.path == "heartbeat_timeout"
+
+
+@pytest.mark.parametrize("field", ["membership_timeout_s", "link_lease_s", "stale_window_s"])
+def test_time_settings_must_be_positive(field: str) -> None:
+    with pytest.raises(ScenarioError) as exc:
+        parse(BASE.replace("heartbeat_timeout = 1.0", f"{field} = 0.0"))
+    assert exc.value.path == field
