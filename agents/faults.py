@@ -8,8 +8,9 @@ every UAV that is up reports the partition version of exactly that set.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from schemas.scenario import Fault
 from swarm.partition import sort_ids, version_of
@@ -48,6 +49,105 @@ class Pending:
     fault: Fault
     fired_wall: float | None = None
     healed_wall: float | None = None
+
+    def due_to_heal(self, now: float) -> bool:
+        """A freeze or cut whose duration is over at wall time `now`."""
+        f = self.fault
+        return (
+            self.fired_wall is not None
+            and f.kind in ("freeze", "cut")
+            and now >= self.fired_wall + f.duration
+        )
+
+
+class Handle(Protocol):
+    """What the injector needs of an agent process (`agents.supervisor.AgentProc`)."""
+
+    expected_exit: bool
+
+    def started(self) -> bool: ...
+    def kill(self) -> None: ...
+    def freeze(self) -> None: ...
+    def thaw(self) -> None: ...
+    def cuttable(self) -> bool: ...
+    def plug(self, up: bool) -> None: ...
+
+
+@dataclass
+class Injector:
+    """Fires each scheduled fault at its sim time and ends freezes and cuts after their
+    wall-second durations.
+
+    Every fault is announced (`announce(t, detail)`, the launcher's fault Event)
+    before it is injected: peers react within milliseconds, and their events must
+    not reach the recording before the fault that caused them.
+    """
+
+    pending: list[Pending]
+    procs: Mapping[str, Handle]
+    announce: Callable[[float, str], None]
+    # Agents that come back after a death, and after how many wall seconds.
+    respawn_delay: Mapping[str, float]
+    schedule_respawn: Callable[[str, float], None]
+    # Console lines, one per change.
+    lines: list[str]
+    # Agents frozen or cut right now.
+    frozen: set[str] = field(default_factory=set)
+    # One row per fault fired, for the summary.
+    log: list[dict[str, Any]] = field(default_factory=list)
+
+    @classmethod
+    def of(cls, faults: list[Fault], **kw: Any) -> Injector:
+        """An injector for `faults`, fired in order of sim time."""
+        return cls([Pending(f) for f in sorted(faults, key=lambda f: f.t)], **kw)
+
+    def step(self, t: float, now: float) -> list[str]:
+        """Fire the faults due at sim time t and end those over at wall time `now`; say what
+        changed."""
+        changed: list[str] = []
+        for pf in self.pending:
+            p = self.procs.get(pf.fault.agent)
+            if p is None or not p.started():
+                continue
+            if pf.fired_wall is None and t >= pf.fault.t:
+                pf.fired_wall = now
+                changed.append(self._fire(pf.fault, p, t, now))
+            elif pf.fired_wall is not None and pf.healed_wall is None and pf.due_to_heal(now):
+                pf.healed_wall = now
+                changed.append(self._heal(pf.fault, p, t))
+        return changed
+
+    def _fire(self, f: Fault, p: Handle, t: float, now: float) -> str:
+        self.announce(t, f"{f.kind} {f.agent} {f.duration:g}")
+        if f.kind == "kill":
+            p.expected_exit = True
+            p.kill()
+            if f.agent in self.respawn_delay:
+                self.schedule_respawn(f.agent, now + self.respawn_delay[f.agent])
+        elif f.kind == "freeze":
+            p.freeze()
+            self.frozen.add(f.agent)
+        elif f.kind == "cut" and p.cuttable():
+            p.plug(False)
+            self.frozen.add(f.agent)
+        self.log.append(
+            {"kind": f.kind, "agent": f.agent, "t": round(t, 3), "duration": f.duration}
+        )
+        self.lines.append(
+            f"t={t:7.1f}  launcher injects {f.kind} {f.agent}"
+            + (f" for {f.duration:g}s" if f.duration else "")
+        )
+        return f"{f.kind} {f.agent}"
+
+    def _heal(self, f: Fault, p: Handle, t: float) -> str:
+        self.announce(t, f"resume {f.agent}")
+        if f.kind == "freeze":
+            p.thaw()
+        else:
+            p.plug(True)
+        self.frozen.discard(f.agent)
+        self.lines.append(f"t={t:7.1f}  launcher resumes {f.agent}")
+        return f"resume {f.agent}"
 
 
 @dataclass

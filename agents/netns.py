@@ -43,11 +43,17 @@ class CutNet:
     ns_ip: str
 
     @classmethod
-    def create(cls, k: int) -> CutNet:
+    def named(cls, k: int) -> CutNet:
+        """The names and addresses of this process's k-th namespace; nothing is made yet."""
         tag = f"{os.getpid() % 100000}{k}"
         idx = ((os.getpid() % 4000) * 16 + k * 4) % 65536
         base = f"10.231.{idx // 256}"
-        net = cls(f"sar{tag}", f"vs{tag}", f"{base}.{idx % 256 + 1}", f"{base}.{idx % 256 + 2}")
+        return cls(f"sar{tag}", f"vs{tag}", f"{base}.{idx % 256 + 1}", f"{base}.{idx % 256 + 2}")
+
+    def make(self) -> CutNet:
+        """Add the namespace and its veth pair (on failure, remove what was made)."""
+        net = self
+        tag = net.name.removeprefix("sar")
         _ip("netns", "add", net.name)
         try:
             _ip("link", "add", net.veth, "type", "veth", "peer", "name", f"vn{tag}")

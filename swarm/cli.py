@@ -10,13 +10,16 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeAlias
 
-from schemas.scenario import Scenario
+from schemas.scenario import Fault, Scenario
 from swarm.scenario import ScenarioError, parse
 
 if TYPE_CHECKING:
+    from agents.launcher import LaunchOptions
     from swarm.tools.recording import Recording
+
+    Subparsers: TypeAlias = argparse._SubParsersAction[argparse.ArgumentParser]
 
 
 class UsageError(Exception):
@@ -221,19 +224,71 @@ def _launch(args: argparse.Namespace) -> int:
     import threading
 
     from agents import launcher
+    from agents.netns import NetnsError
 
     path = Path(args.scenario)
     sc = launcher.with_overrides(load_scenario(path), args.mission)
+    opts = _launch_options(args, sc, path)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        result = launcher.run(sc, path, opts, stop=stop)
+    except NetnsError as exc:
+        print(
+            f"swarm launch: error: cannot make the network namespace for --cut: {exc}",
+            file=sys.stderr,
+        )
+        return 1
+    if result.recording is not None and not args.no_report:
+        for fig in _figures(result.recording, opts.out_dir):
+            print(f"figure: {fig}")
+    return result.code
+
+
+def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> LaunchOptions:
+    """Check `swarm launch`'s flags against the scenario; the launcher's options."""
+    from agents.launcher import LaunchOptions
+
     if args.time_scale is not None and args.time_scale <= 0:
         raise UsageError("--time-scale must be positive")
     if args.noise is not None and args.noise <= 0:
         raise UsageError("--noise must be positive")
-    from agents import faults as fault_args
-
     ids = {u.id for u in sc.uavs} | {v.id for v in sc.survivors} | {o.id for o in sc.observers}
     for ident in args.external:
         if ident not in ids:
             raise UsageError(f"--external: {ident!r} is not an agent of {path}")
+    injected = _launch_faults(args, ids, path)
+    if any(f.kind == "cut" for f in [*injected, *sc.faults]):
+        from agents import netns
+
+        why = netns.available()
+        if why is not None:
+            raise UsageError(why)
+    return LaunchOptions(
+        time_scale=args.time_scale,
+        out_dir=Path(args.out),
+        timeout=args.timeout,
+        summary_path=Path(args.summary) if args.summary else None,
+        listen=tuple(args.listen),
+        connect=tuple(args.connect),
+        external=tuple(args.external),
+        faults=tuple(injected),
+        record=not args.no_record,
+        secure=args.secure,
+        noise_rate=args.noise,
+        noise_seed=args.noise_seed,
+    )
+
+
+def _launch_faults(args: argparse.Namespace, ids: set[str], path: Path) -> list[Fault]:
+    """The --kill, --freeze and --cut flags as Faults on agents of the scenario."""
+    from agents import faults as fault_args
+
     injected = []
     for kind in ("kill", "freeze", "cut"):
         for text in getattr(args, kind):
@@ -244,46 +299,17 @@ def _launch(args: argparse.Namespace) -> int:
             if f.agent not in ids and f.agent != "recorder":
                 raise UsageError(f"--{kind}: {f.agent!r} is not an agent of {path}")
             injected.append(f)
-    if any(f.kind == "cut" for f in [*injected, *sc.faults]):
-        from agents import netns
+    return injected
 
-        why = netns.available()
-        if why is not None:
-            raise UsageError(why)
-    stop = threading.Event()
 
-    def on_signal(signum: int, frame: object) -> None:
-        stop.set()
+def _figures(recording: Path, out_dir: Path) -> list[Path]:
+    """Draw the end-of-run figures of a launch (in the CLI: agents do not import swarm.tools)."""
+    from swarm.tools import recording as fmt
+    from swarm.tools.report import write_report
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    from agents.netns import NetnsError
-
-    try:
-        return launcher.main(
-            sc,
-            path,
-            time_scale=args.time_scale,
-            out_dir=Path(args.out),
-            timeout=args.timeout,
-            summary_path=Path(args.summary) if args.summary else None,
-            listen=args.listen or None,
-            connect=args.connect,
-            stop=stop,
-            external=args.external,
-            faults=injected,
-            record=not args.no_record,
-            report=not args.no_report,
-            secure_links=args.secure,
-            noise_rate=args.noise,
-            noise_seed=args.noise_seed,
-        )
-    except NetnsError as exc:
-        print(
-            f"swarm launch: error: cannot make the network namespace for --cut: {exc}",
-            file=sys.stderr,
-        )
-        return 1
+    with recording.open("rb") as f:
+        rec = fmt.read(f)
+    return write_report(rec, out_dir, recording.stem)
 
 
 def _read_recording(path: str) -> Recording:
@@ -323,9 +349,22 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The `swarm` parser: one sub-parser per command."""
     ap = argparse.ArgumentParser(prog="swarm", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
+    _add_plan(sub)
+    _add_schemas(sub)
+    _add_launch(sub)
+    _add_agent(sub)
+    _add_bench(sub)
+    _add_inspect(sub)
+    _add_report(sub)
+    _add_check(sub)
+    return ap
 
+
+def _add_plan(sub: Subparsers) -> None:
+    """The parser of `swarm plan`."""
     p = sub.add_parser("plan", help="one planner's order and weight maps")
     p.add_argument("planner", choices=["wbe", "lawnmower"])
     p.add_argument("--size", default="18x18", help="area W x H in metres (default 18x18)")
@@ -339,10 +378,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", help="draw the maps to this PNG file")
     p.set_defaults(func=_plan)
 
+
+def _add_schemas(sub: Subparsers) -> None:
+    """The parser of `swarm schemas`."""
     s = sub.add_parser("schemas", help="write the JSON Schema of every message")
     s.add_argument("--out", default="schemas/json")
     s.set_defaults(func=_schemas)
 
+
+def _add_launch(sub: Subparsers) -> None:
+    """The parser of `swarm launch`."""
     la = sub.add_parser("launch", help="run a mission: every agent its own process")
     la.add_argument("scenario")
     la.add_argument("--time-scale", type=float, default=None, help="sim s per wall s")
@@ -398,6 +443,9 @@ def build_parser() -> argparse.ArgumentParser:
     la.add_argument("--no-report", action="store_true", help="do not draw figures at the end")
     la.set_defaults(func=_launch)
 
+
+def _add_agent(sub: Subparsers) -> None:
+    """The parser of `swarm agent`."""
     ag = sub.add_parser("agent", help="run one agent (what launch starts)")
     ag.add_argument("kind", choices=["uav", "survivor", "observer", "recorder", "noise"])
     ag.add_argument(
@@ -414,6 +462,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_common_args(ag)
     ag.set_defaults(func=_agent)
 
+
+def _add_bench(sub: Subparsers) -> None:
+    """The parser of `swarm bench`."""
     be = sub.add_parser("bench", help="benchmarks that run in this process")
     bsub = be.add_subparsers(dest="bench", required=True)
     bs = bsub.add_parser("search", help="Monte-Carlo time-to-find study, WBE vs lawnmower")
@@ -426,21 +477,29 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--png", help="draw the CDF of time-to-find here")
     bs.set_defaults(func=_bench_search)
 
+
+def _add_inspect(sub: Subparsers) -> None:
+    """The parser of `swarm inspect`."""
     ins = sub.add_parser("inspect", help="channels, counts, event timeline and finds of a run")
     ins.add_argument("recording")
     ins.add_argument("--json", action="store_true")
     ins.add_argument("--echo", metavar="KEY_GLOB", help="print matching messages as NDJSON")
     ins.set_defaults(func=_inspect)
 
+
+def _add_report(sub: Subparsers) -> None:
+    """The parser of `swarm report`."""
     rep = sub.add_parser("report", help="PNG figures of a run (the paper's kinds)")
     rep.add_argument("recording")
     rep.add_argument("--out", default="recordings")
     rep.set_defaults(func=_report)
 
+
+def _add_check(sub: Subparsers) -> None:
+    """The parser of `swarm check`."""
     c = sub.add_parser("check", help="validate a scenario file")
     c.add_argument("scenario")
     c.set_defaults(func=_check)
-    return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -12,8 +12,6 @@ import threading
 import time
 from pathlib import Path
 
-import pytest
-
 from agents.node import Node, free_port, make_config
 from swarm.keys import Keys
 
@@ -103,9 +101,7 @@ def test_unexpected_agent_death_exits_1(tmp_path: Path) -> None:
     assert agent_pids(mission) == []
 
 
-def test_launcher_restarts_an_agent_whose_port_was_taken(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_launcher_restarts_an_agent_whose_port_was_taken(tmp_path: Path) -> None:
     """uav1's first port is already bound: it dies in set-up and is restarted elsewhere."""
     from agents import launcher
     from swarm.cli import load_scenario
@@ -115,13 +111,16 @@ def test_launcher_restarts_an_agent_whose_port_was_taken(
         squatter.listen()
         taken = squatter.getsockname()[1]
         ports = iter([taken])
-        monkeypatch.setattr(launcher, "free_port", lambda: next(ports, None) or free_port())
         path = LAUNCH / "paper_3uav.toml"
         sc = launcher.with_overrides(load_scenario(path), f"squat_{os.getpid()}")
         out = io.StringIO()
-        rc = launcher.main(
-            sc, path, time_scale=20.0, out_dir=tmp_path, out=out, summary_path=tmp_path / "s.json"
+        opts = launcher.LaunchOptions(
+            time_scale=20.0,
+            out_dir=tmp_path,
+            summary_path=tmp_path / "s.json",
+            ports=lambda: next(ports, None) or free_port(),
         )
+        rc = launcher.main(sc, path, opts, out=out)
     assert rc == 0, out.getvalue()
     doc = json.loads((tmp_path / "s.json").read_text())
     assert [p["members"] for p in doc["partitions"]] == [["uav1", "uav2", "uav3"]]
