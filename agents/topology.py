@@ -131,6 +131,7 @@ def plan(agents: Sequence[tuple[str, str]], opts: MeshOptions, ports: Ports) -> 
     if opts.noise:
         # It never gets a certificate: with TLS on it dials the TLS links and is refused.
         # It dials the launcher too: peers do not relay, so the Start must come directly.
+        first = tuple(p.endpoint for p in places[:DIAL_FANOUT])
         noise = Place("noise", "noise", f"tcp/{LOOPBACK}:{ports()}", (*listen, *first, *extra))
     places = _isolate(places, opts, ports)
     dial_all = (*(p.endpoint for p in places), *extra)
