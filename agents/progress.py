@@ -1,0 +1,134 @@
+"""What `swarm launch` shows and reports: the mission as heard on the bus, and the summary.
+
+What the mission came to is worked out by `swarm.outcome`, the reducer that
+`swarm inspect` and the in-process engines use too; this adds the console.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from schemas.messages import Alert, Detection, Event, Message
+from schemas.outcome import EndReason
+from schemas.scenario import Scenario
+from swarm.outcome import Outcome, summary_doc
+
+
+@dataclass
+class Tracker:
+    """The mission as heard on the bus: the one outcome reducer, and the console's lines."""
+
+    scenario: Scenario
+    outcome: Outcome = field(init=False)
+    lines: list[str] = field(default_factory=list)
+    t: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.outcome = Outcome(self.scenario)
+
+    def take(self, key: str, msg: Message) -> None:
+        out = self.outcome
+        match msg:
+            case Detection() if msg.survivor not in out.found:
+                self.lines.append(
+                    f"t={msg.t_seen:7.1f}  {msg.uav} found {msg.survivor} at "
+                    f"({msg.position[0]:.1f}, {msg.position[1]:.1f})"
+                )
+            case Alert() if msg.survivor not in out.alerts:
+                self.lines.append(
+                    f"t={msg.t_seen:7.1f}  {msg.observer} alerts: {msg.survivor} last seen at "
+                    f"({msg.lkp[0]:.1f}, {msg.lkp[1]:.1f})"
+                )
+            case Event() if msg.kind in _SHOWN:
+                self.lines.append(f"t={msg.t:7.1f}  {msg.agent} {msg.kind} {msg.detail}")
+            case _:
+                pass
+        out.take(msg)
+
+
+_SHOWN = ("mode", "wbe_start", "wbe_exhausted", "membership", "rejoin")
+
+
+def status_line(tr: Tracker, n_surv: int, alive: int, n_uav: int) -> str:
+    """The one-line progress shown on a terminal."""
+    return (
+        f"t={tr.t:7.1f}s  UAVs alive {alive}/{n_uav}  alerts {len(tr.outcome.alerts)}  "
+        f"found {len(tr.outcome.found)}/{n_surv}"
+    )
+
+
+def summary(
+    tr: Tracker,
+    scenario_path: Path,
+    mission: str,
+    time_scale: float,
+    wall: float,
+    end_reason: EndReason,
+    alive_uavs: set[str],
+    recording: str | None,
+) -> dict[str, Any]:
+    """The launch summary (what `--summary` writes), from the outcome reducer."""
+    return summary_doc(
+        tr.outcome,
+        mission=mission,
+        scenario_path=scenario_path,
+        time_scale=time_scale,
+        sim_time=tr.t,
+        wall_time=wall,
+        end_reason=end_reason,
+        alive=alive_uavs,
+        recording=recording,
+    )
+
+
+def print_summary(doc: dict[str, Any], out: TextIO) -> None:
+    print(
+        f"\nmission {doc['mission']}: {doc['end_reason']} at t={doc['sim_time']:.1f}s sim, "
+        f"{doc['wall_time']:.1f}s wall, coverage {100 * doc['coverage']:.1f}%",
+        file=out,
+    )
+    print(
+        f"{'survivor':<10}{'alerted':>9}{'t_alert':>9}{'found':>7}{'by':>7}{'t_found':>9}", file=out
+    )
+    for s in doc["survivors"]:
+        ta = f"{s['t_alert']:.1f}" if s["t_alert"] is not None else "-"
+        tf = f"{s['t_found']:.1f}" if s["t_found"] is not None else "-"
+        print(
+            f"{s['id']:<10}{'yes' if s['alerted'] else 'no':>9}{ta:>9}"
+            f"{'yes' if s['found'] else 'no':>7}{s['found_by'] or '-':>7}{tf:>9}",
+            file=out,
+        )
+    if doc.get("noise"):
+        n = doc["noise"]
+        print(
+            f"noise: {n['sent']} junk payloads at {n['rate']:.0f} msg/s (seed {n['seed']})",
+            file=out,
+        )
+    if doc["dropped"]:
+        total = sum(c.get("total", 0) for c in doc["dropped"].values())
+        worst = ", ".join(f"{a} {c.get('total', 0)}" for a, c in doc["dropped"].items())
+        print(f"dropped by receivers: {total} ({worst})", file=out)
+    print(f"{'uav':<10}{'mode':>10}{'distance':>10}{'alive':>7}", file=out)
+    for u in doc["uavs"]:
+        print(
+            f"{u['id']:<10}{u['final_mode'] or '-':>10}{u['distance_m']:>9.1f}m"
+            f"{'yes' if u['alive'] else 'no':>7}",
+            file=out,
+        )
+
+
+def noise_report(log_path: Path) -> dict[str, Any] | None:
+    """The JSON line the noise agent prints when it stops."""
+    if not log_path.exists():
+        return None
+    for line in reversed(log_path.read_text(errors="replace").splitlines()):
+        if line.startswith("{"):
+            try:
+                doc: dict[str, Any] = json.loads(line)
+            except ValueError:
+                continue
+            return doc
+    return None
