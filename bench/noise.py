@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 from results_file import stamp, write  # noqa: E402
 
 from schemas.messages import Event, Heartbeat  # noqa: E402
-from swarm.scenario import parse  # noqa: E402
+from swarm.scenario import parse, timing  # noqa: E402
 from swarm.tools import recording as fmt  # noqa: E402
 
 SCENARIO = ROOT / "launch" / "paper_5uav.toml"
@@ -104,7 +104,7 @@ def _by_reason(drops: dict[str, dict[str, int]]) -> dict[str, int]:
 
 
 def main(rates: list[float], seed: int, time_scale: float, out: Path) -> dict[str, Any]:
-    lease = parse(SCENARIO.read_bytes(), SCENARIO.stem).heartbeat_timeout
+    lease = timing(parse(SCENARIO.read_bytes(), SCENARIO.stem)).membership_timeout_s
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for rate in rates:

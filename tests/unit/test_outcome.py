@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from agents.progress import Tracker, summary
 from agents.recording import RecordingWriter
 from schemas.messages import (
     Alert,
@@ -27,8 +28,9 @@ from schemas.messages import (
 from schemas.scenario import Scenario
 from swarm import cli
 from swarm.grid import grid_of
-from swarm.outcome import Outcome, summary_doc
+from swarm.outcome import Outcome, summary_doc, survivor_doc
 from swarm.scenario import parse
+from swarm.sim import events
 from swarm.tools import inspect
 from tests.unit.sim_recording import PAPER_5UAV, SimRecording, make
 
@@ -342,3 +344,40 @@ def test_a_real_mission_gives_the_same_survivors_everywhere(
 
 def rnd(v: float | None) -> float | None:
     return None if v is None else round(v, 3)
+
+
+def test_four_users_of_one_recorded_mission_agree(
+    sim: SimRecording, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The launch summary, `swarm inspect`, the tick engine and the event engine: one outcome."""
+    tracker = Tracker(SCENARIO)
+    # The launcher hears messages in arrival order, which the recording keeps.
+    for r in sim.rec.records:
+        if r.message is not None and not isinstance(r.message, dict):
+            tracker.take(r.topic, r.message)
+    tracker.t = sim.result.t_end
+    doc = summary(
+        tracker, Path("paper_5uav.toml"), "paper_5uav", 10.0, 1.0, "all_found", set(), None
+    )
+    launch_rows = doc["survivors"]
+    assert launch_rows == inspect.survivors(sim.rec)
+    tick = sim.result.outcome
+    assert tick is not None
+    assert launch_rows == [survivor_doc(r) for r in tick.survivors()]
+    assert doc["coverage"] == round(tick.coverage() or 0.0, 4)
+    # The event engine runs the same peers without ticks: the same finders and alerts; times
+    # differ only by the tick engine's delivery delay (a tick per hop, as in test_events).
+    trial = events.run(SCENARIO)
+    assert trial.outcome is not None
+    for ev_row, tick_row in zip(trial.outcome.survivors(), tick.survivors(), strict=True):
+        assert (ev_row.id, ev_row.found, ev_row.found_by, ev_row.alerted) == (
+            tick_row.id,
+            tick_row.found,
+            tick_row.found_by,
+            tick_row.alerted,
+        )
+        for a, b in ((ev_row.t_found, tick_row.t_found), (ev_row.t_alert, tick_row.t_alert)):
+            assert (a is None) == (b is None)
+            if a is not None and b is not None:
+                assert abs(a - b) <= 1.0, (ev_row, tick_row)
+    assert trial.end_reason == sim.result.end_reason
