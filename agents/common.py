@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TextIO
 
 from agents.node import Node, make_config
-from schemas.messages import Dropped, Event, Message, Start
+from schemas.messages import Dropped, Event, Message, MissionState, Start
 from schemas.scenario import Scenario
 from swarm import codec
 from swarm.keys import Keys
@@ -277,6 +277,17 @@ def publish(node: Node, keys: Keys, msgs: Iterable[Message], log: TextIO = sys.s
         if isinstance(m, Event):
             print(f"t={m.t:.1f} {m.kind} {m.detail}", file=log, flush=True)
         node.publish(keys.for_message(m), codec.encode(m))
+
+
+def ask_team(
+    node: Node, keys: Keys, ident: str, inbox: Inbox, timeout_s: float = 1.0
+) -> tuple[list[str], list[MissionState]]:
+    """Who holds a UAV token now, and what the other UAVs know of the mission (checked)."""
+    holders = node.alive(keys.alive_all("uav"), timeout_s=timeout_s)
+    got = node.get(keys.pattern("state"), timeout_s=timeout_s)
+    msgs = [inbox.accept(key, data) for key, data in got if key != keys.state(ident)]
+    states = [m for m in msgs if isinstance(m, MissionState)]
+    return [h.rsplit("/", 1)[-1] for h in holders], states
 
 
 def run_loop(

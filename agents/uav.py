@@ -14,17 +14,15 @@ from agents.common import (
     Clock,
     ErrorReporter,
     Inbox,
+    ask_team,
     follow_start,
     publish,
     run_loop,
 )
-from agents.node import Node
-from schemas.messages import Alert, Detection, MissionState
+from schemas.messages import Alert, Detection
 from swarm import codec
 from swarm.peer import PeerTiming, UavPeer
 from swarm.uav import UavConfig
-
-QUERY_TIMEOUT = 1.0
 
 
 def main(ctx: AgentContext, stop: threading.Event) -> int:
@@ -62,7 +60,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         def tick(t: float) -> None:
             if not peer.joined:
                 # Not under the lock: our own queryable answers this query too.
-                holders, known = _ask_team(node, ctx, inbox)
+                holders, known = ask_team(node, k, ctx.ident, inbox)
                 with lock:
                     out = peer.join(time.time(), t, holders, known)
                 if out is None:
@@ -79,12 +77,3 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         with lock:
             publish(node, k, peer.flush())
     return 0
-
-
-def _ask_team(node: Node, ctx: AgentContext, inbox: Inbox) -> tuple[list[str], list[MissionState]]:
-    """Who holds a UAV token now, and what the other UAVs know of the mission."""
-    k = ctx.keys
-    holders = node.alive(k.alive_all("uav"), timeout_s=QUERY_TIMEOUT)
-    got = node.get(k.pattern("state"), timeout_s=QUERY_TIMEOUT)
-    msgs = [inbox.accept(key, data) for key, data in got if key != k.state(ctx.ident)]
-    return [h.rsplit("/", 1)[-1] for h in holders], [m for m in msgs if isinstance(m, MissionState)]
