@@ -9,8 +9,8 @@ once can leave their session split for good). Everyone else dials the last
 DIAL_FANOUT agents placed before it; gossip finds the rest. The recorder dials
 the first DIAL_FANOUT agents, the noise agent the launcher and the first
 DIAL_FANOUT, and the launcher every agent. A cut agent listens on its
-namespace address and dials extra listeners that a few root-side agents open
-on the veth's root address.
+namespace address, which its diallers dial, and dials extra listeners that the
+agents it dials open on the veth's root address.
 """
 
 from __future__ import annotations
@@ -133,7 +133,7 @@ def plan(agents: Sequence[tuple[str, str]], opts: MeshOptions, ports: Ports) -> 
         # It dials the launcher too: peers do not relay, so the Start must come directly.
         first = tuple(p.endpoint for p in places[:DIAL_FANOUT])
         noise = Place("noise", "noise", f"tcp/{LOOPBACK}:{ports()}", (*listen, *first, *extra))
-    places = _isolate(places, opts, ports)
+    places, noise = _isolate(places, noise, opts, ports)
     dial_all = (*(p.endpoint for p in places), *extra)
     return MeshPlan(tuple(places), listen, dial_all, noise, opts)
 
@@ -142,25 +142,41 @@ def _endpoints(proto: str, ports: Ports) -> Callable[[], str]:
     return lambda: f"{proto}/{LOOPBACK}:{ports()}"
 
 
-def _isolate(places: list[Place], opts: MeshOptions, ports: Ports) -> list[Place]:
-    """Move each cut agent to its namespace address; give it root-side listeners to dial.
+def _isolate(
+    places: list[Place], noise: Place | None, opts: MeshOptions, ports: Ports
+) -> tuple[list[Place], Place | None]:
+    """Move each cut agent to its namespace address, keeping every link it had.
 
-    The first DIAL_FANOUT agents that are not cut each open one listener on the
-    cut agent's veth root address. Agents planned earlier keep dialling the cut
-    agent's first, loopback endpoint (as before this module existed).
+    Whoever dialled the cut agent now dials its namespace address (reachable from
+    the root namespace over the veth). Each agent the cut agent dialled opens a
+    listener on the veth's root address, and the cut agent dials that instead
+    (it cannot reach the root namespace's loopback). Each pair keeps exactly one
+    dialler, as without the cut. A link between two cut agents is not kept.
     """
     out = list(places)
-    hosts = [k for k, p in enumerate(places) if p.ident not in opts.cut]
-    for k, p in enumerate(places):
+    for k in range(len(out)):
+        p = out[k]
         ns = opts.cut.get(p.ident)
         if ns is None:
             continue
+        hosts = {q.endpoint: j for j, q in enumerate(out) if q.ident not in opts.cut}
         root_dial: list[str] = []
-        for h in hosts[:DIAL_FANOUT]:
+        for e in p.dial:
+            h = hosts.get(e)
+            if h is None:
+                continue  # an extra --connect endpoint, or another cut agent
             root = f"{opts.proto}/{ns.root_ip}:{ports()}"
             out[h] = replace(out[h], listen_extra=(*out[h].listen_extra, root))
             root_dial.append(root)
-        endpoint = f"{opts.proto}/{ns.ns_ip}:{ports()}"
+        old, new = p.endpoint, f"{opts.proto}/{ns.ns_ip}:{ports()}"
         dial = (*root_dial, *opts.connect)
-        out[k] = replace(out[k], endpoint=endpoint, ns=ns, root_dial=tuple(root_dial), dial=dial)
-    return out
+        out[k] = replace(p, endpoint=new, ns=ns, root_dial=tuple(root_dial), dial=dial)
+        out = [_redial(q, old, new) for q in out]
+        noise = _redial(noise, old, new) if noise is not None else None
+    return out, noise
+
+
+def _redial(p: Place, old: str, new: str) -> Place:
+    if old not in p.dial:
+        return p
+    return replace(p, dial=tuple(new if e == old else e for e in p.dial))

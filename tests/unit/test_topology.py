@@ -126,11 +126,40 @@ def test_a_cut_agent_lives_in_its_namespace_and_dials_root_side_listeners() -> N
     cut = mesh.place("uav2")
     assert cut.ns is ns
     assert cut.endpoint.startswith("tcp/10.231.0.2:")
-    hosts = [mesh.place(i) for i in ("uav1", "uav3", "uav4")]
-    assert cut.dial == cut.root_dial == tuple(h.listen_extra[0] for h in hosts)
+    # It dials uav1, the earlier UAV, through a listener uav1 opens on the veth's root side.
+    assert cut.dial == cut.root_dial == mesh.place("uav1").listen_extra
     assert all(e.startswith("tcp/10.231.0.1:") for e in cut.dial)
-    assert mesh.place("s1").listen_extra == ()
+    # The later UAVs, s1 and the recorder dial its namespace address, as they dialled it.
+    for who in ("uav3", "uav4", "s1", "recorder"):
+        assert cut.endpoint in mesh.place(who).dial, who
+        assert mesh.place(who).listen_extra == ()
     assert cut.endpoint in mesh.launcher_dial
+
+
+@pytest.mark.parametrize("cut_ids", [("uav1",), ("uav3",), ("uav5",), ("uav2", "s1")])
+def test_a_cut_keeps_every_link_with_one_dialler_each(cut_ids: tuple[str, ...]) -> None:
+    """Every pair that had a link without the cut has one with it, dialled from one side,
+    on an address the dialler can reach (a cut agent reaches only its veth's root side)."""
+    nets = {c: Ns(f"10.231.{k}.1", f"10.231.{k}.2") for k, c in enumerate(cut_ids)}
+    plain = who_dials(make(team(5, 2, 2)))
+    mesh = make(team(5, 2, 2), MeshOptions(noise=True, cut=nets))
+    owner = {p.endpoint: p.ident for p in mesh.agents}
+    owner |= {e: p.ident for p in mesh.agents for e in p.listen_extra}
+    for p in mesh.agents:
+        if p.ident in nets:
+            assert all(e.startswith(f"tcp/{nets[p.ident].root_ip}:") for e in p.dial)
+        got = {owner[e] for e in p.dial if e in owner}
+        want = {d for d in plain[p.ident] if not (d in nets and p.ident in nets)}
+        assert got == want, p.ident
+    dials = who_dials(mesh) | {
+        p.ident: {owner[e] for e in p.dial if e in owner} for p in mesh.agents
+    }
+    for a, b in itertools.combinations([f"uav{i}" for i in range(1, 6)], 2):
+        if not (a in nets and b in nets):
+            assert (b in dials[a]) + (a in dials[b]) == 1, (a, b)
+    assert mesh.noise is not None
+    for c in nets:
+        assert mesh.place(c).endpoint in mesh.noise.dial or c not in ("uav1", "uav2", "uav3")
 
 
 def test_moved_gives_a_new_port_and_dials_the_live_peers() -> None:
