@@ -59,8 +59,11 @@ def test_cut_uav_splits_then_converges(tmp_path: Path) -> None:
     # Split brain, the safe failure: alone, the cut-off UAV took the whole area.
     log = next((tmp_path / "logs").glob(f"{mission}-*/uav3.log")).read_text()
     assert "members=uav3\n" in log, log
+    # It loses its peers one by one as their heartbeats and tokens time out, down to 1...
+    assert re.search(r"repartition \d->1 ", log), log
     # ...having heard the whole team before the cut (a later UAV once never linked to it).
-    assert re.search(r"repartition 5->1 ", log), log
+    first = re.search(r"repartition (\d)->", log)
+    assert first is not None and first.group(1) == "5", log
     assert "back=" in log
     assert all(u["alive"] for u in doc["uavs"])
     assert doc["coverage"] == 1.0
