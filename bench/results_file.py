@@ -5,15 +5,45 @@ from __future__ import annotations
 import json
 import os
 import platform
+import subprocess
+import sys
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 
+def commit() -> str | None:
+    """The commit the code ran at, with "+dirty" if the work tree had changes; None outside git."""
+    root = Path(__file__).resolve().parents[1]
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", *args], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+
+    try:
+        head = git("rev-parse", "HEAD")
+        dirty = git(
+            "status",
+            "--porcelain",
+            "--untracked-files=no",
+            "--",
+            "swarm",
+            "agents",
+            "schemas",
+            "bench",
+        )
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head + ("+dirty" if dirty else "")
+
+
 def stamp() -> dict[str, Any]:
-    """When and on what the figures were measured."""
+    """When, on what, at which commit and with which arguments the figures were measured."""
     return {
         "when": datetime.now(UTC).isoformat(timespec="seconds"),
+        "commit": commit(),
+        "argv": sys.argv[1:],
         "machine": {
             "cpus": os.cpu_count(),
             "python": platform.python_version(),
