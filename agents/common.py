@@ -42,6 +42,7 @@ def add_common_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--connect", action="append", default=[], help="Zenoh locator to dial")
     ap.add_argument("--lease", type=float, default=None, help="link lease, s (default: scenario)")
     ap.add_argument("--parent", type=int, default=0, help="exit when this process is gone")
+    ap.add_argument("--zid", default=None, help="Zenoh id, hex (default: random)")
     ap.add_argument(
         "--tls",
         type=Path,
@@ -73,6 +74,7 @@ class AgentContext:
     # The time scale until a Start says otherwise: after that only the Clock holds it.
     time_scale: float
     tls: Path | None = None
+    zid: str | None = None
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> AgentContext:
@@ -90,11 +92,12 @@ class AgentContext:
             epoch=args.epoch,
             time_scale=args.time_scale or sc.time_scale,
             tls=args.tls,
+            zid=args.zid,
         )
 
     def open(self) -> Node:
         if self.tls is None:
-            return Node(make_config(self.listen, self.connect, lease_s=self.lease))
+            return Node(make_config(self.listen, self.connect, lease_s=self.lease, zid=self.zid))
         from agents import secure  # only --secure runs need cryptography loaded
 
         files = secure.TlsFiles.in_dir(self.tls, self.ident)
@@ -105,6 +108,7 @@ class AgentContext:
                 lease_s=self.lease,
                 tls=secure.tls_settings(files),
                 access_control=secure.acl(self.scenario, self.keys),
+                zid=self.zid,
             )
         )
 

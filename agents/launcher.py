@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import sys
 import threading
 import time
@@ -101,6 +102,8 @@ class Argv:
             cmd += ["--noise-rate", repr(self.noise_rate), "--seed", str(self.noise_seed)]
         for ep in p.listen_extra:
             cmd += ["--listen", ep]
+        if p.zid:
+            cmd += ["--zid", p.zid]
         return cmd
 
     def base(
@@ -154,6 +157,7 @@ def plan_mesh(
         record=opts.record,
         noise=bool(opts.noise_rate),
         listen=tuple(opts.listen),
+        salt=secrets.randbits(96) | 1,
     )
     order = [ident for ident in topology.placed(agents, mesh) if ident in cut]
     nets = {ident: CutNet.named(k) for k, ident in enumerate(order)}
@@ -289,6 +293,7 @@ class Mission:
             list(self.plan.launcher_listen),
             list(self.plan.launcher_dial),
             lease_s=max(timing(self.sc).link_lease_s, 2.0),
+            zid=self.plan.launcher_zid,
             tls=secure.tls_settings(files[secure.LAUNCHER]) if files else None,
             access_control=secure.acl(self.sc, self.keys) if files else None,
         )

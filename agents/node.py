@@ -50,6 +50,7 @@ def make_config(
     timestamping: bool = True,
     tls: dict[str, Any] | None = None,
     access_control: dict[str, Any] | None = None,
+    zid: str | None = None,
 ) -> zenoh.Config:
     """Build a peer-mode config with explicit endpoints and a short link lease.
 
@@ -61,7 +62,8 @@ def make_config(
     endpoints are retried in the background (fast back-off), so peers may be
     started in any order and a restarted peer is re-dialled. With `tls` (the
     `transport/link/tls` section) only TLS links are allowed; `access_control`
-    is Zenoh's ACL section (see agents/secure.py).
+    is Zenoh's ACL section (see agents/secure.py). `zid` fixes the Zenoh id (hex), which
+    decides the side gossip auto-connects from (see agents/topology.py).
     """
     if lease_s <= 0:
         raise ValueError("lease_s must be > 0")
@@ -98,6 +100,8 @@ def make_config(
         settings["transport/link/protocols"] = ["tls"]
     if access_control is not None:
         settings["access_control"] = access_control
+    if zid is not None:
+        settings["id"] = zid
     for key, value in settings.items():
         conf.insert_json5(key, json.dumps(value))
     return conf

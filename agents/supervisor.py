@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import IO
 
 from agents.netns import CutNet
+from agents.topology import next_generation
 
 STOP_GRACE_S = 3.0
 # Agents started at once, and how long to wait for a wave's tokens before the next.
@@ -170,6 +171,10 @@ class Supervisor:
             p = self.by_id()[ident]
             if "--epoch" not in p.cmd:
                 p.cmd = [*p.cmd, "--epoch", repr(epoch)]
+            if "--zid" in p.cmd:
+                # A new process, a new id in the same place of the dialling order.
+                k = p.cmd.index("--zid") + 1
+                p.cmd[k] = next_generation(p.cmd[k])
             p.start()
             out.append(p)
         return out

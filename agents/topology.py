@@ -8,7 +8,11 @@ re-dials a link dropped by a freeze or a cut (two peers dialling each other at
 once can leave their session split for good). Everyone else dials the last
 DIAL_FANOUT agents placed before it; gossip finds the rest. The recorder dials
 the first DIAL_FANOUT agents, the noise agent the launcher and the first
-DIAL_FANOUT, and the launcher every agent. A cut agent listens on its
+DIAL_FANOUT, and the launcher every agent. Zenoh ids follow the same order
+(`zid_of`): a later agent has the greater id, and gossip auto-connects only from
+the greater id (`greater-zid`), so gossip dials a pair from the side that dials
+it anyway and no pair is ever dialled from both sides at once (zenoh #2806: a
+freeze then left a pair without a link for good). A cut agent listens on its
 namespace address, which its diallers dial, and dials extra listeners that the
 agents it dials open on the veth's root address.
 """
@@ -53,6 +57,27 @@ class MeshOptions:
     noise: bool = False
     # The launcher's own listeners; empty: one on loopback.
     listen: tuple[str, ...] = ()
+    # Keeps this launch's Zenoh ids apart from another mission's on the same network.
+    salt: int = 1
+
+
+def zid_of(position: int, salt: int, generation: int = 0) -> str:
+    """The Zenoh id of the agent at `position` (1-based) in the dialling order.
+
+    Zenoh compares ids as their little-endian bytes, so the position goes in the low
+    bytes: ids sort by position, then generation (a respawn), then the per-launch
+    `salt` that keeps two missions on one network apart.
+    """
+    key = position.to_bytes(2, "big") + generation.to_bytes(2, "big") + salt.to_bytes(12, "big")
+    return format(int.from_bytes(key, "little"), "x")
+
+
+def next_generation(zid: str) -> str:
+    """The same place's id for a restarted process: one generation later, same order."""
+    key = bytearray(int(zid, 16).to_bytes(16, "little"))
+    gen = (int.from_bytes(key[2:4], "big") + 1) % 0x10000
+    key[2:4] = gen.to_bytes(2, "big")
+    return format(int.from_bytes(bytes(key), "little"), "x")
 
 
 @dataclass(frozen=True)
@@ -69,6 +94,8 @@ class Place:
     # For a cut agent: its namespace and the root-side listeners it dials.
     ns: NsAddress | None = None
     root_dial: tuple[str, ...] = ()
+    # Its Zenoh id: greater than the id of every agent it dials (see zid_of).
+    zid: str = ""
 
 
 @dataclass(frozen=True)
@@ -80,6 +107,7 @@ class MeshPlan:
     launcher_dial: tuple[str, ...]
     noise: Place | None
     options: MeshOptions
+    launcher_zid: str = ""
 
     def place(self, ident: str) -> Place:
         return next(p for p in self.agents if p.ident == ident)
@@ -135,7 +163,12 @@ def plan(agents: Sequence[tuple[str, str]], opts: MeshOptions, ports: Ports) -> 
         noise = Place("noise", "noise", f"tcp/{LOOPBACK}:{ports()}", (*listen, *first, *extra))
     places, noise = _isolate(places, noise, opts, ports)
     dial_all = (*(p.endpoint for p in places), *extra)
-    return MeshPlan(tuple(places), listen, dial_all, noise, opts)
+    # The launcher dials everyone and the noise dials the launcher: they come last.
+    places = [replace(p, zid=zid_of(k + 1, opts.salt)) for k, p in enumerate(places)]
+    launcher = zid_of(len(places) + 1, opts.salt)
+    if noise is not None:
+        noise = replace(noise, zid=zid_of(len(places) + 2, opts.salt))
+    return MeshPlan(tuple(places), listen, dial_all, noise, opts, launcher)
 
 
 def _endpoints(proto: str, ports: Ports) -> Callable[[], str]:

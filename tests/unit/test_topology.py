@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import pytest
 
-from agents.topology import DIAL_FANOUT, MeshOptions, MeshPlan, Place, placed, plan
+from agents.topology import DIAL_FANOUT, MeshOptions, MeshPlan, Place, next_generation, placed, plan
 
 
 @dataclass(frozen=True)
@@ -170,9 +170,48 @@ def test_moved_gives_a_new_port_and_dials_the_live_peers() -> None:
     alive = ["tcp/127.0.0.1:1", "tcp/127.0.0.1:2", "tcp/127.0.0.1:3", "tcp/127.0.0.1:4"]
     moved = mesh.moved(p, alive, 9999)
     assert moved == Place(
-        "uav", "uav1", "tcp/127.0.0.1:9999", (*alive[:3], "tcp/10.9.9.9:1"), p.listen_extra
+        "uav",
+        "uav1",
+        "tcp/127.0.0.1:9999",
+        (*alive[:3], "tcp/10.9.9.9:1"),
+        p.listen_extra,
+        zid=p.zid,
     )
     cut = mesh.place("uav3")
     again = mesh.moved(cut, alive, 9998)
     assert again.endpoint == "tcp/10.1.0.2:9998"
     assert again.dial == cut.dial
+
+
+def zkey(zid: str) -> bytes:
+    """How Zenoh orders ids (checked against zenoh 1.10's greater-zid gossip): little-endian."""
+    return int(zid, 16).to_bytes(16, "little")
+
+
+@pytest.mark.parametrize("cut_ids", [(), ("uav3",), ("uav1", "s2")])
+def test_every_dialler_has_the_greater_zenoh_id(cut_ids: tuple[str, ...]) -> None:
+    """Gossip auto-connects from the greater id only: it then dials each pair from the side
+    that dials it anyway, and no pair is ever dialled from both sides."""
+    nets = {c: Ns(f"10.231.{k}.1", f"10.231.{k}.2") for k, c in enumerate(cut_ids)}
+    mesh = make(team(5, 3, 3), MeshOptions(noise=True, cut=nets, salt=12345))
+    owner = {p.endpoint: p for p in mesh.agents}
+    owner |= {e: p for p in mesh.agents for e in p.listen_extra}
+    zids = [p.zid for p in mesh.agents] + [mesh.launcher_zid]
+    assert mesh.noise is not None
+    zids.append(mesh.noise.zid)
+    assert len(set(zids)) == len(zids) and all(z and not z.startswith("0") for z in zids)
+    for p in [*mesh.agents, mesh.noise]:
+        for e in p.dial:
+            if e in owner:
+                assert zkey(p.zid) > zkey(owner[e].zid), (p.ident, owner[e].ident)
+    assert all(zkey(mesh.launcher_zid) > zkey(p.zid) for p in mesh.agents)
+    assert zkey(mesh.noise.zid) > zkey(mesh.launcher_zid)
+
+
+def test_a_restarted_process_keeps_its_place_in_the_order() -> None:
+    mesh = make(team(3), MeshOptions(salt=7))
+    a, b, c = (p.zid for p in mesh.agents[:3])
+    again = next_generation(b)
+    assert again != b
+    assert zkey(a) < zkey(b) < zkey(again) < zkey(c)
+    assert next_generation(again) != again
