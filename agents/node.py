@@ -80,9 +80,13 @@ def make_config(
         },
         "listen/endpoints": list(listen),
         "connect/endpoints": list(connect),
+        # A restarted peer is re-dialled within a quarter second of listening again: it
+        # dials nobody that dials it, so until then it cannot reach (say) the recorder, and
+        # what it says on joining (its rejoin Event) would be lost. A refused dial on
+        # loopback costs next to nothing.
         "connect/retry": {
             "period_init_ms": 100,
-            "period_max_ms": 1000,
+            "period_max_ms": 250,
             "period_increase_factor": 2,
         },
         # No "routing/peer" linkstate: zenoh 1.10 ignores it (peers never relay; gossip makes
