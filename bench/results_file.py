@@ -13,7 +13,7 @@ from typing import Any
 
 
 def commit() -> str | None:
-    """The commit the code ran at, with "+dirty" if the work tree had changes; None outside git."""
+    """The commit the code ran at, "+dirty" if its code had changes (results do not count)."""
     root = Path(__file__).resolve().parents[1]
 
     def git(*args: str) -> str:
@@ -23,16 +23,8 @@ def commit() -> str | None:
 
     try:
         head = git("rev-parse", "HEAD")
-        dirty = git(
-            "status",
-            "--porcelain",
-            "--untracked-files=no",
-            "--",
-            "swarm",
-            "agents",
-            "schemas",
-            "bench",
-        )
+        code = ("swarm", "agents", "schemas", "bench", ":(exclude)bench/results")
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", *code)
     except (OSError, subprocess.CalledProcessError):
         return None
     return head + ("+dirty" if dirty else "")
