@@ -22,7 +22,6 @@ from agents.common import (
 from schemas.messages import Alert, Detection
 from swarm import codec
 from swarm.peer import PeerTiming, UavPeer
-from swarm.uav import UavConfig
 
 
 def main(ctx: AgentContext, stop: threading.Event) -> int:
@@ -40,9 +39,8 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         if not clock.wait_ready(stop) or clock.epoch is None:
             return 0 if stop.is_set() else 1
-        roster = frozenset(u.id for u in sc.uavs)
-        cfg = UavConfig.from_scenario(sc, ctx.ident)
-        peer = UavPeer(cfg, roster, PeerTiming.for_scenario(sc), clock.epoch, time.time())
+        timing = PeerTiming.for_scenario(sc)
+        peer = UavPeer.for_scenario(sc, ctx.ident, timing, clock.epoch, time.time())
 
         def on_token(key: str, up: bool) -> None:
             with lock:
@@ -75,5 +73,6 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
 
         run_loop(stop, clock, ctx.rate, ctx.parent, tick, inbox.wake)
         with lock:
-            publish(node, k, peer.flush())
+            last = peer.flush()
+        publish(node, k, last)
     return 0

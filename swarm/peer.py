@@ -78,6 +78,15 @@ class UavPeer:
         self._next = {"pose": -math.inf, "beat": -math.inf, "cov": -math.inf}
         self._next["resend"] = self.wall0 + self.timing.coverage_resend_s
 
+    @classmethod
+    def for_scenario(
+        cls, scenario: Scenario, uid: str, timing: PeerTiming, epoch_wall: float, wall0: float
+    ) -> UavPeer:
+        """The peer of UAV `uid` of a scenario, created at `wall0` (mission t = 0 at epoch)."""
+        roster = frozenset(u.id for u in scenario.uavs)
+        cfg = sm.UavConfig.from_scenario(scenario, uid)
+        return cls(cfg, roster, timing, epoch_wall, wall0)
+
     @property
     def joined(self) -> bool:
         return self.state is not None
@@ -161,24 +170,24 @@ class UavPeer:
         assert s is not None
         out: list[Message] = []
         tm = self.timing
-        if self._due("pose", wall, tm.pose_period_s):
+        # Pose and heartbeat count a hair early: ticks land just before the period as
+        # often as just after.
+        if self._due("pose", wall, tm.pose_period_s, 0.99):
             out.append(sm.pose(s, t))
-        if self._due("beat", wall, tm.heartbeat_period_s):
+        if self._due("beat", wall, tm.heartbeat_period_s, 0.99):
             self._seq += 1
             out.append(sm.heartbeat(s, t, self._seq))
-        if wall >= self._next["resend"]:
-            self._next["resend"] = wall + tm.coverage_resend_s
+        if self._due("resend", wall, tm.coverage_resend_s):
             self._resend()
-        if wall >= self._next["cov"]:
-            self._next["cov"] = wall + tm.coverage_period_s
+        if self._due("cov", wall, tm.coverage_period_s):
             out += self.flush(t)
         return out
 
-    def _due(self, what: str, wall: float, period: float) -> bool:
-        # A hair early counts: ticks land just before the period as often as just after.
+    def _due(self, what: str, wall: float, period: float, early: float = 1.0) -> bool:
+        """Whether `what` is due at `wall`, and if so when it is next; a period of inf: never."""
         if wall < self._next[what] or period == math.inf:
             return False
-        self._next[what] = wall + period * 0.99
+        self._next[what] = wall + period * early
         return True
 
     def flush(self, t: float | None = None) -> list[Message]:

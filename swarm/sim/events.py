@@ -193,12 +193,8 @@ def run(
     env = scenario.environment
     t_max = scenario.timeout if t_max is None else t_max
     paths = {v.id: survivor_sm.track(v, env.width, env.height) for v in scenario.survivors}
-    roster = frozenset(u.id for u in scenario.uavs)
     timing = mc_timing()
-    peers = {
-        u.id: UavPeer(uav_sm.UavConfig.from_scenario(scenario, u.id), roster, timing, 0.0, 0.0)
-        for u in scenario.uavs
-    }
+    peers = {u.id: UavPeer.for_scenario(scenario, u.id, timing, 0.0, 0.0) for u in scenario.uavs}
     trial = Trial(0.0, "timeout", {}, {}, {})
     eng = _Engine(
         scenario, t_max, timer, lazy, trial, paths, _observers(scenario, paths, t_max), peers

@@ -72,8 +72,6 @@ class _Team:
             since = self.fired.get(k)
             if f.agent != uid or since is None:
                 continue
-            if f.kind == "kill" and uid not in self.respawn_at and uid not in self.peers:
-                return "dead", since
             if f.kind in ("freeze", "cut") and since <= wall < since + f.duration:
                 return ("frozen" if f.kind == "freeze" else "cut"), since
         return ("dead", 0.0) if uid not in self.peers else ("up", 0.0)
@@ -92,10 +90,7 @@ class _Team:
         for uid, when in list(self.respawn_at.items()):
             if wall >= when:
                 del self.respawn_at[uid]
-                self.peers[uid] = _peer(self.scenario, uid, self.timing, wall)
-
-    def hears(self, uid: str, wall: float) -> bool:
-        return self.status(uid, wall)[0] == "up"
+                self.peers[uid] = UavPeer.for_scenario(self.scenario, uid, self.timing, 0.0, wall)
 
     def tokens(self, wall: float) -> None:
         """Tell each running peer of the tokens it can see change."""
@@ -144,7 +139,7 @@ def run(
     extra = [Fault(kind="kill", agent=u, t=tk) for u, tk in (kills or {}).items()]
     team = _Team(
         scenario,
-        {u.id: _peer(scenario, u.id, peer_timing, 0.0) for u in scenario.uavs},
+        {u.id: UavPeer.for_scenario(scenario, u.id, peer_timing, 0.0, 0.0) for u in scenario.uavs},
         sorted([*scenario.faults, *faults, *extra], key=lambda f: f.t),
         timing(scenario).link_lease_s,
         peer_timing,
@@ -177,34 +172,36 @@ def run(
         team.fire(t_next, wall)
         team.tokens(wall)
         for uid in sorted(team.peers):
-            out = _step(team, uid, wall, t_next, inbox)
-            cut = team.status(uid, wall)[0] == "cut"
-            for m in out:
+            state = team.status(uid, wall)[0]
+            for m in _step(team, uid, state, wall, t_next, inbox):
                 _record(res, m)  # a cut UAV's own log still has it
-                if not cut:
+                if state != "cut":
                     bus.publish(t_next, m)
         t = res.t_end = t_next
-        res.uavs.update({u: p.state for u, p in team.peers.items() if p.state is not None})
         reason = outcome.end_reason(t, t_max, team.peers)
         if reason is not None:
             res.end_reason = reason
             break
+    # States change in place; only a respawn brings a new one. A killed UAV's stays.
+    res.uavs.update({u: p.state for u, p in team.peers.items() if p.state is not None})
     res.alerted = {sid: a.t_seen for sid, a in outcome.alerts.items()}
     return res
 
 
-def _step(team: _Team, uid: str, wall: float, t: float, inbox: list[Message]) -> list[Message]:
-    """One peer's turn: join (a respawn asks the peers it can reach), or hear and tick.
-
-    What a cut UAV says reaches nobody; the caller keeps it off the bus.
+def _step(
+    team: _Team, uid: str, state: str, wall: float, t: float, inbox: list[Message]
+) -> list[Message]:
+    """One peer's turn in `state` (its `_Team.status`): join (a respawn asks the peers it
+    can reach), or hear and tick. What a cut UAV says reaches nobody; the caller keeps it
+    off the bus.
     """
     peer = team.peers[uid]
-    state = team.status(uid, wall)[0]
     if state == "frozen":
         return []
     cut = state == "cut"
     if not peer.joined:
-        reach = [] if cut else [u for u in team.peers if u != uid and team.hears(u, wall)]
+        up = [u for u in team.peers if u != uid and team.status(u, wall)[0] == "up"]
+        reach = [] if cut else up
         known = [s for u in reach if (s := team.peers[u].mission_state()) is not None]
         return peer.join(wall, t, [uid, *reach], known) or []
     if not cut:  # nothing from a frozen, cut or dead UAV is on the bus
@@ -218,11 +215,6 @@ def _record(res: SimResult, m: Message) -> None:
     res.outcome.take(m)
     if isinstance(m, Event):
         res.events.append(m)
-
-
-def _peer(scenario: Scenario, uid: str, timing: PeerTiming, wall: float) -> UavPeer:
-    roster = frozenset(u.id for u in scenario.uavs)
-    return UavPeer(uav_sm.UavConfig.from_scenario(scenario, uid), roster, timing, 0.0, wall)
 
 
 def sim_timing(scenario: Scenario) -> PeerTiming:
