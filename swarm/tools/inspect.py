@@ -106,9 +106,8 @@ def events(rec: Recording) -> list[dict[str, Any]]:
 def outcome(rec: Recording) -> Outcome:
     """The mission-outcome reducer fed the recording's messages in file order."""
     out = Outcome(rec.scenario())
-    for r in rec.records:
-        if r.message is not None and not isinstance(r.message, dict):
-            out.take(r.message)
+    for _, msg in rec.bus():
+        out.take(msg)
     return out
 
 

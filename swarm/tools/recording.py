@@ -67,6 +67,12 @@ class Recording:
             if kind is None or isinstance(r.message, kind):
                 yield r
 
+    def bus(self) -> Iterator[tuple[str, Message]]:
+        """(key, message) of every decoded bus message in file order (no /scene, no junk)."""
+        for r in self.records:
+            if r.message is not None and not isinstance(r.message, dict):
+                yield r.topic, r.message
+
 
 def read(stream: IO[bytes]) -> Recording:
     """Read a recording sequentially. A file cut short (a killed recorder) yields what it holds,

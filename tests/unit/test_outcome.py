@@ -307,9 +307,8 @@ def test_a_real_mission_gives_the_same_survivors_everywhere(
 ) -> None:
     """Reducer, `swarm inspect --json` and the sim's own result agree on every survivor."""
     out = Outcome(SCENARIO)
-    for r in sim.rec.records:
-        if r.message is not None and not isinstance(r.message, dict):
-            out.take(r.message)
+    for _, msg in sim.rec.bus():
+        out.take(msg)
     path = tmp_path / "sim.mcap"
     with path.open("wb") as f:
         w = RecordingWriter(f)
@@ -346,15 +345,12 @@ def rnd(v: float | None) -> float | None:
     return None if v is None else round(v, 3)
 
 
-def test_four_users_of_one_recorded_mission_agree(
-    sim: SimRecording, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_four_users_of_one_recorded_mission_agree(sim: SimRecording) -> None:
     """The launch summary, `swarm inspect`, the tick engine and the event engine: one outcome."""
     tracker = Tracker(SCENARIO)
     # The launcher hears messages in arrival order, which the recording keeps.
-    for r in sim.rec.records:
-        if r.message is not None and not isinstance(r.message, dict):
-            tracker.take(r.topic, r.message)
+    for key, msg in sim.rec.bus():
+        tracker.take(key, msg)
     tracker.t = sim.result.t_end
     doc = summary(
         tracker, Path("paper_5uav.toml"), "paper_5uav", 10.0, 1.0, "all_found", set(), None
