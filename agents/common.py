@@ -8,6 +8,7 @@ sim time t = (wall - epoch) * time_scale.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import threading
@@ -16,19 +17,20 @@ from collections import Counter, deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
-from agents.node import Node, make_config
+from agents.node import Mode, Node, make_config
 from schemas.messages import Dropped, Event, Message, MissionState, Start
 from schemas.scenario import Scenario
 from swarm import codec
-from swarm.keys import Keys
+from swarm.keys import BY_KIND, Keys
 from swarm.scenario import parse, timing
 from swarm.validate import Limits, Rejected, Validator
 
 # A Start whose epoch is this far from our wall clock is junk or a replay from another day.
 START_SKEW_S = 3600.0
 REPORT_PERIOD = 1.0
+LINGER_S = 3.0
 
 
 def add_common_args(ap: argparse.ArgumentParser) -> None:
@@ -65,6 +67,8 @@ class AgentContext:
     scenario: Scenario
     keys: Keys
     ident: str
+    # router, uav, survivor, observer, recorder or noise
+    kind: str
     listen: list[str]
     connect: list[str]
     lease: float
@@ -84,6 +88,7 @@ class AgentContext:
             scenario=sc,
             keys=Keys(mission),
             ident=args.id,
+            kind=args.kind,
             listen=list(args.listen),
             connect=list(args.connect),
             lease=args.lease if args.lease is not None else timing(sc).link_lease_s,
@@ -96,21 +101,27 @@ class AgentContext:
         )
 
     def open(self) -> Node:
-        if self.tls is None:
-            return Node(make_config(self.listen, self.connect, lease_s=self.lease, zid=self.zid))
-        from agents import secure  # only --secure runs need cryptography loaded
+        """A router session for a router, a client of the routers for everyone else."""
+        mode: Mode = "router" if self.kind == "router" else "client"
+        tls: dict[str, Any] | None = None
+        acl: dict[str, Any] | None = None
+        if self.tls is not None:
+            from agents import secure  # only --secure runs need cryptography loaded
 
-        files = secure.TlsFiles.in_dir(self.tls, self.ident)
-        return Node(
-            make_config(
-                self.listen,
-                self.connect,
-                lease_s=self.lease,
-                tls=secure.tls_settings(files),
-                access_control=secure.acl(self.scenario, self.keys),
-                zid=self.zid,
-            )
+            tls = secure.tls_settings(secure.TlsFiles.in_dir(self.tls, self.ident))
+            # The routers are every client's first hop: access control lives there.
+            if mode == "router":
+                acl = secure.acl(self.scenario, self.keys)
+        config = make_config(
+            self.listen,
+            self.connect,
+            lease_s=self.lease,
+            mode=mode,
+            tls=tls,
+            access_control=acl,
+            zid=self.zid,
         )
+        return Node(config)
 
 
 @dataclass
@@ -189,9 +200,10 @@ class Inbox:
 class Clock:
     """Mission time from the wall clock: the one place agents read time."""
 
-    def __init__(self, epoch: float | None, time_scale: float) -> None:
+    def __init__(self, epoch: float | None, time_scale: float, t_end: float = math.inf) -> None:
         self.epoch = epoch
         self.time_scale = time_scale
+        self.t_end = t_end
         self._ready = threading.Event()
         if epoch is not None:
             self._ready.set()
@@ -204,6 +216,8 @@ class Clock:
             self.epoch = msg.epoch
             self.time_scale = msg.time_scale
             self._ready.set()
+        if msg.t_end is not None:
+            self.t_end = msg.t_end
         return True
 
     def wait_ready(self, stop: threading.Event, timeout: float = 120.0) -> bool:
@@ -275,12 +289,43 @@ def parent_gone(parent: int) -> bool:
     return parent > 0 and os.getppid() != parent
 
 
+def orphan_done(parent: int, clock: Clock, linger_s: float = 0.0) -> bool:
+    """Whether an agent whose launcher is gone should stop now.
+
+    Before the mission starts there is nothing to finish: stop. Once it runs,
+    carry on to its end (the Start's `t_end`), plus `linger_s` wall seconds for
+    routers and the recorder, so losing the launcher loses nothing.
+    """
+    if not parent_gone(parent):
+        return False
+    if clock.epoch is None:
+        return True
+    return clock.now() >= clock.t_end + linger_s * clock.time_scale
+
+
+def linger(ctx: AgentContext) -> float:
+    """Wall seconds an orphan outlives the mission's end: routers and the recorder hear
+    the others' last words."""
+    return LINGER_S if ctx.kind in ("router", "recorder") else 0.0
+
+
 def publish(node: Node, keys: Keys, msgs: Iterable[Message], log: TextIO = sys.stderr) -> None:
-    """Publish each message on its key; Events also go to the agent's log."""
+    """Publish each message on its key (durable topics cached, see `swarm.keys.TOPICS`);
+    Events also go to the agent's log."""
     for m in msgs:
         if isinstance(m, Event):
             print(f"t={m.t:.1f} {m.kind} {m.detail}", file=log, flush=True)
-        node.publish(keys.for_message(m), codec.encode(m))
+        key = keys.for_message(m)
+        node.publish(key, codec.encode(m), cache=keys.cache_of(key))
+
+
+def subscribe(
+    node: Node, keys: Keys, kinds: Iterable[str], handler: Callable[[str, bytes], None]
+) -> None:
+    """Subscribe `handler` to each topic from every sender; durable topics get history
+    and recovery, so nothing published before our link came up is missed."""
+    for kind in kinds:
+        node.subscribe(keys.pattern(kind), handler, durable=BY_KIND[kind].durable)
 
 
 def ask_team(
@@ -314,7 +359,7 @@ def run_loop(
         stop.wait(wait)
     next_wall = time.monotonic()
     while not stop.is_set():
-        if parent_gone(parent):
+        if orphan_done(parent, clock):
             break
         tick(max(clock.now(), 0.0))
         now = time.monotonic()

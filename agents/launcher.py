@@ -1,9 +1,11 @@
 """`swarm launch`: start every agent of a scenario as its own process, watch, stop, summarise.
 
-The launcher is one more Zenoh peer. It dials the agents but no agent needs
-it: the agents dial each other, so the mesh survives the death of any one
-process, the launcher's included. It hands out the mission clock (a Start
-message with the epoch) once every agent's liveliness token is up.
+It starts the mission's Zenoh routers first, then every agent as a client of
+them, and is one more client itself. No agent needs it once the mission runs:
+an agent whose launcher is gone carries on to the mission's end, so the
+mission survives the death of any one process, a router's or the launcher's
+included. It hands out the mission clock (a Start message with the epoch)
+once every agent's liveliness token is up.
 
 This module only wires the parts: `agents.topology` plans the mesh,
 `agents.supervisor` runs the processes, `agents.faults` injects the faults,
@@ -14,7 +16,7 @@ from __future__ import annotations
 
 import json
 import os
-import secrets
+import socket
 import sys
 import threading
 import time
@@ -27,7 +29,7 @@ from typing import Any, TextIO
 import msgspec
 
 from agents import secure, topology
-from agents.common import Clock, Inbox
+from agents.common import Clock, Inbox, subscribe
 from agents.faults import Convergence, Injector
 from agents.netns import CutNet
 from agents.node import Node, free_port, make_config
@@ -55,9 +57,9 @@ class LaunchOptions:
     out_dir: Path = Path("recordings")
     timeout: float | None = None
     summary_path: Path | None = None
-    # The launcher's own listeners (default: one on loopback).
+    # More listeners for the first router, for agents started on other hosts.
     listen: tuple[str, ...] = ()
-    # Extra endpoints every agent dials: a router or remote peer.
+    # Remote routers our routers link to as well.
     connect: tuple[str, ...] = ()
     # Agents started elsewhere: wait for them instead of starting them.
     external: tuple[str, ...] = ()
@@ -93,30 +95,21 @@ class Argv:
     noise_seed: int
 
     def of(self, p: Place) -> list[str]:
+        cmd = [sys.executable, "-m", "swarm.cli", "agent", p.kind]
+        cmd += ["--scenario", str(self.scenario_path), "--id", p.ident, "--mission", self.mission]
+        cmd += ["--time-scale", repr(self.time_scale)]
+        cmd += ["--parent", str(os.getpid()), "--lease", repr(self.lease)]
+        for ep in p.listen:
+            cmd += ["--listen", ep]
+        for ep in p.dial:
+            cmd += ["--connect", ep]
         # The noise agent never gets a certificate: with --secure it is refused.
-        tls = None if p.kind == "noise" else self.tls
-        cmd = self.base(p.kind, p.ident, p.endpoint, list(p.dial), tls)
+        if self.tls is not None and p.kind != "noise":
+            cmd += ["--tls", str(self.tls)]
         if p.kind == "recorder":
             cmd += ["--out", str(self.recording)]
         elif p.kind == "noise":
             cmd += ["--noise-rate", repr(self.noise_rate), "--seed", str(self.noise_seed)]
-        for ep in p.listen_extra:
-            cmd += ["--listen", ep]
-        if p.zid:
-            cmd += ["--zid", p.zid]
-        return cmd
-
-    def base(
-        self, kind: str, ident: str, listen: str, connect: list[str], tls: Path | None
-    ) -> list[str]:
-        cmd = [sys.executable, "-m", "swarm.cli", "agent", kind]
-        cmd += ["--scenario", str(self.scenario_path), "--id", ident, "--mission", self.mission]
-        cmd += ["--time-scale", repr(self.time_scale), "--listen", listen]
-        cmd += ["--parent", str(os.getpid()), "--lease", repr(self.lease)]
-        for c in connect:
-            cmd += ["--connect", c]
-        if tls is not None:
-            cmd += ["--tls", str(tls)]
         return cmd
 
 
@@ -148,7 +141,7 @@ def run(
 def plan_mesh(
     scenario: Scenario, opts: LaunchOptions, cut: set[str]
 ) -> tuple[MeshPlan, dict[str, CutNet]]:
-    """The mesh, and the (not yet made) namespace of each agent in `cut`."""
+    """The routers and clients, and the (not yet made) namespace of each agent in `cut`."""
     agents = topology.roster(scenario)
     mesh = MeshOptions(
         proto="tls" if opts.secure else "tcp",
@@ -157,7 +150,6 @@ def plan_mesh(
         record=opts.record,
         noise=bool(opts.noise_rate),
         listen=tuple(opts.listen),
-        salt=secrets.randbits(96) | 1,
     )
     order = [ident for ident in topology.placed(agents, mesh) if ident in cut]
     nets = {ident: CutNet.named(k) for k, ident in enumerate(order)}
@@ -188,7 +180,6 @@ class Mission:
         self.recording = opts.out_dir / f"{self.name}-{stamp}.mcap" if opts.record else None
         faults = [*scenario.faults, *opts.faults]
         self.plan, self.nets = plan_mesh(scenario, opts, _cut(faults))
-        self.places = {p.ident: p for p in self.plan.agents}
         seed = scenario.seed if opts.noise_seed is None else opts.noise_seed
         lease = timing(scenario).link_lease_s
         self.argv = Argv(
@@ -205,9 +196,8 @@ class Mission:
         self.tracker = Tracker(scenario)
         respawn = {u.id: u.respawn_delay for u in scenario.uavs if u.respawn}
         self.sup = Supervisor(
-            [self._proc(p) for p in self.plan.agents],
+            [self._proc(p) for p in (*self.plan.routers, *self.plan.agents)],
             tokens=lambda: self.tokens,
-            rebuild=self._rebuild,
             stop=self.stop,
             respawn_delay=respawn,
         )
@@ -230,23 +220,46 @@ class Mission:
         self.code = 0
         self.reason_line = ""
         self.alive_at_end: set[str] = set()
+        self._node: Node | None = None
 
     def _proc(self, p: Place) -> AgentProc:
         net = self.nets.get(p.ident)
         cmd = self.argv.of(p)
         log = self.log_dir / f"{p.ident}.log"
-        return AgentProc(p.kind, p.ident, p.endpoint, net.wrap(cmd) if net else cmd, log, net=net)
+        ep = p.listen[0] if p.listen else ""
+        return AgentProc(p.kind, p.ident, ep, net.wrap(cmd) if net else cmd, log, net=net)
 
-    def _rebuild(self, proc: AgentProc, alive: list[str]) -> None:
-        """A new port for `proc`, which died in set-up; it dials the live peers."""
-        p = self.plan.moved(self.places[proc.ident], alive, self.opts.ports())
-        self.places[p.ident] = p
-        proc.endpoint = p.endpoint
-        proc.cmd = self._proc(p).cmd
+    def _routers(self) -> list[AgentProc]:
+        return [p for p in self.sup.procs if p.kind == "router"]
+
+    def _start_routers(self) -> None:
+        """Start the routers and wait until each listens. One that dies first (its port was
+        taken) moves to a new port: nobody else has started, so every command is redone."""
+        routers = self._routers()
+        for r in routers:
+            r.start()
+        deadline = time.monotonic() + SETUP_TIMEOUT_S
+        while not all(r.alive() and _listening(r.endpoint) for r in routers):
+            for r in routers:
+                if not r.alive():
+                    if r.restarts >= self.sup.setup_restarts:
+                        raise LaunchError(f"router {r.ident} exited in set-up (see {r.log_path})")
+                    r.restarts += 1
+                    self.plan = topology.moved(self.plan, r.ident, self.opts.ports())
+                    for q in self.sup.procs:
+                        q.endpoint = self._proc(self.plan.place(q.ident)).endpoint
+                        q.cmd = self._proc(self.plan.place(q.ident)).cmd
+                    r.start()
+            if self.stop.is_set():
+                return
+            if time.monotonic() > deadline:
+                raise LaunchError(f"routers not listening after {SETUP_TIMEOUT_S:.0f}s")
+            time.sleep(0.05)
 
     def _event(self, t: float, kind: EventKind, detail: str) -> None:
         ev = Event(agent="launcher", t=max(t, 0.0), kind=kind, detail=detail)
-        self.node.publish(self.keys.event("launcher"), codec.encode(ev))
+        key = self.keys.event("launcher")
+        self.node.publish(key, codec.encode(ev), cache=self.keys.cache_of(key))
 
     def run(self) -> Result:
         """Set up, run until the mission ends, stop everything, summarise."""
@@ -254,8 +267,9 @@ class Mission:
             net.make()
         files = self._pki()
         self.wall0 = time.monotonic()
-        self.node = self._open_node(files)
         try:
+            self._start_routers()
+            self._node = self._open_node(files)
             self._listen()
             self._setup()
             self._loop()
@@ -270,9 +284,16 @@ class Mission:
             self._shutdown()
         return self._finish()
 
+    @property
+    def node(self) -> Node:
+        """The launcher's own client session (open once the routers listen)."""
+        assert self._node is not None
+        return self._node
+
     def _ids(self) -> list[str]:
         """Every agent of the mission, external ones included."""
-        ids = [ident for _, ident in topology.roster(self.sc)]
+        ids = [r.ident for r in self.plan.routers]
+        ids += [ident for _, ident in topology.roster(self.sc)]
         return [*ids, "recorder"] if self.opts.record else ids
 
     def _pki(self) -> dict[str, secure.TlsFiles]:
@@ -290,19 +311,16 @@ class Mission:
 
     def _open_node(self, files: dict[str, secure.TlsFiles]) -> Node:
         config = make_config(
-            list(self.plan.launcher_listen),
+            [],
             list(self.plan.launcher_dial),
             lease_s=max(timing(self.sc).link_lease_s, 2.0),
-            zid=self.plan.launcher_zid,
             tls=secure.tls_settings(files[secure.LAUNCHER]) if files else None,
-            access_control=secure.acl(self.sc, self.keys) if files else None,
         )
         return Node(config)
 
     def _listen(self) -> None:
         heard = ("heartbeat", "detection", "partition", "coverage", "alert", "event", "dropped")
-        for expr in self.keys.patterns(*heard):
-            self.node.subscribe(expr, self.inbox.push)
+        subscribe(self.node, self.keys, heard, self.inbox.push)
 
         def on_alive(key: str, up: bool) -> None:
             ident = key.rsplit("/", 1)[-1]
@@ -328,7 +346,7 @@ class Mission:
     def _loop(self) -> None:
         """Hand out the clock and follow the mission until it ends or we are stopped."""
         epoch = time.time() + 0.3
-        start = Start(t=0.0, epoch=epoch, time_scale=self.ts)
+        start = Start(t=0.0, epoch=epoch, time_scale=self.ts, t_end=self.t_max)
         self.started.on_start(start)
         last_start = 0.0
         while not self.stop.is_set():
@@ -395,6 +413,11 @@ class Mission:
         if dead.kind == "noise":
             dead.expected_exit = True
             self.reason_line = f"the noise agent died (see {dead.log_path})"
+        elif dead.kind == "router":
+            # Its clients fail over to the other routers: go on, and say so at the end.
+            dead.expected_exit = True
+            self.reason_line = f"router {dead.ident} died unexpectedly (see {dead.log_path})"
+            print(f"{dead.ident} died: its clients fail over to the other routers", file=self.out)
         elif dead.kind == "recorder":
             # The swarm does not need the recorder: go on, and say so at the end.
             dead.expected_exit = True
@@ -421,10 +444,13 @@ class Mission:
         self.sup.stop_agents()
         for net in self.nets.values():
             net.delete()
-        time.sleep(0.2)  # what the agents flushed on their way out (their last coverage)
-        self._take_rest()
+        if self._node is not None:
+            time.sleep(0.2)  # what the agents flushed on their way out (their last coverage)
+            self._take_rest()
         self.sup.stop_recorder()
-        self.node.close(timeout_s=2.0)
+        if self._node is not None:
+            self._node.close(timeout_s=2.0)
+        self.sup.stop_routers()
 
     def _finish(self) -> Result:
         """Print (and write) the summary; the exit code."""
@@ -462,6 +488,16 @@ class Mission:
         doc["noise"] = noise_report(self.noise.log_path) if self.noise is not None else None
         doc["convergence"] = self.conv.summary()
         return doc
+
+
+def _listening(endpoint: str) -> bool:
+    """Whether something accepts TCP connections at a `proto/host:port` endpoint."""
+    host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
+    try:
+        with socket.create_connection((host, int(port)), timeout=0.2):
+            return True
+    except OSError:
+        return False
 
 
 def _cut(faults: list[Fault]) -> set[str]:

@@ -20,9 +20,10 @@ import socket
 import threading
 from collections.abc import Callable
 from types import FrameType, TracebackType
-from typing import Any
+from typing import Any, Literal
 
 import zenoh
+import zenoh.ext
 
 __all__ = [
     "ErrorHook",
@@ -31,6 +32,7 @@ __all__ = [
     "free_port",
     "install_stop_handlers",
     "make_config",
+    "Mode",
 ]
 
 log = logging.getLogger(__name__)
@@ -40,6 +42,11 @@ log = logging.getLogger(__name__)
 ErrorHook = Callable[[str, BaseException], None]
 
 _KEEP_ALIVES_PER_LEASE = 4
+# An advanced publisher says how far it has got this often, if it published since.
+MISS_HEARTBEAT_S = 0.5
+
+
+Mode = Literal["peer", "client", "router"]
 
 
 def make_config(
@@ -47,52 +54,49 @@ def make_config(
     connect: list[str],
     lease_s: float = 1.0,
     *,
+    mode: Mode = "client",
     timestamping: bool = True,
     tls: dict[str, Any] | None = None,
     access_control: dict[str, Any] | None = None,
     zid: str | None = None,
 ) -> zenoh.Config:
-    """Build a peer-mode config with explicit endpoints and a short link lease.
+    """Build a config with explicit endpoints, no scouting and a short link lease.
 
-    Multicast scouting is disabled (loopback/CI friendly, no accidental
-    cross-talk); gossip scouting stays on so a peer learns the other peers'
-    locators from whoever it is connected to and auto-connects to them.
-    A link is declared dead when nothing was received for ``lease_s``
-    (keep-alives are sent 4 times per lease).  Configured ``connect``
-    endpoints are retried in the background (fast back-off), so peers may be
-    started in any order and a restarted peer is re-dialled. With `tls` (the
-    `transport/link/tls` section) only TLS links are allowed; `access_control`
-    is Zenoh's ACL section (see agents/secure.py). `zid` fixes the Zenoh id (hex), which
-    decides the side gossip auto-connects from (see agents/topology.py).
+    A mission runs routers (`mode="router"`: they listen, dial each other and
+    carry all traffic) and clients (everyone else: they list the routers in
+    `connect` and talk through the first one that answers, failing over to the
+    next). Zenoh peers no longer relay (1.9+), so "peer" is only for tests of
+    two processes. A link is declared dead when nothing was received for
+    ``lease_s`` (keep-alives are sent 4 times per lease): a client's lease is
+    how fast its router expires it when it freezes. Endpoints are re-dialled
+    in the background with a fast back-off, and a client waits for a router
+    rather than failing. With `tls` (the `transport/link/tls` section) only TLS
+    links are allowed; `access_control` is Zenoh's ACL section (see
+    agents/secure.py). `zid` fixes the Zenoh id (hex).
     """
     if lease_s <= 0:
         raise ValueError("lease_s must be > 0")
+    if mode == "client" and listen:
+        raise ValueError("a Zenoh client cannot listen: give it routers to connect to")
     lease_ms = max(1, round(lease_s * 1000))
     conf = zenoh.Config()
     settings: dict[str, Any] = {
-        "mode": "peer",
+        "mode": mode,
         "scouting/multicast/enabled": False,
-        "scouting/gossip/enabled": True,
-        # Only one side of a pair autoconnects: two peers dialling each other at once (after
-        # a freeze, say) could leave the pair without a link for many seconds.
-        "scouting/gossip/autoconnect_strategy": {
-            "peer": {"to_peer": "greater-zid", "to_router": "always"}
-        },
+        # Routers are linked explicitly; nobody dials what gossip tells it.
+        "scouting/gossip/enabled": False,
         "listen/endpoints": list(listen),
         "connect/endpoints": list(connect),
-        # A restarted peer is re-dialled within a quarter second of listening again: it
-        # dials nobody that dials it, so until then it cannot reach (say) the recorder, and
-        # what it says on joining (its rejoin Event) would be lost. A refused dial on
-        # loopback costs next to nothing.
+        # Wait for a router however long set-up takes, and re-dial fast after a drop.
+        "connect/timeout_ms": -1,
+        "connect/exit_on_failure": False,
         "connect/retry": {
             "period_init_ms": 100,
             "period_max_ms": 250,
             "period_increase_factor": 2,
         },
-        # No "routing/peer" linkstate: zenoh 1.10 ignores it (peers never relay; gossip makes
-        # them a clique), and the ACL of --secure relies on that: a receiver's link is the sender.
-        # A handshake with a frozen peer (the kernel still accepts its TCP connection) must
-        # not block re-dialling for zenoh's default 10 s.
+        # A handshake with a frozen process (the kernel still accepts its TCP connection)
+        # must not block re-dialling for zenoh's default 10 s.
         "transport/unicast/open_timeout": max(1000, 2 * lease_ms),
         "transport/unicast/accept_timeout": max(1000, 2 * lease_ms),
         "transport/link/tx/lease": lease_ms,
@@ -247,6 +251,10 @@ class Node:
         """Zenoh ids of the peers this session currently has a transport to."""
         return [str(z) for z in self._session.info.peers_zid()]
 
+    def routers(self) -> list[str]:
+        """Zenoh ids of the routers this session has a transport to (a client: 0 or 1)."""
+        return [str(z) for z in self._session.info.routers_zid()]
+
     # -- internals -------------------------------------------------------
     def _report(self, where: str, exc: BaseException, hook: ErrorHook | None) -> None:
         with self._lock:
@@ -274,8 +282,14 @@ class Node:
             self._entities.append(entity)
 
     # -- pub/sub ---------------------------------------------------------
-    def publish(self, key: str, payload: bytes) -> None:
-        """Put ``payload`` on ``key`` through a cached per-key publisher."""
+    def publish(self, key: str, payload: bytes, *, cache: int = 0) -> None:
+        """Put ``payload`` on ``key`` through a per-key publisher.
+
+        With ``cache`` > 0 it is a zenoh-ext advanced publisher that keeps its last
+        ``cache`` samples for late subscribers and for recovery after a drop (see
+        :meth:`subscribe` with ``durable``); its sequence numbers and sporadic
+        heartbeat let subscribers notice and fetch what they missed.
+        """
         self._check_open()
         pub = self._publishers.get(key)
         if pub is None:
@@ -283,9 +297,22 @@ class Node:
                 self._check_open()
                 pub = self._publishers.get(key)
                 if pub is None:
-                    pub = self._session.declare_publisher(key)
+                    pub = self._declare_publisher(key, cache)
                     self._publishers[key] = pub
         pub.put(payload)
+
+    def _declare_publisher(self, key: str, cache: int) -> Any:
+        if cache <= 0:
+            return self._session.declare_publisher(key)
+        return zenoh.ext.declare_advanced_publisher(
+            self._session,
+            key,
+            cache=zenoh.ext.CacheConfig(cache),
+            sample_miss_detection=zenoh.ext.MissDetectionConfig(
+                heartbeat=None, sporadic_heartbeat=MISS_HEARTBEAT_S
+            ),
+            publisher_detection=True,
+        )
 
     def put(self, key: str, payload: bytes) -> None:
         """One-off put without a cached publisher (for keys used once, such as noise)."""
@@ -297,9 +324,15 @@ class Node:
         key_expr: str,
         handler: Callable[[str, bytes], None],
         *,
+        durable: bool = False,
         on_error: ErrorHook | None = None,
-    ) -> zenoh.Subscriber[None]:
-        """Call ``handler(key, payload)`` for every sample matching ``key_expr``."""
+    ) -> Any:
+        """Call ``handler(key, payload)`` for every sample matching ``key_expr``.
+
+        With ``durable`` it is a zenoh-ext advanced subscriber: it gets what matching
+        advanced publishers cached before it (or they) came up, and fetches samples it
+        missed during a drop.
+        """
         self._check_open()
         where = f"subscribe:{key_expr}"
 
@@ -311,7 +344,16 @@ class Node:
             except Exception as exc:
                 self._report(where, exc, on_error)
 
-        sub = self._session.declare_subscriber(key_expr, _cb)
+        if durable:
+            sub: Any = zenoh.ext.declare_advanced_subscriber(
+                self._session,
+                key_expr,
+                _cb,
+                history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+                recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
+            )
+        else:
+            sub = self._session.declare_subscriber(key_expr, _cb)
         self._track(sub)
         return sub
 

@@ -14,7 +14,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Sequence
 
-from agents.common import AgentContext, Clock, Inbox, follow_start, parent_gone
+from agents.common import AgentContext, Clock, Inbox, follow_start, linger, orphan_done
 from swarm.noise import KINDS, Captured, Noise
 from swarm.validate import Limits
 
@@ -53,7 +53,7 @@ def main(
         node.subscribe(k.all, on_sample)
         wall0 = time.monotonic()
         done = 0
-        while not stop.is_set() and not parent_gone(ctx.parent):
+        while not stop.is_set() and not orphan_done(ctx.parent, clock, linger(ctx)):
             now = time.monotonic()
             elapsed = now - wall0
             if duration is not None and elapsed >= duration:

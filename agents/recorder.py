@@ -14,11 +14,21 @@ import time
 from collections import deque
 from pathlib import Path
 
-from agents.common import AgentContext, Clock, ErrorReporter, Inbox, follow_start, parent_gone
+from agents.common import (
+    AgentContext,
+    Clock,
+    ErrorReporter,
+    Inbox,
+    follow_start,
+    linger,
+    orphan_done,
+    subscribe,
+)
 from agents.recording import RecordingWriter
 from schemas.foxglove import SCENE_SCHEMA, SCENE_TOPIC
 from schemas.messages import Liveliness, Start
 from swarm import codec
+from swarm.keys import TOPICS
 from swarm.scene import SceneBuilder
 from swarm.scene import encode as encode_scene
 
@@ -45,12 +55,17 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
         def on_sample(key: str, payload: bytes) -> None:
             queue.append((key, payload, time.time_ns()))
 
+        def on_best_effort(key: str, payload: bytes) -> None:
+            if not k.cache_of(key):  # durable topics come through their own subscribers
+                queue.append((key, payload, time.time_ns()))
+
         def on_alive(key: str, alive: bool) -> None:
             msg = Liveliness(t=time.time(), key=key, alive=alive)
             queue.append((key, codec.encode(msg), time.time_ns()))
 
         follow_start(node, k, clock, inbox)
-        node.subscribe(k.all, on_sample)
+        node.subscribe(k.all, on_best_effort)
+        subscribe(node, k, [t.kind for t in TOPICS if t.durable], on_sample)
         node.watch_liveliness(k.all_alive, on_alive)
         node.liveliness_token(k.alive("recorder", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
@@ -77,7 +92,7 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
                     inbox.retime(clock.time_scale)
                 scene.take(msg)
 
-        while not stop.is_set() and not parent_gone(ctx.parent):
+        while not stop.is_set() and not orphan_done(ctx.parent, clock, linger(ctx)):
             drain()
             now = time.monotonic()
             t = max(clock.now(), 0.0) if clock.epoch is not None else 0.0

@@ -1,14 +1,14 @@
 """`swarm launch --secure`: a per-mission CA, one certificate per agent, mutual TLS and an ACL.
 
 The launcher makes a fresh CA for each run and signs one certificate per agent
-with the agent id as its common name (keys are written 0600). Every link is TLS
-with client certificates required (`enable_mtls`), so a process without a
-certificate from this CA cannot connect at all. On top of that, each agent
-runs Zenoh access control keyed on the peer's certificate CN: a peer may put
+with the agent id as its common name (keys are written 0600), routers included.
+Every link, client to router and router to router, is TLS with client
+certificates required (`enable_mtls`), so a process without a certificate from
+this CA cannot connect at all. On top of that, each router runs Zenoh access
+control keyed on the certificate CN of the link's other end: a client may put
 only under its own keys (a UAV under `uav/<id>/**`, a survivor under
 `survivor/<id>/**`, ...), so a stolen survivor certificate cannot send alerts.
-Zenoh 1.x peers do not relay for each other (they form a clique by gossip), so
-the CN a receiver checks is always the sender's own.
+Every client's first hop is a router, so the CN checked is always the sender's.
 """
 
 from __future__ import annotations
@@ -25,11 +25,14 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
+from agents.topology import router_ids
 from schemas.scenario import Scenario
 from swarm.keys import Keys
 
 VALID_DAYS = 7
 LAUNCHER = "launcher"
+# CNs the ACL lets route: a mission runs at most this many routers.
+MAX_ROUTERS = 8
 
 
 @dataclass(frozen=True)
@@ -177,13 +180,27 @@ def own_keys(scenario: Scenario, keys: Keys) -> dict[str, list[str]]:
         keys.alive("recorder", "recorder"),
     ]
     out[LAUNCHER] = [keys.event(LAUNCHER), keys.start]
+    # A durable topic's publisher holds a token, answers history queries and says how far
+    # it has got under `<key>/@adv/...`, which `**` does not match.
+    out = {ident: [*exprs, *(f"{e}/@adv/**" for e in exprs)] for ident, exprs in out.items()}
+    # A router forwards what other routers' clients said: those routers checked it.
+    for ident in router_ids(MAX_ROUTERS):
+        out[ident] = [*_mission(keys), keys.alive("router", ident)]
     return out
 
 
+def _mission(keys: Keys) -> list[str]:
+    return [keys.all, keys.all_alive, f"{keys.prefix}/**/@adv/**"]
+
+
 def acl(scenario: Scenario, keys: Keys) -> dict[str, Any]:
-    """Zenoh `access_control`: deny by default; mission CNs may declare and ask anything
-    in the mission, and put, reply and hold tokens only on their own keys."""
-    mission = [keys.all, keys.all_alive]
+    """Zenoh `access_control` for a router: deny by default; mission CNs may declare and ask
+    anything in the mission, and put, reply and hold tokens only on their own keys.
+
+    It runs at the routers, on each client's first hop, keyed on the CN of the
+    client certificate: a client's messages reach others only through a router.
+    """
+    mission = _mission(keys)
     owners = own_keys(scenario, keys)
     rules: list[dict[str, Any]] = [
         {

@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import IO
 
 from agents.netns import CutNet
-from agents.topology import next_generation
 
 STOP_GRACE_S = 3.0
 # Agents started at once, and how long to wait for a wave's tokens before the next.
@@ -98,8 +97,6 @@ class Supervisor:
     procs: list[AgentProc]
     # Ids whose liveliness token is up.
     tokens: Callable[[], set[str]]
-    # Give an agent that died in set-up a new endpoint and command; it gets the live peers.
-    rebuild: Callable[[AgentProc, list[str]], None]
     stop: threading.Event = field(default_factory=threading.Event)
     # Agents that come back after a death, and after how many wall seconds.
     respawn_delay: Mapping[str, float] = field(default_factory=dict)
@@ -115,8 +112,9 @@ class Supervisor:
     def start_waves(self) -> None:
         """Start everyone in waves; dozens of interpreters and handshakes at once starve a
         small machine. A wave ends when its tokens are up, one of it died, or after a while."""
-        for k in range(0, len(self.procs), self.wave):
-            wave = self.procs[k : k + self.wave]
+        waiting = [p for p in self.procs if not p.started()]
+        for k in range(0, len(waiting), self.wave):
+            wave = waiting[k : k + self.wave]
             for p in wave:
                 p.start()
             ids = {p.ident for p in wave}
@@ -145,12 +143,10 @@ class Supervisor:
         return True
 
     def restart(self, p: AgentProc) -> None:
-        """Start `p` again after a set-up death, on a new port: a port taken between choice
-        and bind is the usual cause."""
-        if p.restarts >= self.setup_restarts:
+        """Start `p` again after a set-up death (a client listens on no port of its own)."""
+        if p.restarts >= self.setup_restarts or p.kind == "router":
             raise LaunchError(f"agent {p.ident} exited during set-up (see {p.log_path})")
         p.restarts += 1
-        self.rebuild(p, [q.endpoint for q in self.procs if q is not p and q.alive()])
         p.start()
 
     def add(self, p: AgentProc) -> None:
@@ -162,8 +158,8 @@ class Supervisor:
         self.respawn_at[ident] = when
 
     def respawn_due(self, now: float, epoch: float) -> list[AgentProc]:
-        """Start again, on the endpoint each had (every peer still dials it), the agents whose
-        respawn time has come; they join the mission at `epoch`."""
+        """Start again the agents whose respawn time has come; they join the mission at
+        `epoch`."""
         due = [ident for ident, when in self.respawn_at.items() if now >= when]
         out = []
         for ident in due:
@@ -171,10 +167,6 @@ class Supervisor:
             p = self.by_id()[ident]
             if "--epoch" not in p.cmd:
                 p.cmd = [*p.cmd, "--epoch", repr(epoch)]
-            if "--zid" in p.cmd:
-                # A new process, a new id in the same place of the dialling order.
-                k = p.cmd.index("--zid") + 1
-                p.cmd[k] = next_generation(p.cmd[k])
             p.start()
             out.append(p)
         return out
@@ -213,13 +205,17 @@ class Supervisor:
             procs[i].thaw()
 
     def stop_agents(self) -> None:
-        """Stop all but the recorder, the noise first."""
+        """Stop all but the recorder and the routers, the noise first."""
         stop_all([p for p in self.procs if p.kind == "noise"], self.grace_s)
-        stop_all([p for p in self.procs if p.kind != "recorder"], self.grace_s)
+        stop_all([p for p in self.procs if p.kind not in ("recorder", "router")], self.grace_s)
 
     def stop_recorder(self) -> None:
-        """Last, so that it keeps what the others said on their way out."""
+        """After the agents, so that it keeps what they said on their way out."""
         stop_all([p for p in self.procs if p.kind == "recorder"], self.grace_s)
+
+    def stop_routers(self) -> None:
+        """Last: everyone else speaks through them."""
+        stop_all([p for p in self.procs if p.kind == "router"], self.grace_s)
 
 
 def stop_all(procs: Sequence[AgentProc], grace_s: float = STOP_GRACE_S) -> None:

@@ -18,6 +18,7 @@ from agents.common import (
     follow_start,
     publish,
     run_loop,
+    subscribe,
 )
 from schemas.messages import Alert, Detection
 from swarm import codec
@@ -33,8 +34,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     lock = threading.Lock()
     with ctx.open() as node:
         follow_start(node, k, clock, inbox)
-        for topic in ("truth", "alert", "detection", "coverage", "heartbeat"):
-            node.subscribe(k.pattern(topic), inbox.push)
+        subscribe(node, k, ("truth", "alert", "detection", "coverage", "heartbeat"), inbox.push)
         node.liveliness_token(k.alive("uav", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         if not clock.wait_ready(stop) or clock.epoch is None:
@@ -66,7 +66,9 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 publish(node, k, out)
             for _, msg, received in inbox.drain_stamped():
                 peer.receive(msg, received)
+            linked = bool(node.routers())
             with lock:
+                peer.link(linked, time.time())
                 out = peer.tick(time.time(), t)
             publish(node, k, out)
             errors.tick(t)

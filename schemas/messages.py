@@ -160,6 +160,8 @@ class Start(_Msg, tag="start", frozen=True):
     t: SimTime
     epoch: Annotated[float, Meta(gt=0.0, description="UNIX wall time of sim t = 0")]
     time_scale: Annotated[float, Meta(gt=0.0)]
+    # When the mission ends: agents that outlive the launcher carry on until then.
+    t_end: SimTime | None = None
 
 
 class Liveliness(_Msg, tag="liveliness", frozen=True):

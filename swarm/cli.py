@@ -124,13 +124,21 @@ def _agent(args: argparse.Namespace) -> int:
     from agents.node import install_stop_handlers
 
     if args.id is None:
-        if args.kind not in ("recorder", "noise"):
+        if args.kind not in ("recorder", "noise", "router"):
             raise UsageError(f"agent {args.kind} needs --id")
         args.id = args.kind
     if args.kind == "noise":
         return _noise(args)
+    if args.listen and args.kind != "router":
+        raise UsageError(f"--listen: agent {args.kind} is a Zenoh client; only a router listens")
+    if args.kind == "router" and not (args.listen or args.connect):
+        raise UsageError("agent router needs --listen or --connect")
     stop = install_stop_handlers()
     ctx = AgentContext.from_args(args)
+    if args.kind == "router":
+        from agents import router
+
+        return router.main(ctx, stop)
     if args.kind == "recorder":
         from datetime import UTC, datetime
 
@@ -170,7 +178,7 @@ def _noise(args: argparse.Namespace) -> int:
     if bad:
         raise UsageError(f"--kinds: unknown {', '.join(bad)} (choose from {', '.join(KINDS)})")
     if not args.connect:
-        raise UsageError("agent noise needs --connect (a mission peer to flood)")
+        raise UsageError("agent noise needs --connect (a mission router to flood)")
     stop = install_stop_handlers()
     ctx = AgentContext.from_args(args)
     return noise.main(ctx, stop, args.noise_rate, args.seed, kinds, args.duration)
@@ -447,7 +455,9 @@ def _add_launch(sub: Subparsers) -> None:
 def _add_agent(sub: Subparsers) -> None:
     """The parser of `swarm agent`."""
     ag = sub.add_parser("agent", help="run one agent (what launch starts)")
-    ag.add_argument("kind", choices=["uav", "survivor", "observer", "recorder", "noise"])
+    ag.add_argument(
+        "kind", choices=["router", "uav", "survivor", "observer", "recorder", "noise"]
+    )
     ag.add_argument(
         "--out", help="recorder: the .mcap to write (default recordings/<mission>-<UTC>.mcap)"
     )

@@ -52,6 +52,13 @@ class Topic:
     message: type[Message]
     sender: str | None
     role: Role | None
+    # Mission state that must not be lost: each publisher keeps its last `cache` samples
+    # for late joiners and healed links (zenoh-ext advanced pub/sub); 0: best effort.
+    cache: int = 0
+
+    @property
+    def durable(self) -> bool:
+        return self.cache > 0
 
     @cached_property
     def ident_at(self) -> int | None:
@@ -80,13 +87,15 @@ class Topic:
 TOPICS: tuple[Topic, ...] = (
     Topic("pose", "uav/*/pose", Pose, "uav", "uav"),
     Topic("heartbeat", "uav/*/heartbeat", Heartbeat, "uav", "uav"),
-    Topic("plan", "uav/*/plan", Plan, "uav", "uav"),
-    Topic("partition", "uav/*/partition", Partition, "uav", "uav"),
-    Topic("coverage", "uav/*/coverage", Coverage, "uav", "uav"),
-    Topic("detection", "uav/*/detection", Detection, "uav", "uav"),
+    Topic("plan", "uav/*/plan", Plan, "uav", "uav", cache=2),
+    Topic("partition", "uav/*/partition", Partition, "uav", "uav", cache=2),
+    # Deltas; a UAV also resends all it has covered every few seconds.
+    Topic("coverage", "uav/*/coverage", Coverage, "uav", "uav", cache=16),
+    Topic("detection", "uav/*/detection", Detection, "uav", "uav", cache=64),
     Topic("truth", "survivor/*/truth", SurvivorState, "survivor", "survivor"),
-    Topic("alert", "observer/*/alert", Alert, "observer", "observer"),
-    Topic("event", "event/*", Event, "agent", "agent"),
+    # One alert per survivor per interval: enough for every survivor an observer can see.
+    Topic("alert", "observer/*/alert", Alert, "observer", "observer", cache=64),
+    Topic("event", "event/*", Event, "agent", "agent", cache=32),
     Topic("dropped", "dropped/*", Dropped, "agent", "agent"),
     # A queryable: a UAV serves the mission state it knows here.
     Topic("state", "state/*", MissionState, "uav", "uav"),
@@ -169,6 +178,11 @@ class Keys:
     def pattern(self, kind: str) -> str:
         """The subscription covering topic `kind` from every sender."""
         return self._head + BY_KIND[kind].pattern
+
+    def cache_of(self, key: str) -> int:
+        """How many samples the publisher of `key` caches (0: a best-effort key)."""
+        found = self.lookup(key)
+        return 0 if found is None else found[0].cache
 
     def patterns(self, *kinds: str) -> list[str]:
         """Subscriptions for several topics, in the order given."""

@@ -3,7 +3,12 @@
 A peer is alive while its token exists and its last heartbeat is younger than
 the timeout. Until a peer has been heard at all it gets a grace period from
 our own start, so the mission does not begin by partitioning among one UAV.
-With `timeout=None` tokens alone decide (in-process engines without heartbeats).
+With `timeout=None` tokens alone decide (the routers hold the tokens and
+expire a frozen or cut client after its lease, so no heartbeat is needed to
+notice a death). A token must stay gone for `token_grace` before it counts:
+when a router dies, its clients' tokens vanish and come back through the
+other router milliseconds later. While our own link to the routers is down we
+judge nobody; once it is back, tokens get the grace again from then.
 Pure: the caller supplies every wall time.
 """
 
@@ -28,6 +33,9 @@ class Membership:
     current: frozenset[str] = field(default_factory=frozenset)
     tokens_ignored_until: float = -1e300
     trusted: frozenset[str] = field(default_factory=frozenset)
+    token_grace: float = 0.0
+    link_up: bool = True
+    link_up_at: float = -1e300
 
     def __post_init__(self) -> None:
         if not self.current:
@@ -40,6 +48,12 @@ class Membership:
             if not alive:
                 self.token_gone[peer] = float("inf") if wall is None else wall
 
+    def link(self, up: bool, wall: float) -> None:
+        """Our own link to the routers went down (False) or came back (True) at `wall`."""
+        if up and not self.link_up:
+            self.link_up_at = wall
+        self.link_up = up
+
     def heartbeat(self, peer: str, wall: float) -> None:
         if peer in self.roster:
             prev = self.last_beat.get(peer, -1e300)
@@ -48,19 +62,31 @@ class Membership:
     def is_alive(self, peer: str, wall: float) -> bool:
         if peer == self.me:
             return True
+        if not self.link_up:
+            return peer in self.current
         if self.timeout is None:
-            return self.tokens.get(peer, False)
+            return self.tokens.get(peer, False) or self._flapping(peer, wall)
         beat = self.last_beat.get(peer)
-        # A vanished token means lost at once, unless the peer has been heard since: a
-        # token can go missing on one broken link while its heartbeats still get through.
-        gone = self.tokens.get(peer) is False and (
-            beat is None or beat <= self.token_gone.get(peer, self.started)
+        # A vanished token means lost (after the grace), unless the peer has been heard
+        # since: a token can go missing on one broken link while its heartbeats get through.
+        gone = (
+            self.tokens.get(peer) is False
+            and not self._flapping(peer, wall)
+            and (beat is None or beat <= self.token_gone.get(peer, self.started))
         )
         if gone and not (peer in self.trusted and wall < self.tokens_ignored_until):
             return False
         if beat is None:
             return wall - self.started < self.grace
         return wall - beat <= self.timeout
+
+    def _flapping(self, peer: str, wall: float) -> bool:
+        """A token of a peer we had that vanished less than the grace ago (or since our
+        link came back): it may only be moving to another router."""
+        if peer not in self.current:
+            return False
+        since = max(self.token_gone.get(peer, -1e300), self.link_up_at)
+        return wall - since < self.token_grace
 
     def woke(self, wall: float) -> None:
         """We were frozen or starved: our own links timed out, not the peers. Judge them by

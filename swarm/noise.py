@@ -90,10 +90,14 @@ class Noise:
     def _inside(self) -> tuple[float, float]:
         return (self.rng.uniform(0, self.w), self.rng.uniform(0, self.h))
 
-    def _any(self, t: float, p: tuple[float, float]) -> tuple[str, Message]:
+    def _any(
+        self, t: float, p: tuple[float, float], durable: bool = True
+    ) -> tuple[str, Message]:
+        """A well-formed message of a random kind; `durable=False`: only kinds whose age is
+        checked (a durable topic's history is old by nature, see `swarm.keys.TOPICS`)."""
         r = self.rng
         u, v, o = r.choice(self.uavs), r.choice(self.survivors), r.choice(self.observers)
-        pick = r.randrange(8)
+        pick = r.randrange(8) if durable else r.choice((0, 1, 5))
         msg: Message
         if pick == 0:
             msg = Pose(uav=u, t=t, x=p[0], y=p[1], z=5.0, yaw=0.5, mode="lawnmower")
@@ -181,7 +185,7 @@ class Noise:
                 if t_now is None or old < 0.0:
                     # Nothing can be stale yet: make it from the future instead.
                     return self.make("future", t_now)
-                key, msg = self._any(old, self._inside())
+                key, msg = self._any(old, self._inside(), durable=False)
                 return key, codec.encode(msg)
             case "future":
                 ahead = FAR_FUTURE if t_now is None else t + 2 * self.limits.future_s + 10.0
@@ -191,7 +195,7 @@ class Noise:
                 # A few random draws: the capture is mostly recent, and this runs per payload.
                 for _ in range(REPLAY_DRAWS if captured else 0):
                     t_sent, key, payload = captured[r.randrange(len(captured))]
-                    if t_sent < t - 2 * self.limits.stale_s - 10.0:
+                    if t_sent < t - 2 * self.limits.stale_s - 10.0 and not self.keys.cache_of(key):
                         return key, payload
                 return self.make("stale", t_now)
             case "huge":

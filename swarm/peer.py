@@ -22,7 +22,10 @@ from schemas.scenario import Scenario
 from swarm import uav as sm
 from swarm.coverage import mask_runs
 from swarm.membership import Membership, describe
-from swarm.scenario import timing
+
+# Wall seconds a vanished token may take to come back: when a router dies its clients
+# re-declare theirs through the other router (measured: about 10 ms for a few clients).
+TOKEN_GRACE_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -34,6 +37,8 @@ class PeerTiming:
     """
 
     membership_timeout_s: float | None = 1.0
+    # How long a vanished token must stay gone before its UAV is lost (router failover).
+    token_grace_s: float = 0.0
     pose_period_s: float = 0.1
     heartbeat_period_s: float = 0.2
     coverage_period_s: float = 1.0
@@ -46,8 +51,16 @@ class PeerTiming:
 
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> PeerTiming:
-        """A process's timing: the scenario's membership timeout, the default periods."""
-        return cls(membership_timeout_s=timing(scenario).membership_timeout_s)
+        """A process's timing, behind the mission's routers.
+
+        The routers hold the tokens and expire a frozen or cut UAV after its link
+        lease (the scenario's, by default the membership timeout), so tokens alone
+        tell deaths, and heartbeats only carry state and partition version: 1 Hz
+        is enough for that, and 100 UAVs then cost 100 msg/s, not 500. A vanished
+        token gets `token_grace_s` to come back through another router.
+        """
+        del scenario  # the lease that decides lives in the link settings
+        return cls(membership_timeout_s=None, token_grace_s=TOKEN_GRACE_S, heartbeat_period_s=1.0)
 
 
 @dataclass
@@ -72,7 +85,11 @@ class UavPeer:
 
     def __post_init__(self) -> None:
         self.members = Membership(
-            self.cfg.id, self.roster, self.timing.membership_timeout_s, self.wall0
+            self.cfg.id,
+            self.roster,
+            self.timing.membership_timeout_s,
+            self.wall0,
+            token_grace=self.timing.token_grace_s,
         )
         self._last_tick = self.wall0
         self._next = {"pose": -math.inf, "beat": -math.inf, "cov": -math.inf}
@@ -125,6 +142,10 @@ class UavPeer:
     def token(self, peer: str, up: bool, wall: float) -> None:
         """A peer's liveliness token appeared or vanished at `wall`."""
         self._tokens.append((peer, up, wall))
+
+    def link(self, up: bool, wall: float) -> None:
+        """Whether we can reach a router at `wall`: while we cannot, we judge nobody."""
+        self.members.link(up, wall)
 
     def tick(self, wall: float, t: float) -> list[Message]:
         """Judge the team, step the state machine to t, and say what is due; joined only."""

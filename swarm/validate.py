@@ -147,7 +147,8 @@ class Validator:
                 raise Rejected("early", f"t={t:.1f} before the epoch is known")
             if t > t_now + self.limits.future_s:
                 raise Rejected("future", f"t={t:.1f} at {t_now:.1f}")
-            if t < t_now - self.limits.stale_s:
+            # A durable topic's history (a late joiner, a healed link) is old but still news.
+            if t < t_now - self.limits.stale_s and not BY_TYPE[kind].durable:
                 raise Rejected("stale", f"t={t:.1f} at {t_now:.1f}")
         if isinstance(msg, _MONOTONIC):
             last = self._last.get(key)

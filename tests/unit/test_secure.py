@@ -46,6 +46,10 @@ def test_acl_gives_each_cn_only_its_own_keys() -> None:
         "sar/m/survivor/s1/**",
         "sar/m/event/s1",
         "sar/m/@alive/survivor/s1",
+        # What an advanced publisher holds and answers on (`**` skips `@` chunks).
+        "sar/m/survivor/s1/**/@adv/**",
+        "sar/m/event/s1/@adv/**",
+        "sar/m/@alive/survivor/s1/@adv/**",
     ]
     assert "sar/m/state/uav2" in own["own_uav2"]["key_exprs"]
     # Drop reports are allowed for the agents that send them, on their own key only.
@@ -55,16 +59,21 @@ def test_acl_gives_each_cn_only_its_own_keys() -> None:
     assert not any(
         "dropped/uav2" in k for r in own.values() if r["id"] != "own_uav2" for k in r["key_exprs"]
     )
-    assert own["own_launcher"]["key_exprs"] == ["sar/m/event/launcher", "sar/m/control/start"]
+    assert own["own_launcher"]["key_exprs"][:2] == ["sar/m/event/launcher", "sar/m/control/start"]
+    # A router forwards whatever the other routers let in.
+    assert own["own_router2"]["key_exprs"][:2] == ["sar/m/**", "sar/m/@alive/**"]
     assert all(r["flows"] == ["ingress"] for r in own.values())
     # Nobody but obs1 may put on obs1's alert key.
     holders = [r for r in own.values() if any("observer/obs1" in k for k in r["key_exprs"])]
     assert [r["id"] for r in holders] == ["own_obs1"]
+    clients = [r for r in own.values() if not r["id"].startswith("own_router")]
+    assert not any(k.startswith("sar/m/**") for r in clients for k in r["key_exprs"])
     assert acl["default_permission"] == "deny"
     members = next(s for s in acl["subjects"] if s["id"] == "members")["cert_common_names"]
     assert set(members) == {"uav1", "uav2", "uav3", "s1", "s2", "s3", "obs1", "obs2"} | {
         "recorder",
         "launcher",
+        *(f"router{k}" for k in range(1, secure.MAX_ROUTERS + 1)),
     }
 
 
@@ -73,6 +82,7 @@ def test_zenoh_takes_the_tls_and_acl_sections(tmp_path: Path) -> None:
     conf = make_config(
         ["tls/127.0.0.1:7447"],
         [],
+        mode="router",
         tls=secure.tls_settings(files),
         access_control=secure.acl(SCENARIO, Keys("m")),
     )
