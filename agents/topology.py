@@ -112,7 +112,7 @@ def plan(agents: Sequence[tuple[str, str]], opts: MeshOptions, ports: Ports) -> 
     proto = opts.proto
     names = router_ids(opts.routers)
     own = [f"{proto}/{LOOPBACK}:{ports()}" for _ in names]
-    kinds = dict(agents)
+    kinds = {ident: kind for kind, ident in agents}
     clients = placed(agents, opts)
     # Each router listens on the root side of every cut agent's veth; the agent lists those.
     ns_eps = {
