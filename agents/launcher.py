@@ -34,7 +34,7 @@ from agents.faults import Convergence, Injector
 from agents.netns import CutNet
 from agents.node import Node, free_port, make_config
 from agents.progress import Tracker, noise_report, print_summary, status_line, summary
-from agents.supervisor import AgentProc, LaunchError, Supervisor
+from agents.supervisor import POLL_S, AgentProc, LaunchError, Supervisor, stop_all
 from agents.topology import MeshOptions, MeshPlan, Place
 from schemas.messages import Event, EventKind, Heartbeat, Partition, Start
 from schemas.outcome import EndReason
@@ -221,6 +221,7 @@ class Mission:
         self.reason_line = ""
         self.alive_at_end: set[str] = set()
         self._node: Node | None = None
+        self._tls: dict[str, Any] | None = None
 
     def _proc(self, p: Place) -> AgentProc:
         net = self.nets.get(p.ident)
@@ -234,22 +235,26 @@ class Mission:
 
     def _start_routers(self) -> None:
         """Start the routers and wait until each listens. One that dies first (its port was
-        taken) moves to a new port: nobody else has started, so every command is redone."""
+        taken) moves to a new port; nobody else has started, so every command is redone and
+        the routers start again (the others dialled the old port)."""
         routers = self._routers()
         for r in routers:
             r.start()
         deadline = time.monotonic() + SETUP_TIMEOUT_S
         while not all(r.alive() and _listening(r.endpoint) for r in routers):
-            for r in routers:
-                if not r.alive():
-                    if r.restarts >= self.sup.setup_restarts:
-                        raise LaunchError(f"router {r.ident} exited in set-up (see {r.log_path})")
-                    r.restarts += 1
-                    self.plan = topology.moved(self.plan, r.ident, self.opts.ports())
-                    for q in self.sup.procs:
-                        q.endpoint = self._proc(self.plan.place(q.ident)).endpoint
-                        q.cmd = self._proc(self.plan.place(q.ident)).cmd
-                    r.start()
+            dead = [r for r in routers if not r.alive()]
+            if dead:
+                r = dead[0]
+                if r.restarts >= self.sup.setup_restarts:
+                    raise LaunchError(f"router {r.ident} exited in set-up (see {r.log_path})")
+                r.restarts += 1
+                stop_all(routers)
+                self.plan = topology.moved(self.plan, r.ident, self.opts.ports())
+                for q in self.sup.procs:
+                    fresh = self._proc(self.plan.place(q.ident))
+                    q.endpoint, q.cmd = fresh.endpoint, fresh.cmd
+                for q in routers:
+                    q.start()
             if self.stop.is_set():
                 return
             if time.monotonic() > deadline:
@@ -269,7 +274,8 @@ class Mission:
         self.wall0 = time.monotonic()
         try:
             self._start_routers()
-            self._node = self._open_node(files)
+            self._tls = secure.tls_settings(files[secure.LAUNCHER]) if files else None
+            self._node = self._open_node()
             self._listen()
             self._setup()
             self._loop()
@@ -309,14 +315,32 @@ class Mission:
         )
         return files
 
-    def _open_node(self, files: dict[str, secure.TlsFiles]) -> Node:
-        config = make_config(
-            [],
-            list(self.plan.launcher_dial),
-            lease_s=max(timing(self.sc).link_lease_s, 2.0),
-            tls=secure.tls_settings(files[secure.LAUNCHER]) if files else None,
-        )
-        return Node(config)
+    def _open_node(self, routers: list[str] | None = None) -> Node:
+        dial = list(self.plan.launcher_dial) if routers is None else routers
+        lease = max(timing(self.sc).link_lease_s, 2.0)
+        return Node(make_config([], dial, lease_s=lease, tls=self._tls))
+
+    def _wait_heard(self, timeout_s: float) -> None:
+        """Wait until every router holds every agent's token, checked from a client of each.
+
+        An agent declares its subscribers before its token, on the one link to its
+        router, and a router passes declarations on in order; so a router that holds
+        the token knows the subscribers too. Once every router holds every token,
+        whatever anyone publishes reaches everyone who listens: only then does the
+        Start go out.
+        """
+        want = set(self._ids())
+        deadline = time.monotonic() + timeout_s
+        for ep in self.plan.router_endpoints():
+            with self._open_node([ep]) as probe:
+                while not self.stop.is_set():
+                    held = {k.rsplit("/", 1)[-1] for k in probe.alive(self.keys.all_alive)}
+                    if want <= held:
+                        break
+                    if time.monotonic() > deadline:
+                        missing = sorted(want - held)
+                        raise LaunchError(f"router at {ep} lacks the tokens of {missing}")
+                    time.sleep(POLL_S)
 
     def _listen(self) -> None:
         heard = ("heartbeat", "detection", "partition", "coverage", "alert", "event", "dropped")
@@ -338,7 +362,8 @@ class Mission:
             print(f"waiting for external agents: {outside}", file=self.out)
         # Python start-up is ~1 s of CPU per agent: big teams on 2 cores need longer.
         # If stopped meanwhile, the loop below ends at once as interrupted.
-        self.sup.wait_up(set(self._ids()), SETUP_TIMEOUT_S + 1.0 * n)
+        if self.sup.wait_up(set(self._ids()), SETUP_TIMEOUT_S + 1.0 * n):
+            self._wait_heard(SETUP_TIMEOUT_S)
         if self.noise is not None:
             self.sup.add(self.noise)
             print(f"noise: flooding {self.name} at {self.opts.noise_rate:g} msg/s", file=self.out)

@@ -54,7 +54,7 @@ def make_config(
     connect: list[str],
     lease_s: float = 1.0,
     *,
-    mode: Mode = "client",
+    mode: Mode | None = None,
     timestamping: bool = True,
     tls: dict[str, Any] | None = None,
     access_control: dict[str, Any] | None = None,
@@ -72,10 +72,13 @@ def make_config(
     in the background with a fast back-off, and a client waits for a router
     rather than failing. With `tls` (the `transport/link/tls` section) only TLS
     links are allowed; `access_control` is Zenoh's ACL section (see
-    agents/secure.py). `zid` fixes the Zenoh id (hex).
+    agents/secure.py). `zid` fixes the Zenoh id (hex). Without `mode`, whoever
+    listens is a router and everyone else a client.
     """
     if lease_s <= 0:
         raise ValueError("lease_s must be > 0")
+    if mode is None:
+        mode = "router" if listen else "client"
     if mode == "client" and listen:
         raise ValueError("a Zenoh client cannot listen: give it routers to connect to")
     lease_ms = max(1, round(lease_s * 1000))

@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agents.node import Node, free_port, make_config
+from agents.node import Node, make_config
 from schemas.messages import Alert, Start
 from swarm import codec
 from swarm.keys import Keys
@@ -44,11 +44,8 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     epoch: dict[str, float] = {}
     lock = threading.Lock()
     sent = 0
-    # A listener too, where it can have one: gossip connects a pair from one side only
-    # (greater-zid), so a peer nobody can dial would hear only part of the mission.
-    proto = "tcp" if tls is None else "tls"
-    listen = [] if tls is not None and args.cert is None else [f"{proto}/127.0.0.1:{free_port()}"]
-    with Node(make_config(listen, list(args.connect), lease_s=1.0, tls=tls)) as node:
+    # A client of the mission's routers, like every agent.
+    with Node(make_config([], list(args.connect), lease_s=1.0, tls=tls)) as node:
         own = keys.alert(args.observer)
 
         def on_sample(key: str, payload: bytes) -> None:

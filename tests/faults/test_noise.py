@@ -119,7 +119,7 @@ def test_missions_sharing_a_mesh_and_ids_never_mix_under_noise(tmp_path: Path) -
     path = LAUNCH / "paper_3uav.toml"
     pa = start_launch(path, tmp_path / "a", a, "--listen", ep, time_scale=4.0)
     try:
-        wait_for_agents(a, 9)  # 8 agents and the recorder
+        wait_for_agents(a, 11)  # 8 agents, the recorder and 2 routers
         pb = start_launch(
             path,
             tmp_path / "b",

@@ -25,7 +25,7 @@ from tests.integration.conftest import LAUNCH, ROOT, start_launch, wait_for_agen
 
 SCENARIO = LAUNCH / "paper_3uav.toml"
 FORGED = "s3"  # paper_3uav's observers report s1 and s2 only
-AGENTS = 9  # 3 UAVs, 3 survivors, 2 observers and the recorder
+AGENTS = 11  # 3 UAVs, 3 survivors, 2 observers, the recorder and 2 routers
 
 
 def rogue(mission: str, ep: str, *flags: str) -> subprocess.Popen[str]:

@@ -18,16 +18,30 @@ LAUNCH = ROOT / "launch"
 
 
 class Tap:
-    """An independent peer that keeps every payload of a mission with its receive wall time."""
+    """An independent client that keeps every payload of a mission with its receive wall time.
+
+    It dials `endpoint` (a mission router's extra `--listen`) before the mission
+    exists: a Zenoh client's session opens once a router answers, so it opens in
+    the background and subscribes as soon as it can, which is before any agent
+    has its Start.
+    """
 
     def __init__(self, mission: str, endpoint: str) -> None:
-        from agents.node import Node, free_port, make_config
-        from swarm.keys import Keys
+        from agents.node import Node
 
         self.lock = threading.Lock()
         self.seen: list[tuple[str, bytes, float]] = []
-        self.node = Node(make_config([f"tcp/127.0.0.1:{free_port()}"], [endpoint]))
-        self.node.subscribe(Keys(mission).all, self._take)
+        self.node: Node | None = None
+        self.opener = threading.Thread(target=self._open, args=(mission, endpoint), daemon=True)
+        self.opener.start()
+
+    def _open(self, mission: str, endpoint: str) -> None:
+        from agents.node import Node, make_config
+        from swarm.keys import Keys
+
+        node = Node(make_config([], [endpoint]))
+        node.subscribe(Keys(mission).all, self._take)
+        self.node = node
 
     def _take(self, key: str, payload: bytes) -> None:
         with self.lock:
@@ -42,6 +56,8 @@ class Tap:
         return [m for m in out if isinstance(m, kind)]
 
     def close(self) -> None:
+        self.opener.join(timeout=5.0)
+        assert self.node is not None, "the tap never reached a router"
         self.node.close()
 
 

@@ -64,7 +64,7 @@ def main() -> int:
                     got = node.get(cmd["key"], timeout_s=cmd.get("timeout", 1.0))
                     emit("got", replies=[[k, v.decode()] for k, v in got])
                 elif op == "peers":
-                    emit("peers", zids=node.peers())
+                    emit("peers", zids=node.peers() + node.routers())
                 elif op == "exit":
                     break
             stop.set()  # stdin closed (parent gone) or explicit exit

@@ -34,7 +34,10 @@ def test_agents_exit_cleanly_on_sigterm_within_2s() -> None:
     node.watch_liveliness(keys.all_alive, on_alive)
     procs = {}
     try:
-        for kind, ident in (("uav", "uav1"), ("survivor", "s1"), ("observer", "obs1")):
+        # The watcher is the router the clients use; a second router links to it.
+        kinds = (("router", "router2"), ("uav", "uav1"), ("survivor", "s1"), ("observer", "obs1"))
+        for kind, ident in kinds:
+            listen = ["--listen", f"tcp/127.0.0.1:{free_port()}"] if kind == "router" else []
             procs[ident] = subprocess.Popen(
                 swarm_cmd(
                     "agent",
@@ -47,8 +50,7 @@ def test_agents_exit_cleanly_on_sigterm_within_2s() -> None:
                     mission,
                     "--epoch",
                     repr(time.time() + 1.0),
-                    "--listen",
-                    f"tcp/127.0.0.1:{free_port()}",
+                    *listen,
                     "--connect",
                     watch_ep,
                 ),
@@ -87,7 +89,7 @@ def test_agents_exit_cleanly_on_sigterm_within_2s() -> None:
 def test_unexpected_agent_death_exits_1(tmp_path: Path) -> None:
     mission = f"death_{os.getpid()}"
     p = start_launch(LAUNCH / "paper_3uav.toml", tmp_path, mission, merge_stderr=False)
-    wait_for_agents(mission, 9)  # 8 agents and the recorder
+    wait_for_agents(mission, 11)  # 8 agents, the recorder and 2 routers
     time.sleep(3.0)
     victim = next(
         pid
@@ -102,7 +104,8 @@ def test_unexpected_agent_death_exits_1(tmp_path: Path) -> None:
 
 
 def test_launcher_restarts_an_agent_whose_port_was_taken(tmp_path: Path) -> None:
-    """uav1's first port is already bound: it dies in set-up and is restarted elsewhere."""
+    """router1's first port is already bound: it dies in set-up and the routers start again,
+    router1 elsewhere."""
     from agents import launcher
     from swarm.cli import load_scenario
 
@@ -126,5 +129,5 @@ def test_launcher_restarts_an_agent_whose_port_was_taken(tmp_path: Path) -> None
     assert [p["members"] for p in doc["partitions"]] == [["uav1", "uav2", "uav3"]]
     s1 = next(s for s in doc["survivors"] if s["id"] == "s1")
     assert s1["found_by"] == "uav1"
-    log = next((tmp_path / "logs").glob("*/uav1.log")).read_text()
+    log = next((tmp_path / "logs").glob("*/router1.log")).read_text()
     assert "Address" in log or "address" in log or "Error" in log, log[-2000:]

@@ -120,7 +120,7 @@ def test_sigint_stops_everything(tmp_path: Path, scenario_copy) -> None:  # type
     mission = f"sigint_{os.getpid()}"
     path = scenario_copy("paper_5uav.toml", {"timeout = 300.0": "timeout = 3000.0"})
     p = start_launch(path, tmp_path, mission)
-    wait_for_agents(mission, 14)  # 13 agents and the recorder
+    wait_for_agents(mission, 16)  # 13 agents, the recorder and 2 routers
     # Let the mission get going (the launcher hands out the epoch once all are up).
     time.sleep(3.0)
     p.send_signal(signal.SIGINT)

@@ -226,19 +226,22 @@ def test_mesh_pubsub_liveliness_kill_and_sigterm(spawn: Callable[..., Peer]) -> 
     )
 
 
-def test_gossip_lets_c_reach_a_through_b_only(spawn: Callable[..., Peer]) -> None:
-    """C dials only B; gossip tells C about A, C auto-connects to A."""
+def test_routers_relay_c_reaches_a_through_b_only(spawn: Callable[..., Peer]) -> None:
+    """Whoever listens is a router: C dials only B, and B relays between C and A."""
     pa, pb, pc = free_port(), free_port(), free_port()
     a = spawn("A", pa)
-    spawn("B", pb, [pa])
+    b = spawn("B", pb, [pa])
     c = spawn("C", pc, [pb])
-    t = deliver(c, a, "gossip-c2a")
-    print(f"\n[measure] gossip: C (dialled only B) -> A delivered after {t * 1000:.0f} ms")
+    t = deliver(c, a, "relay-c2a")
+    print(f"\n[measure] routed: C (dialled only B) -> A delivered after {t * 1000:.0f} ms")
     a_zid = a.wait_for(lambda e: e["ev"] == "ready")
-    assert a_zid is not None
+    b_zid = b.wait_for(lambda e: e["ev"] == "ready")
+    assert a_zid is not None and b_zid is not None
     c.send(op="peers")
     peers = c.wait_for(lambda e: e["ev"] == "peers")
-    assert peers is not None and a_zid["zid"] in peers["zids"], peers
+    # No gossip: C links to B, never to A itself.
+    assert peers is not None and b_zid["zid"] in peers["zids"], peers
+    assert a_zid["zid"] not in peers["zids"], peers
     assert c.wait_alive({"A", "B", "C"})
 
 
