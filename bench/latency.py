@@ -96,7 +96,7 @@ def replans(n: int, mission: str) -> tuple[list[float], int]:
     log = tempfile.TemporaryFile()  # noqa: SIM115 - the agent writes to it until it stops
     proc = subprocess.Popen(
         [sys.executable, "-m", "swarm.cli", "agent", "uav", "--scenario", str(SCENARIO)]
-        + ["--id", "uav1", "--mission", mission, "--listen", ep, "--epoch", repr(epoch)]
+        + ["--id", "uav1", "--mission", mission, "--connect", ep, "--epoch", repr(epoch)]
         + ["--time-scale", "1.0", "--parent", str(os.getpid())],
         cwd=ROOT,
         stdout=log,
@@ -107,7 +107,8 @@ def replans(n: int, mission: str) -> tuple[list[float], int]:
     latencies: list[float] = []
     missed = 0
     try:
-        with Node(make_config([], [ep], lease_s=1.0)) as node:
+        # We are the router the UAV is a client of.
+        with Node(make_config([ep], [], lease_s=1.0)) as node:
             want = {"lkp": None, "sent": 0.0}
             done = threading.Event()
 

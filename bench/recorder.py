@@ -59,7 +59,7 @@ def main(rates: list[float], seconds: float, out: Path) -> dict[str, Any]:
         log = (Path(tmp) / "recorder.log").open("wb")
         proc = subprocess.Popen(
             [sys.executable, "-m", "swarm.cli", "agent", "recorder", "--scenario", str(SCENARIO)]
-            + ["--mission", mission, "--listen", ep, "--epoch", repr(epoch)]
+            + ["--mission", mission, "--connect", ep, "--epoch", repr(epoch)]
             + ["--time-scale", "1.0", "--out", str(mcap), "--parent", str(os.getpid())],
             cwd=ROOT,
             stdout=log,
@@ -67,7 +67,8 @@ def main(rates: list[float], seconds: float, out: Path) -> dict[str, Any]:
         )
         steps: list[dict[str, Any]] = []
         try:
-            with Node(make_config([], [ep], lease_s=1.0)) as node:
+            # We are the router the recorder is a client of.
+            with Node(make_config([ep], [], lease_s=1.0)) as node:
                 deadline = time.monotonic() + 30
                 while not node.alive(keys.alive("recorder", "recorder")) and (
                     time.monotonic() < deadline
