@@ -144,8 +144,9 @@ def test_bad_scenario_exits_2(scenario_copy) -> None:  # type: ignore[no-untyped
     assert "uavs[0].speed" in p.stderr
 
 
-def test_external_agent_joins_through_the_launcher(tmp_path: Path) -> None:
-    """The README's multi-host recipe on loopback: obs1 is started by hand, not by launch."""
+def test_external_agent_joins_through_the_first_router(tmp_path: Path) -> None:
+    """The README's multi-host recipe on loopback: obs1 is started by hand, not by launch,
+    and dials the first router's extra listener."""
     mission = f"ext_{os.getpid()}"
     ep = f"tcp/127.0.0.1:{free_port()}"
     path = LAUNCH / "paper_3uav.toml"
@@ -161,8 +162,6 @@ def test_external_agent_joins_through_the_launcher(tmp_path: Path) -> None:
             mission,
             "--connect",
             ep,
-            "--listen",
-            f"tcp/127.0.0.1:{free_port()}",
         ),
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
