@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import sys
 import threading
 import time
@@ -27,6 +26,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import msgspec
+import zenoh
 
 from agents import secure, topology
 from agents.common import Clock, Inbox, subscribe
@@ -45,6 +45,7 @@ from swarm.scenario import timing
 from swarm.validate import Limits, Validator
 
 SETUP_TIMEOUT_S = 90.0
+ROUTER_PROBE_S = 2.0
 START_EVERY_S = 0.2
 TICK_S = 0.1
 
@@ -234,14 +235,18 @@ class Mission:
         return [p for p in self.sup.procs if p.kind == "router"]
 
     def _start_routers(self) -> None:
-        """Start the routers and wait until each listens. One that dies first (its port was
-        taken) moves to a new port; nobody else has started, so every command is redone and
-        the routers start again (the others dialled the old port)."""
+        """Start the routers and wait until each holds its token, seen through a client of
+        it alone. One that dies first (its port was taken) moves to a new port; nobody else
+        has started, so every command is redone and the routers start again (the others
+        dialled the old port)."""
         routers = self._routers()
         for r in routers:
             r.start()
         deadline = time.monotonic() + SETUP_TIMEOUT_S
-        while not all(r.alive() and _listening(r.endpoint) for r in routers):
+        while not self.stop.is_set():
+            dead = [r for r in routers if not r.alive()]
+            if not dead and all(self._router_up(r) for r in routers):
+                return
             dead = [r for r in routers if not r.alive()]
             if dead:
                 r = dead[0]
@@ -255,11 +260,17 @@ class Mission:
                     q.endpoint, q.cmd = fresh.endpoint, fresh.cmd
                 for q in routers:
                     q.start()
-            if self.stop.is_set():
-                return
             if time.monotonic() > deadline:
-                raise LaunchError(f"routers not listening after {SETUP_TIMEOUT_S:.0f}s")
-            time.sleep(0.05)
+                raise LaunchError(f"routers not up after {SETUP_TIMEOUT_S:.0f}s")
+            time.sleep(POLL_S)
+
+    def _router_up(self, r: AgentProc) -> bool:
+        """Whether `r` answers as this mission's router (a squatter on its port does not)."""
+        try:
+            with self._probe([r.endpoint], ROUTER_PROBE_S) as probe:
+                return bool(probe.alive(self.keys.alive("router", r.ident), timeout_s=1.0))
+        except zenoh.ZError:
+            return False
 
     def _event(self, t: float, kind: EventKind, detail: str) -> None:
         ev = Event(agent="launcher", t=max(t, 0.0), kind=kind, detail=detail)
@@ -273,8 +284,8 @@ class Mission:
         files = self._pki()
         self.wall0 = time.monotonic()
         try:
-            self._start_routers()
             self._tls = secure.tls_settings(files[secure.LAUNCHER]) if files else None
+            self._start_routers()
             self._node = self._open_node()
             self._listen()
             self._setup()
@@ -315,10 +326,14 @@ class Mission:
         )
         return files
 
-    def _open_node(self, routers: list[str] | None = None) -> Node:
-        dial = list(self.plan.launcher_dial) if routers is None else routers
+    def _open_node(self) -> Node:
+        return self._probe(list(self.plan.launcher_dial))
+
+    def _probe(self, routers: list[str], timeout_s: float | None = None) -> Node:
+        """A client session of the launcher's, through `routers`."""
         lease = max(timing(self.sc).link_lease_s, 2.0)
-        return Node(make_config([], dial, lease_s=lease, tls=self._tls))
+        conf = make_config([], routers, lease_s=lease, tls=self._tls, connect_timeout_s=timeout_s)
+        return Node(conf)
 
     def _wait_heard(self, timeout_s: float) -> None:
         """Wait until every router holds every agent's token, checked from a client of each.
@@ -332,7 +347,7 @@ class Mission:
         want = set(self._ids())
         deadline = time.monotonic() + timeout_s
         for ep in self.plan.router_endpoints():
-            with self._open_node([ep]) as probe:
+            with self._probe([ep]) as probe:
                 while not self.stop.is_set():
                     held = {k.rsplit("/", 1)[-1] for k in probe.alive(self.keys.all_alive)}
                     if want <= held:
@@ -513,16 +528,6 @@ class Mission:
         doc["noise"] = noise_report(self.noise.log_path) if self.noise is not None else None
         doc["convergence"] = self.conv.summary()
         return doc
-
-
-def _listening(endpoint: str) -> bool:
-    """Whether something accepts TCP connections at a `proto/host:port` endpoint."""
-    host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
-    try:
-        with socket.create_connection((host, int(port)), timeout=0.2):
-            return True
-    except OSError:
-        return False
 
 
 def _cut(faults: list[Fault]) -> set[str]:

@@ -59,6 +59,7 @@ def make_config(
     tls: dict[str, Any] | None = None,
     access_control: dict[str, Any] | None = None,
     zid: str | None = None,
+    connect_timeout_s: float | None = None,
 ) -> zenoh.Config:
     """Build a config with explicit endpoints, no scouting and a short link lease.
 
@@ -73,7 +74,9 @@ def make_config(
     rather than failing. With `tls` (the `transport/link/tls` section) only TLS
     links are allowed; `access_control` is Zenoh's ACL section (see
     agents/secure.py). `zid` fixes the Zenoh id (hex). Without `mode`, whoever
-    listens is a router and everyone else a client.
+    listens is a router and everyone else a client. A client's `zenoh.open`
+    waits for a router `connect_timeout_s` (None: for ever) and then fails; a
+    router's returns at once and keeps dialling in the background.
     """
     if lease_s <= 0:
         raise ValueError("lease_s must be > 0")
@@ -90,8 +93,15 @@ def make_config(
         "scouting/gossip/enabled": False,
         "listen/endpoints": list(listen),
         "connect/endpoints": list(connect),
-        # Wait for a router however long set-up takes, and re-dial fast after a drop.
-        "connect/timeout_ms": -1,
+        # A client waits for a router (however long set-up takes, by default); a router
+        # opens at once. Both re-dial fast after a drop.
+        "connect/timeout_ms": (
+            0
+            if mode != "client"
+            else -1
+            if connect_timeout_s is None
+            else max(1, round(connect_timeout_s * 1000))
+        ),
         "connect/exit_on_failure": False,
         "connect/retry": {
             "period_init_ms": 100,
