@@ -94,12 +94,11 @@ def make_config(
         "listen/endpoints": list(listen),
         "connect/endpoints": list(connect),
         # A client waits for a router (however long set-up takes, by default); a router
-        # opens at once. Both re-dial fast after a drop.
+        # opens at once and dials in the background (0 would dial once only). Both
+        # re-dial fast after a drop.
         "connect/timeout_ms": (
-            0
-            if mode != "client"
-            else -1
-            if connect_timeout_s is None
+            -1
+            if mode != "client" or connect_timeout_s is None
             else max(1, round(connect_timeout_s * 1000))
         ),
         "connect/exit_on_failure": False,

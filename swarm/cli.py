@@ -296,6 +296,7 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
 def _launch_faults(args: argparse.Namespace, ids: set[str], path: Path) -> list[Fault]:
     """The --kill, --freeze and --cut flags as Faults on agents of the scenario."""
     from agents import faults as fault_args
+    from agents.topology import ROUTERS, router_ids
 
     injected = []
     for kind in ("kill", "freeze", "cut"):
@@ -304,7 +305,7 @@ def _launch_faults(args: argparse.Namespace, ids: set[str], path: Path) -> list[
                 f = fault_args.parse(kind, text)
             except fault_args.FaultSyntaxError as exc:
                 raise UsageError(str(exc)) from None
-            if f.agent not in ids and f.agent != "recorder":
+            if f.agent not in ids and f.agent not in ("recorder", *router_ids(ROUTERS)):
                 raise UsageError(f"--{kind}: {f.agent!r} is not an agent of {path}")
             injected.append(f)
     return injected

@@ -35,11 +35,18 @@ def tokens(procs: list[AgentProc]) -> set[str]:
     return {p.ident for p in procs if p.alive() and "up" in p.log_path.read_text()}
 
 
-def supervisor(procs: list[AgentProc], **kw: object) -> Supervisor:
-    def rebuild(p: AgentProc, alive: list[str]) -> None:
-        p.cmd = list(SLEEP)
+def flaky(marker: Path) -> list[str]:
+    """Exits 3 the first time, runs the second: a port taken once."""
+    return [
+        sys.executable,
+        "-c",
+        f"import pathlib, time; m = pathlib.Path({str(marker)!r})\n"
+        "if not m.exists():\n    m.touch(); raise SystemExit(3)\n"
+        "print('up', flush=True); time.sleep(60)",
+    ]
 
-    kw.setdefault("rebuild", rebuild)
+
+def supervisor(procs: list[AgentProc], **kw: object) -> Supervisor:
     return Supervisor(procs, tokens=lambda: tokens(procs), grace_s=1.0, **kw)  # type: ignore[arg-type]
 
 
@@ -50,6 +57,7 @@ def sups() -> Iterator[list[Supervisor]]:
     for s in made:
         s.stop_agents()
         s.stop_recorder()
+        s.stop_routers()
 
 
 def test_start_in_waves_and_wait_for_every_token(tmp_path: Path, sups: list[Supervisor]) -> None:
@@ -62,34 +70,20 @@ def test_start_in_waves_and_wait_for_every_token(tmp_path: Path, sups: list[Supe
     assert sup.running(["a0", "a4", "nobody"]) == {"a0", "a4"}
 
 
-def test_a_set_up_death_restarts_on_a_new_command_with_the_live_peers(
-    tmp_path: Path, sups: list[Supervisor]
-) -> None:
-    procs = [proc(tmp_path, "ok", SLEEP), proc(tmp_path, "bad", EXIT)]
-    seen: list[tuple[str, list[str]]] = []
-
-    def rebuild(p: AgentProc, alive: list[str]) -> None:
-        seen.append((p.ident, alive))
-        p.endpoint = "tcp/127.0.0.1:4242"
-        p.cmd = list(SLEEP)
-
-    sup = supervisor(procs, rebuild=rebuild)
+def test_a_set_up_death_restarts_the_agent(tmp_path: Path, sups: list[Supervisor]) -> None:
+    procs = [proc(tmp_path, "ok", SLEEP), proc(tmp_path, "bad", flaky(tmp_path / "once"))]
+    sup = supervisor(procs)
     sups.append(sup)
     sup.start_waves()
     assert sup.wait_up({"ok", "bad"}, 20.0)
-    assert seen == [("bad", [procs[0].endpoint])]
-    assert procs[1].restarts == 1 and procs[1].endpoint == "tcp/127.0.0.1:4242"
+    assert procs[1].restarts == 1 and procs[0].restarts == 0
 
 
 def test_an_agent_that_keeps_dying_in_set_up_fails_the_launch(
     tmp_path: Path, sups: list[Supervisor]
 ) -> None:
     procs = [proc(tmp_path, "bad", EXIT)]
-
-    def rebuild(p: AgentProc, alive: list[str]) -> None:
-        p.cmd = list(EXIT)
-
-    sup = supervisor(procs, rebuild=rebuild)
+    sup = supervisor(procs)
     sups.append(sup)
     sup.start_waves()
     with pytest.raises(LaunchError, match="agent bad exited during set-up"):
@@ -147,15 +141,16 @@ def test_unexpected_deaths_are_reported_and_expected_ones_not(
     assert sup.watch(time.time()) == ([], [procs[0]])
 
 
-def test_stop_terms_then_kills_and_the_recorder_goes_last(tmp_path: Path) -> None:
+def test_stop_terms_then_kills_the_recorder_then_the_routers_go_last(tmp_path: Path) -> None:
     procs = [
         proc(tmp_path, "a", SLEEP),
         proc(tmp_path, "stubborn", STUBBORN),
         proc(tmp_path, "recorder", SLEEP, "recorder"),
+        proc(tmp_path, "router1", SLEEP, "router"),
     ]
     sup = supervisor(procs)
     sup.start_waves()
-    assert sup.wait_up({"a", "stubborn", "recorder"}, 10.0)
+    assert sup.wait_up({"a", "stubborn", "recorder", "router1"}, 10.0)
     t0 = time.monotonic()
     sup.stop_agents()
     assert time.monotonic() - t0 >= 0.9
@@ -163,6 +158,8 @@ def test_stop_terms_then_kills_and_the_recorder_goes_last(tmp_path: Path) -> Non
     assert procs[1].proc is not None and procs[1].proc.returncode == -signal.SIGKILL
     assert procs[2].alive()
     sup.stop_recorder()
-    assert not procs[2].alive()
+    assert not procs[2].alive() and procs[3].alive()
+    sup.stop_routers()
+    assert not procs[3].alive()
     assert all(p.expected_exit for p in procs)
     assert sup.watch(time.time()) == ([], [])
