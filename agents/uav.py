@@ -52,7 +52,13 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 state = peer.mission_state()
             return None if state is None else codec.encode(state)
 
+        def on_router(key: str, up: bool) -> None:
+            if not up:
+                with lock:
+                    peer.router_gone(time.time())
+
         node.watch_liveliness(k.alive_all("uav"), on_token)  # current tokens come too
+        node.watch_liveliness(k.alive_all("router"), on_router)
         node.queryable(k.state(ctx.ident), serve_state)
 
         def tick(t: float) -> None:

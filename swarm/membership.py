@@ -5,10 +5,12 @@ the timeout. Until a peer has been heard at all it gets a grace period from
 our own start, so the mission does not begin by partitioning among one UAV.
 With `timeout=None` tokens alone decide (the routers hold the tokens and
 expire a frozen or cut client after its lease, so no heartbeat is needed to
-notice a death). A token must stay gone for `token_grace` before it counts:
-when a router dies, its clients' tokens vanish and come back through the
-other router milliseconds later. While our own link to the routers is down we
-judge nobody; once it is back, tokens get the grace again from then.
+notice a death). A token must stay gone for `token_grace` before it counts,
+time enough to hear whether a router's token went with it: when a router
+dies, its clients' tokens vanish too and come back through the other router
+milliseconds later, so a token lost together with a router's gets
+`failover_grace` instead. While our own link to the routers is down we judge
+nobody; once it is back, tokens get the grace again from then.
 Pure: the caller supplies every wall time.
 """
 
@@ -34,8 +36,10 @@ class Membership:
     tokens_ignored_until: float = -1e300
     trusted: frozenset[str] = field(default_factory=frozenset)
     token_grace: float = 0.0
+    failover_grace: float = 0.0
     link_up: bool = True
     link_up_at: float = -1e300
+    routers_gone: list[float] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if not self.current:
@@ -47,6 +51,10 @@ class Membership:
             self.tokens[peer] = alive
             if not alive:
                 self.token_gone[peer] = float("inf") if wall is None else wall
+
+    def router_gone(self, wall: float) -> None:
+        """A router's token vanished at `wall`: its clients are moving to another router."""
+        self.routers_gone = [w for w in self.routers_gone if wall - w < 60.0] + [wall]
 
     def link(self, up: bool, wall: float) -> None:
         """Our own link to the routers went down (False) or came back (True) at `wall`."""
@@ -85,8 +93,10 @@ class Membership:
         link came back): it may only be moving to another router."""
         if peer not in self.current:
             return False
-        since = max(self.token_gone.get(peer, -1e300), self.link_up_at)
-        return wall - since < self.token_grace
+        gone = self.token_gone.get(peer, -1e300)
+        with_router = any(abs(w - gone) <= self.token_grace for w in self.routers_gone)
+        grace = max(self.failover_grace, self.token_grace) if with_router else self.token_grace
+        return wall - max(gone, self.link_up_at) < grace
 
     def woke(self, wall: float) -> None:
         """We were frozen or starved: our own links timed out, not the peers. Judge them by

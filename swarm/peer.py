@@ -23,9 +23,11 @@ from swarm import uav as sm
 from swarm.coverage import mask_runs
 from swarm.membership import Membership, describe
 
-# Wall seconds a vanished token may take to come back: when a router dies its clients
-# re-declare theirs through the other router (measured: about 10 ms for a few clients).
-TOKEN_GRACE_S = 0.5
+# Wall seconds to wait, after a token vanished, to hear whether a router's went too.
+TOKEN_GRACE_S = 0.1
+# Wall seconds a token lost with a router may take to come back through another router
+# (its clients re-declare theirs there; measured: about 10 ms for 15 clients).
+FAILOVER_GRACE_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -37,8 +39,10 @@ class PeerTiming:
     """
 
     membership_timeout_s: float | None = 1.0
-    # How long a vanished token must stay gone before its UAV is lost (router failover).
+    # How long a vanished token must stay gone before its UAV is lost; longer if a
+    # router's token went at the same time (its clients are failing over).
     token_grace_s: float = 0.0
+    failover_grace_s: float = 0.0
     pose_period_s: float = 0.1
     heartbeat_period_s: float = 0.2
     coverage_period_s: float = 1.0
@@ -57,10 +61,15 @@ class PeerTiming:
         lease (the scenario's, by default the membership timeout), so tokens alone
         tell deaths, and heartbeats only carry state and partition version: 1 Hz
         is enough for that, and 100 UAVs then cost 100 msg/s, not 500. A vanished
-        token gets `token_grace_s` to come back through another router.
+        token gets a moment to come back through another router if a router died.
         """
         del scenario  # the lease that decides lives in the link settings
-        return cls(membership_timeout_s=None, token_grace_s=TOKEN_GRACE_S, heartbeat_period_s=1.0)
+        return cls(
+            membership_timeout_s=None,
+            token_grace_s=TOKEN_GRACE_S,
+            failover_grace_s=FAILOVER_GRACE_S,
+            heartbeat_period_s=1.0,
+        )
 
 
 @dataclass
@@ -90,6 +99,7 @@ class UavPeer:
             self.timing.membership_timeout_s,
             self.wall0,
             token_grace=self.timing.token_grace_s,
+            failover_grace=self.timing.failover_grace_s,
         )
         self._last_tick = self.wall0
         self._next = {"pose": -math.inf, "beat": -math.inf, "cov": -math.inf}
@@ -146,6 +156,10 @@ class UavPeer:
     def link(self, up: bool, wall: float) -> None:
         """Whether we can reach a router at `wall`: while we cannot, we judge nobody."""
         self.members.link(up, wall)
+
+    def router_gone(self, wall: float) -> None:
+        """A router's token vanished at `wall`."""
+        self.members.router_gone(wall)
 
     def tick(self, wall: float, t: float) -> list[Message]:
         """Judge the team, step the state machine to t, and say what is due; joined only."""

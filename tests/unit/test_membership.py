@@ -94,29 +94,40 @@ def test_describe() -> None:
     assert describe([], ["uav2", "uav3"]) == "back=uav2,uav3"
 
 
-def routed(grace: float = 0.5, t0: float = 100.0) -> Membership:
+def routed(t0: float = 100.0) -> Membership:
     """Tokens alone, held by routers, as in a launched mission."""
-    m = Membership("uav1", ROSTER, timeout=None, started=t0, token_grace=grace)
+    m = Membership("uav1", ROSTER, timeout=None, started=t0, token_grace=0.1, failover_grace=2.0)
     for p in ROSTER:
         m.token(p, True, t0)
     m.update(t0)
     return m
 
 
-def test_a_token_that_flaps_through_the_other_router_loses_nobody() -> None:
+def test_a_token_lost_with_a_router_may_come_back_through_the_other() -> None:
     m = routed()
     m.token("uav2", False, 101.000)
-    assert m.update(101.001) == (None, [], [])
-    m.token("uav2", True, 101.010)  # re-declared through the other router
-    assert m.update(101.6) == (None, [], [])
-    assert m.alive(102.0) == ROSTER
+    m.router_gone(101.002)  # uav2's router died; uav2 moves to the other one
+    assert m.update(101.5) == (None, [], [])
+    m.token("uav2", True, 101.010)
+    assert m.update(104.0) == (None, [], [])
+    assert m.alive(104.0) == ROSTER
 
 
-def test_a_token_gone_for_the_grace_is_a_loss_and_its_return_is_a_rejoin() -> None:
+def test_a_token_lost_with_a_router_that_never_comes_back_is_lost_after_the_failover() -> None:
     m = routed()
+    m.router_gone(100.999)
     m.token("uav3", False, 101.0)
-    assert m.update(101.49) == (None, [], [])
-    alive, lost, _ = m.update(101.5)
+    assert m.update(102.9) == (None, [], [])
+    alive, lost, _ = m.update(103.0)
+    assert alive == {"uav1", "uav2"} and lost == ["uav3"]
+
+
+def test_a_token_lost_alone_is_a_loss_after_the_short_grace_and_its_return_a_rejoin() -> None:
+    m = routed()
+    m.router_gone(90.0)  # long before: no excuse
+    m.token("uav3", False, 101.0)
+    assert m.update(101.09) == (None, [], [])
+    alive, lost, _ = m.update(101.1)
     assert alive == {"uav1", "uav2"} and lost == ["uav3"]
     m.token("uav3", True, 103.0)
     alive, _, back = m.update(103.0)
@@ -124,11 +135,11 @@ def test_a_token_gone_for_the_grace_is_a_loss_and_its_return_is_a_rejoin() -> No
 
 
 def test_a_peer_without_a_token_is_lost_once_the_grace_is_over() -> None:
-    m = Membership("uav1", ROSTER, timeout=None, started=100.0, token_grace=0.5)
+    m = Membership("uav1", ROSTER, timeout=None, started=100.0, token_grace=0.1)
     m.token("uav2", True, 100.0)
     m.token("uav3", False, 100.0)
-    assert m.alive(100.1) == ROSTER
-    assert m.alive(100.5) == {"uav1", "uav2"}
+    assert m.alive(100.05) == ROSTER
+    assert m.alive(100.1) == {"uav1", "uav2"}
 
 
 def test_while_our_own_link_is_down_we_judge_nobody() -> None:
@@ -140,7 +151,7 @@ def test_while_our_own_link_is_down_we_judge_nobody() -> None:
     assert m.update(105.0) == (None, [], [])
     m.link(True, 106.0)
     # Back through the other router: the tokens get the grace again from then.
-    assert m.update(106.4) == (None, [], [])
-    m.token("uav2", True, 106.1)
-    alive, lost, _ = m.update(106.5)
+    assert m.update(106.05) == (None, [], [])
+    m.token("uav2", True, 106.02)
+    alive, lost, _ = m.update(106.1)
     assert alive == {"uav1", "uav2"} and lost == ["uav3"]
