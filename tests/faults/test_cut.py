@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import subprocess
 from pathlib import Path
 
@@ -56,15 +55,10 @@ def test_cut_uav_splits_then_converges(tmp_path: Path) -> None:
     assert cut["converged_s"] is not None and cut["converged_s"] <= 1.0 + 0.5
     assert back["members"] == ["uav1", "uav2", "uav3", "uav4", "uav5"]
     assert back["converged_s"] is not None
-    # Split brain, the safe failure: alone, the cut-off UAV took the whole area.
+    # The cut-off UAV knows its own link dropped: it judges nobody until it is back, and
+    # goes on with its own cell while the others cover it too.
     log = next((tmp_path / "logs").glob(f"{mission}-*/uav3.log")).read_text()
-    assert "members=uav3\n" in log, log
-    # It loses its peers one by one as their heartbeats and tokens time out, down to 1...
-    assert re.search(r"repartition \d->1 ", log), log
-    # ...having heard the whole team before the cut (a later UAV once never linked to it).
-    first = re.search(r"repartition (\d)->", log)
-    assert first is not None and first.group(1) == "5", log
-    assert "back=" in log
+    assert "lost=" not in log and "repartition" not in log, log
     assert all(u["alive"] for u in doc["uavs"])
     assert doc["coverage"] == 1.0
     assert all(s["found"] for s in doc["survivors"] if s["alerted"])

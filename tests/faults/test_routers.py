@@ -22,8 +22,8 @@ from tests.integration.conftest import agent_pids, start_launch, wait_for_agents
 from .conftest import RESUME, TIME_SCALE, launch, print_common
 
 UAVS = ["uav1", "uav2", "uav3", "uav4", "uav5"]
-# 5 UAVs, 5 survivors, 2 observers, the recorder and 2 routers.
-AGENTS = 15
+# 5 UAVs, 5 survivors, 3 observers, the recorder and 2 routers.
+AGENTS = 16
 
 
 @pytest.mark.parametrize("router", ["router1", "router2"])

@@ -118,7 +118,7 @@ def test_a_token_lost_with_a_router_that_never_comes_back_is_lost_after_the_fail
     m.router_gone(100.999)
     m.token("uav3", False, 101.0)
     assert m.update(102.9) == (None, [], [])
-    alive, lost, _ = m.update(103.0)
+    alive, lost, _ = m.update(103.05)
     assert alive == {"uav1", "uav2"} and lost == ["uav3"]
 
 
@@ -127,7 +127,7 @@ def test_a_token_lost_alone_is_a_loss_after_the_short_grace_and_its_return_a_rej
     m.router_gone(90.0)  # long before: no excuse
     m.token("uav3", False, 101.0)
     assert m.update(101.09) == (None, [], [])
-    alive, lost, _ = m.update(101.1)
+    alive, lost, _ = m.update(101.15)
     assert alive == {"uav1", "uav2"} and lost == ["uav3"]
     m.token("uav3", True, 103.0)
     alive, _, back = m.update(103.0)
@@ -139,7 +139,7 @@ def test_a_peer_without_a_token_is_lost_once_the_grace_is_over() -> None:
     m.token("uav2", True, 100.0)
     m.token("uav3", False, 100.0)
     assert m.alive(100.05) == ROSTER
-    assert m.alive(100.1) == {"uav1", "uav2"}
+    assert m.alive(100.15) == {"uav1", "uav2"}
 
 
 def test_while_our_own_link_is_down_we_judge_nobody() -> None:
@@ -153,5 +153,5 @@ def test_while_our_own_link_is_down_we_judge_nobody() -> None:
     # Back through the other router: the tokens get the grace again from then.
     assert m.update(106.05) == (None, [], [])
     m.token("uav2", True, 106.02)
-    alive, lost, _ = m.update(106.1)
+    alive, lost, _ = m.update(106.15)
     assert alive == {"uav1", "uav2"} and lost == ["uav3"]
