@@ -17,6 +17,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import zenoh
+
 from agents.node import Node, make_config
 from schemas.messages import Alert, Start
 from swarm import codec
@@ -44,8 +46,13 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     epoch: dict[str, float] = {}
     lock = threading.Lock()
     sent = 0
-    # A client of the mission's routers, like every agent.
-    with Node(make_config([], list(args.connect), lease_s=1.0, tls=tls)) as node:
+    # A client of the mission's routers, like every agent; one refused gives up in time.
+    conf = make_config([], list(args.connect), lease_s=1.0, tls=tls, connect_timeout_s=3.0)
+    try:
+        node = Node(conf)
+    except zenoh.ZError as exc:
+        return {"received": 0, "connected": False, "error": str(exc)[:120], "heard_start": False}
+    with node:
         own = keys.alert(args.observer)
 
         def on_sample(key: str, payload: bytes) -> None:
@@ -82,7 +89,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
             node.publish(keys.alert(args.observer), codec.encode(alert))
             sent += 1
             time.sleep(0.1)
-        peers = len(node.peers())
+        peers = len(node.peers()) + len(node.routers())
     with lock:
         got = list(received)
     return {
@@ -92,6 +99,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         "alerts_sent": sent,
         "heard_start": "epoch" in epoch,
         "peers": peers,
+        "connected": True,
     }
 
 

@@ -129,12 +129,12 @@ def test_secure_mission_keeps_outsiders_out(tmp_path: Path) -> None:
     for name, g in got.items():
         print(f"  {name:<26} {g}")
     print(f"alerted {sorted(alerted(doc))}; end {doc['end_reason']}; dropped {doc['dropped']}")
+    # Refused by the routers' TLS: no session at all, so nothing heard and nothing sent.
     for name in ("plain tcp", "no certificate", "other CA", "other CA, trusting ours"):
-        assert got[name]["received"] == 0, name
-        assert got[name]["tokens_seen"] == 0, name
-        assert got[name]["peers"] == 0, name
-    # A stolen member certificate gets in and may read, but cannot speak as an observer.
-    assert got["stolen survivor cert"]["peers"] > 0
+        assert got[name]["connected"] is False and got[name]["received"] == 0, name
+    # A stolen member certificate gets in and may read, but the routers' ACL keeps it from
+    # speaking as an observer.
+    assert got["stolen survivor cert"]["connected"] and got["stolen survivor cert"]["peers"] > 0
     assert got["stolen survivor cert"]["heard_start"]
     assert FORGED not in alerted(doc)
     assert forged_alerts(doc) == 0
