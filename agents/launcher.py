@@ -223,6 +223,7 @@ class Mission:
         self.alive_at_end: set[str] = set()
         self._node: Node | None = None
         self._tls: dict[str, Any] | None = None
+        self.setup_s: float | None = None
 
     def _proc(self, p: Place) -> AgentProc:
         net = self.nets.get(p.ident)
@@ -386,6 +387,7 @@ class Mission:
     def _loop(self) -> None:
         """Hand out the clock and follow the mission until it ends or we are stopped."""
         epoch = time.time() + 0.3
+        self.setup_s = time.monotonic() - self.wall0
         start = Start(t=0.0, epoch=epoch, time_scale=self.ts, t_end=self.t_max)
         self.started.on_start(start)
         last_start = 0.0
@@ -523,6 +525,8 @@ class Mission:
             self.alive_at_end,
             str(rec) if rec is not None else None,
         )
+        # Wall seconds from launch until every router held every token (the Start).
+        doc["setup_s"] = round(self.setup_s, 2) if self.setup_s is not None else None
         doc["faults"] = self.injector.log
         doc["secure"] = {"pki": str(self.tls_dir)} if self.tls_dir is not None else None
         doc["noise"] = noise_report(self.noise.log_path) if self.noise is not None else None

@@ -1,12 +1,16 @@
-"""Scale: 5, 20, 50 and 100 UAVs, as many survivors and 30 observers, at time scale 10.
+"""Scale: 5, 10, 20, 50 and 100 UAVs, as many survivors and 30 observers, at time scale 1.
 
-Each size is one `swarm launch` of a generated 600 m x 600 m scenario in which the
-UAVs fly slowly enough (0.05 m/s) that the search outlasts the measurement. While it
-runs, /proc is sampled for every agent process: CPU % and RSS per agent kind. From
-the recording: messages per second, heartbeats missed against the 5 Hz schedule,
-and false "lost" membership events (nothing is killed, so every loss is false).
+Each size is one `swarm launch` (two routers, every agent a client, one process
+each) of a generated 600 m x 600 m scenario. While it runs, /proc is sampled for
+every agent process once a second: CPU and RSS per agent kind, the routers
+included, split into idle (after the process is up, before the Start) and busy
+(after the Start). From the launch summary: how long until every router held
+every token. From the recording: bus messages per second, heartbeats missed
+against the 1 Hz schedule, false "lost" membership events (nothing is killed,
+so every loss is false), and alert-to-replan latency (an alert's arrival at
+the recorder to the first plan for its LKP).
 
-    .venv/bin/python bench/scale.py [--sizes 5,20,50,100] [--seconds 60]
+    .venv/bin/python bench/scale.py [--sizes 5,10,20,50,100] [--seconds 60] [--big-seconds 300]
 """
 
 from __future__ import annotations
@@ -30,15 +34,19 @@ sys.path.insert(0, str(ROOT))
 
 from results_file import stamp, write  # noqa: E402
 
-from schemas.messages import Event, Heartbeat  # noqa: E402
+from schemas.messages import Alert, Event, Heartbeat, Plan  # noqa: E402
 from swarm.tools import recording as fmt  # noqa: E402
 
-TIME_SCALE = 10.0
-HEARTBEAT_HZ = 5.0
-KINDS = ("uav", "survivor", "observer", "recorder")
+TIME_SCALE = 1.0
+HEARTBEAT_HZ = 1.0
+KINDS = ("router", "uav", "survivor", "observer", "recorder")
+# Skip a process's first seconds when judging it idle: that is its interpreter starting.
+WARM_S = 3.0
 
 
 def scenario(n: int, seed: int, observers: int = 30) -> str:
+    """A 600 m square with n UAVs on a grid, n walking survivors and `observers` observers,
+    the first n of which each report one survivor once (launch/scale_20uav.toml is n=20)."""
     rng = np.random.default_rng([seed, n])
     side = int(np.ceil(np.sqrt(n)))
     lines = [
@@ -61,7 +69,7 @@ def scenario(n: int, seed: int, observers: int = 30) -> str:
             "[[uavs]]",
             f'id = "uav{k + 1}"',
             f"home = [{x:.1f}, {y:.1f}]",
-            "speed = 0.05",
+            "speed = 2.0",
             "altitude = 9.0",
             "footprint_m = 18.0",
             'after_find = "resume"',
@@ -83,6 +91,9 @@ def scenario(n: int, seed: int, observers: int = 30) -> str:
             f"position = [{rng.uniform(0, 600):.1f}, {rng.uniform(0, 600):.1f}]",
             "radius = 30.0",
         ]
+        # Observer k reports survivor k once, early: alerts to replan, and finds to check.
+        if k < n:
+            lines.append(f'alerts = [{{ survivor = "s{k + 1}", t = {5.0 + 0.5 * k:.1f} }}]')
     return "\n".join(lines) + "\n"
 
 
@@ -118,48 +129,69 @@ def _sample(pid: int) -> tuple[float, float] | None:
 
 
 class Sampler(threading.Thread):
-    """CPU % and RSS per agent kind over the steady part of the run."""
+    """Per agent process, (wall, cpu seconds, RSS MB) once a second."""
 
-    def __init__(self, mission: str, period: float = 5.0) -> None:
+    def __init__(self, mission: str, period: float = 1.0) -> None:
         super().__init__(daemon=True)
         self.mission, self.period = mission, period
         self.stop = threading.Event()
-        self.first: dict[int, tuple[float, float]] = {}
-        self.last: dict[int, tuple[float, float]] = {}
         self.kinds: dict[int, str] = {}
-        self.rss: dict[str, list[float]] = defaultdict(list)
+        self.samples: dict[int, list[tuple[float, float, float]]] = defaultdict(list)
 
     def run(self) -> None:
         while not self.stop.wait(self.period):
-            now = time.monotonic()
+            now = time.time()
             for pid, kind in _procs(self.mission).items():
                 s = _sample(pid)
-                if s is None:
-                    continue
-                self.kinds[pid] = kind
-                self.first.setdefault(pid, (now, s[0]))
-                self.last[pid] = (now, s[0])
-                self.rss[kind].append(s[1])
+                if s is not None:
+                    self.kinds[pid] = kind
+                    self.samples[pid].append((now, s[0], s[1]))
 
-    def summary(self) -> dict[str, dict[str, float]]:
+    def summary(self, start_wall: float) -> dict[str, dict[str, float]]:
+        """Per kind: idle CPU % (up, before `start_wall`), busy CPU % (after), RSS MB."""
         out: dict[str, dict[str, float]] = {}
         for kind in KINDS:
-            pids = [p for p, k in self.kinds.items() if k == kind and p in self.first]
-            pcts = [
-                100 * (self.last[p][1] - self.first[p][1]) / (self.last[p][0] - self.first[p][0])
-                for p in pids
-                if self.last[p][0] > self.first[p][0]
-            ]
-            rss = self.rss.get(kind, [])
-            if pids:
-                out[kind] = {
-                    "processes": len(pids),
-                    "cpu_pct_mean": round(float(np.mean(pcts)), 2) if pcts else 0.0,
-                    "cpu_pct_total": round(float(np.sum(pcts)), 1) if pcts else 0.0,
-                    "rss_mb_mean": round(float(np.mean(rss)), 1) if rss else 0.0,
-                    "rss_mb_max": round(float(np.max(rss)), 1) if rss else 0.0,
-                }
+            pids = [p for p, k in self.kinds.items() if k == kind]
+            if not pids:
+                continue
+            idle, busy, rss = [], [], []
+            for p in pids:
+                xs = self.samples[p]
+                rss += [r for _, _, r in xs]
+                before = [x for x in xs if xs[0][0] + WARM_S <= x[0] <= start_wall]
+                after = [x for x in xs if x[0] >= start_wall + 2.0]
+                for window, into in ((before, idle), (after, busy)):
+                    if len(window) > 1 and window[-1][0] > window[0][0]:
+                        cpu = window[-1][1] - window[0][1]
+                        into.append(100 * cpu / (window[-1][0] - window[0][0]))
+            out[kind] = {
+                "processes": len(pids),
+                "idle_cpu_pct_mean": round(float(np.mean(idle)), 2) if idle else float("nan"),
+                "busy_cpu_pct_mean": round(float(np.mean(busy)), 2) if busy else float("nan"),
+                "busy_cpu_pct_total": round(float(np.sum(busy)), 1) if busy else float("nan"),
+                "rss_mb_mean": round(float(np.mean(rss)), 1) if rss else 0.0,
+                "rss_mb_max": round(float(np.max(rss)), 1) if rss else 0.0,
+            }
         return out
+
+
+def replan_latency(records: list[fmt.Record]) -> list[float]:
+    """Wall seconds from each alert's arrival at the recorder to the first plan for its LKP."""
+    first_alert: dict[tuple[float, float], int] = {}
+    for r in records:
+        if isinstance(r.message, Alert):
+            lkp = (round(r.message.lkp[0], 3), round(r.message.lkp[1], 3))
+            first_alert.setdefault(lkp, r.log_ns)
+    out: list[float] = []
+    seen: set[tuple[float, float]] = set()
+    for r in records:
+        m = r.message
+        if isinstance(m, Plan) and m.lkp is not None:
+            lkp = (round(m.lkp[0], 3), round(m.lkp[1], 3))
+            if lkp in first_alert and lkp not in seen:
+                seen.add(lkp)
+                out.append(max(0.0, (r.log_ns - first_alert[lkp]) / 1e9))
+    return out
 
 
 def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> dict[str, Any]:
@@ -167,9 +199,10 @@ def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> di
     path.write_text(scenario(n, seed, observers))
     mission = f"bench_scale_{n}_{os.getpid()}"
     summary = tmp / f"scale_{n}.json"
+    agents = 2 * n + observers + 1 + 2  # the recorder and two routers too
     sampler = Sampler(mission)
     sampler.start()
-    t0 = time.monotonic()
+    t0, wall0 = time.monotonic(), time.time()
     proc = subprocess.run(
         [sys.executable, "-m", "swarm.cli", "launch", str(path), "--mission", mission]
         + ["--time-scale", repr(TIME_SCALE), "--timeout", repr(seconds * TIME_SCALE)]
@@ -182,10 +215,10 @@ def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> di
     wall = time.monotonic() - t0
     sampler.stop.set()
     sampler.join(timeout=10)
-    if proc.returncode != 0 or not summary.exists():
+    if not summary.exists():
         why = (proc.stderr.strip().splitlines() or ["launch failed"])[-1][:300]
         print(f"{n:>4} UAVs: FAILED: {why}", flush=True)
-        return {"uavs": n, "agents": 2 * n + observers + 1, "error": why, "per_kind": {}}
+        return {"uavs": n, "agents": agents, "error": why, "per_kind": {}}
     doc = json.loads(summary.read_text())
     with Path(doc["recording"]).open("rb") as f:
         rec = fmt.read(f)
@@ -208,9 +241,14 @@ def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> di
             worst_gap = max(worst_gap, float(gaps.max()))
             missed += int(np.maximum(np.round(gaps * HEARTBEAT_HZ) - 1, 0).sum())
     expected = sum(len(v) for v in beats.values()) + missed
+    lat = replan_latency(data)
+    alerted = [s for s in doc["survivors"] if s["alerted"]]
+    setup = doc.get("setup_s")
     row = {
         "uavs": n,
-        "agents": 2 * n + observers + 1,
+        "agents": agents,
+        "exit_code": proc.returncode,
+        "all_up_s": setup,
         "mission_wall_s": round(doc["wall_time"], 1),
         "launch_wall_s": round(wall, 1),
         "messages": len(data),
@@ -220,15 +258,23 @@ def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> di
         "missed_pct": round(100 * missed / expected, 2) if expected else 0.0,
         "worst_heartbeat_gap_s": round(worst_gap, 3),
         "false_losses": lost,
+        "replans": len(lat),
+        "replan_p50_ms": round(1000 * float(np.percentile(lat, 50)), 1) if lat else None,
+        "replan_p99_ms": round(1000 * float(np.percentile(lat, 99)), 1) if lat else None,
+        "alerted": len(alerted),
+        "alerted_found": sum(1 for s in alerted if s["found"]),
         "dropped": sum(c.get("total", 0) for c in (doc.get("dropped") or {}).values()),
-        "per_kind": sampler.summary(),
+        "per_kind": sampler.summary(wall0 + (setup or 0.0)),
         "end_reason": doc["end_reason"],
     }
     print(
-        f"{n:>4} UAVs: {row['messages_per_s']:>8.0f} msg/s, missed hb {row['missed_pct']:.2f}%, "
-        f"worst gap {worst_gap:.2f}s, false losses {lost}, "
+        f"{n:>4} UAVs: up in {setup}s, {row['messages_per_s']:>7.0f} msg/s, missed hb "
+        f"{row['missed_pct']:.2f}%, false losses {lost}, replan p50/p99 "
+        f"{row['replan_p50_ms']}/{row['replan_p99_ms']} ms, found {row['alerted_found']}/"
+        f"{row['alerted']} alerted; "
         + ", ".join(
-            f"{k} {v['cpu_pct_mean']:.1f}% {v['rss_mb_mean']:.0f}MB"
+            f"{k} idle {v['idle_cpu_pct_mean']:.2f}% busy {v['busy_cpu_pct_mean']:.1f}% "
+            f"{v['rss_mb_mean']:.0f}MB"
             for k, v in row["per_kind"].items()
         ),
         flush=True,
@@ -237,35 +283,43 @@ def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> di
 
 
 def main(
-    sizes: list[int], seconds: float, seed: int, out: Path, observers: int = 30
+    sizes: list[int], seconds: float, big_seconds: float, seed: int, out: Path, observers: int = 30
 ) -> dict[str, Any]:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
-            rows.append(one(n, seconds, seed, Path(tmp), observers))
+            rows.append(one(n, big_seconds if n >= 100 else seconds, seed, Path(tmp), observers))
     doc = {
         "benchmark": "scale",
         **stamp(),
         "time_scale": TIME_SCALE,
         "seconds": seconds,
+        "big_seconds": big_seconds,
         "observers": observers,
         "rows": rows,
     }
     print(
-        f"\n{'UAVs':>5}{'agents':>8}{'msg/s':>9}{'missed hb':>11}{'false lost':>11}"
-        f"{'uav cpu%':>9}{'uav MB':>8}{'rec cpu%':>9}{'rec MB':>8}"
+        f"\n{'UAVs':>5}{'agents':>7}{'up s':>6}{'msg/s':>7}{'miss hb':>8}{'false':>6}"
+        f"{'p50 ms':>7}{'p99 ms':>7}{'found':>7}"
+        + "".join(f"{k[:5] + ' idle/busy%,MB':>22}" for k in KINDS)
     )
     for r in rows:
         if "error" in r:
-            print(f"{r['uavs']:>5}{r['agents']:>8}  failed: {r['error'][:60]}")
+            print(f"{r['uavs']:>5}{r['agents']:>7}  failed: {r['error'][:60]}")
             continue
-        u = r["per_kind"].get("uav", {})
-        c = r["per_kind"].get("recorder", {})
+        cells = ""
+        for k in KINDS:
+            v = r["per_kind"].get(k)
+            if v is None:
+                cells += f"{'-':>22}"
+                continue
+            idle, busy = v["idle_cpu_pct_mean"], v["busy_cpu_pct_mean"]
+            cells += f"{idle:>9.2f}/{busy:<5.1f}{v['rss_mb_mean']:>5.0f}   "
         print(
-            f"{r['uavs']:>5}{r['agents']:>8}{r['messages_per_s']:>9.0f}"
-            f"{r['missed_pct']:>10.2f}%{r['false_losses']:>11}"
-            f"{u.get('cpu_pct_mean', 0):>9.1f}{u.get('rss_mb_mean', 0):>8.0f}"
-            f"{c.get('cpu_pct_mean', 0):>9.1f}{c.get('rss_mb_mean', 0):>8.0f}"
+            f"{r['uavs']:>5}{r['agents']:>7}{r['all_up_s']:>6.1f}{r['messages_per_s']:>7.0f}"
+            f"{r['missed_pct']:>7.2f}%{r['false_losses']:>6}"
+            f"{r['replan_p50_ms'] or 0:>7.0f}{r['replan_p99_ms'] or 0:>7.0f}"
+            f"{str(r['alerted_found']) + '/' + str(r['alerted']):>7}" + cells
         )
     write(doc, out)
     return doc
@@ -273,10 +327,12 @@ def main(
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--sizes", default="5,20,50,100")
+    ap.add_argument("--sizes", default="5,10,20,50,100")
     ap.add_argument("--seconds", type=float, default=60.0, help="wall seconds per size")
+    ap.add_argument("--big-seconds", type=float, default=300.0, help="wall seconds at 100+ UAVs")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--observers", type=int, default=30)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "scale.json")
     a = ap.parse_args()
-    main([int(x) for x in a.sizes.split(",")], a.seconds, a.seed, a.out, a.observers)
+    sizes = [int(x) for x in a.sizes.split(",")]
+    main(sizes, a.seconds, a.big_seconds, a.seed, a.out, a.observers)

@@ -120,6 +120,7 @@ def test_scale_noise_and_failover_scripts(tmp_path: Path) -> None:
     bench("scale.py", "--sizes", "2", "--seconds", "4", "--observers", "2", "--out", str(out))
     (row,) = load(out)["rows"]
     assert row["uavs"] == 2 and row["heartbeats"] > 0 and "uav" in row["per_kind"]
+    assert row["per_kind"]["router"]["processes"] == 2 and row["all_up_s"] > 0
     out = tmp_path / "noise.json"
     bench("noise.py", "--rates", "0,200", "--time-scale", "10", "--out", str(out))
     doc = load(out)
