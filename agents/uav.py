@@ -27,6 +27,7 @@ from swarm.peer import PeerTiming, UavPeer
 
 def main(ctx: AgentContext, stop: threading.Event) -> int:
     """Fly one UAV until stopped."""
+    born = time.time()
     k, sc = ctx.keys, ctx.scenario
     clock = Clock(ctx.epoch, ctx.time_scale)
     inbox = Inbox.for_mission(ctx, clock)
@@ -35,17 +36,32 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     with ctx.open() as node:
         follow_start(node, k, clock, inbox)
         subscribe(node, k, ("truth", "alert", "detection", "coverage", "heartbeat"), inbox.push)
+        # Watch the team from the start: when the Start comes we know it already (a
+        # query at the Start, with 100 UAVs on 2 cores, can come back short).
+        peer: UavPeer | None = None
+        early: list[tuple[str, bool, float]] = []
+
+        def on_token(key: str, up: bool) -> None:
+            change = (key.rsplit("/", 1)[-1], up, time.time())
+            with lock:
+                if peer is None:
+                    early.append(change)
+                else:
+                    peer.token(*change)
+            inbox.wake.set()
+
+        node.watch_liveliness(k.alive_all("uav"), on_token)  # current tokens come too
         node.liveliness_token(k.alive("uav", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         if not clock.wait_ready(stop) or clock.epoch is None:
             return 0 if stop.is_set() else 1
         timing = PeerTiming.for_scenario(sc)
-        peer = UavPeer.for_scenario(sc, ctx.ident, timing, clock.epoch, time.time())
-
-        def on_token(key: str, up: bool) -> None:
-            with lock:
-                peer.token(key.rsplit("/", 1)[-1], up, time.time())
-            inbox.wake.set()
+        with lock:
+            # Born before the epoch: one of the team, not a late joiner (however slow the
+            # machine is to get us going).
+            peer = UavPeer.for_scenario(sc, ctx.ident, timing, clock.epoch, born)
+            for change in early:
+                peer.token(*change)
 
         def serve_state(key: str, payload: bytes | None) -> bytes | None:
             with lock:
@@ -57,7 +73,6 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 with lock:
                     peer.router_gone(time.time())
 
-        node.watch_liveliness(k.alive_all("uav"), on_token)  # current tokens come too
         node.watch_liveliness(k.alive_all("router"), on_router)
         node.queryable(k.state(ctx.ident), serve_state)
 

@@ -127,10 +127,15 @@ class UavPeer:
         answers, so that it does not begin as a team of one that re-flies everything.
         """
         if self._join_deadline is None:
-            self._late = wall - self.epoch_wall > self.timing.late_join_s
+            # Late: created after the mission began (a respawn), not merely slow to start.
+            self._late = self.wall0 - self.epoch_wall > self.timing.late_join_s
             self._join_deadline = wall + (self.timing.join_wait_s if self._late else 0.0)
         if self._late and not states and wall <= self._join_deadline:
             return None
+        # Tokens our liveliness watch reported already count too: a query can time out.
+        for peer, up, at in self._tokens:
+            self.members.token(peer, up, at)
+        self._tokens.clear()
         for peer in holders:
             self.members.token(peer, True)
         for peer in self.roster - {self.cfg.id}:

@@ -160,6 +160,15 @@ def test_an_early_joiner_starts_at_once_with_the_tokens_it_sees() -> None:
     assert p.state.partition.members == ("uav1", "uav2")
 
 
+def test_a_joiner_counts_the_tokens_its_watch_reported_when_its_query_came_back_short() -> None:
+    p = peer()
+    p.token("uav2", True, 0.1)
+    p.token("uav3", True, 0.1)
+    out = p.join(0.2, 2.0, ["uav1"], [])  # the query timed out on a busy machine
+    assert out is not None and p.state is not None
+    assert p.state.partition.members == ("uav1", "uav2", "uav3")
+
+
 def test_coverage_is_batched_per_period_and_resent_in_full_to_a_peer_that_comes_back() -> None:
     p = peer(timing=PeerTiming(coverage_period_s=1.0, coverage_resend_s=math.inf))
     assert p.join(0.0, 0.0, TEAM, []) is not None

@@ -1,0 +1,51 @@
+"""A team of 20 UAVs, 20 survivors and 30 observers, each its own process, on two routers.
+
+Judged by the recording: no UAV ever declares a peer lost (nothing is killed, so
+any loss is false), the UAVs all agree on the one partition, and every alerted
+survivor is found.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from schemas.messages import Event, Partition
+from swarm.tools import recording as fmt
+from swarm.tools.inspect import outcome
+
+from .conftest import LAUNCH, run_launch
+
+
+def test_20_uavs_20_survivors_30_observers_without_a_false_loss(tmp_path: Path) -> None:
+    mission = f"scale20_{os.getpid()}"
+    doc, proc = run_launch(
+        LAUNCH / "scale_20uav.toml",
+        tmp_path,
+        "--mission",
+        mission,
+        "--time-scale",
+        "2",
+        "--timeout",
+        "300",
+        "--no-report",
+        timeout=900.0,
+    )
+    with Path(doc["recording"]).open("rb") as f:
+        rec = fmt.read(f)
+    events = [r.message for r in rec.records if isinstance(r.message, Event)]
+    lost = [e for e in events if e.kind == "membership" and "lost=" in e.detail]
+    versions = {r.message.version for r in rec.records if isinstance(r.message, Partition)}
+    rows = outcome(rec).survivors()
+    alerted = [s for s in rows if s.alerted]
+    missing = [s.id for s in alerted if not s.found]
+    print(
+        f"\n[20 UAVs] up in {doc['setup_s']}s wall; end {doc['end_reason']} at t={doc['sim_time']}"
+        f"; {len(rec.records)} messages; false losses {len(lost)}; partition versions "
+        f"{len(versions)}; found {len(alerted) - len(missing)}/{len(alerted)} alerted "
+        f"(last find t={max((s.t_found or 0.0) for s in alerted):.1f})"
+    )
+    assert not lost, lost[:5]
+    assert len(versions) == 1, versions
+    assert len(alerted) == 20
+    assert not missing, f"alerted but not found: {missing}"
