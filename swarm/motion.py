@@ -140,6 +140,18 @@ def closest_approach(a: Track, b: Track, t0: float, t1: float) -> tuple[float, f
 _FEW_PIECES = 16
 
 
+def max_speed(track: Track) -> float:
+    """The fastest leg of a track, m/s (0 for a stationary one)."""
+    ts = np.asarray(track.times, dtype=np.float64)
+    pts = np.asarray(track.points, dtype=np.float64).reshape(-1, 2)
+    dt = np.diff(ts)
+    moving = dt > 0
+    if not moving.any():
+        return 0.0
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    return float((seg[moving] / dt[moving]).max())
+
+
 def first_contact(a: Track, b: Track, t0: float, t1: float, radius: float) -> float | None:
     """The earliest t in [t0, t1] with |a(t) - b(t)| <= radius, or None."""
     if t1 < t0:

@@ -41,7 +41,7 @@ from schemas.scenario import Scenario
 from swarm import lawnmower, wbe
 from swarm.coverage import from_runs, swept_cells, to_runs
 from swarm.grid import Cell, Grid, grid_of, uav_radius
-from swarm.motion import Track, first_contact, plan_track, stationary
+from swarm.motion import Track, first_contact, max_speed, plan_track, stationary
 from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute as compute_partition
 from swarm.survivor import track_from_state
@@ -108,6 +108,8 @@ class UavState:
     spent: dict[str, float] = field(default_factory=dict)
     found: dict[str, Detection] = field(default_factory=dict)
     survivors: dict[str, Track] = field(default_factory=dict)
+    # The fastest leg of each survivor's track, for skipping those out of reach.
+    survivor_speed: dict[str, tuple[Track, float]] = field(default_factory=dict)
     target: str | None = None
     wbe_since: float = 0.0
     distance: float = 0.0
@@ -291,8 +293,18 @@ def _advance(s: UavState, t1: float) -> None:
 
 def _next_detection(s: UavState, t1: float) -> tuple[float, str] | None:
     best: tuple[float, str] | None = None
+    me = s.track.at(s.t)
     for sid, path in s.survivors.items():
         if sid in s.found:
+            continue
+        # Out of reach in this step: with 100 survivors, most are (and a contact check
+        # per survivor per step was most of a big team's CPU).
+        x, y = path.at(s.t)
+        vmax = s.survivor_speed.get(sid)
+        if vmax is None or vmax[0] is not path:
+            vmax = s.survivor_speed[sid] = (path, max_speed(path))
+        reach = s.cfg.radius + (s.cfg.speed + vmax[1]) * (t1 - s.t)
+        if (x - me[0]) ** 2 + (y - me[1]) ** 2 > reach * reach:
             continue
         tc = first_contact(s.track, path, s.t, t1, s.cfg.radius)
         if tc is not None and (best is None or tc < best[0]):
