@@ -1,0 +1,173 @@
+"""Idle cost of agent processes: resident memory and CPU of one UAV, survivor and observer.
+
+Launches a small mission at time scale 1 (no recorder, no figures): the paper's
+10 m x 10 m physical test with the UAV slowed to 1 cm/s, so that it searches
+but finds nobody for the whole run. After a warm-up it reads each agent's
+/proc/PID/stat (user + system CPU) and /proc/PID/status (VmRSS) over a window:
+CPU is a percentage of one core, RSS the largest sample. `--env KEY=VALUE` is
+set in the launch's environment, so every process of the mission inherits it
+(e.g. ZENOH_RUNTIME).
+
+    .venv/bin/python bench/agents_idle.py [--warmup 8] [--window 20] [--env K=V]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from results_file import stamp, write
+
+ROOT = Path(__file__).resolve().parents[1]
+KINDS = ("uav", "survivor", "observer")
+TICKS = os.sysconf("SC_CLK_TCK")
+
+
+@dataclass
+class Agent:
+    """One measured agent process."""
+
+    kind: str
+    ident: str
+    pid: int
+
+
+def children(parent: int) -> list[Agent]:
+    """The `swarm agent uav|survivor|observer` processes started by `parent`."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / "cmdline").read_bytes().split(b"\0")
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        args = [a.decode() for a in argv]
+        if ppid != parent or "agent" not in args:
+            continue
+        kind = args[args.index("agent") + 1]
+        if kind in KINDS and "--id" in args:
+            out.append(Agent(kind, args[args.index("--id") + 1], int(entry.name)))
+    return sorted(out, key=lambda a: (KINDS.index(a.kind), a.ident))
+
+
+def cpu_seconds(pid: int) -> float:
+    """User plus system CPU time of a process so far."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICKS
+
+
+def rss_mb(pid: int) -> float:
+    """Resident set size in MB (VmRSS)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    raise ValueError(f"no VmRSS for {pid}")
+
+
+def threads(pid: int) -> int:
+    return len(list(Path(f"/proc/{pid}/task").iterdir()))
+
+
+def measure(agents: list[Agent], window: float) -> list[dict[str, Any]]:
+    """CPU % of one core over `window` wall seconds and the largest RSS seen, per agent."""
+    t0 = time.monotonic()
+    cpu0 = {a.pid: cpu_seconds(a.pid) for a in agents}
+    rss = {a.pid: rss_mb(a.pid) for a in agents}
+    while time.monotonic() - t0 < window:
+        time.sleep(min(1.0, max(0.0, window - (time.monotonic() - t0))))
+        for a in agents:
+            rss[a.pid] = max(rss[a.pid], rss_mb(a.pid))
+    wall = time.monotonic() - t0
+    return [
+        {
+            "kind": a.kind,
+            "id": a.ident,
+            "rss_mb": round(rss[a.pid], 1),
+            "cpu_pct": round(100.0 * (cpu_seconds(a.pid) - cpu0[a.pid]) / wall, 3),
+            "threads": threads(a.pid),
+        }
+        for a in agents
+    ]
+
+
+def scenario_text(path: Path) -> str:
+    """The scenario with its UAVs slowed so that the mission does not end while we measure."""
+    return re.sub(r"(?m)^speed = [0-9.]+$", "speed = 0.01", path.read_text(), count=1)
+
+
+def main(
+    scenario: Path, warmup: float, window: float, env: dict[str, str], out: Path | None
+) -> dict[str, Any]:
+    timeout = warmup + window + 30.0  # sim s = wall s at time scale 1; we stop it first
+    with tempfile.TemporaryDirectory() as tmp:
+        slow = Path(tmp) / scenario.name
+        slow.write_text(scenario_text(scenario))
+        cmd = [sys.executable, "-m", "swarm.cli", "launch", str(slow), "--time-scale", "1"]
+        cmd += ["--timeout", str(timeout), "--out", tmp, "--no-record", "--no-report"]
+        launch = subprocess.Popen(
+            cmd,
+            cwd=ROOT,
+            env={**os.environ, **env},
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        try:
+            deadline = time.monotonic() + 60.0
+            agents: list[Agent] = []
+            while time.monotonic() < deadline and launch.poll() is None:
+                agents = children(launch.pid)
+                if {a.kind for a in agents} == set(KINDS):
+                    break
+                time.sleep(0.2)
+            else:
+                raise SystemExit(f"launch of {scenario} did not start one agent of each kind")
+            time.sleep(warmup)
+            rows = measure(agents, window)
+        finally:
+            launch.send_signal(signal.SIGINT)
+            try:
+                launch.wait(20.0)
+            except subprocess.TimeoutExpired:
+                launch.kill()
+    result = {
+        **stamp(),
+        "scenario": str(scenario.relative_to(ROOT) if scenario.is_relative_to(ROOT) else scenario),
+        "warmup_s": warmup,
+        "window_s": window,
+        "env": env,
+        "agents": rows,
+    }
+    if out is not None:
+        write(result, out)
+    extra = " ".join(f"{k}={v}" for k, v in env.items())
+    print(f"agents over {window:.0f} s wall after {warmup:.0f} s, time scale 1 {extra}".rstrip())
+    print(f"{'kind':<10}{'id':<8}{'RSS MB':>8}{'CPU %':>8}{'threads':>9}")
+    for r in rows:
+        print(
+            f"{r['kind']:<10}{r['id']:<8}{r['rss_mb']:>8.1f}{r['cpu_pct']:>8.2f}{r['threads']:>9}"
+        )
+    return result
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenario", type=Path, default=ROOT / "launch" / "physical_10m.toml")
+    ap.add_argument("--warmup", type=float, default=8.0, help="wall s before measuring")
+    ap.add_argument("--window", type=float, default=20.0, help="wall s measured")
+    ap.add_argument("--env", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "agents_idle.json")
+    ap.add_argument("--no-write", action="store_true", help="print only")
+    a = ap.parse_args()
+    pairs = dict(e.split("=", 1) for e in a.env)
+    main(a.scenario.resolve(), a.warmup, a.window, pairs, None if a.no_write else a.out)
