@@ -47,6 +47,7 @@ def _pair(text: str, sep: str, what: str) -> tuple[float, float]:
 
 def _plan(args: argparse.Namespace) -> int:
     from swarm import lawnmower, wbe
+    from swarm.compass import heading_from_bearing
     from swarm.grid import Grid, grid_of
     from swarm.partition import compute
     from swarm.tools import plan as tool
@@ -79,7 +80,7 @@ def _plan(args: argparse.Namespace) -> int:
         lkp = _pair(args.lkp, ",", "--lkp")
         if not (0 <= lkp[0] <= grid.width and 0 <= lkp[1] <= grid.height):
             raise UsageError(f"--lkp: {lkp} is outside the {grid.width:g} x {grid.height:g} m area")
-        p = wbe.plan(grid, lkp, wbe.heading_from_bearing(args.bearing % 360.0), cells)
+        p = wbe.plan(grid, lkp, heading_from_bearing(args.bearing % 360.0), cells)
         doc = tool.wbe_json(p)
         fig = tool.draw_wbe(grid, p) if args.png else None
     else:

@@ -5,11 +5,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
-
-import numpy as np
-from numpy.typing import NDArray
+from typing import TYPE_CHECKING
 
 from schemas.scenario import Scenario, UavSpec
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
 
 Cell = tuple[int, int]
 
@@ -66,6 +68,8 @@ class Grid:
 
     def centres_of(self, cells: NDArray[np.int64]) -> NDArray[np.float64]:
         """Centres of an (n, 2) array of cells, bit for bit as `center` computes them."""
+        import numpy as np  # here, not at the top: survivors and observers need no numpy
+
         c = self.cell
         lo = cells.astype(np.float64) * c
         hi = np.minimum((cells + 1).astype(np.float64) * c, [self.width, self.height])
@@ -74,6 +78,8 @@ class Grid:
     @cached_property
     def centers(self) -> NDArray[np.float64]:
         """Centres of all cells, shape (nx, ny, 2)."""
+        import numpy as np
+
         xs = (np.arange(self.nx) + 0.5) * self.cell
         ys = (np.arange(self.ny) + 0.5) * self.cell
         xs[-1] = ((self.nx - 1) * self.cell + self.width) / 2.0

@@ -9,90 +9,129 @@ crossing is missed at any tick rate or time scale.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
+from typing import TYPE_CHECKING
 
-import numpy as np
-from numpy.typing import NDArray
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    Floats = Sequence[float] | NDArray[np.float64]
 
 Point = tuple[float, float]
 
 
 @dataclass(frozen=True)
 class Track:
-    """Breakpoint times (non-decreasing) and the points reached at them."""
+    """Breakpoint times (non-decreasing) and the points reached at them.
 
-    times: NDArray[np.float64]
-    points: NDArray[np.float64]
+    Plain tuples and scalar queries in pure Python, so that a survivor or an
+    observer process never loads numpy; the vectorised queries (`at_many`,
+    `path_between`, contact over many pieces) use arrays made on first use.
+    """
+
+    times: tuple[float, ...]
+    points: tuple[Point, ...]
+
+    @cached_property
+    def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """`times` as an (n,) array and `points` as (n, 2)."""
+        import numpy as np
+
+        return np.array(self.times, dtype=float), np.array(self.points, dtype=float)
 
     @property
     def t_end(self) -> float:
-        return float(self.times[-1])
+        return self.times[-1]
 
     def at(self, t: float) -> Point:
-        """Position at time t."""
-        return (
-            float(np.interp(t, self.times, self.points[:, 0])),
-            float(np.interp(t, self.times, self.points[:, 1])),
-        )
+        """Position at time t (the same arithmetic as numpy.interp, so the same bits)."""
+        ts, ps = self.times, self.points
+        if t <= ts[0]:
+            return ps[0]
+        if t >= ts[-1]:
+            return ps[-1]
+        k = bisect_right(ts, t) - 1
+        t0 = ts[k]
+        if t == t0:
+            return ps[k]
+        (x0, y0), (x1, y1) = ps[k], ps[k + 1]
+        dt = ts[k + 1] - t0
+        return ((x1 - x0) / dt * (t - t0) + x0, (y1 - y0) / dt * (t - t0) + y0)
 
     def at_many(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
         """Positions at many times, shape (len(ts), 2)."""
+        import numpy as np
+
+        times, points = self.arrays
         return np.stack(
-            [
-                np.interp(ts, self.times, self.points[:, 0]),
-                np.interp(ts, self.times, self.points[:, 1]),
-            ],
-            axis=-1,
+            [np.interp(ts, times, points[:, 0]), np.interp(ts, times, points[:, 1])], axis=-1
         )
 
     def velocity(self, t: float) -> tuple[float, float]:
         """Velocity on the leg in progress at t (zero when stopped)."""
-        k = int(np.searchsorted(self.times, t, side="right"))
+        k = bisect_right(self.times, t)
         if k <= 0 or k >= len(self.times):
             return (0.0, 0.0)
         dt = self.times[k] - self.times[k - 1]
         if dt <= 0:
             return (0.0, 0.0)
-        d = (self.points[k] - self.points[k - 1]) / dt
-        return (float(d[0]), float(d[1]))
+        (x0, y0), (x1, y1) = self.points[k - 1], self.points[k]
+        return ((x1 - x0) / dt, (y1 - y0) / dt)
 
     def heading(self, t: float, default: float = 0.0) -> float:
         """Direction of travel at t (radians CCW from +x), or the last one when stopped."""
-        k = int(np.searchsorted(self.times, t, side="right"))
+        k = bisect_right(self.times, t)
         k = min(max(k, 1), len(self.times) - 1)
         while k >= 1:
-            d = self.points[k] - self.points[k - 1]
-            if d[0] != 0.0 or d[1] != 0.0:
-                return math.atan2(float(d[1]), float(d[0]))
+            (x0, y0), (x1, y1) = self.points[k - 1], self.points[k]
+            if x1 - x0 != 0.0 or y1 - y0 != 0.0:
+                return math.atan2(y1 - y0, x1 - x0)
             k -= 1
         return default
 
-    def inside(self, t0: float, t1: float) -> NDArray[np.float64]:
+    def inside(self, t0: float, t1: float) -> tuple[float, ...]:
         """Breakpoint times strictly between t0 and t1 (a slice: times are sorted)."""
-        lo = int(np.searchsorted(self.times, t0, side="right"))
-        hi = int(np.searchsorted(self.times, t1, side="left"))
-        return self.times[lo:hi]
+        return self.times[bisect_right(self.times, t0) : bisect_left(self.times, t1)]
+
+    def next_break(self, t: float) -> float:
+        """The first breakpoint time after t (where the velocity may change), or inf."""
+        k = bisect_right(self.times, t)
+        return self.times[k] if k < len(self.times) else math.inf
 
     def path_between(self, t0: float, t1: float) -> NDArray[np.float64]:
         """The polyline flown between t0 and t1 (at least two points)."""
+        import numpy as np
+
         ts = np.concatenate([[t0], self.inside(t0, t1), [t1]])
         return self.at_many(ts)
 
 
+def _from_arrays(times: NDArray[np.float64], points: NDArray[np.float64]) -> Track:
+    """A track from numpy arrays, keeping them as its `arrays`."""
+    tr = Track(tuple(times.tolist()), tuple((x, y) for x, y in points.tolist()))
+    tr.__dict__["arrays"] = (times, points)  # what cached_property would store
+    return tr
+
+
 def stationary(p: Point) -> Track:
-    return Track(np.array([0.0]), np.array([p], dtype=float))
+    return Track((0.0,), ((float(p[0]), float(p[1])),))
 
 
 def plan_track(start: Point, t_start: float, waypoints: Sequence[Point], speed: float) -> Track:
     """Fly from `start` at `t_start` through `waypoints` at constant `speed`, then hold."""
+    import numpy as np
+
     pts = np.array([start, *waypoints], dtype=float).reshape(-1, 2)
     seg = np.hypot(*np.diff(pts, axis=0).T) if len(pts) > 1 else np.zeros(0)
     keep = np.concatenate([[True], seg > 1e-12])
     pts = pts[keep]
     seg = seg[seg > 1e-12]
     times = t_start + np.concatenate([[0.0], np.cumsum(seg) / speed])
-    return Track(times, pts)
+    return _from_arrays(times, pts)
 
 
 def bounded_linear_track(
@@ -107,16 +146,19 @@ def bounded_linear_track(
             t_hit = min(t_hit, (hi - p) / v)
         elif v < 0:
             t_hit = min(t_hit, -p / v)
+    here = (float(x), float(y))
     if not math.isfinite(t_hit) or t_hit <= 0:
-        return Track(np.array([t0]), np.array([start], dtype=float))
+        return Track((float(t0),), (here,))
     end = (min(max(x + vx * t_hit, 0.0), width), min(max(y + vy * t_hit, 0.0), height))
-    return Track(np.array([t0, t0 + t_hit]), np.array([start, end], dtype=float))
+    return Track((float(t0), t0 + t_hit), (here, end))
 
 
 def _pieces(
     a: Track, b: Track, t0: float, t1: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Split [t0, t1] at both tracks' breakpoints; return piece start times, r0 and dr."""
+    import numpy as np
+
     ts = np.unique(np.concatenate([[t0, t1], a.inside(t0, t1), b.inside(t0, t1)]))
     rel = a.at_many(ts) - b.at_many(ts)
     return ts, rel[:-1], np.diff(rel, axis=0)
@@ -124,9 +166,10 @@ def _pieces(
 
 def closest_approach(a: Track, b: Track, t0: float, t1: float) -> tuple[float, float]:
     """(t, distance) of the closest approach of a and b over [t0, t1]."""
+    import numpy as np
+
     if t1 <= t0:
-        pa, pb = a.at(t0), b.at(t0)
-        return t0, math.hypot(pa[0] - pb[0], pa[1] - pb[1])
+        return t0, _distance(a, b, t0)
     ts, r0, dr = _pieces(a, b, t0, t1)
     dd = (dr * dr).sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -137,6 +180,12 @@ def closest_approach(a: Track, b: Track, t0: float, t1: float) -> tuple[float, f
     return float(ts[k] + u[k] * (ts[k + 1] - ts[k])), float(d[k])
 
 
+def _distance(a: Track, b: Track, t: float) -> float:
+    pa, pb = a.at(t), b.at(t)
+    return math.hypot(pa[0] - pb[0], pa[1] - pb[1])
+
+
+# Up to this many pieces, first contact is checked in plain Python (no numpy to load or call).
 _FEW_PIECES = 16
 
 
@@ -145,22 +194,39 @@ def first_contact(a: Track, b: Track, t0: float, t1: float, radius: float) -> fl
     if t1 < t0:
         return None
     if t1 == t0:
-        _, d = closest_approach(a, b, t0, t1)
-        return t0 if d <= radius else None
-    ts, r0, dr = _pieces(a, b, t0, t1)
+        return t0 if _distance(a, b, t0) <= radius else None
+    inner = a.inside(t0, t1) + b.inside(t0, t1)
     r2 = radius * radius
+    if len(inner) >= _FEW_PIECES:
+        return _first_contact_many(a, b, t0, t1, r2)
+    ts = sorted({t0, t1, *inner})
+    rel = [(pa[0] - pb[0], pa[1] - pb[1]) for pa, pb in ((a.at(t), b.at(t)) for t in ts)]
+    c, aa, bb = [], [], []
+    for (x0, y0), (x1, y1) in zip(rel, rel[1:], strict=False):
+        dx, dy = x1 - x0, y1 - y0
+        c.append(x0 * x0 + y0 * y0 - r2)
+        aa.append(dx * dx + dy * dy)
+        bb.append(2.0 * (x0 * dx + y0 * dy))
+    return _scan(ts, c, aa, bb, 0)
+
+
+def _first_contact_many(a: Track, b: Track, t0: float, t1: float, r2: float) -> float | None:
+    """`first_contact` over many pieces: numpy finds the first piece that can hold one."""
+    import numpy as np
+
+    ts, r0, dr = _pieces(a, b, t0, t1)
     c = (r0 * r0).sum(axis=1) - r2
     aa = (dr * dr).sum(axis=1)
     bb = 2.0 * (r0 * dr).sum(axis=1)
-    if len(c) > _FEW_PIECES:
-        # Long tracks: find the first piece that can hold a contact without a Python loop.
-        disc = bb * bb - 4.0 * aa * c
-        maybe = (c <= 0.0) | ((aa > 0.0) & (disc >= 0.0))
-        if not maybe.any():
-            return None
-        start = int(np.argmax(maybe))
-    else:
-        start = 0
+    disc = bb * bb - 4.0 * aa * c
+    maybe = (c <= 0.0) | ((aa > 0.0) & (disc >= 0.0))
+    if not maybe.any():
+        return None
+    return _scan(ts, c, aa, bb, int(np.argmax(maybe)))
+
+
+def _scan(ts: Floats, c: Floats, aa: Floats, bb: Floats, start: int) -> float | None:
+    """The first root of |r0 + u dr|^2 = r^2 with u in [0, 1], piece by piece from `start`."""
     for k in range(start, len(c)):
         if c[k] <= 0.0:
             return float(ts[k])

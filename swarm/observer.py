@@ -3,22 +3,23 @@
 Sight uses the first contact of the survivor's path with the observer's radius
 over each step, so no pass is missed. Scheduled alerts from the scenario report
 the survivor's true state at their time, reproducing the paper's "observer
-alerts UAV k". Optional noise is seeded and lives in the state.
+alerts UAV k". Optional noise is seeded and lives in the state (the standard library's generator: an
+observer process loads no numpy).
 """
 
 from __future__ import annotations
 
 import math
+import random
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import msgspec
-import numpy as np
 
 from schemas.messages import Alert
 from schemas.scenario import ObserverSpec
+from swarm.compass import heading_from_bearing
 from swarm.motion import Track, first_contact, stationary
-from swarm.wbe import heading_from_bearing
 
 
 @dataclass
@@ -32,7 +33,7 @@ class ObserverState:
     last_alert: dict[str, float] = field(default_factory=dict)
     in_view: set[str] = field(default_factory=set)
     next_scheduled: int = 0
-    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    rng: random.Random = field(default_factory=lambda: random.Random(0))
 
 
 def init(
@@ -44,7 +45,7 @@ def init(
         width,
         height,
         t=t0,
-        rng=np.random.default_rng(seed),
+        rng=random.Random(seed),
     )
 
 
@@ -64,10 +65,10 @@ def _alert(
     speed = math.hypot(*path.velocity(t_seen))
     spec = state.spec
     if spec.noise_m > 0:
-        x += float(state.rng.normal(0.0, spec.noise_m))
-        y += float(state.rng.normal(0.0, spec.noise_m))
+        x += state.rng.gauss(0.0, spec.noise_m)
+        y += state.rng.gauss(0.0, spec.noise_m)
     if spec.noise_deg > 0:
-        heading += math.radians(float(state.rng.normal(0.0, spec.noise_deg)))
+        heading += math.radians(state.rng.gauss(0.0, spec.noise_deg))
         heading = math.atan2(math.sin(heading), math.cos(heading))
     lkp = (min(max(x, 0.0), state.width), min(max(y, 0.0), state.height))
     state.last_alert[survivor] = t_now

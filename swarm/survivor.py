@@ -35,4 +35,4 @@ def state_at(survivor_id: str, path: Track, t: float) -> SurvivorState:
 
 def changed_between(path: Track, t0: float, t1: float) -> bool:
     """Whether the survivor's velocity changed in (t0, t1], e.g. it reached the boundary."""
-    return bool(((path.times > t0) & (path.times <= t1)).any())
+    return path.next_break(t0) <= t1

@@ -139,13 +139,3 @@ def plan(
     )
     order = list(zip(sel_i[keys].tolist(), sel_j[keys].tolist(), strict=True))
     return WbePlan(lkp_cell, heading, w, order, weight_map, quad, ring)
-
-
-def heading_from_bearing(bearing_deg: float) -> float:
-    """Compass bearing (0 = north, 90 = east) to ENU heading (radians CCW from +x)."""
-    return math.atan2(math.cos(math.radians(bearing_deg)), math.sin(math.radians(bearing_deg)))
-
-
-def bearing_from_heading(heading: float) -> float:
-    """ENU heading (radians CCW from +x) to compass bearing in [0, 360)."""
-    return (90.0 - math.degrees(heading)) % 360.0

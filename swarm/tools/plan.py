@@ -14,8 +14,9 @@ from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from swarm import lawnmower  # noqa: E402
+from swarm.compass import bearing_from_heading  # noqa: E402
 from swarm.grid import Cell, Grid  # noqa: E402
-from swarm.wbe import WbePlan, bearing_from_heading  # noqa: E402
+from swarm.wbe import WbePlan  # noqa: E402
 
 
 def wbe_json(p: WbePlan) -> dict[str, Any]:

@@ -44,6 +44,7 @@ from schemas.messages import (  # noqa: E402
 )
 from schemas.scenario import Scenario  # noqa: E402
 from swarm import wbe  # noqa: E402
+from swarm.compass import bearing_from_heading  # noqa: E402
 from swarm.coverage import from_runs  # noqa: E402
 from swarm.grid import Cell, Grid, grid_of  # noqa: E402
 from swarm.partition import compute as compute_partition  # noqa: E402
@@ -387,7 +388,7 @@ def wbe_map(rec: Recording, start: WbeStart) -> Figure:
     fig.suptitle(
         f"{_mission(rec)}: {start.uav}{target}, WBE start {start.n} at t = {start.t:.2f} s, "
         f"LKP ({start.lkp[0]:.2f}, {start.lkp[1]:.2f}), "
-        f"bearing {wbe.bearing_from_heading(start.heading):.0f} deg"
+        f"bearing {bearing_from_heading(start.heading):.0f} deg"
     )
     return fig
 

@@ -8,6 +8,7 @@ import os
 import signal
 import socket
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -128,3 +129,93 @@ def test_launcher_restarts_an_agent_whose_port_was_taken(tmp_path: Path) -> None
     assert s1["found_by"] == "uav1"
     log = next((tmp_path / "logs").glob("*/uav1.log")).read_text()
     assert "Address" in log or "address" in log or "Error" in log, log[-2000:]
+
+
+# A survivor or observer process that loads one of these is heavier than it needs to be.
+HEAVY = ("numpy", "shapely", "matplotlib", "cryptography")
+
+# Runs `swarm agent ...` in this interpreter, then prints which heavy modules it had loaded.
+PROBE = f"""
+import atexit, sys
+from swarm import cli
+atexit.register(lambda: print("HEAVY=" + ",".join(m for m in {HEAVY!r} if m in sys.modules)))
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+# A survivor walks through an observer's view (seen at t = 5, in view until t = 15), and the
+# observer has noise and a scheduled alert: every path of both agents runs.
+LIGHT_SCENARIO = """
+time_scale = 5.0
+[environment]
+width = 40.0
+height = 40.0
+cell = 2.0
+[[uavs]]
+id = "uav1"
+home = [0.0, 0.0]
+speed = 1.0
+[[survivors]]
+id = "s1"
+start = [10.0, 20.0]
+bearing_deg = 90.0
+speed = 1.0
+[[observers]]
+id = "obs1"
+position = [20.0, 20.0]
+radius = 5.0
+noise_m = 0.5
+noise_deg = 5.0
+alerts = [{ survivor = "s1", t = 1.0 }]
+"""
+
+
+def test_survivor_and_observer_processes_load_no_heavy_modules(tmp_path: Path) -> None:
+    """The real entry (`swarm agent survivor|observer`) runs until the observer has seen the
+    survivor and re-alerted; neither process may have loaded numpy, shapely, matplotlib or
+    cryptography."""
+    from schemas.messages import Alert
+    from swarm import codec
+
+    mission = f"light_{os.getpid()}"
+    keys = Keys(mission)
+    path = tmp_path / "light.toml"
+    path.write_text(LIGHT_SCENARIO)
+    hub = f"tcp/127.0.0.1:{free_port()}"
+    alerts: list[Alert] = []
+
+    def on_alert(key: str, payload: bytes) -> None:
+        msg = codec.decode(payload)
+        if isinstance(msg, Alert):
+            alerts.append(msg)
+
+    node = Node(make_config([hub], []))
+    node.subscribe(keys.pattern("alert"), on_alert)
+    epoch = repr(time.time() + 2.0)
+    procs = {}
+    try:
+        for kind, ident in (("survivor", "s1"), ("observer", "obs1")):
+            cmd = ["agent", kind, "--scenario", str(path), "--id", ident, "--mission", mission]
+            cmd += ["--epoch", epoch, "--listen", f"tcp/127.0.0.1:{free_port()}"]
+            procs[ident] = subprocess.Popen(
+                [sys.executable, "-c", PROBE, *cmd, "--connect", hub],
+                cwd=ROOT,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and len(alerts) < 3:
+            time.sleep(0.1)
+        assert len(alerts) >= 3, f"alerts: {alerts}"
+        loaded = {}
+        for ident, p in procs.items():
+            p.send_signal(signal.SIGTERM)
+            out, err = p.communicate(timeout=10)
+            assert p.returncode == 0, err
+            loaded[ident] = out.strip()
+        assert loaded == {"s1": "HEAVY=", "obs1": "HEAVY="}
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+        node.close()

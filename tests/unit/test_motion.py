@@ -136,8 +136,8 @@ def track(draw: st.DrawFn) -> Track:
     gaps = draw(st.lists(st.floats(0.01, 5.0), min_size=n - 1, max_size=n - 1))
     t_first = draw(st.floats(-5.0, 5.0))
     times = t_first + np.concatenate([[0.0], np.cumsum(gaps)])
-    pts = np.array(draw(st.lists(point, min_size=n, max_size=n)), dtype=float)
-    return Track(np.asarray(times, dtype=float), pts)
+    pts = draw(st.lists(point, min_size=n, max_size=n))
+    return Track(tuple(times.tolist()), tuple(pts))
 
 
 contact_case = st.tuples(

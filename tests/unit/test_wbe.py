@@ -12,6 +12,7 @@ import pytest
 from hypothesis import example, given, settings
 
 from swarm import wbe
+from swarm.compass import heading_from_bearing
 from swarm.grid import Cell, Grid
 from swarm.partition import compute
 
@@ -52,49 +53,6 @@ def test_weights_are_strictly_lexicographic(n):
 def test_weights_reject_n_below_one():
     with pytest.raises(ValueError):
         wbe.weights(0)
-
-
-# --------------------------------------------------------------------------- bearings
-
-
-def test_bearing_axes():
-    h0 = wbe.heading_from_bearing(0.0)
-    assert (math.cos(h0), math.sin(h0)) == pytest.approx((0.0, 1.0), abs=1e-12)  # north = +y
-    h90 = wbe.heading_from_bearing(90.0)
-    assert (math.cos(h90), math.sin(h90)) == pytest.approx((1.0, 0.0), abs=1e-12)  # east = +x
-    h180 = wbe.heading_from_bearing(180.0)
-    assert (math.cos(h180), math.sin(h180)) == pytest.approx((0.0, -1.0), abs=1e-12)
-    h270 = wbe.heading_from_bearing(270.0)
-    assert (math.cos(h270), math.sin(h270)) == pytest.approx((-1.0, 0.0), abs=1e-12)
-    assert wbe.bearing_from_heading(math.pi / 2) == pytest.approx(0.0)
-    assert wbe.bearing_from_heading(0.0) == pytest.approx(90.0)
-    assert wbe.bearing_from_heading(math.pi) == pytest.approx(270.0)
-    assert wbe.bearing_from_heading(-math.pi / 2) == pytest.approx(180.0)
-    assert wbe.bearing_from_heading(math.radians(-45.0)) == pytest.approx(135.0)  # south-east
-
-
-def _circ_deg(a: float, b: float) -> float:
-    return abs((a - b + 180.0) % 360.0 - 180.0)
-
-
-@settings(derandomize=True, max_examples=500)
-@given(st.floats(0.0, 360.0, exclude_max=True, allow_nan=False))
-def test_bearing_round_trip(b):
-    h = wbe.heading_from_bearing(b)
-    assert -math.pi <= h <= math.pi
-    back = wbe.bearing_from_heading(h)
-    assert 0.0 <= back < 360.0
-    assert _circ_deg(back, b) <= 1e-9
-
-
-@settings(derandomize=True, max_examples=500)
-@given(st.floats(-20.0, 20.0, allow_nan=False))
-def test_heading_round_trip(h):
-    b = wbe.bearing_from_heading(h)
-    assert 0.0 <= b < 360.0
-    h2 = wbe.heading_from_bearing(b)
-    d = (h2 - h + math.pi) % (2 * math.pi) - math.pi
-    assert abs(d) <= 1e-9
 
 
 # --------------------------------------------------------------------------- plan
@@ -162,7 +120,7 @@ def wbe_case(draw: st.DrawFn, subset: bool):
 
 
 def _check_order(grid: Grid, lkp, bearing, cells, covered) -> wbe.WbePlan:
-    heading = wbe.heading_from_bearing(bearing)
+    heading = heading_from_bearing(bearing)
     p = wbe.plan(grid, lkp, heading, cells, covered)
     lkp_cell = grid.cell_of(*lkp)
     assert p.lkp == lkp_cell
@@ -262,7 +220,7 @@ def test_plan_partition_cells_and_covered(case):
 def test_plan_serpentine_within_quadrant_ring(case):
     """On a full grid, consecutive waypoints of one (quadrant, ring) group are neighbours."""
     grid, lkp, bearing, _, _ = case
-    p = wbe.plan(grid, lkp, wbe.heading_from_bearing(bearing))
+    p = wbe.plan(grid, lkp, heading_from_bearing(bearing))
     key = [(int(p.quadrant_map[c]), int(p.ring_map[c])) for c in p.order]
     # each group is one contiguous block of the order
     blocks = [k for n, k in enumerate(key) if n == 0 or key[n - 1] != k]
@@ -289,7 +247,7 @@ def test_plan_lkp_covered_still_first_and_outside_cells_absent():
 def test_plan_heading_east_explicit():
     """Survivor heading east from the centre of a 5 x 5 grid: the east wedge comes first."""
     grid = Grid(5.0, 5.0, 1.0)
-    p = wbe.plan(grid, (2.5, 2.5), wbe.heading_from_bearing(90.0))
+    p = wbe.plan(grid, (2.5, 2.5), heading_from_bearing(90.0))
     assert p.order[0] == (2, 2)
     first_ring = p.order[1:4]
     assert set(first_ring) == {(3, 1), (3, 2), (3, 3)}
