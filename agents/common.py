@@ -8,6 +8,7 @@ sim time t = (wall - epoch) * time_scale.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import threading
@@ -29,6 +30,10 @@ from swarm.validate import Limits, Rejected, Validator
 # A Start whose epoch is this far from our wall clock is junk or a replay from another day.
 START_SKEW_S = 3600.0
 REPORT_PERIOD = 1.0
+# The longest an agent sleeps between ticks: how soon it notices that its parent is gone.
+MAX_SLEEP_S = 1.0
+# Ticks per wall second that due times alone may ask for (--rate's default).
+MAX_RATE = 50.0
 
 
 def add_common_args(ap: argparse.ArgumentParser) -> None:
@@ -54,7 +59,8 @@ def add_common_args(ap: argparse.ArgumentParser) -> None:
         "--rate",
         type=float,
         default=None,
-        help="tick rate, Hz wall (default: 10, more at high time scales, at most 50)",
+        help=f"at most this many scheduled ticks per wall second (default {MAX_RATE:g}); "
+        "a message that wakes the agent is handled at once",
     )
 
 
@@ -69,7 +75,7 @@ class AgentContext:
     connect: list[str]
     lease: float
     parent: int
-    rate: float | None  # --rate; None: from the clock's time scale once it is known
+    rate: float | None  # --rate; None: MAX_RATE
     epoch: float | None
     # The time scale until a Start says otherwise: after that only the Clock holds it.
     time_scale: float
@@ -266,11 +272,6 @@ class ErrorReporter:
             self.node.publish(self.keys.dropped(self.ident), codec.encode(ev))
 
 
-def tick_rate(time_scale: float) -> float:
-    """Ticks per wall second: at least one per 0.5 sim s (reaction lag), 10 to 50 Hz."""
-    return min(50.0, max(10.0, 2.0 * time_scale))
-
-
 def parent_gone(parent: int) -> bool:
     return parent > 0 and os.getppid() != parent
 
@@ -299,31 +300,26 @@ def run_loop(
     clock: Clock,
     rate: float | None,
     parent: int,
-    tick: Callable[[float], None],
+    tick: Callable[[float], float],
     wake: threading.Event | None = None,
 ) -> None:
-    """Call `tick(t_sim)` at `rate` Hz wall (None: as the clock's time scale needs) from the
-    epoch until stopped (or orphaned).
+    """Call `tick(t_sim)` from the epoch until stopped (or orphaned), only when there is
+    something to do.
 
-    Setting `wake` runs a tick at once, between the periodic ones: an alert should not
-    wait for the next tick to change the plan.
+    `tick` returns the sim time at which it must run next (inf: only when woken). The
+    loop sleeps until then, until `wake` is set (a message to handle: at once), or at
+    most MAX_SLEEP_S; ticks for due times alone come at most `rate` per wall second
+    (None: MAX_RATE), so a due time that is always now cannot spin.
     """
-    period = 1.0 / (rate or tick_rate(clock.time_scale))
+    gap = 1.0 / (rate or MAX_RATE)
     wait = clock.wall_until(0.0)
     if wait > 0:
         stop.wait(wait)
-    next_wall = time.monotonic()
-    while not stop.is_set():
-        if parent_gone(parent):
-            break
-        tick(max(clock.now(), 0.0))
-        now = time.monotonic()
-        if next_wall <= now:
-            next_wall += period
-            if next_wall <= now:  # fell behind: carry on from now rather than burst
-                next_wall = now
-        delay = next_wall - now
-        if wake is None:
-            stop.wait(delay)
-        elif wake.wait(delay):
-            wake.clear()
+    while not stop.is_set() and not parent_gone(parent):
+        started = time.monotonic()
+        if wake is not None:
+            wake.clear()  # before the tick: whatever arrives from now on wakes the next one
+        due = tick(max(clock.now(), 0.0))
+        delay = MAX_SLEEP_S if due == math.inf else min(MAX_SLEEP_S, clock.wall_until(due))
+        delay = max(delay, gap - (time.monotonic() - started))
+        (stop if wake is None else wake).wait(delay)

@@ -1,4 +1,9 @@
-"""`swarm agent observer`: a ground observer as a process; alerts on sight and on schedule."""
+"""`swarm agent observer`: a ground observer as a process; alerts on sight and on schedule.
+
+It wakes when a survivor's truth arrives and when its next alert can be due (a
+scheduled one, a repeat for a survivor in view, the first contact of a known
+survivor's path with its view circle); it sleeps otherwise.
+"""
 
 from __future__ import annotations
 
@@ -26,6 +31,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     index = [o.id for o in ctx.scenario.observers].index(ctx.ident)
     clock = Clock(ctx.epoch, ctx.time_scale)
     inbox = Inbox.for_mission(ctx, clock)
+    inbox.wake_on = (SurvivorState,)
     with ctx.open() as node:
         follow_start(node, k, clock, inbox)
         node.subscribe(k.pattern("truth"), inbox.push)
@@ -36,13 +42,14 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         state = sm.init(spec, env.width, env.height, seed=ctx.scenario.seed + index)
         tracks: dict[str, Track] = {}
 
-        def tick(t: float) -> None:
+        def tick(t: float) -> float:
             for _, msg in inbox.drain():
                 if isinstance(msg, SurvivorState):
                     tracks[msg.survivor] = track_from_state(msg, env.width, env.height)
             _, alerts = sm.step(state, tracks, t)
             publish(node, k, alerts)
             errors.tick(t)
+            return sm.next_event(state, tracks)
 
-        run_loop(stop, clock, ctx.rate, ctx.parent, tick)
+        run_loop(stop, clock, ctx.rate, ctx.parent, tick, inbox.wake)
     return 0

@@ -1,9 +1,12 @@
-"""`swarm agent survivor`: one survivor as a process; publishes its truth on change and at 1 Hz."""
+"""`swarm agent survivor`: one survivor as a process; publishes its truth on change and at 1 Hz.
+
+It wakes only to publish: when its velocity changes (it reaches the boundary) and
+once per sim second or wall second, whichever comes first.
+"""
 
 from __future__ import annotations
 
 import threading
-import time
 
 from agents.common import AgentContext, Clock, Inbox, follow_start, run_loop
 from swarm import codec
@@ -23,17 +26,16 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         node.liveliness_token(k.alive("survivor", ctx.ident))
         if not clock.wait_ready(stop):
             return 0 if stop.is_set() else 1
-        last = {"wall": -1e9, "t": -1e9, "t_pub": -1e9}
+        # 1 Hz wall, but at least once per sim second, so a lost message costs little.
+        period = min(1.0, TRUTH_PERIOD * clock.time_scale)
+        last = {"t": -1e9, "t_pub": -1e9}
 
-        def tick(t: float) -> None:
-            wall = time.monotonic()
-            # 1 Hz wall, but at least once per sim second, so a lost message costs little.
-            due = wall - last["wall"] >= TRUTH_PERIOD or t - last["t_pub"] >= 1.0
-            if due or sm.changed_between(path, last["t"], t):
+        def tick(t: float) -> float:
+            if t - last["t_pub"] >= period or sm.changed_between(path, last["t"], t):
                 last["t_pub"] = t
-                last["wall"] = wall
                 node.publish(k.truth(ctx.ident), codec.encode(sm.state_at(ctx.ident, path, t)))
             last["t"] = t
+            return min(last["t_pub"] + period, path.next_break(t))
 
         run_loop(stop, clock, ctx.rate, ctx.parent, tick)
     return 0

@@ -10,6 +10,7 @@ import threading
 import time
 
 from agents.common import (
+    MAX_RATE,
     AgentContext,
     Clock,
     ErrorReporter,
@@ -22,6 +23,9 @@ from agents.common import (
 from schemas.messages import Alert, Detection
 from swarm import codec
 from swarm.peer import PeerTiming, UavPeer
+
+# How soon a late joiner that has no answer from its peers yet asks them again, wall s.
+JOIN_RETRY_S = 0.1
 
 
 def main(ctx: AgentContext, stop: threading.Event) -> int:
@@ -39,6 +43,9 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         if not clock.wait_ready(stop) or clock.epoch is None:
             return 0 if stop.is_set() else 1
+        # Outputs due within one tick gap of each other go out in one tick; else the loop's
+        # gap would hold the later one off by the gap, again and again.
+        coalesce = 1.0 / (ctx.rate or MAX_RATE)
         timing = PeerTiming.for_scenario(sc)
         peer = UavPeer.for_scenario(sc, ctx.ident, timing, clock.epoch, time.time())
 
@@ -55,21 +62,25 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         node.watch_liveliness(k.alive_all("uav"), on_token)  # current tokens come too
         node.queryable(k.state(ctx.ident), serve_state)
 
-        def tick(t: float) -> None:
+        def tick(t: float) -> float:
+            """Step the peer; the next sim time it has something to do."""
             if not peer.joined:
                 # Not under the lock: our own queryable answers this query too.
                 holders, known = ask_team(node, k, ctx.ident, inbox)
                 with lock:
                     out = peer.join(time.time(), t, holders, known)
-                if out is None:
-                    return  # a late joiner waits for a peer's state: ask again
+                if out is None:  # a late joiner waits for a peer's state: ask again
+                    return t + JOIN_RETRY_S * clock.time_scale
                 publish(node, k, out)
             for _, msg, received in inbox.drain_stamped():
                 peer.receive(msg, received)
+            wall = time.time()
             with lock:
-                out = peer.tick(time.time(), t)
+                out = peer.tick(wall, t)
+                due_wall, due = peer.next_due_wall(coalesce), peer.next_wakeup()
             publish(node, k, out)
             errors.tick(t)
+            return min(due, t + (due_wall - wall) * clock.time_scale)
 
         run_loop(stop, clock, ctx.rate, ctx.parent, tick, inbox.wake)
         with lock:

@@ -104,6 +104,8 @@ def step(
             visible_now = math.hypot(x - spec.position[0], y - spec.position[1]) <= spec.radius
             if sid not in state.in_view:
                 t_seen = first_contact(path, me, state.t, t, spec.radius)
+                if t_seen is None and visible_now:
+                    t_seen = t  # on the circle at t: rounding put the root a hair past it
                 if t_seen is not None:
                     out.append(_alert(state, sid, path, t_seen, t))
             elif visible_now and t - state.last_alert.get(sid, -math.inf) >= interval:
@@ -117,17 +119,24 @@ def step(
 
 
 def next_event(
-    state: ObserverState, survivors: Mapping[str, Track], horizon: float, interval: float = 1.0
+    state: ObserverState,
+    survivors: Mapping[str, Track],
+    horizon: float = math.inf,
+    interval: float = 1.0,
 ) -> float:
-    """The earliest time after `state.t` at which `step` would do something, or inf.
+    """The earliest time from `state.t` on at which `step` would do something, or inf.
 
-    That is a scheduled alert, a survivor entering the view circle, or the next
-    repeat for one in view; the event-driven runner jumps straight there.
+    That is a scheduled alert, a survivor entering the view circle (looked for up to
+    `horizon`), or the next repeat for one in view; the event-driven engine jumps
+    straight there and an observer process sleeps until then. A scheduled alert about
+    a survivor not heard from yet waits for its truth, which changes `survivors`.
     """
     best = math.inf
     spec = state.spec
     if state.next_scheduled < len(spec.alerts):
-        best = max(spec.alerts[state.next_scheduled].t, state.t)
+        sched = spec.alerts[state.next_scheduled]
+        if sched.survivor in survivors:
+            best = max(sched.t, state.t)
     if spec.radius > 0:
         me = stationary(spec.position)
         for sid, path in survivors.items():

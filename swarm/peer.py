@@ -190,6 +190,27 @@ class UavPeer:
         self._next[what] = wall + period * early
         return True
 
+    def next_due_wall(self, coalesce: float = 0.0) -> float:
+        """The wall time at which `tick` must run again (inf: never by itself).
+
+        That is the next pose, heartbeat, coverage or full resend; and, with a membership
+        timeout, half of it after the last tick, so that a quiet spell is never taken
+        for our own sleep. With `coalesce`, as much later than the earliest as the last
+        one due within that time, so that one tick says them all.
+        """
+        tm = self.timing
+        periods = {
+            "pose": tm.pose_period_s,
+            "beat": tm.heartbeat_period_s,
+            "cov": tm.coverage_period_s,
+            "resend": tm.coverage_resend_s,
+        }
+        due = [self._next[what] for what, period in periods.items() if period != math.inf]
+        if self.members.timeout is not None:
+            due.append(self._last_tick + self.members.timeout / 2.0)
+        first = min(due, default=math.inf)
+        return max(d for d in due if d <= first + coalesce) if due else math.inf
+
     def flush(self, t: float | None = None) -> list[Message]:
         """Everything covered by this UAV and not yet sent, as one Coverage (or nothing)."""
         s = self.state

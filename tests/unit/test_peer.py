@@ -9,8 +9,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
-from schemas.messages import Coverage, Event, Heartbeat, MissionState, Plan
+from schemas.messages import Coverage, Event, Heartbeat, MissionState, Plan, Pose
 from schemas.scenario import Fault
 from swarm.coverage import from_runs
 from swarm.peer import PeerTiming, UavPeer
@@ -199,3 +200,41 @@ def test_coverage_is_batched_per_period_and_resent_in_full_to_a_peer_that_comes_
             )
             return
     raise AssertionError("uav3 never came back")
+
+
+def test_next_due_wall_is_when_the_next_periodic_output_is_due() -> None:
+    """A process UAV sleeps until then: pose (a hair early), then heartbeat, coverage, resend."""
+    p = peer(timing=PeerTiming(membership_timeout_s=1.0))
+    assert p.join(0.0, 0.0, TEAM, []) is not None
+    assert p.next_due_wall() == -math.inf  # nothing said yet: all of it is due
+    p.tick(2.0, 20.0)
+    assert p.next_due_wall() == pytest.approx(2.099)  # the pose, period 0.1 s * 0.99
+    # The heartbeat (2.198) is due within 0.1 s of the pose: one tick says both.
+    assert p.next_due_wall(coalesce=0.1) == pytest.approx(2.198)
+    assert p.next_due_wall(coalesce=0.01) == pytest.approx(2.099)
+    out = p.tick(2.099, 20.99)
+    assert [type(m) for m in out] == [Pose]
+    # Nothing due before the wake-up time comes out of a tick at it.
+    due = p.next_due_wall()
+    assert not p.tick(due - 1e-6, 10 * due) and p.tick(due, 10 * due)
+
+
+def test_next_due_wall_with_periodic_outputs_off() -> None:
+    """With no periodic output, only the membership timeout bounds the sleep (at half of it,
+    so that the peer never mistakes its own quiet for a freeze); without one, never."""
+    off = dict(
+        pose_period_s=math.inf,
+        heartbeat_period_s=math.inf,
+        coverage_period_s=math.inf,
+        coverage_resend_s=math.inf,
+    )
+    p = peer(timing=PeerTiming(membership_timeout_s=1.0, **off))
+    assert p.join(0.0, 0.0, TEAM, []) is not None
+    p.tick(3.0, 30.0)
+    assert p.next_due_wall() == pytest.approx(3.5)
+    p.tick(3.5, 35.0)
+    assert not [m for m in p.tick(3.9, 39.0) if isinstance(m, Event) and m.kind == "membership"]
+    q = peer(timing=PeerTiming(membership_timeout_s=None, **off))
+    assert q.join(0.0, 0.0, TEAM, []) is not None
+    q.tick(3.0, 30.0)
+    assert q.next_due_wall() == math.inf
