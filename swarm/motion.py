@@ -106,8 +106,10 @@ class Track:
         """The polyline flown between t0 and t1 (at least two points)."""
         import numpy as np
 
-        ts = np.concatenate([[t0], self.inside(t0, t1), [t1]])
-        return self.at_many(ts)
+        inner = self.inside(t0, t1)
+        if not inner:  # a UAV's usual step, on one leg: no interpolation over arrays
+            return np.array([self.at(t0), self.at(t1)])
+        return self.at_many(np.concatenate([[t0], inner, [t1]]))
 
 
 def _from_arrays(times: NDArray[np.float64], points: NDArray[np.float64]) -> Track:
