@@ -67,12 +67,19 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / TICKS
 
 
-def rss_mb(pid: int) -> float:
-    """Resident set size in MB (VmRSS)."""
+def memory_mb(pid: int) -> dict[str, float]:
+    """VmRSS, and its anonymous and file-backed parts, in MB.
+
+    The file-backed part (shared libraries) depends on what the page cache holds, so it
+    varies from run to run; the anonymous part is the process's own.
+    """
+    fields = {"VmRSS:": "rss_mb", "RssAnon:": "anon_mb", "RssFile:": "file_mb"}
+    out = {}
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024.0
-    raise ValueError(f"no VmRSS for {pid}")
+        name, *value = line.split()
+        if name in fields:
+            out[fields[name]] = int(value[0]) / 1024.0
+    return out
 
 
 def threads(pid: int) -> int:
@@ -80,20 +87,22 @@ def threads(pid: int) -> int:
 
 
 def measure(agents: list[Agent], window: float) -> list[dict[str, Any]]:
-    """CPU % of one core over `window` wall seconds and the largest RSS seen, per agent."""
+    """CPU % of one core over `window` wall seconds and the memory at the largest RSS seen."""
     t0 = time.monotonic()
     cpu0 = {a.pid: cpu_seconds(a.pid) for a in agents}
-    rss = {a.pid: rss_mb(a.pid) for a in agents}
+    mem = {a.pid: memory_mb(a.pid) for a in agents}
     while time.monotonic() - t0 < window:
         time.sleep(min(1.0, max(0.0, window - (time.monotonic() - t0))))
         for a in agents:
-            rss[a.pid] = max(rss[a.pid], rss_mb(a.pid))
+            now = memory_mb(a.pid)
+            if now["rss_mb"] > mem[a.pid]["rss_mb"]:
+                mem[a.pid] = now
     wall = time.monotonic() - t0
     return [
         {
             "kind": a.kind,
             "id": a.ident,
-            "rss_mb": round(rss[a.pid], 1),
+            **{k: round(v, 1) for k, v in mem[a.pid].items()},
             "cpu_pct": round(100.0 * (cpu_seconds(a.pid) - cpu0[a.pid]) / wall, 3),
             "threads": threads(a.pid),
         }
@@ -152,11 +161,10 @@ def main(
         write(result, out)
     extra = " ".join(f"{k}={v}" for k, v in env.items())
     print(f"agents over {window:.0f} s wall after {warmup:.0f} s, time scale 1 {extra}".rstrip())
-    print(f"{'kind':<10}{'id':<8}{'RSS MB':>8}{'CPU %':>8}{'threads':>9}")
+    print(f"{'kind':<10}{'id':<6}{'RSS MB':>8}{'anon':>7}{'file':>7}{'CPU %':>8}{'threads':>9}")
     for r in rows:
-        print(
-            f"{r['kind']:<10}{r['id']:<8}{r['rss_mb']:>8.1f}{r['cpu_pct']:>8.2f}{r['threads']:>9}"
-        )
+        mem = f"{r['rss_mb']:>8.1f}{r['anon_mb']:>7.1f}{r['file_mb']:>7.1f}"
+        print(f"{r['kind']:<10}{r['id']:<6}{mem}{r['cpu_pct']:>8.2f}{r['threads']:>9}")
     return result
 
 
