@@ -312,6 +312,8 @@ def run_loop(
     (None: MAX_RATE), so a due time that is always now cannot spin.
     """
     gap = 1.0 / (rate or MAX_RATE)
+    if wake is not None:
+        _relay(stop, wake)
     wait = clock.wall_until(0.0)
     if wait > 0:
         stop.wait(wait)
@@ -323,3 +325,13 @@ def run_loop(
         delay = MAX_SLEEP_S if due == math.inf else min(MAX_SLEEP_S, clock.wall_until(due))
         delay = max(delay, gap - (time.monotonic() - started))
         (stop if wake is None else wake).wait(delay)
+
+
+def _relay(stop: threading.Event, wake: threading.Event) -> None:
+    """Set `wake` once `stop` is set, so that a stop ends the sleep at once too."""
+
+    def relay() -> None:
+        stop.wait()
+        wake.set()
+
+    threading.Thread(target=relay, name="stop-relay", daemon=True).start()

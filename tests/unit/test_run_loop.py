@@ -1,0 +1,66 @@
+"""The agents' loop: a tick runs when it said it must, at once on a message, and never
+spins, on the real clock (timings are generous: the machine may be busy)."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import pytest
+
+from agents import common
+from agents.common import Clock, run_loop
+
+
+def ticks(
+    replies: list[float | None], rate: float | None = None, wake_after: float = 0.0
+) -> list[float]:
+    """Run the loop until `replies` runs out; a tick replies its sim time plus the next
+    entry (None: inf). Return the wall times of the ticks, from the first."""
+    stop, wake = threading.Event(), threading.Event()
+    calls: list[float] = []
+
+    def tick(t: float) -> float:
+        calls.append(time.monotonic())
+        if len(calls) > len(replies):
+            stop.set()
+            return math.inf
+        if wake_after and len(calls) == 1:
+            threading.Timer(wake_after, wake.set).start()
+        r = replies[len(calls) - 1]
+        return math.inf if r is None else t + r
+
+    run_loop(stop, Clock(time.time(), 2.0), rate, 0, tick, wake)
+    return [c - calls[0] for c in calls]
+
+
+def test_a_tick_runs_when_it_is_due() -> None:
+    # Time scale 2: 0.6 sim s ahead is 0.3 wall s.
+    t = ticks([0.6, 0.2])
+    assert 0.29 <= t[1] < 0.45 and 0.09 <= t[2] - t[1] < 0.25
+
+
+def test_a_message_wakes_the_loop_at_once() -> None:
+    t = ticks([None], wake_after=0.2)
+    assert 0.19 <= t[1] < 0.35
+
+
+def test_with_nothing_due_it_still_wakes_now_and_then(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(common, "MAX_SLEEP_S", 0.2)  # how soon an orphan notices
+    t = ticks([None])
+    assert 0.19 <= t[1] < 0.35
+
+
+def test_a_tick_that_is_always_due_does_not_spin() -> None:
+    t = ticks([0.0] * 5, rate=20.0)
+    assert all(b - a >= 0.049 for a, b in zip(t, t[1:], strict=False))
+
+
+def test_a_stop_ends_the_sleep_at_once() -> None:
+    for wake in (None, threading.Event()):
+        stop = threading.Event()
+        threading.Timer(0.1, stop.set).start()
+        t0 = time.monotonic()
+        run_loop(stop, Clock(time.time(), 1.0), None, 0, lambda t: math.inf, wake)
+        assert time.monotonic() - t0 < 0.5
