@@ -3,8 +3,8 @@
 Sight uses the first contact of the survivor's path with the observer's radius
 over each step, so no pass is missed. Scheduled alerts from the scenario report
 the survivor's true state at their time, reproducing the paper's "observer
-alerts UAV k". Optional noise is seeded and lives in the state (the standard library's generator: an
-observer process loads no numpy).
+alerts UAV k". Optional noise is seeded and lives in the state (the standard
+library's generator: an observer process loads no numpy).
 """
 
 from __future__ import annotations
