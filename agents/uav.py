@@ -39,7 +39,9 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     lock = threading.Lock()
     with ctx.open() as node:
         follow_start(node, k, clock, inbox)
-        subscribe(node, k, ("truth", "alert", "detection", "coverage", "heartbeat"), inbox.push)
+        # No heartbeats: behind routers, tokens tell deaths (see PeerTiming.for_scenario), and
+        # 100 UAVs hearing each other's beats would cost 10,000 deliveries a second.
+        subscribe(node, k, ("truth", "alert", "detection", "coverage"), inbox.push)
         # Watch the team from the start: when the Start comes we know it already (a
         # query at the Start, with 100 UAVs on 2 cores, can come back short).
         peer: UavPeer | None = None

@@ -55,6 +55,8 @@ def scenario(n: int, seed: int, observers: int = 30) -> str:
         f"time_scale = {TIME_SCALE}",
         "timeout = 100000.0",
         f"seed = {seed}",
+        # 230 processes on 2 cores: a client can miss a 1 s lease for want of CPU alone.
+        "link_lease_s = 3.0",
         "",
         "[environment]",
         "width = 600.0",
