@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import sys
 import threading
 import time
@@ -45,6 +46,11 @@ from swarm.scenario import timing
 from swarm.validate import Limits, Validator
 
 SETUP_TIMEOUT_S = 90.0
+# Scheduling priority per kind: the routers carry everyone's traffic and keep everyone's
+# lease, so on a small machine they must not wait for CPU behind 200 agents (a starved
+# router expires healthy clients). Raising it needs root; without, `nice` says so and
+# runs the router at the default.
+NICENESS = {"router": -5, "recorder": 0, "uav": 5, "survivor": 5, "observer": 5, "noise": 5}
 ROUTER_PROBE_S = 2.0
 START_EVERY_S = 0.2
 TICK_S = 0.1
@@ -96,7 +102,8 @@ class Argv:
     noise_seed: int
 
     def of(self, p: Place) -> list[str]:
-        cmd = [sys.executable, "-m", "swarm.cli", "agent", p.kind]
+        cmd = ["nice", "-n", str(NICENESS.get(p.kind, 0))] if shutil.which("nice") else []
+        cmd += [sys.executable, "-m", "swarm.cli", "agent", p.kind]
         cmd += ["--scenario", str(self.scenario_path), "--id", p.ident, "--mission", self.mission]
         cmd += ["--time-scale", repr(self.time_scale)]
         cmd += ["--parent", str(os.getpid()), "--lease", repr(self.lease)]
