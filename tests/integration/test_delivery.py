@@ -14,7 +14,7 @@ import signal
 import subprocess
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import pytest
 
@@ -77,14 +77,17 @@ class Mesh:
         self.pub.publish(key, codec.encode(alert), cache=self.keys.cache_of(key))
         return time.time()
 
-    def wait(self, what: str, cond: object, timeout: float = 30.0) -> None:
+    def wait(self, what: str, cond: Callable[[], bool], timeout: float = 30.0) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            with self.lock:
-                if callable(cond) and cond():
-                    return
+            if cond():
+                return
             time.sleep(0.02)
         raise AssertionError(f"timed out waiting for {what}: tokens {self.tokens}")
+
+    def linked(self) -> bool:
+        with self.lock:
+            return any(up for _, up in self.tokens)
 
     def planned_for_lkp(self) -> float | None:
         with self.lock:
@@ -121,7 +124,7 @@ def test_a_uav_started_after_the_alert_still_gets_it(mesh: Mesh) -> None:
     sent = mesh.alert(epoch)
     time.sleep(1.0)  # the alert is out, and no UAV is there to hear it
     mesh.uav(epoch)
-    mesh.wait("uav1's token", lambda: any(up for _, up in mesh.tokens))
+    mesh.wait("uav1's token", mesh.linked)
     linked = next(w for w, up in mesh.tokens if up)
     mesh.wait("a plan for the alert's LKP", lambda: mesh.planned_for_lkp() is not None)
     planned = mesh.planned_for_lkp()
@@ -136,7 +139,7 @@ def test_a_uav_started_after_the_alert_still_gets_it(mesh: Mesh) -> None:
 def test_a_uav_whose_router_dies_as_the_alert_goes_out_still_gets_it(mesh: Mesh) -> None:
     epoch = time.time() + 2.0
     mesh.uav(epoch)  # born before the epoch: a member from the start, on router1 first
-    mesh.wait("uav1's token", lambda: any(up for _, up in mesh.tokens))
+    mesh.wait("uav1's token", mesh.linked)
     start_clock(mesh, epoch)
     time.sleep(max(0.0, epoch + 1.0 - time.time()))  # flying its sweep
     assert mesh.planned_for_lkp() is None
