@@ -45,8 +45,9 @@ WARM_S = 3.0
 
 
 def scenario(n: int, seed: int, observers: int = 30) -> str:
-    """A 600 m square with n UAVs on a grid, n walking survivors and `observers` observers,
-    the first n of which each report one survivor once (launch/scale_20uav.toml is n=20)."""
+    """A 600 m square with n UAVs on a grid, n walking survivors (one starting in each UAV's
+    cell) and `observers` observers, the first n of which each report one survivor once
+    (launch/scale_20uav.toml is n=20)."""
     rng = np.random.default_rng([seed, n])
     side = int(np.ceil(np.sqrt(n)))
     lines = [
@@ -76,12 +77,16 @@ def scenario(n: int, seed: int, observers: int = 30) -> str:
             "footprint_m = 18.0",
             'after_find = "resume"',
         ]
+    half = 0.4 * 600.0 / side
     for k in range(n):
+        # One survivor per UAV's cell, so that each UAV has about one alert to chase.
+        sx = 600.0 * (k % side + 0.5) / side + rng.uniform(-half, half)
+        sy = 600.0 * (k // side + 0.5) / side + rng.uniform(-half, half)
         lines += [
             "",
             "[[survivors]]",
             f'id = "s{k + 1}"',
-            f"start = [{rng.uniform(0, 600):.1f}, {rng.uniform(0, 600):.1f}]",
+            f"start = [{sx:.1f}, {sy:.1f}]",
             f"bearing_deg = {rng.uniform(0, 360):.1f}",
             "speed = 0.3",
         ]

@@ -24,8 +24,9 @@ def test_20_uavs_20_survivors_30_observers_without_a_false_loss(tmp_path: Path) 
         tmp_path,
         "--mission",
         mission,
+        # At time scale 1 all 74 processes run for a while (the finds take about 45 s).
         "--time-scale",
-        "2",
+        "1",
         "--timeout",
         "300",
         "--no-report",
