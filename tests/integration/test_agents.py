@@ -191,16 +191,16 @@ def test_survivor_and_observer_processes_load_no_heavy_modules(tmp_path: Path) -
         if isinstance(msg, Alert):
             alerts.append(msg)
 
-    node = Node(make_config([hub], []))
+    node = Node(make_config([hub], []))  # it listens: a router
     node.subscribe(keys.pattern("alert"), on_alert)
     epoch = repr(time.time() + 2.0)
     procs = {}
     try:
         for kind, ident in (("survivor", "s1"), ("observer", "obs1")):
             cmd = ["agent", kind, "--scenario", str(path), "--id", ident, "--mission", mission]
-            cmd += ["--epoch", epoch, "--listen", f"tcp/127.0.0.1:{free_port()}"]
+            cmd += ["--epoch", epoch, "--connect", hub]  # clients of our router
             procs[ident] = subprocess.Popen(
-                [sys.executable, "-c", PROBE, *cmd, "--connect", hub],
+                [sys.executable, "-c", PROBE, *cmd],
                 cwd=ROOT,
                 stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE,
