@@ -4,8 +4,8 @@ Runs the paper's 5-UAV mission once per noise rate (`swarm launch --noise R`, th
 same seed each time) and reports, side by side: the rate the noise agent reached,
 what the receivers dropped, the worst gap between two heartbeats of one UAV at the
 recorder, false "lost" membership events, and whether the finds match the run
-without noise. The highest rate with the same finds, nobody lost and a heartbeat
-gap under the lease is the rate the mission sustained.
+without noise. The highest rate with the same finds, nobody lost and no heartbeat
+missed (a gap under two heartbeat periods) is the rate the mission sustained.
 
     .venv/bin/python bench/noise.py [--rates 0,2000,4000,8000] [--time-scale 2.5] [--seed 6]
 """
@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT))
 from results_file import stamp, write  # noqa: E402
 
 from schemas.messages import Event, Heartbeat  # noqa: E402
+from swarm.peer import PeerTiming  # noqa: E402
 from swarm.scenario import parse, timing  # noqa: E402
 from swarm.tools import recording as fmt  # noqa: E402
 
@@ -105,6 +106,8 @@ def _by_reason(drops: dict[str, dict[str, int]]) -> dict[str, int]:
 
 def main(rates: list[float], seed: int, time_scale: float, out: Path) -> dict[str, Any]:
     lease = timing(parse(SCENARIO.read_bytes(), SCENARIO.stem)).membership_timeout_s
+    # Heartbeats no longer tell deaths (tokens do); a missed one still means a stalled UAV.
+    max_gap = 2.0 * PeerTiming.for_scenario(parse(SCENARIO.read_bytes())).heartbeat_period_s
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for rate in rates:
@@ -122,7 +125,7 @@ def main(rates: list[float], seed: int, time_scale: float, out: Path) -> dict[st
         r["sustained"] = (
             r["same_finds"]
             and r["false_lost_events"] == 0
-            and r["max_heartbeat_gap_s"] < lease
+            and r["max_heartbeat_gap_s"] < max_gap
             and (r["target_rate"] == 0 or r["rate"] >= 0.9 * r["target_rate"])
         )
     ok = [r["rate"] for r in rows if r["sustained"] and r["target_rate"] > 0]
@@ -133,6 +136,7 @@ def main(rates: list[float], seed: int, time_scale: float, out: Path) -> dict[st
         "time_scale": time_scale,
         "seed": seed,
         "lease_s": lease,
+        "max_heartbeat_gap_s": max_gap,
         "rows": rows,
         "sustained_rate": max(ok, default=0.0),
     }
@@ -147,7 +151,7 @@ def main(rates: list[float], seed: int, time_scale: float, out: Path) -> dict[st
             f"{r['false_lost_events']:>6}{r['max_heartbeat_gap_s']:>10.3f}{r['dropped_total']:>9}"
             f"{'yes' if r['sustained'] else 'no':>10}"
         )
-    print(f"\nsustained: {doc['sustained_rate']:.0f} msg/s (lease {lease:g} s)")
+    print(f"\nsustained: {doc['sustained_rate']:.0f} msg/s (heartbeat gap < {max_gap:g} s)")
     write(doc, out)
     return doc
 
