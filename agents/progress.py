@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from schemas.messages import Alert, Detection, Event, Message
+from schemas.messages import Alert, Detection, Event, Leave, Message
 from schemas.outcome import EndReason
 from schemas.scenario import Scenario
 from swarm.outcome import Outcome, summary_doc
@@ -42,6 +42,11 @@ class Tracker:
                     f"t={msg.t_seen:7.1f}  {msg.observer} alerts: {msg.survivor} last seen at "
                     f"({msg.lkp[0]:.1f}, {msg.lkp[1]:.1f})"
                 )
+            case Leave() if msg.uav not in out.left:
+                self.lines.append(
+                    f"t={msg.t:7.1f}  {msg.uav} leaves the search ({msg.reason}, battery "
+                    f"{100 * msg.battery:.0f}%) and flies home"
+                )
             case Event() if msg.kind in _SHOWN:
                 self.lines.append(f"t={msg.t:7.1f}  {msg.agent} {msg.kind} {msg.detail}")
             case _:
@@ -49,7 +54,7 @@ class Tracker:
         out.take(msg)
 
 
-_SHOWN = ("mode", "wbe_start", "wbe_exhausted", "membership", "rejoin")
+_SHOWN = ("mode", "wbe_start", "wbe_exhausted", "wbe_widen", "membership", "rejoin", "hover")
 
 
 def status_line(tr: Tracker, n_surv: int, alive: int, n_uav: int) -> str:
@@ -111,11 +116,12 @@ def print_summary(doc: dict[str, Any], out: TextIO) -> None:
         total = sum(c.get("total", 0) for c in doc["dropped"].values())
         worst = ", ".join(f"{a} {c.get('total', 0)}" for a, c in doc["dropped"].items())
         print(f"dropped by receivers: {total} ({worst})", file=out)
-    print(f"{'uav':<10}{'mode':>10}{'distance':>10}{'alive':>7}", file=out)
+    print(f"{'uav':<10}{'mode':>10}{'distance':>10}{'alive':>7}{'left':>9}", file=out)
     for u in doc["uavs"]:
+        left = u.get("left_at")
         print(
             f"{u['id']:<10}{u['final_mode'] or '-':>10}{u['distance_m']:>9.1f}m"
-            f"{'yes' if u['alive'] else 'no':>7}",
+            f"{'yes' if u['alive'] else 'no':>7}{'-' if left is None else f'{left:.1f}':>9}",
             file=out,
         )
 

@@ -25,6 +25,7 @@ EventKind = Literal[
     "mode",
     "wbe_start",
     "wbe_exhausted",
+    "wbe_widen",
     "detection",
     "target_found_by_peer",
     "repartition",
@@ -32,6 +33,7 @@ EventKind = Literal[
     "rejoin",
     "fault",
     "respawn",
+    "hover",
 ]
 """Every kind of timeline Event; drop counts travel as `Dropped`, not as an Event."""
 
@@ -172,6 +174,16 @@ class Liveliness(_Msg, tag="liveliness", frozen=True):
     alive: bool
 
 
+class Leave(_Msg, tag="leave", frozen=True):
+    """A UAV leaves the search on purpose (its battery is low) and flies home: the team
+    re-partitions without it at once, with no timeout to wait out."""
+
+    uav: Id
+    t: SimTime
+    battery: Annotated[float, Meta(ge=0.0, le=1.0)]
+    reason: Literal["endurance"] = "endurance"
+
+
 class MissionState(_Msg, tag="mission_state", frozen=True):
     """What a UAV knows of the mission, served to a (re)starting UAV through a queryable."""
 
@@ -183,6 +195,7 @@ class MissionState(_Msg, tag="mission_state", frozen=True):
     covered: list[
         tuple[Annotated[int, Meta(ge=0)], Annotated[int, Meta(ge=0)], Annotated[int, Meta(ge=0)]]
     ] = []
+    left: list[Leave] = []
 
 
 Message = (
@@ -199,6 +212,7 @@ Message = (
     | Alert
     | Event
     | Dropped
+    | Leave
 )
 MESSAGE_TYPES: tuple[type[_Msg], ...] = (
     Start,
@@ -214,4 +228,5 @@ MESSAGE_TYPES: tuple[type[_Msg], ...] = (
     Alert,
     Event,
     Dropped,
+    Leave,
 )

@@ -11,13 +11,18 @@ from schemas.messages import Id, Mode
 EndReason = Literal[
     "all_found",
     "coverage_complete",
+    "all_idle",
+    "endurance_out",
+    "all_lost",
     "timeout",
     "interrupted",
     "agent_died",
     "setup_failed",
 ]
-"""Why a mission ended: every survivor found, every UAV up has nothing left to do, the sim
-timeout, Ctrl-C, an agent nobody asked to kill died, or the agents never all came up."""
+"""Why a mission ended: every survivor found; every UAV up idle with at least
+`COVERAGE_COMPLETE` of the area covered; every UAV up idle short of that; every UAV up
+left on a low battery and landed; no UAV up at all; the sim timeout; Ctrl-C; an agent
+nobody asked to kill died; or the agents never all came up."""
 
 
 class SurvivorOutcome(msgspec.Struct, frozen=True):
@@ -38,6 +43,7 @@ class UavOutcome(msgspec.Struct, frozen=True):
     distance_m: float
     final_mode: Mode | None
     alive: bool
+    left_at: float | None = None
 
 
 class PartitionSeen(msgspec.Struct, frozen=True):

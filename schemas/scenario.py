@@ -57,6 +57,8 @@ class UavSpec(_Spec, frozen=True):
     fov_deg: Fov = 45.0
     footprint_m: Positive | None = None
     endurance: Positive = 1800.0
+    # Flight time kept back for the way home, as a fraction of the endurance.
+    reserve: Annotated[float, Meta(ge=0.0, lt=1.0)] = 0.1
     after_find: Literal["resume", "return"] = "resume"
     respawn: bool = False
     respawn_delay: NonNeg = 1.0
@@ -124,6 +126,9 @@ class Scenario(_Spec, frozen=True):
     strategy: Literal["wbe", "lawnmower"] = "wbe"
     time_scale: Positive = 1.0
     timeout: Positive = 600.0
+    # End as soon as the outcome is settled (all found, or every UAV idle); false: always
+    # run to `timeout`, so that a fault test's mission cannot end before its heal.
+    stop_early: bool = True
     # Wall seconds a UAV may go unheard before its peers count it lost (default 1).
     membership_timeout_s: Positive | None = None
     # Zenoh link lease, wall seconds (default: the membership timeout).

@@ -22,6 +22,7 @@ from schemas.messages import (
     Dropped,
     Event,
     Heartbeat,
+    Leave,
     Message,
     MissionState,
     Partition,
@@ -92,6 +93,7 @@ TOPICS: tuple[Topic, ...] = (
     # Deltas; a UAV also resends all it has covered every few seconds.
     Topic("coverage", "uav/*/coverage", Coverage, "uav", "uav", cache=16),
     Topic("detection", "uav/*/detection", Detection, "uav", "uav", cache=64),
+    Topic("leave", "uav/*/leave", Leave, "uav", "uav", cache=4),
     Topic("truth", "survivor/*/truth", SurvivorState, "survivor", "survivor"),
     # One alert per survivor per interval: enough for every survivor an observer can see.
     Topic("alert", "observer/*/alert", Alert, "observer", "observer", cache=64),

@@ -19,6 +19,7 @@ from schemas.messages import (
     Detection,
     Dropped,
     Heartbeat,
+    Leave,
     Message,
     Mode,
     Partition,
@@ -34,6 +35,10 @@ from schemas.outcome import (
 from schemas.scenario import Scenario
 from swarm.coverage import from_runs
 from swarm.grid import Cell, Grid, grid_of
+
+
+COVERAGE_COMPLETE = 0.99
+"""The covered fraction of the area from which "every UAV idle" counts as `coverage_complete`."""
 
 
 class Outcome:
@@ -54,6 +59,7 @@ class Outcome:
         self.versions_seen: set[str] = set()
         self.covered: set[Cell] = set()
         self.dropped: dict[str, dict[str, int]] = {}
+        self.left: dict[str, Leave] = {}
 
     def take(self, msg: Message) -> None:
         """Fold one message in; messages that do not bear on the outcome are ignored."""
@@ -82,6 +88,9 @@ class Outcome:
                 self.covered |= cells if grid is None else {c for c in cells if grid.contains(c)}
             case Dropped():
                 self.dropped[msg.agent] = {"total": msg.total, **msg.counts}
+            case Leave():
+                if msg.uav not in self.left or msg.t < self.left[msg.uav].t:
+                    self.left[msg.uav] = msg
             case _:
                 pass
 
@@ -119,20 +128,39 @@ class Outcome:
         return all(self.final_mode(u) == "done" for u in self.uav_ids if u in up)
 
     def end_reason(
-        self, t: float, t_max: float, up: Collection[str], stop_when_found: bool = True
+        self,
+        t: float,
+        t_max: float,
+        up: Collection[str],
+        stop_when_found: bool = True,
+        stop_early: bool | None = None,
     ) -> EndReason | None:
         """Whether the mission is over at sim time t, and why; None while it goes on.
 
         Only the reasons the outcome decides: the caller still decides `interrupted`,
-        `agent_died` and `setup_failed`.
+        `agent_died` and `setup_failed`. `stop_early` (default: the scenario's) false
+        runs every mission to `t_max`.
         """
+        if stop_early is None:
+            stop_early = self.scenario.stop_early if self.scenario is not None else True
+        settled = self._settled(up, stop_when_found) if stop_early else None
+        if settled is not None:
+            return settled
+        return "timeout" if t >= t_max else None
+
+    def _settled(self, up: Collection[str], stop_when_found: bool) -> EndReason | None:
+        """All found, or every UAV up idle (and how much that left covered), or none up."""
         if stop_when_found and self.all_found():
             return "all_found"
-        if self.all_done(up):
-            return "coverage_complete"
-        if t >= t_max:
-            return "timeout"
-        return None
+        ups = [u for u in self.uav_ids if u in up]
+        if not ups:
+            return "all_lost" if self.uav_ids else None
+        if not self.all_done(up):
+            return None
+        if all(u in self.left for u in ups):
+            return "endurance_out"
+        cov = self.coverage()
+        return "coverage_complete" if cov is not None and cov >= COVERAGE_COMPLETE else "all_idle"
 
     def coverage(self) -> float | None:
         """Fraction of the grid's cells reported covered by anyone; None without a scenario."""
@@ -169,7 +197,16 @@ class Outcome:
                 dist = distances[uid]
             else:
                 dist = hb.distance if hb is not None else 0.0
-            rows.append(UavOutcome(uid, dist, self.final_mode(uid), uid in alive))
+            left = self.left.get(uid)
+            rows.append(
+                UavOutcome(
+                    uid,
+                    dist,
+                    self.final_mode(uid),
+                    uid in alive,
+                    left.t if left is not None else None,
+                )
+            )
         return rows
 
     def summary(
@@ -204,6 +241,7 @@ def uav_doc(row: UavOutcome) -> dict[str, Any]:
         "distance_m": round(row.distance_m, 3),
         "final_mode": row.final_mode,
         "alive": row.alive,
+        "left_at": round(row.left_at, 3) if row.left_at is not None else None,
     }
 
 

@@ -103,7 +103,7 @@ def test_bad_scenario_names_field_and_exits_2(
 def test_schemas_command_writes_every_type(tmp_path: Path) -> None:
     assert main(["schemas", "--out", str(tmp_path)]) == 0
     names = sorted(p.stem for p in tmp_path.glob("*.json"))
-    assert "Alert" in names and "Pose" in names and len(names) == 13
+    assert "Alert" in names and "Pose" in names and len(names) == 14
 
 
 PAPER_3 = str(ROOT / "launch" / "paper_3uav.toml")

@@ -34,6 +34,7 @@ WIRE = {
     "partition": "sar/m/uav/u1/partition",
     "coverage": "sar/m/uav/u1/coverage",
     "detection": "sar/m/uav/u1/detection",
+    "leave": "sar/m/uav/u1/leave",
     "truth": "sar/m/survivor/u1/truth",
     "alert": "sar/m/observer/u1/alert",
     "event": "sar/m/event/u1",
@@ -209,4 +210,4 @@ def test_keys_a_sender_publishes_on() -> None:
     assert [(f[0].kind, f[1]) for f in found if f] == [
         (t.kind, "u1") for t in TOPICS if t.role in ("uav", "agent")
     ]
-    assert len(found) == 9
+    assert len(found) == 10

@@ -19,6 +19,7 @@ from schemas.messages import (
     Dropped,
     Event,
     Heartbeat,
+    Leave,
     Message,
     Mode,
     Partition,
@@ -27,6 +28,7 @@ from schemas.messages import (
 )
 from schemas.scenario import Scenario
 from swarm import cli
+from swarm.coverage import to_runs
 from swarm.grid import grid_of
 from swarm.outcome import Outcome, summary_doc, survivor_doc
 from swarm.scenario import parse
@@ -179,21 +181,49 @@ def test_all_done_asks_only_the_uavs_that_are_up() -> None:
     assert out.all_done({"uav1", "uav2"})
 
 
-def test_end_reason_all_found_then_coverage_complete_then_timeout() -> None:
+def test_end_reason_all_found_then_idle_then_timeout() -> None:
     out = fed([beat("uav1", 1.0, "lawnmower")])
     up = {"uav1"}
     assert out.end_reason(10.0, 300.0, up) is None
     assert out.end_reason(300.0, 300.0, up) == "timeout"
     out.take(beat("uav1", 20.0, "done"))
-    assert out.end_reason(20.0, 300.0, up) == "coverage_complete"
+    # Idle with little covered is not "coverage complete".
+    assert out.end_reason(20.0, 300.0, up) == "all_idle"
+    grid = grid_of(SCENARIO)
+    cells = [(i, j) for i in range(grid.nx) for j in range(grid.ny)]
+    short = int(0.99 * len(cells)) - 1
+    out.take(Coverage(uav="uav1", t=20.0, runs=to_runs(set(cells[:short]))))
+    assert out.end_reason(20.0, 300.0, up) == "all_idle"
+    out.take(Coverage(uav="uav1", t=21.0, runs=to_runs(set(cells))))
+    assert out.end_reason(21.0, 300.0, up) == "coverage_complete"
     for k, sid in enumerate(SURVIVORS):
         assert not out.all_found()
         out.take(find(float(k), survivor=sid))
     assert out.all_found()
     assert out.end_reason(20.0, 300.0, up) == "all_found"
     assert out.end_reason(20.0, 300.0, up, stop_when_found=False) == "coverage_complete"
+    # Not stopping early: only the timeout ends it.
+    assert out.end_reason(20.0, 300.0, up, stop_early=False) is None
+    assert out.end_reason(300.0, 300.0, up, stop_early=False) == "timeout"
     # No survivors at all is never "all found".
     assert not Outcome(msgspec.structs.replace(SCENARIO, survivors=[])).all_found()
+
+
+def test_end_reason_no_uav_up_and_every_uav_left() -> None:
+    out = fed([beat("uav1", 1.0, "lawnmower"), beat("uav2", 1.0, "lawnmower")])
+    assert out.end_reason(5.0, 300.0, set()) == "all_lost"
+    up = {"uav1", "uav2"}
+    out.take(Leave(uav="uav1", t=3.0, battery=0.1))
+    out.take(beat("uav1", 4.0, "done"))
+    assert out.end_reason(5.0, 300.0, up) is None  # uav2 still searches
+    out.take(Leave(uav="uav2", t=6.0, battery=0.1))
+    out.take(beat("uav2", 7.0, "done"))
+    assert out.end_reason(8.0, 300.0, up) == "endurance_out"
+    assert [r.left_at for r in out.uavs(up)][:3] == [3.0, 6.0, None]
+    # Stopping early is the scenario's choice by default.
+    late = Outcome(msgspec.structs.replace(SCENARIO, stop_early=False))
+    late.take(beat("uav1", 1.0, "done"))
+    assert late.end_reason(5.0, 300.0, {"uav1"}) is None
 
 
 def test_final_mode_follows_the_newer_of_heartbeat_and_plan() -> None:
@@ -272,8 +302,17 @@ def test_summary_doc_is_the_launch_summary_key_for_key() -> None:
             *({"id": s, **none} for s in SURVIVORS[1:]),
         ],
         "uavs": [
-            {"id": "uav1", "distance_m": 27.416, "final_mode": "done", "alive": True},
-            *({"id": u, "distance_m": 0.0, "final_mode": None, "alive": False} for u in UAVS[1:]),
+            {
+                "id": "uav1",
+                "distance_m": 27.416,
+                "final_mode": "done",
+                "alive": True,
+                "left_at": None,
+            },
+            *(
+                {"id": u, "distance_m": 0.0, "final_mode": None, "alive": False, "left_at": None}
+                for u in UAVS[1:]
+            ),
         ],
         "coverage": 0.0075,
         "partitions": [{"t": 0.0, "version": "v1", "members": UAVS}],
