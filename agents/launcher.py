@@ -538,6 +538,8 @@ class Mission:
         doc["secure"] = {"pki": str(self.tls_dir)} if self.tls_dir is not None else None
         doc["noise"] = noise_report(self.noise.log_path) if self.noise is not None else None
         doc["convergence"] = self.conv.summary()
+        # Who ran as which process: a test can check a faulted agent's PID really stopped.
+        doc["pids"] = {p.ident: list(p.pids) for p in self.sup.procs}
         return doc
 
 

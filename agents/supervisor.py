@@ -45,6 +45,8 @@ class AgentProc:
     expected_exit: bool = False
     restarts: int = 0
     net: CutNet | None = None
+    # Every PID it ran as, in start order (a respawn or set-up restart adds one).
+    pids: list[int] = field(default_factory=list)
 
     def start(self) -> None:
         """Start (again), appending to the log; a new session, so signals go to it alone."""
@@ -59,6 +61,7 @@ class AgentProc:
             stdin=subprocess.DEVNULL,
             start_new_session=True,
         )
+        self.pids.append(self.proc.pid)
 
     def started(self) -> bool:
         return self.proc is not None

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -138,17 +139,119 @@ def agent_pids(mission: str) -> list[int]:
     return pids
 
 
+def pid_of(mission: str, ident: str) -> int | None:
+    """The PID of agent `ident` of the mission (its command line names both), if it runs."""
+    want = [b"--id", ident.encode()]
+    for pid in agent_pids(mission):
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if any(cmd[k : k + 2] == want for k in range(len(cmd) - 1)):
+            return pid
+    return None
+
+
+def proc_stat(pid: int) -> tuple[str, int] | None:
+    """(scheduler state letter, start time in clock ticks) of a PID, or None if there is none."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    # The command name (field 2) is in parentheses and may hold spaces: split after it.
+    rest = text[text.rindex(")") + 2 :].split()
+    return rest[0], int(rest[19])
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One reading of a watched thing: the wall time (time.time()) and what was read."""
+
+    wall: float
+    value: str
+
+
+class Sampler:
+    """Reads the state of watched processes (and files) from a thread, every `period_s`.
+
+    A process reads as its /proc state letter (R, S, D, T, t, Z...) while it is the same
+    process (same start time) and as "gone" once it is not; a file as its stripped text
+    or "gone". It only records: a test judges the samples afterwards by their times
+    against the recording, so no reading is a synchronisation.
+    """
+
+    def __init__(self, period_s: float = 0.02) -> None:
+        self.period_s = period_s
+        self.lock = threading.Lock()
+        self.procs: dict[str, tuple[int, int]] = {}
+        self.files: dict[str, Path] = {}
+        self.taken: dict[str, list[Sample]] = {}
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, name="sampler", daemon=True)
+        self.thread.start()
+
+    def watch_pid(self, name: str, pid: int) -> bool:
+        """Start reading process `pid` as `name`; False if it is already gone."""
+        st = proc_stat(pid)
+        if st is None:
+            return False
+        with self.lock:
+            self.procs[name] = (pid, st[1])
+            self.taken.setdefault(name, [])
+        return True
+
+    def watch_file(self, name: str, path: Path) -> None:
+        with self.lock:
+            self.files[name] = path
+            self.taken.setdefault(name, [])
+
+    def samples(self, name: str) -> list[Sample]:
+        with self.lock:
+            return list(self.taken.get(name, []))
+
+    def _read_all(self) -> None:
+        with self.lock:
+            procs, files = dict(self.procs), dict(self.files)
+        for name, (pid, started) in procs.items():
+            st = proc_stat(pid)
+            value = st[0] if st is not None and st[1] == started else "gone"
+            self._add(name, value)
+        for name, path in files.items():
+            try:
+                value = path.read_text().strip()
+            except OSError:
+                value = "gone"
+            self._add(name, value)
+
+    def _add(self, name: str, value: str) -> None:
+        with self.lock:
+            self.taken[name].append(Sample(time.time(), value))
+
+    def _run(self) -> None:
+        while not self.stop.wait(self.period_s):
+            self._read_all()
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(timeout=5.0)
+
+
+def copy_scenario(tmp: Path, name: str, replace: dict[str, str], stem: str | None = None) -> Path:
+    """Write a copy of shipped scenario `name` into `tmp`, each `old` text replaced by `new`."""
+    text = (LAUNCH / name).read_text()
+    for old, new in replace.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp / f"{stem or Path(name).stem}.toml"
+    path.write_text(text)
+    return path
+
+
 @pytest.fixture
 def scenario_copy(tmp_path: Path):  # type: ignore[no-untyped-def]
     """Write a modified copy of a shipped scenario: scenario_copy(name, {old: new}, stem)."""
 
     def make(name: str, replace: dict[str, str], stem: str | None = None) -> Path:
-        text = (LAUNCH / name).read_text()
-        for old, new in replace.items():
-            assert old in text, old
-            text = text.replace(old, new)
-        path = tmp_path / f"{stem or Path(name).stem}.toml"
-        path.write_text(text)
-        return path
+        return copy_scenario(tmp_path, name, replace, stem)
 
     return make
