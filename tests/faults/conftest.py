@@ -63,6 +63,12 @@ POSE_S = PeerTiming.for_scenario(PAPER_5UAV).pose_period_s
 # How long after a fault (or heal) a mission goes on, wall s: time to notice (a lease),
 # re-partition, be heard in heartbeats, and then be seen to agree.
 MARGIN_S = HEARTBEAT_S + 4 * LEASE_S
+# Wall-second bounds, in leases: a killed UAV's token goes at once (a tenth of a second's
+# grace), a frozen or cut one's when its router's lease runs out.
+KILL_SEEN_S = LEASE_S
+EXPIRY_SEEN_S = 2 * LEASE_S
+# After a heal, every UAV agrees once the healed one is linked again and heard in a heartbeat.
+HEAL_SEEN_S = HEARTBEAT_S + 3 * LEASE_S
 SETUP_S = 120.0
 # States of a process that is not running: stopped by a signal, traced, dead or reaped.
 STOPPED = ("T", "t")

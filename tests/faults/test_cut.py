@@ -2,73 +2,101 @@
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
 from pathlib import Path
 
 import pytest
 
-from tests.integration.conftest import LAUNCH, ROOT, swarm_cmd
+from tests.integration.conftest import LAUNCH
+
+from .conftest import (
+    EXPIRY_SEEN_S,
+    HEAL_SEEN_S,
+    LEASE_S,
+    RESUME,
+    TIME_SCALE,
+    Live,
+    assert_agreement,
+    assert_timeout_end,
+    ends_at,
+    print_common,
+)
+
+UAVS = ["uav1", "uav2", "uav3", "uav4", "uav5"]
+CUT_AT = 10.0
+CUT_S = 3.0
+# All five have swept everything by about t=130; the heal comes at about t=40.
+CUT_END = 200.0
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root")
-def test_cut_uav_splits_then_converges(tmp_path: Path) -> None:
-    mission = f"cut_{os.getpid()}"
-    path = tmp_path / "cut5.toml"
-    text = (LAUNCH / "paper_5uav.toml").read_text()
-    path.write_text(text.replace('after_find = "return"', 'after_find = "resume"'))
-    summary = tmp_path / "s.json"
-    p = subprocess.run(
-        swarm_cmd(
-            "launch",
-            str(path),
-            "--mission",
-            mission,
-            "--time-scale",
-            "10",
-            "--out",
-            str(tmp_path),
-            "--summary",
-            str(summary),
-            "--no-report",
-            "--cut",
-            "uav3@10+3",
-        ),
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
-    )
-    assert p.returncode == 0, p.stdout + p.stderr
-    doc = json.loads(summary.read_text())
-    cut, back = doc["convergence"]
+def test_cut_uav_splits_then_converges(tmp_path: Path, scenario_copy) -> None:  # type: ignore[no-untyped-def]
+    """uav3's veth is down for 3 s wall: its link really was down and it unheard (though it
+    ran on), the other four lost it within two leases and split its cell, uav3 judged nobody,
+    and after the heal all five agree again and the sweep completes."""
+    assert CUT_S > EXPIRY_SEEN_S, (CUT_S, EXPIRY_SEEN_S)
+    path = scenario_copy("paper_5uav.toml", {**RESUME, **ends_at(CUT_END)}, stem="cut5")
+    with Live(path, tmp_path, "fault_cut", "--cut", f"uav3@{CUT_AT:g}+{CUT_S:g}") as live:
+        live.watch("uav3")
+        ns = live.watch_link("uav3")
+        run = live.finish()
+    print_common(run, f"cut uav3@{CUT_AT:g}+{CUT_S:g}")
+    fault = run.fault("cut uav3")
+    heal = run.fault("resume uav3")
+    t0, t1 = fault.message.t, heal.message.t
+    link = run.process("uav3:link")
+    proc = run.process("uav3")
+    downs = [t for t, v in link if t >= t0 and v == "down"]
+    cut = run.convergence("cut uav3")
+    back = run.convergence("resume uav3")
+    lost = run.reactions("uav3", "lost", fault)
+    seen_back = run.reactions("uav3", "back", heal)
     print(
-        f"\ncut uav3: others re-partitioned in {cut['converged_s']} s wall; "
-        f"after the cut, all five agreed in {back['converged_s']} s; "
-        f"coverage {doc['coverage']}, found {[s['id'] for s in doc['survivors'] if s['found']]}"
+        f"  cut t={t0:.1f} (link down t={downs[0] if downs else None}), heal t={t1:.1f}; "
+        f"lost=uav3 after {lost} sim s; back=uav3 after {seen_back} sim s; others "
+        f"re-partitioned in {cut['converged_s']} s wall, all five agreed {back['converged_s']} s "
+        f"wall after the heal; namespace {ns}"
     )
-    assert doc["faults"] == [
-        {"kind": "cut", "agent": "uav3", "t": doc["faults"][0]["t"], "duration": 3.0}
-    ]
+
+    faults = [(f["kind"], f["agent"], f["duration"]) for f in run.doc["faults"]]
+    assert faults == [("cut", "uav3", CUT_S)], run.doc["faults"]
+    assert_timeout_end(run, CUT_END)
+    # The link was up before the cut, down within half a lease of it and all along until the
+    # heal (never unobserved for half a lease), and up again after it.
+    assert [v for t, v in link if t < t0][-1:] == ["up"], link[:3]
+    assert downs and downs[0] - t0 <= 0.5 * LEASE_S * TIME_SCALE, (t0, downs[:1])
+    during = [(t, v) for t, v in link if downs[0] <= t < t1]
+    times = [downs[0]] + [t for t, _ in during] + [t1]
+    blind = max(b - a for a, b in zip(times, times[1:], strict=False))
+    assert blind <= 0.5 * LEASE_S * TIME_SCALE, f"link unobserved for {blind:.2f} sim s"
+    assert {v for _, v in during} == {"down"}, sorted({v for _, v in during})
+    assert "up" in [v for t, v in link if t >= t1], link[-3:]
+    # A cut stops no process: uav3 ran all along, in its own namespace, and was not heard.
+    assert proc and all(v not in ("T", "t", "Z", "gone") for t, v in proc if t < t1), proc[:3]
+    heard = run.said("uav3", downs[0], t1)
+    assert not heard, f"uav3 was heard through its cut link: {heard[0].message}"
+    # The others lost it when its lease ran out, and got it back once it was linked again.
+    assert set(lost) == set(UAVS) - {"uav3"}, f"lost=uav3 seen by {sorted(lost)}"
+    assert max(lost.values()) <= EXPIRY_SEEN_S * TIME_SCALE, lost
     assert cut["members"] == ["uav1", "uav2", "uav4", "uav5"]
-    assert cut["converged_s"] is not None and cut["converged_s"] <= 1.0 + 0.5
-    assert back["members"] == ["uav1", "uav2", "uav3", "uav4", "uav5"]
-    assert back["converged_s"] is not None
+    assert cut["converged_s"] is not None and cut["converged_s"] <= EXPIRY_SEEN_S, cut
+    assert set(seen_back) == set(UAVS) - {"uav3"}, f"back=uav3 seen by {sorted(seen_back)}"
+    assert max(seen_back.values()) <= EXPIRY_SEEN_S * TIME_SCALE, seen_back
+    assert back["members"] == UAVS
+    assert back["converged_s"] is not None and back["converged_s"] <= HEAL_SEEN_S, back
     # The cut-off UAV knows its own link dropped: it judges nobody until it is back, and
     # goes on with its own cell while the others cover it too.
-    log = next((tmp_path / "logs").glob(f"{mission}-*/uav3.log")).read_text()
+    logs = Path(run.doc["recording"]).parent / "logs"
+    log = next(logs.glob(f"{run.doc['mission']}-*/uav3.log")).read_text()
     assert "lost=" not in log and "repartition" not in log, log
-    assert all(u["alive"] for u in doc["uavs"])
-    assert doc["coverage"] == 1.0
-    assert all(s["found"] for s in doc["survivors"] if s["alerted"])
-    assert not [
-        n
-        for n in subprocess.run(
-            ["ip", "netns", "list"], capture_output=True, text=True
-        ).stdout.split()
-        if n.startswith("sar")
-    ]
+    assert not run.events("membership", "uav3"), run.events("membership", "uav3")[0].message
+    assert all(u["alive"] for u in run.doc["uavs"])
+    assert run.doc["coverage"] == 1.0
+    assert all(s["found"] for s in run.doc["survivors"] if s["alerted"])
+    assert_agreement(run, UAVS)
+    # The launcher removed the namespace and its veth pair.
+    assert not (Path("/run/netns") / ns).exists(), ns
+    assert not Path(f"/sys/class/net/vs{ns.removeprefix('sar')}").exists(), ns
 
 
 def test_cut_without_root_exits_2(

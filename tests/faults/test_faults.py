@@ -21,8 +21,10 @@ from tests.integration.conftest import copy_scenario
 
 from .conftest import (
     DEAD,
-    HEARTBEAT_S,
+    EXPIRY_SEEN_S,
+    HEAL_SEEN_S,
     HIDE_S4,
+    KILL_SEEN_S,
     LEASE_S,
     MARGIN_S,
     POSE_S,
@@ -39,12 +41,6 @@ from .conftest import (
 )
 
 UAVS = ["uav1", "uav2", "uav3", "uav4", "uav5"]
-# Wall-second bounds, in leases: a killed UAV's token goes at once (a tenth of a second's
-# grace), a frozen or cut one's when its router's lease runs out.
-KILL_SEEN_S = LEASE_S
-EXPIRY_SEEN_S = 2 * LEASE_S
-# After a heal, every UAV agrees once the healed one is linked again and heard in a heartbeat.
-HEAL_SEEN_S = HEARTBEAT_S + 3 * LEASE_S
 
 
 def others(*gone: str) -> list[str]:
@@ -380,8 +376,11 @@ def test_kill_recorder(tmp_path: Path, scenario_copy) -> None:  # type: ignore[n
     assert all(v in DEAD for t, v in seen if t >= dead[0]), seen[-3:]
     assert run.doc["pids"]["recorder"] == [run.watched["recorder"]]
     assert all(u["alive"] for u in d["uavs"])
-    # The UAVs flew on to the end: their last heartbeats reached the launcher at the end.
-    assert_agreement(run, UAVS)
+    # The UAVs flew on without it: by the end the launcher heard each of them farther along
+    # than the last heartbeat the recorder kept.
+    recorded = run.last_heartbeats()
+    for u in d["uavs"]:
+        assert u["distance_m"] > recorded[u["id"]].distance + 1.0, (u, recorded[u["id"]])
     assert run.rec.complete is False
     # Flushed twice a second: at most 0.5 s wall (5 s sim) lost, plus a tick of slack.
     assert t_kill - 0.6 * TIME_SCALE <= last <= t_kill + 0.2 * TIME_SCALE, (last, t_kill)

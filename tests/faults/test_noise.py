@@ -15,11 +15,20 @@ from schemas.messages import Dropped, Start
 from swarm.keys import Keys
 from swarm.tools import recording as fmt
 from swarm.validate import sender_of
-from tests.integration.conftest import LAUNCH, start_launch, wait_for_agents
+from tests.integration.conftest import LAUNCH, copy_scenario, start_launch, wait_for_agents
 
-from .conftest import HIDE_S4, TIME_SCALE, Run, launch
+from .conftest import (
+    HIDE_S4,
+    RESUME,
+    TIME_SCALE,
+    Run,
+    assert_agreement,
+    assert_timeout_end,
+    ends_at,
+    launch,
+)
 
-PAPER_5UAV = LAUNCH / "paper_5uav.toml"
+END = 200.0
 SEED = int(os.environ.get("SWARM_TEST_SEED", "6"))
 RATE = 2000.0
 UAVS = {"uav1", "uav2", "uav3", "uav4", "uav5"}
@@ -49,9 +58,12 @@ def last_drops(run: Run) -> dict[str, dict[str, int]]:
 
 def test_paper_mission_under_a_2000_msg_s_flood(tmp_path: Path) -> None:
     print(f"\nseed={SEED}")
-    base = launch(PAPER_5UAV, tmp_path / "base", "noise_base", *HIDE_S4)
+    # Both run to the same fixed end (the sweep is over by about t=130), so that what each
+    # covered and found is compared at the same time, not at whenever each happened to stop.
+    path = copy_scenario(tmp_path, "paper_5uav.toml", {**RESUME, **ends_at(END)}, "noise5")
+    base = launch(path, tmp_path / "base", "noise_base", *HIDE_S4)
     noisy = launch(
-        PAPER_5UAV,
+        path,
         tmp_path / "noisy",
         "noise_flood",
         "--noise",
@@ -93,9 +105,12 @@ def test_paper_mission_under_a_2000_msg_s_flood(tmp_path: Path) -> None:
         sorted(e.message.detail.split()[0] for e in r.events("wbe_start")) for r in (base, noisy)
     ]
     assert wbe[0] == wbe[1], wbe
-    assert lost_events(noisy) == []
+    assert lost_events(base) == lost_events(noisy) == []
     assert all(u["alive"] for u in noisy.doc["uavs"])
-    assert noisy.doc["end_reason"] == base.doc["end_reason"]
+    for run in (base, noisy):
+        assert_timeout_end(run, END)
+        assert run.doc["coverage"] == 1.0, run.doc["coverage"]
+        assert_agreement(run, sorted(UAVS))
     # The recording shows every UAV's drop counters, with the reasons the junk was made for.
     assert UAVS | {"recorder"} <= set(drops), sorted(drops)
     for agent in UAVS | {"recorder"}:

@@ -13,7 +13,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -125,7 +124,6 @@ def test_secure_mission_keeps_outsiders_out(tmp_path: Path) -> None:
     finally:
         if launch.poll() is None:
             launch.kill()
-        time.sleep(0.1)
     for name, g in got.items():
         print(f"  {name:<26} {g}")
     print(f"alerted {sorted(alerted(doc))}; end {doc['end_reason']}; dropped {doc['dropped']}")
@@ -142,5 +140,7 @@ def test_secure_mission_keeps_outsiders_out(tmp_path: Path) -> None:
     assert alerted(doc) == {"s1", "s2"}
     assert all(s["found"] for s in doc["survivors"] if s["alerted"])
     assert doc["secure"] and Path(doc["secure"]["pki"]) == pki
-    for key in pki.glob("*.key"):
+    keys = sorted(pki.glob("*.key"))
+    assert len(keys) >= AGENTS, keys  # one per agent, the launcher's too
+    for key in keys:
         assert key.stat().st_mode & 0o777 == 0o600, key
