@@ -116,7 +116,12 @@ def scenario_text(path: Path) -> str:
 
 
 def main(
-    scenario: Path, warmup: float, window: float, env: dict[str, str], out: Path | None
+    scenario: Path,
+    warmup: float,
+    window: float,
+    env: dict[str, str],
+    out: Path | None,
+    args: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     timeout = warmup + window + 30.0  # sim s = wall s at time scale 1; we stop it first
     with tempfile.TemporaryDirectory() as tmp:
@@ -150,7 +155,8 @@ def main(
             except subprocess.TimeoutExpired:
                 launch.kill()
     result = {
-        **stamp(),
+        "benchmark": "agents_idle",
+        **stamp(args),
         "scenario": str(scenario.relative_to(ROOT) if scenario.is_relative_to(ROOT) else scenario),
         "warmup_s": warmup,
         "window_s": window,
@@ -178,4 +184,4 @@ if __name__ == "__main__":
     ap.add_argument("--no-write", action="store_true", help="print only")
     a = ap.parse_args()
     pairs = dict(e.split("=", 1) for e in a.env)
-    main(a.scenario.resolve(), a.warmup, a.window, pairs, None if a.no_write else a.out)
+    main(a.scenario.resolve(), a.warmup, a.window, pairs, None if a.no_write else a.out, vars(a))

@@ -27,7 +27,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from results_file import stamp, write  # noqa: E402
+from results_file import show, stamp, write  # noqa: E402
 
 from agents.node import Node, free_port, make_config  # noqa: E402
 from schemas.messages import Alert, Plan, Start  # noqa: E402
@@ -46,7 +46,11 @@ def echo(listen: str, key_in: str, key_out: str) -> None:
         sys.stdin.read()  # until the parent closes our stdin
 
 
-def stats(xs: list[float]) -> dict[str, float]:
+def stats(xs: list[float]) -> dict[str, float | int | None]:
+    """n and percentiles in ms; None for each figure if nothing came back."""
+    if not xs:
+        keys = ("p50_ms", "p90_ms", "p99_ms", "max_ms", "mean_ms")
+        return {"n": 0, **dict.fromkeys(keys)}
     a = np.array(xs) * 1000.0
     return {
         "n": len(xs),
@@ -164,7 +168,7 @@ def replans(n: int, mission: str) -> tuple[list[float], int]:
     return latencies, missed
 
 
-def main(n: int, out: Path) -> dict[str, Any]:
+def main(n: int, out: Path, args: dict[str, Any] | None = None) -> dict[str, Any]:
     mission = f"bench_latency_{os.getpid()}"
     sample = Alert(
         observer="obs1", t=1.0, survivor="s1", lkp=LKPS[0], heading=0.0, speed=0.6, t_seen=1.0
@@ -173,7 +177,7 @@ def main(n: int, out: Path) -> dict[str, Any]:
     bare = bare_round_trips(n, codec.encode(sample))
     doc = {
         "benchmark": "latency",
-        **stamp(),
+        **stamp(args),
         "alerts": n,
         "alert_to_replan": stats(lat) | {"missed": missed},
         "zenoh_round_trip": stats(bare),
@@ -185,8 +189,8 @@ def main(n: int, out: Path) -> dict[str, Any]:
     ):
         s = doc[key]
         print(
-            f"{name:<22}{s['n']:>6}{s['p50_ms']:>9.2f}{s['p90_ms']:>9.2f}{s['p99_ms']:>9.2f}"
-            f"{s['max_ms']:>9.2f}"
+            f"{name:<22}{s['n']:>6}"
+            + "".join(f"{show(s[k], '.2f'):>9}" for k in ("p50_ms", "p90_ms", "p99_ms", "max_ms"))
         )
     print(f"alerts with no plan within 1 s: {missed}")
     write(doc, out)
@@ -202,4 +206,4 @@ if __name__ == "__main__":
     if a.echo:
         echo(a.echo, "bench/echo/in", "bench/echo/out")
     else:
-        main(a.alerts, a.out)
+        main(a.alerts, a.out, vars(a))

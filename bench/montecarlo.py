@@ -36,13 +36,16 @@ def timed(trials: int, jobs: int, seed: int) -> tuple[float, list[dict[str, Any]
     return time.monotonic() - t0, search.summarise(results, search.STRATEGIES)
 
 
-def main(trials: int, single: int, jobs: int, seed: int, out: Path) -> dict[str, Any]:
+def main(
+    trials: int, single: int, jobs: int, seed: int, out: Path, args: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    print(f"montecarlo: {trials} trials, seed {seed}", flush=True)
     one_wall, _ = timed(single, 1, seed)
     per_core = 2 * single / one_wall
     full_wall, rows = timed(trials, jobs, seed)
     doc = {
         "benchmark": "montecarlo",
-        **stamp(),
+        **stamp(args),
         "scenario": str(SCENARIO.relative_to(ROOT)),
         "seed": seed,
         "single_process": {"trials": single, "strategies": 2, "wall_s": round(one_wall, 2)},
@@ -75,4 +78,4 @@ if __name__ == "__main__":
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "montecarlo.json")
     a = ap.parse_args()
-    main(a.trials, a.single, a.jobs, a.seed, a.out)
+    main(a.trials, a.single, a.jobs, a.seed, a.out, vars(a))

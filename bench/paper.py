@@ -11,6 +11,7 @@ strategy on the event-driven engine: T_L with `strategy = "lawnmower"`, T_W with
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -21,7 +22,7 @@ import msgspec
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from results_file import stamp, write  # noqa: E402
+from results_file import show, stamp, write  # noqa: E402
 
 from swarm.scenario import parse  # noqa: E402
 from swarm.sim import events  # noqa: E402
@@ -37,21 +38,34 @@ CASES = [
 ]
 
 
-def one_case(stem: str) -> dict[str, float]:
+def one_case(stem: str) -> dict[str, float | None]:
+    """Time to find s1 per strategy (None: not found within the timeout) and distance."""
     sc = parse((ROOT / "launch" / f"{stem}.toml").read_bytes(), stem)
-    out: dict[str, float] = {}
+    out: dict[str, float | None] = {}
     for strategy in ("lawnmower", "wbe"):
         r = events.run(msgspec.structs.replace(sc, strategy=strategy))
-        out[strategy] = r.time_to_find("s1")
+        t = r.time_to_find("s1")
+        out[strategy] = t if math.isfinite(t) else None
         out[f"{strategy}_distance"] = r.distance["uav1"]
     return out
 
 
-def _s(v: float) -> str:
-    return "not found" if v == float("inf") else f"{v:.0f}"
+def _s(v: float | None) -> str:
+    return "not found" if v is None or not math.isfinite(v) else f"{v:.0f}"
 
 
-def main(trials: int, seed: int, jobs: int, out_dir: Path) -> dict[str, Any]:
+def _round(v: float | None) -> float | None:
+    return None if v is None else round(v, 1)
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    return round(a / b, 2) if a is not None and b else None
+
+
+def main(
+    trials: int, seed: int, jobs: int, out_dir: Path, args: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    print(f"paper: Table 1 {trials} trials, seed {seed}", flush=True)
     rows = []
     for stem, label, p_l, p_w in CASES:
         got = one_case(stem)
@@ -59,9 +73,9 @@ def main(trials: int, seed: int, jobs: int, out_dir: Path) -> dict[str, Any]:
             {
                 "case": stem,
                 "label": label,
-                "T_L": round(got["lawnmower"], 1),
-                "T_W": round(got["wbe"], 1),
-                "ratio": round(got["lawnmower"] / got["wbe"], 2),
+                "T_L": _round(got["lawnmower"]),
+                "T_W": _round(got["wbe"]),
+                "ratio": _ratio(got["lawnmower"], got["wbe"]),
                 "paper_T_L": p_l,
                 "paper_T_W": p_w,
                 "paper_ratio": round(p_l / p_w, 2),
@@ -70,7 +84,7 @@ def main(trials: int, seed: int, jobs: int, out_dir: Path) -> dict[str, Any]:
         r = rows[-1]
         print(
             f"{label:<22} T_L {_s(r['T_L']):>6} (paper {p_l:.0f})  T_W {_s(r['T_W']):>6} "
-            f"(paper {p_w:.0f})  T_L/T_W {r['ratio']:.2f} (paper {r['paper_ratio']:.2f})",
+            f"(paper {p_w:.0f})  T_L/T_W {show(r['ratio'], '.2f')} (paper {r['paper_ratio']:.2f})",
             flush=True,
         )
     mc_path = ROOT / "launch" / "montecarlo_600m.toml"
@@ -88,7 +102,7 @@ def main(trials: int, seed: int, jobs: int, out_dir: Path) -> dict[str, Any]:
     print(search.table(mc))
     doc: dict[str, Any] = {
         "benchmark": "paper",
-        **stamp(),
+        **stamp(args),
         "table2": rows,
         "table1": {
             "trials": trials,
@@ -109,9 +123,10 @@ def markdown(doc: dict[str, Any]) -> str:
     t1 = doc["table1"]
     m = doc["machine"]
     t2 = [r for r in doc["table2"] if r["case"].startswith("table2")]
-    ours = [r["T_W"] / r["T_L"] for r in t2]
+    ours = [r["T_W"] / r["T_L"] for r in t2 if r["T_W"] is not None and r["T_L"]]
     theirs = [r["paper_T_W"] / r["paper_T_L"] for r in t2]
-    lo, hi, plo, phi = min(ours), max(ours), min(theirs), max(theirs)
+    plo, phi = min(theirs), max(theirs)
+    span = f"{min(ours):.2f} to {max(ours):.2f}" if len(ours) == len(t2) else "no data (not found)"
     lines = [
         "# sar-swarm against the paper",
         "",
@@ -127,7 +142,7 @@ def markdown(doc: dict[str, Any]) -> str:
     for r in doc["table2"]:
         lines.append(
             f"| {r['label']} | {_s(r['T_L'])} | {r['paper_T_L']:.0f} | {_s(r['T_W'])} | "
-            f"{r['paper_T_W']:.0f} | {r['ratio']:.2f} | {r['paper_ratio']:.2f} |"
+            f"{r['paper_T_W']:.0f} | {show(r['ratio'], '.2f')} | {r['paper_ratio']:.2f} |"
         )
     lines += [
         "",
@@ -138,9 +153,9 @@ def markdown(doc: dict[str, Any]) -> str:
         "Why the numbers differ:",
         "",
         "- **Speed, fitted.** The paper does not give the UAV's speed. We chose 0.5 m/s",
-        f"  because it puts our 18 m T_L ({t2[0]['T_L']:.0f} s) near the paper's "
+        f"  because it puts our 18 m T_L ({_s(t2[0]['T_L'])} s) near the paper's "
         f"{t2[0]['paper_T_L']:.0f} s, so that agreement",
-        f"  is by construction; the same speed gives {t2[1]['T_L']:.0f} s against "
+        f"  is by construction; the same speed gives {_s(t2[1]['T_L'])} s against "
         f"{t2[1]['paper_T_L']:.0f} s at 20 m.",
         "- **Dynamics and stops at waypoints.** Our UAV is a point that flies its polyline",
         "  at constant speed and turns on the spot. Gazebo and PX4 vehicles accelerate,",
@@ -159,7 +174,7 @@ def markdown(doc: dict[str, Any]) -> str:
         "  starts in the air at (0, 0), so WBE's straight run to the stationary survivor at",
         "  (5, 5) takes 7.1 m / 0.4 m/s = 18 s less the footprint radius.",
         "",
-        f"T_W / T_L over the four Table 2 cases: ours {lo:.2f} to {hi:.2f}, the paper's "
+        f"T_W / T_L over the four Table 2 cases: ours {span}, the paper's "
         f"{plo:.2f} to {phi:.2f} (the target is at most 0.33).",
         "",
         "## Table 1: Monte-Carlo, 600 x 600 m, one UAV at 12 m/s, 30 observers (r = 30 m)",
@@ -175,16 +190,16 @@ def markdown(doc: dict[str, Any]) -> str:
     ]
     for r in t1["results"]:
         ratio = "-" if r["median_vs_lawnmower"] is None else f"{r['median_vs_lawnmower']:.2f}"
+        times = " | ".join(show(r[k], ".0f") for k in ("median_time", "p90_time", "mean_time"))
         lines.append(
-            f"| {r['strategy']} | {100 * r['found_fraction']:.1f}% | {r['median_time']:.0f} | "
-            f"{r['p90_time']:.0f} | {r['mean_time']:.0f} | {r['mean_distance']:.0f} | "
-            f"{r['planning_ms']:.2f} | {ratio} |"
+            f"| {r['strategy']} | {100 * r['found_fraction']:.1f}% | {times} | "
+            f"{r['mean_distance']:.0f} | {r['planning_ms']:.2f} | {ratio} |"
         )
     lines += ["", "By survivor speed:", ""]
     for speed, rows in t1["by_speed"].items():
         parts = ", ".join(
             f"{r['strategy']} {100 * r['found_fraction']:.0f}% found, "
-            f"median {r['median_time']:.0f} s"
+            f"median {show(r['median_time'], '.0f', ' s')}"
             for r in rows
         )
         lines.append(f"- {speed} m/s: {parts}")
@@ -208,4 +223,4 @@ if __name__ == "__main__":
     ap.add_argument("--jobs", type=int, default=search.default_jobs())
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     a = ap.parse_args()
-    main(a.trials, a.seed, a.jobs, a.out)
+    main(a.trials, a.seed, a.jobs, a.out, vars(a))

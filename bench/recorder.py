@@ -24,7 +24,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from results_file import stamp, write  # noqa: E402
+from results_file import show, stamp, write  # noqa: E402
 
 from agents.node import Node, free_port, make_config  # noqa: E402
 from schemas.messages import Pose  # noqa: E402
@@ -49,7 +49,9 @@ def rss_mb(pid: int) -> float:
     return 0.0
 
 
-def main(rates: list[float], seconds: float, out: Path) -> dict[str, Any]:
+def main(
+    rates: list[float], seconds: float, out: Path, args: dict[str, Any] | None = None
+) -> dict[str, Any]:
     mission = f"bench_recorder_{os.getpid()}"
     keys = Keys(mission)
     ep = f"tcp/127.0.0.1:{free_port()}"
@@ -118,23 +120,24 @@ def main(rates: list[float], seconds: float, out: Path) -> dict[str, Any]:
         s["recorded"] = got.get(k, 0)
         s["lost"] = s["sent"] - s["recorded"]
         # Percent of one core per 1,000 msg/s (includes the idle cost: scene, flushes).
-        s["cpu_pct_per_1000_msg_s"] = round(s["cpu_pct"] / max(s["rate"] / 1000, 1e-9), 2)
-    clean = [s["rate"] for s in steps if s["lost"] == 0]
+        per = s["cpu_pct"] / (s["rate"] / 1000) if s["rate"] > 0 else None
+        s["cpu_pct_per_1000_msg_s"] = round(per, 2) if per is not None else None
+    clean = [s["rate"] for s in steps if s["lost"] == 0 and s["sent"] > 0]
     doc = {
         "benchmark": "recorder",
-        **stamp(),
+        **stamp(args),
         "seconds_per_step": seconds,
         "steps": steps,
-        "max_lossless_rate": max(clean, default=0.0),
+        "max_lossless_rate": max(clean, default=None),
     }
     head = f"{'target/s':>9}{'sent/s':>9}{'recorded':>10}{'lost':>7}{'cpu %':>7}{'%/1k msg/s':>11}"
     print("\n" + head)
     for s in steps:
         print(
             f"{s['target_rate']:>9g}{s['rate']:>9.0f}{s['recorded']:>10}{s['lost']:>7}"
-            f"{s['cpu_pct']:>7.1f}{s['cpu_pct_per_1000_msg_s']:>11.2f}"
+            f"{s['cpu_pct']:>7.1f}{show(s['cpu_pct_per_1000_msg_s'], '.2f'):>11}"
         )
-    print(f"\nrecorded with no loss up to {doc['max_lossless_rate']:.0f} msg/s")
+    print(f"\nrecorded with no loss up to {show(doc['max_lossless_rate'], '.0f', ' msg/s')}")
     write(doc, out)
     return doc
 
@@ -145,4 +148,4 @@ if __name__ == "__main__":
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "recorder.json")
     a = ap.parse_args()
-    main([float(x) for x in a.rates.split(",")], a.seconds, a.out)
+    main([float(x) for x in a.rates.split(",")], a.seconds, a.out, vars(a))

@@ -1,41 +1,77 @@
-"""What every benchmark's JSON starts with, and how it is written to bench/results/."""
+"""What every benchmark's JSON starts with, and how it is written to bench/results/.
+
+`stamp(args)` records when, on what machine, at which commit and with which
+arguments (every option as parsed, defaults included) the figures were measured.
+`commit` is the HEAD the code ran at; `dirty` says whether the code a benchmark
+runs (swarm, agents, schemas, bench, launch, pyproject.toml; not bench/results)
+differed from it, and `dirty_files` which. Where nothing was measured a figure is
+null, and tables print it as "no data": `write` turns NaN and infinities into null
+too, so that no file holds a number nobody measured (or JSON cannot read).
+"""
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
 import os
 import platform
 import subprocess
 import sys
+from collections.abc import Mapping
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+ROOT = Path(__file__).resolve().parents[1]
+NO_DATA = "no data"
+# What a benchmark's figures depend on; its results do not count.
+CODE = (
+    "swarm",
+    "agents",
+    "schemas",
+    "bench",
+    "launch",
+    "pyproject.toml",
+    ":(exclude)bench/results",
+)
 
-def commit() -> str | None:
-    """The commit the code ran at, "+dirty" if its code had changes (results do not count)."""
-    root = Path(__file__).resolve().parents[1]
 
-    def git(*args: str) -> str:
-        return subprocess.run(
-            ["git", *args], cwd=root, capture_output=True, text=True, check=True
-        ).stdout.strip()
+def _git(*args: str) -> str:
+    return subprocess.run(
+        ["git", *args], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout
 
+
+def commit() -> dict[str, Any]:
+    """{"commit": HEAD or None, "dirty": bool or None, "dirty_files": [...]} of the code."""
     try:
-        head = git("rev-parse", "HEAD")
-        code = ("swarm", "agents", "schemas", "bench", ":(exclude)bench/results")
-        dirty = git("status", "--porcelain", "--untracked-files=no", "--", *code)
+        head = _git("rev-parse", "HEAD").strip()
+        status = _git("status", "--porcelain", "--untracked-files=normal", "--", *CODE)
     except (OSError, subprocess.CalledProcessError):
-        return None
-    return head + ("+dirty" if dirty else "")
+        return {"commit": None, "dirty": None, "dirty_files": []}
+    files = sorted(line[3:] for line in status.splitlines() if line.strip())
+    return {"commit": head, "dirty": bool(files), "dirty_files": files}
 
 
-def stamp() -> dict[str, Any]:
+def _plain(v: Any) -> Any:
+    if isinstance(v, Path):
+        return str(v)
+    if isinstance(v, list | tuple):
+        return [_plain(x) for x in v]
+    if isinstance(v, Mapping):
+        return {str(k): _plain(x) for k, x in v.items()}
+    return v
+
+
+def stamp(args: argparse.Namespace | Mapping[str, Any] | None = None) -> dict[str, Any]:
     """When, on what, at which commit and with which arguments the figures were measured."""
+    parsed = vars(args) if isinstance(args, argparse.Namespace) else dict(args or {})
     return {
         "when": datetime.now(UTC).isoformat(timespec="seconds"),
-        "commit": commit(),
+        **commit(),
         "argv": sys.argv[1:],
+        "args": _plain(parsed),
         "machine": {
             "cpus": os.cpu_count(),
             "python": platform.python_version(),
@@ -45,8 +81,26 @@ def stamp() -> dict[str, Any]:
     }
 
 
+def finite(v: Any) -> Any:
+    """The document with every NaN and infinity replaced by None (JSON null)."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, list | tuple):
+        return [finite(x) for x in v]
+    if isinstance(v, dict):
+        return {k: finite(x) for k, x in v.items()}
+    return v
+
+
+def show(v: Any, spec: str = "", unit: str = "") -> str:
+    """A figure for a printed table: "no data" for None (or NaN), else formatted."""
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return NO_DATA
+    return f"{v:{spec}}{unit}"
+
+
 def write(doc: dict[str, Any], out: Path) -> None:
-    """Write the result as pretty JSON and say where."""
+    """Write the result as pretty JSON (no NaN: null) and say where."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=2) + "\n")
+    out.write_text(json.dumps(_plain(finite(doc)), indent=2, allow_nan=False) + "\n")
     print(f"wrote {out}")
