@@ -3,9 +3,12 @@
 Runs the paper's 5-UAV mission once per noise rate (`swarm launch --noise R`, the
 same seed each time) and reports, side by side: the rate the noise agent reached,
 what the receivers dropped, the worst gap between two heartbeats of one UAV at the
-recorder, false "lost" membership events, and whether the finds match the run
-without noise. The highest rate with the same finds, nobody lost and no heartbeat
-missed (a gap under two heartbeat periods) is the rate the mission sustained.
+recorder, false losses (`bench/losses.py`: a UAV a peer's membership Event lost
+while the recording shows it alive; "no data" if the recording could not show
+one), and whether the finds match the run without noise. The highest rate with
+the same finds, no false loss and no heartbeat missed (a gap under two heartbeat
+periods) is the rate the mission sustained; a figure nothing measured is null in
+the JSON, "no data" in the table, and never counts as sustained.
 
     .venv/bin/python bench/noise.py [--rates 0,2000,4000,8000] [--time-scale 2.5] [--seed 6]
 """
@@ -24,9 +27,10 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from results_file import stamp, write  # noqa: E402
+import losses  # noqa: E402
+from results_file import show, stamp, write  # noqa: E402
 
-from schemas.messages import Event, Heartbeat  # noqa: E402
+from schemas.messages import Heartbeat  # noqa: E402
 from swarm.peer import PeerTiming  # noqa: E402
 from swarm.scenario import parse, timing  # noqa: E402
 from swarm.tools import recording as fmt  # noqa: E402
@@ -34,7 +38,7 @@ from swarm.tools import recording as fmt  # noqa: E402
 SCENARIO = ROOT / "launch" / "paper_5uav.toml"
 
 
-def one(rate: float, seed: int, time_scale: float, tmp: Path) -> dict[str, Any]:
+def one(rate: float, seed: int, time_scale: float, tmp: Path, lease_s: float) -> dict[str, Any]:
     out = tmp / f"rate{int(rate)}"
     summary = out / "s.json"
     cmd = [
@@ -66,28 +70,31 @@ def one(rate: float, seed: int, time_scale: float, tmp: Path) -> dict[str, Any]:
     with Path(doc["recording"]).open("rb") as f:
         rec = fmt.read(f)
     beats: dict[str, list[int]] = {}
-    lost = 0
     for r in rec.records:
-        m = r.message
-        if isinstance(m, Heartbeat):
-            beats.setdefault(m.uav, []).append(r.log_ns)
-        elif isinstance(m, Event) and m.kind == "membership" and "lost=" in m.detail:
-            fields = dict(tok.split("=", 1) for tok in m.detail.split() if "=" in tok)
-            lost += bool(fields.get("lost"))
+        if isinstance(r.message, Heartbeat):
+            beats.setdefault(r.message.uav, []).append(r.log_ns)
+    # A loss is noticed within the link lease and the token grace (wall s; sim s scale).
+    judged = losses.judge(
+        (r.message for r in rec.records),
+        grace_s=(lease_s + 2.0) * time_scale,
+        t_end=doc["sim_time"],
+        cover_s=2.0 * time_scale,
+    )
     gaps = [(b - a) / 1e9 for ns in beats.values() for a, b in zip(ns, ns[1:], strict=False)]
-    noise = doc.get("noise") or {}
+    # No noise agent at rate 0: it sent nothing. At a rate, a missing report is no data.
+    noise = doc.get("noise") or ({} if rate > 0 else {"sent": 0, "rate": 0.0, "wall_s": 0.0})
     drops = doc.get("dropped") or {}
     return {
         "target_rate": rate,
-        "sent": noise.get("sent", 0),
-        "rate": noise.get("rate", 0.0),
-        "noise_wall_s": noise.get("wall_s", 0.0),
+        "sent": noise.get("sent"),
+        "rate": noise.get("rate"),
+        "noise_wall_s": noise.get("wall_s"),
         "noise_heard_start": noise.get("heard_start"),
         "mission_wall_s": doc["wall_time"],
         "end_reason": doc["end_reason"],
         "found": sorted(s["id"] for s in doc["survivors"] if s["found"]),
-        "false_lost_events": lost,
-        "max_heartbeat_gap_s": round(max(gaps, default=0.0), 3),
+        **judged.doc(),
+        "max_heartbeat_gap_s": round(max(gaps), 3) if gaps else None,
         "heartbeats": sum(len(v) for v in beats.values()),
         "dropped_total": sum(c.get("total", 0) for c in drops.values()),
         "dropped_by_agent": {a: c.get("total", 0) for a, c in drops.items()},
@@ -104,54 +111,67 @@ def _by_reason(drops: dict[str, dict[str, int]]) -> dict[str, int]:
     return dict(sorted(out.items()))
 
 
-def main(rates: list[float], seed: int, time_scale: float, out: Path) -> dict[str, Any]:
-    lease = timing(parse(SCENARIO.read_bytes(), SCENARIO.stem)).membership_timeout_s
+def main(
+    rates: list[float], seed: int, time_scale: float, out: Path, args: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    lease = timing(parse(SCENARIO.read_bytes(), SCENARIO.stem)).link_lease_s
     # Heartbeats no longer tell deaths (tokens do); a missed one still means a stalled UAV.
     max_gap = 2.0 * PeerTiming.for_scenario(parse(SCENARIO.read_bytes())).heartbeat_period_s
+    print(f"noise: rates {rates}, seed {seed}, time scale {time_scale:g}", flush=True)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for rate in rates:
-            rows.append(one(rate, seed, time_scale, Path(tmp)))
+            rows.append(one(rate, seed, time_scale, Path(tmp), lease))
             r = rows[-1]
             print(
-                f"rate {rate:>7g}: sent {r['rate']:>8.1f}/s  found {','.join(r['found'])}  "
-                f"lost {r['false_lost_events']}  max hb gap {r['max_heartbeat_gap_s']:.3f}s  "
+                f"rate {rate:>7g}: sent {show(r['rate'], '.1f')}/s  found {','.join(r['found'])}  "
+                f"false losses {losses.cell(r['false_losses'], r['unknown_losses'])} of "
+                f"{r['losses']}  max hb gap {show(r['max_heartbeat_gap_s'], '.3f', 's')}  "
                 f"dropped {r['dropped_total']}",
                 flush=True,
             )
     base = next((r["found"] for r in rows if r["target_rate"] == 0), rows[0]["found"])
     for r in rows:
         r["same_finds"] = r["found"] == base
-        r["sustained"] = (
+        gap, sent = r["max_heartbeat_gap_s"], r["rate"]
+        r["sustained"] = bool(
             r["same_finds"]
-            and r["false_lost_events"] == 0
-            and r["max_heartbeat_gap_s"] < max_gap
-            and (r["target_rate"] == 0 or r["rate"] >= 0.9 * r["target_rate"])
+            and r["false_losses"] == 0
+            and r["unknown_losses"] == 0
+            and gap is not None
+            and gap < max_gap
+            and sent is not None
+            and (r["target_rate"] == 0 or sent >= 0.9 * r["target_rate"])
         )
     ok = [r["rate"] for r in rows if r["sustained"] and r["target_rate"] > 0]
     doc = {
         "benchmark": "noise",
-        **stamp(),
+        **stamp(args),
         "scenario": str(SCENARIO.relative_to(ROOT)),
         "time_scale": time_scale,
         "seed": seed,
         "lease_s": lease,
         "max_heartbeat_gap_s": max_gap,
         "rows": rows,
-        "sustained_rate": max(ok, default=0.0),
+        "sustained_rate": max(ok, default=None),
     }
     print()
     print(
-        f"{'target/s':>9}{'sent/s':>9}{'finds same':>11}{'lost':>6}{'hb gap s':>10}"
+        f"{'target/s':>9}{'sent/s':>9}{'finds same':>11}{'false losses':>20}{'hb gap s':>10}"
         f"{'dropped':>9}{'sustained':>10}"
     )
     for r in rows:
         print(
-            f"{r['target_rate']:>9g}{r['rate']:>9.0f}{'yes' if r['same_finds'] else 'NO':>11}"
-            f"{r['false_lost_events']:>6}{r['max_heartbeat_gap_s']:>10.3f}{r['dropped_total']:>9}"
+            f"{r['target_rate']:>9g}{show(r['rate'], '.0f'):>9}"
+            f"{'yes' if r['same_finds'] else 'NO':>11}"
+            f"{losses.cell(r['false_losses'], r['unknown_losses']):>20}"
+            f"{show(r['max_heartbeat_gap_s'], '.3f'):>10}{r['dropped_total']:>9}"
             f"{'yes' if r['sustained'] else 'no':>10}"
         )
-    print(f"\nsustained: {doc['sustained_rate']:.0f} msg/s (heartbeat gap < {max_gap:g} s)")
+    print(
+        f"\nsustained: {show(doc['sustained_rate'], '.0f', ' msg/s')} "
+        f"(heartbeat gap < {max_gap:g} s)"
+    )
     write(doc, out)
     return doc
 
@@ -163,4 +183,4 @@ if __name__ == "__main__":
     ap.add_argument("--time-scale", type=float, default=2.5)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "noise.json")
     a = ap.parse_args()
-    main([float(x) for x in a.rates.split(",")], a.seed, a.time_scale, a.out)
+    main([float(x) for x in a.rates.split(",")], a.seed, a.time_scale, a.out, vars(a))

@@ -6,9 +6,12 @@ every agent process once a second: CPU and RSS per agent kind, the routers
 included, split into idle (after the process is up, before the Start) and busy
 (after the Start). From the launch summary: how long until every router held
 every token. From the recording: bus messages per second, heartbeats missed
-against the 1 Hz schedule, false "lost" membership events (nothing is killed,
-so every loss is false), and alert-to-replan latency (an alert's arrival at
-the recorder to the first plan for its LKP).
+against the 1 Hz schedule (a stalled UAV; heartbeats no longer tell deaths),
+false losses (`bench/losses.py`: a UAV a peer's membership Event lost while
+the recording shows it alive, no fault aimed at it; "no data" if the
+recording could not show one) and alert-to-replan latency (an alert's arrival
+at the recorder to the first plan for its LKP). A figure nothing measured is
+null in the JSON and "no data" in the table.
 
     .venv/bin/python bench/scale.py [--sizes 5,10,20,50,100] [--seconds 60] [--big-seconds 300]
 """
@@ -32,9 +35,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from results_file import stamp, write  # noqa: E402
+import losses  # noqa: E402
+from results_file import show, stamp, write  # noqa: E402
 
-from schemas.messages import Alert, Event, Heartbeat, Plan  # noqa: E402
+from schemas.messages import Alert, Heartbeat, Plan  # noqa: E402
 from swarm.tools import recording as fmt  # noqa: E402
 
 TIME_SCALE = 1.0
@@ -42,6 +46,7 @@ HEARTBEAT_HZ = 1.0
 KINDS = ("router", "uav", "survivor", "observer", "recorder")
 # Skip a process's first seconds when judging it idle: that is its interpreter starting.
 WARM_S = 3.0
+LINK_LEASE_S = 3.0
 
 
 def scenario(n: int, seed: int, observers: int = 30) -> str:
@@ -57,7 +62,7 @@ def scenario(n: int, seed: int, observers: int = 30) -> str:
         "timeout = 100000.0",
         f"seed = {seed}",
         # 230 processes on 2 cores: a client can miss a 1 s lease for want of CPU alone.
-        "link_lease_s = 3.0",
+        f"link_lease_s = {LINK_LEASE_S}",
         "",
         "[environment]",
         "width = 600.0",
@@ -154,9 +159,10 @@ class Sampler(threading.Thread):
                     self.kinds[pid] = kind
                     self.samples[pid].append((now, s[0], s[1]))
 
-    def summary(self, start_wall: float) -> dict[str, dict[str, float]]:
-        """Per kind: idle CPU % (up, before `start_wall`), busy CPU % (after), RSS MB."""
-        out: dict[str, dict[str, float]] = {}
+    def summary(self, start_wall: float) -> dict[str, dict[str, float | None]]:
+        """Per kind: idle CPU % (up, before `start_wall`), busy CPU % (after), RSS MB; None
+        where no window of samples was long enough to tell."""
+        out: dict[str, dict[str, float | None]] = {}
         for kind in KINDS:
             pids = [p for p, k in self.kinds.items() if k == kind]
             if not pids:
@@ -173,11 +179,11 @@ class Sampler(threading.Thread):
                         into.append(100 * cpu / (window[-1][0] - window[0][0]))
             out[kind] = {
                 "processes": len(pids),
-                "idle_cpu_pct_mean": round(float(np.mean(idle)), 2) if idle else float("nan"),
-                "busy_cpu_pct_mean": round(float(np.mean(busy)), 2) if busy else float("nan"),
-                "busy_cpu_pct_total": round(float(np.sum(busy)), 1) if busy else float("nan"),
-                "rss_mb_mean": round(float(np.mean(rss)), 1) if rss else 0.0,
-                "rss_mb_max": round(float(np.max(rss)), 1) if rss else 0.0,
+                "idle_cpu_pct_mean": round(float(np.mean(idle)), 2) if idle else None,
+                "busy_cpu_pct_mean": round(float(np.mean(busy)), 2) if busy else None,
+                "busy_cpu_pct_total": round(float(np.sum(busy)), 1) if busy else None,
+                "rss_mb_mean": round(float(np.mean(rss)), 1) if rss else None,
+                "rss_mb_max": round(float(np.max(rss)), 1) if rss else None,
             }
         return out
 
@@ -201,7 +207,14 @@ def replan_latency(records: list[fmt.Record]) -> list[float]:
     return out
 
 
-def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> dict[str, Any]:
+def one(
+    n: int,
+    seconds: float,
+    seed: int,
+    tmp: Path,
+    observers: int = 30,
+    launch_args: tuple[str, ...] = (),
+) -> dict[str, Any]:
     path = tmp / f"scale_{n}.toml"
     path.write_text(scenario(n, seed, observers))
     mission = f"bench_scale_{n}_{os.getpid()}"
@@ -213,7 +226,8 @@ def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> di
     proc = subprocess.run(
         [sys.executable, "-m", "swarm.cli", "launch", str(path), "--mission", mission]
         + ["--time-scale", repr(TIME_SCALE), "--timeout", repr(seconds * TIME_SCALE)]
-        + ["--out", str(tmp / "runs"), "--summary", str(summary), "--no-report"],
+        + ["--out", str(tmp / "runs"), "--summary", str(summary), "--no-report"]
+        + list(launch_args),
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -231,23 +245,22 @@ def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> di
         rec = fmt.read(f)
     data = [r for r in rec.records if r.schema != "foxglove.SceneUpdate"]
     beats: dict[str, list[int]] = defaultdict(list)
-    lost = 0
     for r in data:
-        m = r.message
-        if isinstance(m, Heartbeat):
-            beats[m.uav].append(r.log_ns)
-        elif isinstance(m, Event) and m.kind == "membership":
-            fields = dict(tok.split("=", 1) for tok in m.detail.split() if "=" in tok)
-            lost += bool(fields.get("lost"))
+        if isinstance(r.message, Heartbeat):
+            beats[r.message.uav].append(r.log_ns)
+    # A loss is noticed within the link lease (and the token grace): wall s = sim s here.
+    judged = losses.judge(
+        (r.message for r in data), grace_s=(LINK_LEASE_S + 2.0) * TIME_SCALE, t_end=doc["sim_time"]
+    )
     span = (data[-1].log_ns - data[0].log_ns) / 1e9 if len(data) > 1 else 0.0
-    missed = 0
-    worst_gap = 0.0
+    missed: int | None = None
+    worst_gap: float | None = None
     for ns in beats.values():
         if len(ns) > 1:
             gaps = np.diff(np.array(ns)) / 1e9
-            worst_gap = max(worst_gap, float(gaps.max()))
-            missed += int(np.maximum(np.round(gaps * HEARTBEAT_HZ) - 1, 0).sum())
-    expected = sum(len(v) for v in beats.values()) + missed
+            worst_gap = max(worst_gap or 0.0, float(gaps.max()))
+            missed = (missed or 0) + int(np.maximum(np.round(gaps * HEARTBEAT_HZ) - 1, 0).sum())
+    expected = sum(len(v) for v in beats.values()) + (missed or 0)
     lat = replan_latency(data)
     alerted = [s for s in doc["survivors"] if s["alerted"]]
     setup = doc.get("setup_s")
@@ -259,12 +272,12 @@ def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> di
         "mission_wall_s": round(doc["wall_time"], 1),
         "launch_wall_s": round(wall, 1),
         "messages": len(data),
-        "messages_per_s": round(len(data) / span, 1) if span else 0.0,
+        "messages_per_s": round(len(data) / span, 1) if span else None,
         "heartbeats": sum(len(v) for v in beats.values()),
         "missed_heartbeats": missed,
-        "missed_pct": round(100 * missed / expected, 2) if expected else 0.0,
-        "worst_heartbeat_gap_s": round(worst_gap, 3),
-        "false_losses": lost,
+        "missed_pct": round(100 * missed / expected, 2) if missed is not None else None,
+        "worst_heartbeat_gap_s": round(worst_gap, 3) if worst_gap is not None else None,
+        **judged.doc(),
         "replans": len(lat),
         "replan_p50_ms": round(1000 * float(np.percentile(lat, 50)), 1) if lat else None,
         "replan_p99_ms": round(1000 * float(np.percentile(lat, 99)), 1) if lat else None,
@@ -275,13 +288,14 @@ def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> di
         "end_reason": doc["end_reason"],
     }
     print(
-        f"{n:>4} UAVs: up in {setup}s, {row['messages_per_s']:>7.0f} msg/s, missed hb "
-        f"{row['missed_pct']:.2f}%, false losses {lost}, replan p50/p99 "
-        f"{row['replan_p50_ms']}/{row['replan_p99_ms']} ms, found {row['alerted_found']}/"
-        f"{row['alerted']} alerted; "
+        f"{n:>4} UAVs: up in {show(setup, '', 's')}, {show(row['messages_per_s'], '.0f')} msg/s, "
+        f"missed hb {show(row['missed_pct'], '.2f', '%')}, false losses "
+        f"{losses.cell(row['false_losses'], row['unknown_losses'])} of {row['losses']}, "
+        f"replan p50/p99 {show(row['replan_p50_ms'])}/{show(row['replan_p99_ms'])} ms, "
+        f"found {row['alerted_found']}/{row['alerted']} alerted; "
         + ", ".join(
-            f"{k} idle {v['idle_cpu_pct_mean']:.2f}% busy {v['busy_cpu_pct_mean']:.1f}% "
-            f"{v['rss_mb_mean']:.0f}MB"
+            f"{k} idle {show(v['idle_cpu_pct_mean'], '.2f', '%')} "
+            f"busy {show(v['busy_cpu_pct_mean'], '.1f', '%')} {show(v['rss_mb_mean'], '.0f', 'MB')}"
             for k, v in row["per_kind"].items()
         ),
         flush=True,
@@ -290,25 +304,36 @@ def one(n: int, seconds: float, seed: int, tmp: Path, observers: int = 30) -> di
 
 
 def main(
-    sizes: list[int], seconds: float, big_seconds: float, seed: int, out: Path, observers: int = 30
+    sizes: list[int],
+    seconds: float,
+    big_seconds: float,
+    seed: int,
+    out: Path,
+    observers: int = 30,
+    launch_args: tuple[str, ...] = (),
+    args: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
+    print(f"scale: sizes {sizes}, seed {seed}", flush=True)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
-            rows.append(one(n, big_seconds if n >= 100 else seconds, seed, Path(tmp), observers))
+            secs = big_seconds if n >= 100 else seconds
+            rows.append(one(n, secs, seed, Path(tmp), observers, launch_args))
     doc = {
         "benchmark": "scale",
-        **stamp(),
+        **stamp(args),
         "time_scale": TIME_SCALE,
+        "seed": seed,
         "seconds": seconds,
         "big_seconds": big_seconds,
         "observers": observers,
+        "link_lease_s": LINK_LEASE_S,
         "rows": rows,
     }
     print(
-        f"\n{'UAVs':>5}{'agents':>7}{'up s':>6}{'msg/s':>7}{'miss hb':>8}{'false':>6}"
-        f"{'p50 ms':>7}{'p99 ms':>7}{'found':>7}"
-        + "".join(f"{k[:5] + ' idle/busy%,MB':>22}" for k in KINDS)
+        f"\n{'UAVs':>5}{'agents':>7}{'up s':>8}{'msg/s':>8}{'miss hb':>9}{'false losses':>20}"
+        f"{'p50 ms':>9}{'p99 ms':>9}{'found':>7}"
+        + "".join(f"{k[:5] + ' idle/busy%,MB':>28}" for k in KINDS)
     )
     for r in rows:
         if "error" in r:
@@ -318,14 +343,16 @@ def main(
         for k in KINDS:
             v = r["per_kind"].get(k)
             if v is None:
-                cells += f"{'-':>22}"
+                cells += f"{losses.NO_DATA:>28}"
                 continue
-            idle, busy = v["idle_cpu_pct_mean"], v["busy_cpu_pct_mean"]
-            cells += f"{idle:>9.2f}/{busy:<5.1f}{v['rss_mb_mean']:>5.0f}   "
+            idle = show(v["idle_cpu_pct_mean"], ".2f")
+            busy = show(v["busy_cpu_pct_mean"], ".1f")
+            cells += f"{idle + '/' + busy + ', ' + show(v['rss_mb_mean'], '.0f'):>28}"
         print(
-            f"{r['uavs']:>5}{r['agents']:>7}{r['all_up_s']:>6.1f}{r['messages_per_s']:>7.0f}"
-            f"{r['missed_pct']:>7.2f}%{r['false_losses']:>6}"
-            f"{r['replan_p50_ms'] or 0:>7.0f}{r['replan_p99_ms'] or 0:>7.0f}"
+            f"{r['uavs']:>5}{r['agents']:>7}{show(r['all_up_s'], '.1f'):>8}"
+            f"{show(r['messages_per_s'], '.0f'):>8}{show(r['missed_pct'], '.2f', '%'):>9}"
+            f"{losses.cell(r['false_losses'], r['unknown_losses']):>20}"
+            f"{show(r['replan_p50_ms'], '.0f'):>9}{show(r['replan_p99_ms'], '.0f'):>9}"
             f"{str(r['alerted_found']) + '/' + str(r['alerted']):>7}" + cells
         )
     write(doc, out)
@@ -340,6 +367,13 @@ if __name__ == "__main__":
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--observers", type=int, default=30)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "scale.json")
+    ap.add_argument(
+        "--launch-arg",
+        action="append",
+        default=[],
+        metavar="ARG",
+        help="pass ARG on to every `swarm launch` (--launch-arg=--freeze --launch-arg=uav2@8+4)",
+    )
     a = ap.parse_args()
     sizes = [int(x) for x in a.sizes.split(",")]
-    main(sizes, a.seconds, a.big_seconds, a.seed, a.out, a.observers)
+    main(sizes, a.seconds, a.big_seconds, a.seed, a.out, a.observers, tuple(a.launch_arg), vars(a))
