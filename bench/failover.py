@@ -5,7 +5,11 @@ own) with every UAV on `respawn = true`: a random UAV is SIGKILLed every few
 seconds and respawned 1 s later, then a random UAV is frozen for 2 s, again and
 again. From the launch summary's `convergence` list it reports, per fault kind,
 the wall time from the fault until every remaining UAV published the partition
-of exactly the remaining set (median, p90, max), and the same for recoveries.
+of exactly the remaining set (median, p90, max), and the same for recoveries:
+`n` converged, `unconverged` measured but never agreed on, and `missing` the
+faults (and recoveries) asked for that the launch never reported at all (the
+mission ended first, or the fault never fired). Times that nothing measured are
+null in the JSON and "no data" in the table.
 
     .venv/bin/python bench/failover.py [--kills 20] [--freezes 10] [--seed 1]
 """
@@ -21,10 +25,16 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-
-from results_file import stamp, write
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from results_file import show, stamp, write  # noqa: E402
+
+from swarm.peer import FAILOVER_GRACE_S, TOKEN_GRACE_S  # noqa: E402
+from swarm.scenario import parse, timing  # noqa: E402
+
 KILL_EVERY = 4.0  # sim s = wall s at time scale 1
 FREEZE_EVERY = 6.0
 FREEZE_FOR = 2.0
@@ -52,24 +62,25 @@ def stats(xs: list[float]) -> dict[str, float | int | None]:
     }
 
 
-def _fmt(v: float | None) -> str:
-    return "-" if v is None else f"{v:.3f}"
-
-
-def main(kills: int, freezes: int, seed: int, out: Path) -> dict[str, object]:
+def main(
+    kills: int, freezes: int, seed: int, out: Path, args: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    print(f"failover: {kills} kills, {freezes} freezes, seed {seed}", flush=True)
     rng = random.Random(seed)
     uavs = [f"uav{k}" for k in range(1, 6)]
-    args: list[str] = []
+    faults: list[str] = []
     t = 5.0
     for _ in range(kills):
-        args += ["--kill", f"{rng.choice(uavs)}@{t:.1f}"]
+        faults += ["--kill", f"{rng.choice(uavs)}@{t:.1f}"]
         t += KILL_EVERY
     for _ in range(freezes):
-        args += ["--freeze", f"{rng.choice(uavs)}@{t:.1f}+{FREEZE_FOR}"]
+        faults += ["--freeze", f"{rng.choice(uavs)}@{t:.1f}+{FREEZE_FOR}"]
         t += FREEZE_EVERY
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "failover.toml"
-        path.write_text(scenario_text(t + 3.0))
+        text = scenario_text(t + 3.0)
+        path.write_text(text)
+        lease = timing(parse(text.encode(), "failover")).link_lease_s
         summary = Path(tmp) / "s.json"
         t0 = time.monotonic()
         proc = subprocess.run(
@@ -85,7 +96,7 @@ def main(kills: int, freezes: int, seed: int, out: Path) -> dict[str, object]:
                 str(summary),
                 "--no-report",
                 "--no-record",
-                *args,
+                *faults,
             ],
             cwd=ROOT,
             capture_output=True,
@@ -98,20 +109,38 @@ def main(kills: int, freezes: int, seed: int, out: Path) -> dict[str, object]:
     by: dict[str, list[float]] = {"kill": [], "respawn": [], "freeze": [], "resume": []}
     unconverged: dict[str, int] = {k: 0 for k in by}
     for c in doc["convergence"]:
-        kind = c["cause"].split()[0]
-        if kind not in by:
-            continue
-        if c["converged_s"] is None:
-            unconverged[kind] += 1
-        else:
-            by[kind].append(c["converged_s"])
+        # Changes in one launcher tick share a target: "respawn uav2; kill uav4".
+        for kind in {part.split()[0] for part in c["cause"].split("; ") if part.strip()}:
+            if kind not in by:
+                continue
+            if c["converged_s"] is None:
+                unconverged[kind] += 1
+            else:
+                by[kind].append(c["converged_s"])
+    # Every kill is followed by a respawn, every freeze by a resume.
+    asked = {"kill": kills, "respawn": kills, "freeze": freezes, "resume": freezes}
+    results = {
+        k: {
+            **stats(v),
+            "unconverged": unconverged[k],
+            "asked": asked[k],
+            "missing": max(0, asked[k] - len(v) - unconverged[k]),
+        }
+        for k, v in by.items()
+    }
     result = {
-        **stamp(),
+        "benchmark": "failover",
+        **stamp(args),
         "seed": seed,
         "wall_s": round(wall, 1),
         "launch_exit": proc.returncode,
-        "heartbeat_timeout_s": 1.0,
-        "results": {k: {**stats(v), "unconverged": unconverged[k]} for k, v in by.items()},
+        "end_reason": doc["end_reason"],
+        # What decides how soon a loss shows: the router's lease of a client, the grace.
+        "link_lease_s": lease,
+        "token_grace_s": TOKEN_GRACE_S,
+        "failover_grace_s": FAILOVER_GRACE_S,
+        "faults_fired": len(doc.get("faults") or []),
+        "results": results,
         "convergence": doc["convergence"],
     }
     write(result, out)
@@ -119,11 +148,13 @@ def main(kills: int, freezes: int, seed: int, out: Path) -> dict[str, object]:
         f"failover on {result['machine']}, seed {seed}, {wall:.0f} s wall "
         "(wall seconds from the fault until all UAVs that are up agree)"
     )
-    print(f"{'event':<10}{'n':>4}{'median':>9}{'p90':>9}{'max':>9}{'unconverged':>13}")
-    for k, r in result["results"].items():  # type: ignore[union-attr]
+    print(
+        f"{'event':<10}{'n':>4}{'median':>9}{'p90':>9}{'max':>9}{'unconverged':>13}{'missing':>9}"
+    )
+    for k, r in results.items():
         print(
-            f"{k:<10}{r['n']:>4}{_fmt(r['median']):>9}{_fmt(r['p90']):>9}{_fmt(r['max']):>9}"
-            f"{r['unconverged']:>13}"
+            f"{k:<10}{r['n']:>4}{show(r['median'], '.3f'):>9}{show(r['p90'], '.3f'):>9}"
+            f"{show(r['max'], '.3f'):>9}{r['unconverged']:>13}{r['missing']:>9}"
         )
     return result
 
@@ -135,4 +166,4 @@ if __name__ == "__main__":
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "failover.json")
     a = ap.parse_args()
-    main(a.kills, a.freezes, a.seed, a.out)
+    main(a.kills, a.freezes, a.seed, a.out, vars(a))
