@@ -1,4 +1,7 @@
-"""Every benchmark runs from the command line, at toy sizes: structure only, never speed."""
+"""Every benchmark runs from the command line, at toy sizes: structure only, never speed.
+
+bench/failover.py runs in tests/integration/test_bench_guards.py, with its claims.
+"""
 
 from __future__ import annotations
 
@@ -25,9 +28,20 @@ def bench(script: str, *args: str, timeout: float = 300.0) -> subprocess.Complet
     return proc
 
 
-def load(path: Path) -> dict[str, Any]:
+HEAD = subprocess.run(
+    ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=False
+).stdout.strip()
+
+
+def load(path: Path, **args: Any) -> dict[str, Any]:
+    """A bench JSON: stamped with the commit it ran at and every argument as parsed."""
     doc: dict[str, Any] = json.loads(path.read_text())
     assert doc["when"] and doc["machine"]["cpus"] >= 1
+    if HEAD:
+        assert doc["commit"] == HEAD and doc["dirty"] == bool(doc["dirty_files"])
+    assert doc["args"]["out"] == str(path if "out" not in args else args.pop("out"))
+    for k, v in args.items():
+        assert doc["args"][k] == v, (k, doc["args"])
     return doc
 
 
@@ -86,7 +100,7 @@ def test_bench_search_bad_input_exits_2(argv: list[str], fragment: str) -> None:
 
 def test_paper_and_montecarlo_scripts(tmp_path: Path) -> None:
     bench("paper.py", "--trials", "4", "--jobs", "1", "--out", str(tmp_path))
-    doc = load(tmp_path / "paper.json")
+    doc = load(tmp_path / "paper.json", out=tmp_path, trials=4, jobs=1, seed=2026)
     assert [r["case"] for r in doc["table2"]][:4] == [
         "table2_18m_v06",
         "table2_20m_v06",
@@ -95,37 +109,52 @@ def test_paper_and_montecarlo_scripts(tmp_path: Path) -> None:
     ]
     assert {"T_L", "T_W", "paper_T_L", "paper_T_W"} <= set(doc["table2"][0])
     md = (tmp_path / "paper.md").read_text()
-    assert "| 18 x 18 m, 0.6 m/s |" in md and "624" in md
+    for r in doc["table2"]:  # our times beside the paper's, as the JSON has them
+        assert r["T_L"] is not None and r["T_W"] is not None, r
+        row = f"| {r['label']} | {r['T_L']:.0f} | {r['paper_T_L']:.0f} | {r['T_W']:.0f} | "
+        assert row in md, row
     out = tmp_path / "mc.json"
     bench("montecarlo.py", "--trials", "4", "--single", "2", "--jobs", "1", "--out", str(out))
-    doc = load(out)
-    assert doc["trials_per_s_per_core"] > 0 and len(doc["results"]) == 2
+    doc = load(out, trials=4, single=2, jobs=1)
+    assert doc["trials_per_s_per_core"] > 0
+    assert [r["strategy"] for r in doc["results"]] == ["wbe", "lawnmower"]
+    assert all(r["trials"] == 4 for r in doc["results"])
 
 
 def test_latency_and_recorder_scripts(tmp_path: Path) -> None:
     out = tmp_path / "lat.json"
     bench("latency.py", "--alerts", "10", "--out", str(out))
-    doc = load(out)
+    doc = load(out, alerts=10)
     assert doc["alert_to_replan"]["n"] + doc["alert_to_replan"]["missed"] == 10
     assert doc["zenoh_round_trip"]["n"] > 0
     out = tmp_path / "rec.json"
     bench("recorder.py", "--rates", "200", "--seconds", "1", "--out", str(out))
-    doc = load(out)
+    doc = load(out, rates="200", seconds=1.0)
     (step,) = doc["steps"]
-    assert step["sent"] > 0 and step["recorded"] + step["lost"] == step["sent"]
+    # 200 msg/s for a second is far below what the recorder keeps up with: nothing lost.
+    assert step["sent"] > 0 and step["recorded"] == step["sent"], step
+    assert doc["max_lossless_rate"] == step["rate"]
 
 
-def test_scale_noise_and_failover_scripts(tmp_path: Path) -> None:
+def test_scale_and_noise_scripts(tmp_path: Path) -> None:
     out = tmp_path / "scale.json"
-    bench("scale.py", "--sizes", "2", "--seconds", "4", "--observers", "2", "--out", str(out))
-    (row,) = load(out)["rows"]
+    proc = bench(
+        "scale.py", "--sizes", "2", "--seconds", "4", "--observers", "2", "--out", str(out)
+    )
+    doc = load(out, sizes="2", seconds=4.0, observers=2, seed=7)
+    (row,) = doc["rows"]
     assert row["uavs"] == 2 and row["heartbeats"] > 0 and "uav" in row["per_kind"]
     assert row["per_kind"]["router"]["processes"] == 2 and row["all_up_s"] > 0
+    assert row["per_kind"]["uav"]["processes"] == 2
+    # Losses judged from the recording, which heard the UAVs: a count, not "no data".
+    assert row["false_losses"] == 0 and row["losses"] == row["explained_losses"] == 0
+    assert "nan" not in proc.stdout.lower()
     out = tmp_path / "noise.json"
     bench("noise.py", "--rates", "0,200", "--time-scale", "10", "--out", str(out))
-    doc = load(out)
-    assert [r["target_rate"] for r in doc["rows"]] == [0.0, 200.0]
-    out = tmp_path / "failover.json"
-    bench("failover.py", "--kills", "1", "--freezes", "1", "--out", str(out))
-    doc = load(out)
-    assert "kill" in json.dumps(doc)
+    doc = load(out, rates="0,200", time_scale=10.0, seed=6)
+    quiet, noisy = doc["rows"]
+    assert quiet["sent"] == 0 and quiet["dropped_total"] == 0
+    # The junk went out and the receivers refused it, for reasons the summary names.
+    assert noisy["sent"] > 0 and noisy["dropped_total"] > 0 and noisy["dropped_by_reason"]
+    for r in (quiet, noisy):
+        assert r["found"] and r["heartbeats"] > 0 and r["false_losses"] == 0, r

@@ -1,0 +1,132 @@
+"""The benchmarks' shared helpers: false losses judged by a recording, and the results stamp."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import pytest
+
+from schemas.messages import Event, Heartbeat, Leave, Pose
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _load(name: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "bench" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+losses = _load("losses")
+results_file = _load("results_file")
+
+
+def pose(uav: str, t: float) -> Pose:
+    return Pose(uav=uav, t=t, x=1.0, y=1.0, z=5.0, yaw=0.0, mode="wbe")
+
+
+def lost(reporter: str, t: float, *uavs: str) -> Event:
+    detail = f"lost={','.join(uavs)} members=uav1"
+    return Event(agent=reporter, t=t, kind="membership", detail=detail)
+
+
+def fault(t: float, detail: str, kind: str = "fault") -> Event:
+    return Event(agent="launcher", t=t, kind=kind, detail=detail)  # type: ignore[arg-type]
+
+
+def flight(*uavs: str, until: float = 20.0) -> list[Any]:
+    return [pose(u, t / 2) for t in range(int(2 * until) + 1) for u in uavs]
+
+
+def test_a_uav_heard_after_its_loss_is_a_false_loss() -> None:
+    msgs = [*flight("uav1", "uav2"), lost("uav1", 5.0, "uav2")]
+    got = losses.judge(msgs, t_end=20.0)
+    assert (got.total, got.false, got.explained, got.unknown) == (1, 1, 0, 0)
+    assert got.false_or_none() == 1
+    assert got.false_examples == [{"reporter": "uav1", "lost": "uav2", "t": 5.0, "heard_at": 5.5}]
+
+
+def test_each_uav_named_is_one_loss() -> None:
+    msgs = [*flight("uav1", "uav2", "uav3"), lost("uav1", 5.0, "uav2", "uav3")]
+    assert losses.judge(msgs).false == 2
+
+
+def test_kill_until_respawn_freeze_until_resume_and_leave_explain_a_loss() -> None:
+    msgs = [
+        *flight("uav1", "uav2", "uav3"),
+        fault(4.0, "kill uav2 0"),
+        lost("uav1", 4.2, "uav2"),
+        fault(5.0, "uav2", kind="respawn"),
+        fault(9.0, "freeze uav3 2"),
+        lost("uav1", 10.0, "uav3"),
+        fault(11.0, "resume uav3"),
+        # The frozen UAV wakes and loses the others: its own fault explains that too.
+        lost("uav3", 11.5, "uav1"),
+        Leave(uav="uav2", t=14.0, battery=0.2),
+        lost("uav1", 14.1, "uav2"),
+    ]
+    got = losses.judge(msgs, grace_s=2.0, t_end=20.0)
+    assert (got.total, got.explained, got.false, got.unknown) == (4, 4, 0, 0)
+    # Long after the respawn and the resume, a loss is false again.
+    later = losses.judge([*msgs, lost("uav1", 16.0, "uav3")], grace_s=2.0)
+    assert later.false == 1
+
+
+def test_never_heard_again_is_unknown() -> None:
+    msgs = [*flight("uav1"), *flight("uav2", until=5.0), lost("uav1", 6.0, "uav2")]
+    got = losses.judge(msgs, t_end=20.0)
+    assert (got.false, got.unknown) == (0, 1)
+    assert losses.cell(got.false_or_none(), got.unknown) == "0 (+1 unknown)"
+
+
+def test_zero_from_nothing_is_no_data() -> None:
+    # Not one UAV in the recording: no loss could have shown.
+    got = losses.judge([fault(1.0, "kill s4 0")])
+    assert got.false_or_none() is None and losses.cell(got.false_or_none()) == "no data"
+    assert got.doc()["false_losses"] is None
+    # UAVs heard, but not near the mission's end: a zero is unproven, a count is not.
+    early = flight("uav1", "uav2", until=5.0)
+    assert losses.judge(early, t_end=60.0, cover_s=5.0).false_or_none() is None
+    assert losses.judge(early, t_end=8.0, cover_s=5.0).false_or_none() == 0
+    shown = [*early, lost("uav1", 2.0, "uav2")]
+    assert losses.judge(shown, t_end=60.0).false_or_none() == 1
+
+
+def test_heartbeats_count_as_heard() -> None:
+    beat = Heartbeat(uav="uav2", t=9.0, mode="wbe", battery=1.0, home=(0, 0), partition_version="x")
+    msgs = [*flight("uav1"), lost("uav1", 5.0, "uav2"), beat]
+    assert losses.judge(msgs).false == 1
+
+
+def test_stamp_records_parsed_args_and_the_real_head(tmp_path: Path) -> None:
+    doc = results_file.stamp({"seconds": 4.0, "out": tmp_path / "x.json", "sizes": [1, 2]})
+    assert doc["args"] == {"seconds": 4.0, "out": str(tmp_path / "x.json"), "sizes": [1, 2]}
+    head = subprocess.run(
+        ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=False
+    )
+    if head.returncode != 0:
+        pytest.skip("not a git checkout")
+    assert doc["commit"] == head.stdout.strip()
+    assert isinstance(doc["dirty"], bool)
+    assert doc["dirty"] == bool(doc["dirty_files"])
+    assert all(not f.startswith("bench/results/") for f in doc["dirty_files"])
+
+
+def test_write_turns_nan_and_infinity_into_null(tmp_path: Path, capsys: Any) -> None:
+    out = tmp_path / "r.json"
+    results_file.write(
+        {"a": float("nan"), "b": [float("inf"), 1.5], "c": {"d": -float("inf")}}, out
+    )
+    assert json.loads(out.read_text()) == {"a": None, "b": [None, 1.5], "c": {"d": None}}
+    assert "NaN" not in out.read_text() and "Infinity" not in out.read_text()
+    assert results_file.show(None) == results_file.show(float("nan")) == "no data"
+    assert results_file.show(0.0, ".1f", "%") == "0.0%"
