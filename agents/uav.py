@@ -21,7 +21,7 @@ from agents.common import (
     run_loop,
     subscribe,
 )
-from schemas.messages import Alert, Detection
+from schemas.messages import Alert, Detection, Leave
 from swarm import codec
 from swarm.peer import PeerTiming, UavPeer
 
@@ -35,13 +35,13 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     k, sc = ctx.keys, ctx.scenario
     clock = Clock(ctx.epoch, ctx.time_scale)
     inbox = Inbox.for_mission(ctx, clock)
-    inbox.wake_on = (Alert, Detection)  # decide at once rather than at the next tick
+    inbox.wake_on = (Alert, Detection, Leave)  # decide at once rather than at the next tick
     lock = threading.Lock()
     with ctx.open() as node:
         follow_start(node, k, clock, inbox)
         # No heartbeats: behind routers, tokens tell deaths (see PeerTiming.for_scenario), and
         # 100 UAVs hearing each other's beats would cost 10,000 deliveries a second.
-        subscribe(node, k, ("truth", "alert", "detection", "coverage"), inbox.push)
+        subscribe(node, k, ("truth", "alert", "detection", "coverage", "leave"), inbox.push)
         # Watch the team from the start: when the Start comes we know it already (a
         # query at the Start, with 100 UAVs on 2 cores, can come back short).
         peer: UavPeer | None = None

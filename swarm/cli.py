@@ -457,9 +457,7 @@ def _add_launch(sub: Subparsers) -> None:
 def _add_agent(sub: Subparsers) -> None:
     """The parser of `swarm agent`."""
     ag = sub.add_parser("agent", help="run one agent (what launch starts)")
-    ag.add_argument(
-        "kind", choices=["router", "uav", "survivor", "observer", "recorder", "noise"]
-    )
+    ag.add_argument("kind", choices=["router", "uav", "survivor", "observer", "recorder", "noise"])
     ag.add_argument(
         "--out", help="recorder: the .mcap to write (default recordings/<mission>-<UTC>.mcap)"
     )

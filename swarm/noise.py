@@ -90,9 +90,7 @@ class Noise:
     def _inside(self) -> tuple[float, float]:
         return (self.rng.uniform(0, self.w), self.rng.uniform(0, self.h))
 
-    def _any(
-        self, t: float, p: tuple[float, float], durable: bool = True
-    ) -> tuple[str, Message]:
+    def _any(self, t: float, p: tuple[float, float], durable: bool = True) -> tuple[str, Message]:
         """A well-formed message of a random kind; `durable=False`: only kinds whose age is
         checked (a durable topic's history is old by nature, see `swarm.keys.TOPICS`)."""
         r = self.rng

@@ -36,7 +36,6 @@ from schemas.scenario import Scenario
 from swarm.coverage import from_runs
 from swarm.grid import Cell, Grid, grid_of
 
-
 COVERAGE_COMPLETE = 0.99
 """The covered fraction of the area from which "every UAV idle" counts as `coverage_complete`."""
 

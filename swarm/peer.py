@@ -28,6 +28,10 @@ TOKEN_GRACE_S = 0.1
 # Wall seconds a token lost with a router may take to come back through another router
 # (its clients re-declare theirs there; measured: about 10 ms for 15 clients).
 FAILOVER_GRACE_S = 2.0
+# A gap between ticks longer than this (wall s) means we were stopped (SIGSTOP, a freeze):
+# the UAV hovered through it. Ticks come at least every second (heartbeats, the run loop's
+# longest sleep), so a loaded machine stays well inside it.
+HOVER_GAP_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -52,6 +56,8 @@ class PeerTiming:
     late_join_s: float = 1.0
     # How long a late joiner waits for a peer's mission state before starting alone.
     join_wait_s: float = 5.0
+    # A longer gap between ticks was a stop: the UAV hovered (inf: engines that skip time).
+    hover_gap_s: float = math.inf
 
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> PeerTiming:
@@ -69,6 +75,7 @@ class PeerTiming:
             token_grace_s=TOKEN_GRACE_S,
             failover_grace_s=FAILOVER_GRACE_S,
             heartbeat_period_s=1.0,
+            hover_gap_s=HOVER_GAP_S,
         )
 
 
@@ -170,7 +177,10 @@ class UavPeer:
         """Judge the team, step the state machine to t, and say what is due; joined only."""
         s = self.state
         assert s is not None, "join first"
+        # Stopped since the last tick: we hovered, and must not claim to have flown on.
+        held = sm.hover(s, t) if wall - self._last_tick > self.timing.hover_gap_s else []
         alive, out = self._judge(wall, t)
+        out = held + out
         msgs = [m for m, _ in self._inbox]
         self._inbox.clear()
         s, stepped = sm.step(s, sm.Inputs(messages=msgs, alive=alive), t)

@@ -1,10 +1,17 @@
 """The UAV's decision logic as a state machine: `step(state, inputs, t) -> (state, outputs)`.
 
 Modes: `lawnmower` (sweep the own cell), `wbe` (pursue an alert in the own
-cell), `return` (fly home after a find, the paper's behaviour), `resume`
-(sweep what is still uncovered after a find or an exhausted WBE run) and
-`done` (nothing left to do: hold). The state changes on an alert in the own
-cell, a detection, an exhausted plan, or a new alive set. Time and messages
+cell), `return` (fly home: after a find, the paper's behaviour, or on a low
+battery), `resume` (sweep what is still uncovered after a find or an exhausted
+WBE run) and `done` (nothing left to do: hold, or landed at home). The state
+changes on an alert in the own cell, a detection, an exhausted plan, a new
+alive set, a peer's leave, a low battery, or a hover (the process was stopped).
+
+Nothing is given up while there is flight time: once the team is short of a
+member (lost, or left on a low battery), nobody goes home after a find, and a
+UAV at home takes off again for the cells that lost their UAV; a WBE run that
+ends without a find is followed by wider rounds around where the survivor could
+have walked since (`wbe_widen`), until it is found or the battery calls it home. Time and messages
 come in as arguments; nothing here reads a clock or touches a socket. `step`
 updates the state it is given in place (copying the grids every step would cost
 the Monte-Carlo engine dearly) and returns that same object.
@@ -29,6 +36,7 @@ from schemas.messages import (
     Event,
     EventKind,
     Heartbeat,
+    Leave,
     Message,
     MissionState,
     Mode,
@@ -64,6 +72,10 @@ class UavConfig:
     strategy: Strategy
     grid: Grid
     homes: Mapping[str, Point]
+    # Flight time kept back for the way home, s.
+    reserve: float = 0.0
+    # The fastest a survivor may walk (the scenario's fastest), for pursuit rounds, m/s.
+    survivor_speed: float = 1.0
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, uav_id: str) -> UavConfig:
@@ -79,6 +91,8 @@ class UavConfig:
             strategy=scenario.strategy,
             grid=grid_of(scenario),
             homes={u.id: u.home for u in scenario.uavs},
+            reserve=spec.reserve * spec.endurance,
+            survivor_speed=max((v.speed for v in scenario.survivors), default=1.0),
         )
 
 
@@ -114,6 +128,12 @@ class UavState:
     plan_done: bool = False
     newly: set[Cell] = field(default_factory=set)
     contact: tuple[tuple[object, ...], float] | None = None
+    # Who the team is: the last alive set heard, and who left it on purpose (self too).
+    alive: frozenset[str] = frozenset()
+    left: dict[str, Leave] = field(default_factory=dict)
+    # Pursuit rounds flown per survivor (the first is the paper's WBE run in the own cell).
+    rounds: dict[str, int] = field(default_factory=dict)
+    flown_s: float = 0.0
 
     @property
     def position(self) -> Point:
@@ -208,11 +228,14 @@ def _centres(s: UavState, cells: list[Cell]) -> list[Point]:
 
 
 def _sweep(s: UavState, t: float, mode: Mode, out: list[Message]) -> None:
-    """Lawnmower (or resume) over the own cells not yet covered; done when none are left."""
+    """Lawnmower (or resume) over the own cells not yet covered; when none are left, pursue
+    an alerted survivor still missing, else done."""
     cells = lawnmower.plan(s.cfg.grid, s.own_uncovered(), s.track.at(t))
     if cells:
         _set_plan(s, t, mode, _centres(s, cells), out)
-    else:
+        return
+    missing = _pursuit(s)
+    if missing is None or not _widen(s, t, missing, out):
         _set_plan(s, t, "done", [], out)
 
 
@@ -245,6 +268,65 @@ def _start_wbe(
     )
 
 
+def _widen(s: UavState, t: float, alert: Alert, out: list[Message]) -> bool:
+    """Another pursuit round for a survivor a WBE run missed: WBE order over every cell it
+    could have walked to since it was seen (one more ring each round at least), in or out of
+    the own cell. False if there is nowhere to fly (the UAV is already on the only cell)."""
+    k = s.rounds.get(alert.survivor, 1) + 1
+    grid = s.cfg.grid
+    reach = max(
+        s.cfg.survivor_speed * max(0.0, t - alert.t_seen) + s.cfg.radius,
+        (k - 1) * grid.cell,
+    )
+    ii, jj = np.meshgrid(np.arange(grid.nx), np.arange(grid.ny), indexing="ij")
+    cells = np.stack([ii.ravel(), jj.ravel()], axis=1)
+    xy = grid.centres_of(cells)
+    near = np.hypot(xy[:, 0] - alert.lkp[0], xy[:, 1] - alert.lkp[1]) <= reach + grid.cell
+    region = list(zip(cells[near, 0].tolist(), cells[near, 1].tolist(), strict=True))
+    order = wbe.plan(grid, alert.lkp, alert.heading, region).order
+    waypoints = _centres(s, order)
+    here = s.track.at(t)
+    if all(math.dist(w, here) < 1e-9 for w in waypoints):
+        return False
+    s.rounds[alert.survivor] = k
+    s.wbe_since = t
+    out.append(_event(s, t, "wbe_widen", f"survivor={alert.survivor} round={k} reach={reach:.1f}m"))
+    _set_plan(
+        s,
+        t,
+        "wbe",
+        waypoints,
+        out,
+        target=alert.survivor,
+        lkp=alert.lkp,
+        heading=alert.heading,
+    )
+    return True
+
+
+def _pursuit(s: UavState) -> Alert | None:
+    """The freshest alert in the own cell whose survivor is still missing, tried or not."""
+    if s.cfg.strategy != "wbe":
+        return None
+    best: Alert | None = None
+    for sid, a in s.alerts.items():
+        if sid in s.found or s.cfg.grid.cell_of(*a.lkp) not in s.own:
+            continue
+        if best is None or a.t_seen > best.t_seen:
+            best = a
+    return best
+
+
+def _short(s: UavState) -> bool:
+    """Someone of the roster is out of the partition: cells have lost their UAV."""
+    return len(s.partition.members) < len(s.cfg.homes)
+
+
+def _may_go_home(s: UavState) -> bool:
+    """The paper's return after a find, unless the team is short or an alert is open here."""
+    return s.cfg.after_find == "return" and not _short(s) and _pursuit(s) is None
+
+
 def _actionable(s: UavState) -> Alert | None:
     """The freshest alert whose LKP lies in the own cell, for a survivor not yet found or tried."""
     best: Alert | None = None
@@ -260,13 +342,15 @@ def _actionable(s: UavState) -> Alert | None:
 
 def _after_target(s: UavState, t: float, out: list[Message], *, found_by_me: bool) -> None:
     """The WBE target is resolved: take the next alert, or go home, or sweep on."""
-    if found_by_me and s.cfg.after_find == "return":
+    if found_by_me and _may_go_home(s):
         _set_plan(s, t, "return", [s.cfg.home], out)
         return
     nxt = _actionable(s)
     if nxt is not None:
         _start_wbe(s, t, nxt, out)
-    else:
+        return
+    missing = _pursuit(s)
+    if missing is None or not _widen(s, t, missing, out):
         _sweep(s, t, "resume", out)
 
 
@@ -278,10 +362,17 @@ def _mark_covered(s: UavState, cells: set[Cell], t: float) -> set[Cell]:
     return new
 
 
+def _landed(s: UavState) -> bool:
+    """Done and at home: on the ground, spending no flight time."""
+    return s.mode == "done" and math.dist(s.track.at(s.t), s.cfg.home) < 1e-6
+
+
 def _advance(s: UavState, t1: float) -> None:
-    """Fly the current plan from s.t to t1: distance and swept cells."""
+    """Fly the current plan from s.t to t1: distance, flight time and swept cells."""
     if t1 <= s.t:
         return
+    if not _landed(s):
+        s.flown_s += t1 - s.t
     path = s.track.path_between(s.t, t1)
     s.distance += float(np.hypot(*np.diff(path, axis=0).T).sum())
     if s.mode != "return":
@@ -323,7 +414,7 @@ def _on_find(s: UavState, t: float, sid: str, out: list[Message]) -> None:
     out.append(_event(s, t, "detection", f"survivor={sid} at ({pos[0]:.2f}, {pos[1]:.2f})"))
     if s.mode == "wbe" and s.target == sid:
         _after_target(s, t, out, found_by_me=True)
-    elif s.cfg.after_find == "return" and s.mode in ("lawnmower", "resume", "wbe"):
+    elif _may_go_home(s) and s.mode in ("lawnmower", "resume", "wbe"):
         _set_plan(s, t, "return", [s.cfg.home], out)
 
 
@@ -342,7 +433,11 @@ def _on_plan_end(s: UavState, t: float, out: list[Message]) -> None:
 
 
 def _repartition(s: UavState, alive: frozenset[str], t: float, out: list[Message]) -> None:
-    homes = {u: s.cfg.homes[u] for u in alive if u in s.cfg.homes}
+    """Split the area among who is alive and has not left; take up what that changes."""
+    s.alive = alive
+    if s.cfg.id in s.left:
+        return  # on the way home for good: the team's split is no longer ours
+    homes = {u: s.cfg.homes[u] for u in alive if u in s.cfg.homes and u not in s.left}
     homes.setdefault(s.cfg.id, s.cfg.home)
     part = compute_partition(s.cfg.grid, homes)
     if part.members == s.partition.members:
@@ -360,8 +455,9 @@ def _repartition(s: UavState, alive: frozenset[str], t: float, out: list[Message
             _start_wbe(s, t, alert, out, replan=True)
         else:
             _after_target(s, t, out, found_by_me=False)
-    elif s.mode in ("lawnmower", "resume", "done"):
-        _sweep(s, t, "resume" if s.mode == "done" else s.mode, out)
+    elif s.mode in ("lawnmower", "resume", "done") or (s.mode == "return" and _short(s)):
+        # A UAV that went home after its find flies again for cells that lost their UAV.
+        _sweep(s, t, "resume" if s.mode in ("done", "return") else s.mode, out)
 
 
 def _absorb(s: UavState, msg: Message) -> None:
@@ -376,6 +472,8 @@ def _absorb(s: UavState, msg: Message) -> None:
         case Detection():
             if msg.survivor not in s.found:
                 s.found[msg.survivor] = msg
+        case Leave() if msg.uav != s.cfg.id:
+            s.left.setdefault(msg.uav, msg)
         case Coverage() if msg.uav != s.cfg.id:
             # Peers resend what they covered; keep the time we first heard of a cell.
             cells = {
@@ -400,8 +498,7 @@ def init(
     """
     members = alive if alive is not None else frozenset(cfg.homes)
     homes = {u: cfg.homes[u] for u in members if u in cfg.homes}
-    homes.setdefault(cfg.id, cfg.home)
-    part = compute_partition(cfg.grid, homes)
+    part = compute_partition(cfg.grid, {**homes, cfg.id: cfg.home})
     hold = stationary(cfg.home)
     s = UavState(
         cfg=cfg,
@@ -422,15 +519,20 @@ def init(
         own=part.cells_of(cfg.id),
         covered_at=np.full(cfg.grid.shape, -np.inf),
         mine=np.zeros(cfg.grid.shape, dtype=bool),
+        alive=members,
     )
     for msg in prior:
         if isinstance(msg, MissionState):
-            known: list[Message] = [*msg.alerts, *msg.detections, *msg.survivors]
+            known: list[Message] = [*msg.alerts, *msg.detections, *msg.survivors, *msg.left]
             for m in known:
                 _absorb(s, m)
             _absorb(s, Coverage(uav=msg.uav, t=msg.t, runs=msg.covered))
         else:
             _absorb(s, msg)
+    if s.left:  # peers that left before we started get no cell
+        homes = {u: cfg.homes[u] for u in members if u in cfg.homes and u not in s.left}
+        s.partition = compute_partition(cfg.grid, {**homes, cfg.id: cfg.home})
+        s.own = s.partition.cells_of(cfg.id)
     out: list[Message] = [_partition_msg(s, t0)]
     _sweep(s, t0, "lawnmower", out)
     _decide_alerts(s, t0, out)
@@ -438,17 +540,58 @@ def init(
     return s, out
 
 
+# Slack (s of flight time beyond the way home and the reserve) at which a UAV turns home.
+TURN_SLACK_S = 0.5
+
+
+def _slack(s: UavState, t: float) -> float:
+    """Flight time left at t (flying on from s.t) beyond the way home and the reserve."""
+    flown = s.flown_s + (0.0 if _landed(s) else max(0.0, t - s.t))
+    home = math.dist(s.track.at(t), s.cfg.home) / s.cfg.speed
+    return s.cfg.endurance - flown - home - s.cfg.reserve
+
+
+def _battery_check(s: UavState) -> float:
+    """When to look at the battery next: halfway to the earliest the slack can run out
+    (it falls by at most 2 s per s, flight time and way home), or never (landed, leaving)."""
+    if s.cfg.id in s.left or _landed(s):
+        return math.inf
+    slack = _slack(s, s.t)
+    return s.t if slack <= TURN_SLACK_S else s.t + slack / 2.0
+
+
+def _leave(s: UavState, t: float, out: list[Message]) -> None:
+    """Low battery: say so, so the team re-partitions at once, and fly home for good."""
+    msg = Leave(uav=s.cfg.id, t=t, battery=battery(s))
+    s.left[s.cfg.id] = msg
+    out.append(msg)
+    s.own = frozenset()
+    _set_plan(s, t, "return", [s.cfg.home], out)
+
+
+def battery(s: UavState) -> float:
+    """The fraction of the endurance not yet flown."""
+    return min(1.0, max(0.0, 1.0 - s.flown_s / s.cfg.endurance))
+
+
 def _fly_until(s: UavState, t: float, out: list[Message]) -> None:
-    """Fly from s.t to t, handling detections and plan ends at the moment they happen."""
+    """Fly from s.t to t, handling detections, plan ends and a low battery the moment they
+    happen."""
     while True:
         plan_end = s.track.t_end
         horizon = t if s.plan_done else min(t, max(plan_end, s.t))
+        check = _battery_check(s)
+        if check <= horizon:
+            horizon = check
         det = _next_detection(s, horizon)
         if det is not None:
             _advance(s, det[0])
             _on_find(s, det[0], det[1], out)
             continue
         _advance(s, horizon)
+        if horizon >= check and _slack(s, horizon) <= TURN_SLACK_S:
+            _leave(s, horizon, out)
+            continue
         if not s.plan_done and horizon >= plan_end:
             _on_plan_end(s, horizon, out)
             _decide_alerts(s, horizon, out)
@@ -466,10 +609,11 @@ def step(s: UavState, inputs: Inputs, t: float) -> tuple[UavState, list[Message]
     out: list[Message] = []
     _fly_until(s, t, out)
     target_found_before = s.target is not None and s.target in s.found
+    left = len(s.left)
     for msg in inputs.messages:
         _absorb(s, msg)
-    if inputs.alive is not None:
-        _repartition(s, inputs.alive, t, out)
+    if inputs.alive is not None or len(s.left) != left:
+        _repartition(s, s.alive if inputs.alive is None else inputs.alive, t, out)
     if s.mode == "wbe" and s.target is not None and s.target in s.found and not target_found_before:
         out.append(_event(s, t, "target_found_by_peer", f"survivor={s.target}"))
         _after_target(s, t, out, found_by_me=False)
@@ -478,6 +622,38 @@ def step(s: UavState, inputs: Inputs, t: float) -> tuple[UavState, list[Message]
         _fly_until(s, t, out)
     _emit_coverage(s, t, out)
     return s, out
+
+
+def hover(s: UavState, t: float) -> list[Message]:
+    """The UAV could not act from s.t to t (its process was stopped): it hovered where it
+    was, covering nothing and spending flight time, and now goes on from there."""
+    out: list[Message] = []
+    if t <= s.t:
+        return out
+    here = s.track.at(s.t)
+    if not _landed(s):
+        s.flown_s += t - s.t
+    held = t - s.t
+    s.track = stationary(here)
+    s.t = t
+    out.append(_event(s, t, "hover", f"held {held:.1f}s at ({here[0]:.2f}, {here[1]:.2f})"))
+    if s.mode in ("lawnmower", "resume"):
+        _sweep(s, t, s.mode, out)
+    elif s.mode == "wbe":
+        alert = s.alerts.get(s.target) if s.target is not None else None
+        rounds = s.rounds.get(s.target, 1) if s.target is not None else 1
+        if alert is not None and rounds > 1:
+            s.rounds[alert.survivor] = rounds - 1  # the same round again, from here
+            if not _widen(s, t, alert, out):
+                _after_target(s, t, out, found_by_me=False)
+        elif alert is not None and s.cfg.grid.cell_of(*alert.lkp) in s.own:
+            _start_wbe(s, t, alert, out, replan=True)
+        else:
+            _after_target(s, t, out, found_by_me=False)
+    elif s.mode == "return":
+        _set_plan(s, t, "return", [s.cfg.home], out)
+    _emit_coverage(s, t, out)
+    return out
 
 
 def _emit_coverage(s: UavState, t: float, out: list[Message]) -> None:
@@ -491,7 +667,7 @@ def _emit_coverage(s: UavState, t: float, out: list[Message]) -> None:
 
 def _decide_alerts(s: UavState, t: float, out: list[Message]) -> None:
     """Switch to WBE on an alert in the own cell, or re-aim at a fresher LKP of the target."""
-    if s.cfg.strategy != "wbe":
+    if s.cfg.strategy != "wbe" or s.cfg.id in s.left:
         return
     if s.mode in ("lawnmower", "resume", "done"):
         alert = _actionable(s)
@@ -516,6 +692,7 @@ def next_wakeup(s: UavState) -> float:
     in `s.contact` (the one write) until the plan or the known survivors change.
     """
     end = s.track.t_end if not s.plan_done and s.track.t_end > s.t else math.inf
+    end = min(end, _battery_check(s))
     key = (len(s.found), s.track, *s.survivors.values())
     old = s.contact
     fresh = (
@@ -540,12 +717,11 @@ def pose(s: UavState, t: float) -> Pose:
 
 
 def heartbeat(s: UavState, t: float, seq: int = 0) -> Heartbeat:
-    battery = min(1.0, max(0.0, 1.0 - (t - s.t0) / s.cfg.endurance))
     return Heartbeat(
         uav=s.cfg.id,
         t=t,
         mode=s.mode,
-        battery=battery,
+        battery=battery(s),
         home=s.cfg.home,
         partition_version=s.partition.version,
         seq=seq,
@@ -565,4 +741,5 @@ def mission_state(s: UavState, t: float) -> MissionState:
             for sid, path in s.survivors.items()
         ],
         covered=to_runs(s.covered()),
+        left=list(s.left.values()),
     )

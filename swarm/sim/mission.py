@@ -20,7 +20,7 @@ from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
 from swarm.outcome import Outcome
-from swarm.peer import PeerTiming, UavPeer
+from swarm.peer import HOVER_GAP_S, PeerTiming, UavPeer
 from swarm.scenario import timing
 from swarm.sim.bus import Bus
 
@@ -227,6 +227,7 @@ def sim_timing(scenario: Scenario) -> PeerTiming:
         pose_period_s=math.inf,
         coverage_period_s=0.0,
         coverage_resend_s=math.inf,
+        hover_gap_s=HOVER_GAP_S,
     )
 
 

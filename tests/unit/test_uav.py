@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from schemas.messages import Alert, Coverage, Detection, Event, Plan, SurvivorState
+from schemas.messages import Alert, Coverage, Detection, Event, Leave, Plan, SurvivorState
 from swarm import uav
 from swarm.coverage import from_runs
 from swarm.grid import Grid
@@ -25,6 +25,8 @@ def cfg(after_find: str = "resume", strategy: str = "wbe", uid: str = "uav1") ->
         strategy=strategy,  # type: ignore[arg-type]
         grid=GRID,
         homes=HOMES,
+        reserve=180.0,
+        survivor_speed=0.5,
     )
 
 
@@ -109,19 +111,51 @@ def test_after_find_resume_sweeps_uncovered_cells() -> None:
     assert s.own <= s.covered()
 
 
-def test_exhausted_wbe_falls_back_to_sweep() -> None:
+def test_exhausted_wbe_widens_until_the_battery_calls_it_home() -> None:
     s, _ = uav.init(cfg(), 0.0)
-    # No survivor truth at all: WBE can never detect, so it runs out and resumes.
+    # No survivor truth at all: WBE can never detect. It must not give up while it can fly.
     run_until(s, 1.0, msgs=[alert((4.5, 4.5), 0.0, 1.0)])
     assert s.mode == "wbe"
     out = run_until(s, 600.0, dt=2.0)
     assert any(isinstance(m, Event) and m.kind == "wbe_exhausted" for m in out)
-    assert s.mode == "done" and s.own <= s.covered()
-    # The same alert does not trigger again; a fresher one does.
-    uav.step(s, uav.Inputs(messages=[alert((4.5, 4.5), 0.0, 1.0)]), 601.0)
-    assert s.mode == "done"
-    uav.step(s, uav.Inputs(messages=[alert((4.5, 4.5), 0.0, 601.0)]), 601.0)
-    assert s.mode == "wbe"
+    widen = [m for m in out if isinstance(m, Event) and m.kind == "wbe_widen"]
+    assert widen, "no pursuit round after the exhausted WBE run"
+    assert s.mode == "wbe" and s.target == "s1"
+    reach = [float(m.detail.split("reach=")[1].rstrip("m")) for m in widen]
+    assert reach == sorted(reach) and reach[-1] > reach[0]
+    # The rounds leave the own cell: the survivor may have walked out of it.
+    flown = {
+        GRID.cell_of(*w)
+        for m in out
+        if isinstance(m, Plan) and m.mode == "wbe"
+        for w in m.waypoints
+    }
+    assert flown - s.own
+    # Until the battery says go home: it leaves with the way home and the reserve to spare.
+    out = run_until(s, 1900.0, dt=2.0)
+    leaves = [m for m in out if isinstance(m, Leave)]
+    assert len(leaves) == 1 and leaves[0].uav == "uav1"
+    assert s.mode == "done" and math.dist(s.position, HOMES["uav1"]) < 1e-6
+    left = uav.battery(s) * s.cfg.endurance
+    assert s.cfg.reserve - 1.0 <= left <= s.cfg.reserve + 1.0, (left, s.cfg.reserve)
+    # Landed: no more flight time spent.
+    run_until(s, 2000.0, dt=2.0)
+    assert uav.battery(s) * s.cfg.endurance == left
+
+
+def test_widen_finds_a_survivor_that_walked_out_of_the_own_cell() -> None:
+    s, _ = uav.init(cfg(), 0.0)
+    # Reported heading south, it walks north into uav2's cell, which nobody searches again.
+    lkp = (4.5, 6.5)
+    truth = SurvivorState(survivor="s1", t=1.0, position=lkp, velocity=(0.0, 0.4))
+    run_until(s, 1.0, msgs=[alert(lkp, -math.pi / 2, 1.0), truth])
+    out = run_until(s, 900.0)
+    dets = [m for m in out if isinstance(m, Detection)]
+    kinds_ = [m.kind for m in out if isinstance(m, Event)]
+    assert "wbe_exhausted" in kinds_ and "wbe_widen" in kinds_
+    assert len(dets) == 1 and dets[0].survivor == "s1", kinds_
+    assert GRID.cell_of(*dets[0].position) not in s.own
+    assert kinds_.index("wbe_widen") < kinds_.index("detection")
 
 
 def test_alert_outside_own_cell_is_kept_but_not_pursued() -> None:
