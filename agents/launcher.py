@@ -366,7 +366,16 @@ class Mission:
                     time.sleep(POLL_S)
 
     def _listen(self) -> None:
-        heard = ("heartbeat", "detection", "partition", "coverage", "alert", "event", "dropped")
+        heard = (
+            "heartbeat",
+            "detection",
+            "partition",
+            "coverage",
+            "alert",
+            "event",
+            "dropped",
+            "leave",
+        )
         subscribe(self.node, self.keys, heard, self.inbox.push)
 
         def on_alive(key: str, up: bool) -> None:

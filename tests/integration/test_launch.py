@@ -33,6 +33,14 @@ from .conftest import (
 )
 
 
+def settled_reason(doc: dict) -> str:  # type: ignore[type-arg]
+    """What a mission that ended by itself must call its end, from the summary's own rows."""
+    if all(s["found"] for s in doc["survivors"]):
+        return "all_found"
+    assert all(u["final_mode"] == "done" for u in doc["uavs"] if u["alive"]), doc["uavs"]
+    return "coverage_complete" if doc["coverage"] >= 0.99 else "all_idle"
+
+
 @pytest.mark.parametrize("name", ["paper_3uav", "paper_4uav", "paper_5uav"])
 def test_paper_team_missions(name: str, tmp_path: Path) -> None:
     path = LAUNCH / f"{name}.toml"
@@ -70,7 +78,7 @@ def test_paper_team_missions(name: str, tmp_path: Path) -> None:
             assert abs(published[s["id"]].t_seen - s["t_found"]) < 1e-3
         else:
             assert s["id"] not in published
-    assert doc["end_reason"] in ("all_found", "coverage_complete")
+    assert doc["end_reason"] == settled_reason(doc), doc["coverage"]
     assert [p["members"] for p in doc["partitions"]] == [[u.id for u in sc.uavs]]
     assert all(u["alive"] for u in doc["uavs"])
 

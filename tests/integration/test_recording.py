@@ -18,6 +18,7 @@ from swarm import codec
 from swarm.tools import recording
 
 from .conftest import LAUNCH, ROOT, Tap, agent_pids, run_launch, start_launch, swarm_cmd
+from .test_launch import settled_reason
 
 
 def read_file(path: str | Path) -> recording.Recording:
@@ -151,7 +152,7 @@ def test_sigkilled_recorder_leaves_a_readable_file(tmp_path: Path) -> None:
     assert p.returncode == 1, out + err
     assert "recorder died unexpectedly" in err
     doc = json.loads((tmp_path / "s.json").read_text())
-    assert doc["end_reason"] in ("all_found", "coverage_complete")
+    assert doc["end_reason"] == settled_reason(doc)
     assert all(s["found"] for s in doc["survivors"] if s["alerted"])
     rec = read_file(doc["recording"])
     assert not rec.complete

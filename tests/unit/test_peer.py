@@ -11,9 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from schemas.messages import Coverage, Event, Heartbeat, MissionState, Plan, Pose
+from schemas.messages import Coverage, Event, Heartbeat, Leave, MissionState, Plan, Pose
 from schemas.scenario import Fault
-from swarm.coverage import from_runs
+from swarm.coverage import from_runs, swept_cells
+from swarm.grid import Grid
+from swarm.motion import plan_track
 from swarm.peer import PeerTiming, UavPeer
 from swarm.scenario import parse
 from swarm.sim.mission import SimResult, run
@@ -247,3 +249,49 @@ def test_next_due_wall_with_periodic_outputs_off() -> None:
     assert q.join(0.0, 0.0, TEAM, []) is not None
     q.tick(3.0, 30.0)
     assert q.next_due_wall() == math.inf
+
+
+def test_a_frozen_uav_hovers_and_covers_nothing_while_stopped() -> None:
+    # Frozen at t = 10 (wall 1.0) for 3 wall s at time scale 10: 30 sim s held.
+    res = sim(Fault(kind="freeze", agent="uav2", t=10.0, duration=3.0))
+    assert res.log is not None
+    hover = [e for e in res.events if e.agent == "uav2" and e.kind == "hover"]
+    assert len(hover) == 1, hover
+    t_resume = hover[0].t
+    assert 40.0 <= t_resume <= 40.5
+    plans = [m for _, m in res.log if isinstance(m, Plan) and m.uav == "uav2"]
+    before = [p for p in plans if p.t <= 10.0][-1]
+    after = next(p for p in plans if p.t >= t_resume)
+    # It goes on from where it was when stopped (its last tick was at t <= 10).
+    was = plan_track(before.start, before.t_start, before.waypoints, before.speed)
+    assert math.dist(after.start, was.at(10.0)) <= before.speed * 0.25 + 1e-6
+    # Nothing it reports as covered lies on the path it would have flown while stopped.
+    told = set()
+    for _, m in res.log:
+        if isinstance(m, Coverage) and m.uav == "uav2" and m.t <= t_resume:
+            told |= from_runs(m.runs)
+    grid = Grid(20.0, 20.0, 1.0)
+    skipped = swept_cells(grid, was.path_between(10.5, min(t_resume, was.t_end)), 0.83)
+    flown = swept_cells(grid, was.path_between(before.t_start, 10.0), 0.83)
+    ghost = (told & skipped) - flown - swept_cells(grid, np.array([after.start] * 2), 0.83)
+    assert not ghost, f"uav2 claims cells it never flew over: {sorted(ghost)}"
+
+
+def test_a_leaving_uav_is_out_of_the_split_at_once_and_its_cells_get_searched() -> None:
+    text = scenario().replace('id = "uav2"', 'id = "uav2"\nendurance = 60.0\nreserve = 0.2', 1)
+    res = run(parse(text.encode(), "leave_test"), keep_log=True)
+    assert res.log is not None
+    leaves = [m for _, m in res.log if isinstance(m, Leave)]
+    assert [m.uav for m in leaves] == ["uav2"]
+    t_leave = leaves[0].t
+    # It left with the way home and the 12 s reserve still in the battery.
+    assert 0.0 < t_leave < 60.0 - 12.0
+    for peer in ("uav1", "uav3"):
+        rep = [e for e in res.events if e.agent == peer and e.kind == "repartition"]
+        assert rep and rep[0].detail.startswith("3->2"), rep
+        # At once: the first tick that heard the Leave (one tick of 0.25 s later).
+        assert t_leave <= rep[0].t <= t_leave + 0.5
+    # No membership change: nobody timed it out.
+    assert not [e for e in res.events if e.kind == "membership"]
+    assert res.uavs["uav2"].mode == "done" and math.dist(res.uavs["uav2"].position, (0.0, 19.0)) < 1e-6
+    assert covered(res) == 1.0 and res.end_reason == "coverage_complete"
