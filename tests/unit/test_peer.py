@@ -293,5 +293,6 @@ def test_a_leaving_uav_is_out_of_the_split_at_once_and_its_cells_get_searched() 
         assert t_leave <= rep[0].t <= t_leave + 0.5
     # No membership change: nobody timed it out.
     assert not [e for e in res.events if e.kind == "membership"]
-    assert res.uavs["uav2"].mode == "done" and math.dist(res.uavs["uav2"].position, (0.0, 19.0)) < 1e-6
+    home = math.dist(res.uavs["uav2"].position, (0.0, 19.0))
+    assert res.uavs["uav2"].mode == "done" and home < 1e-6
     assert covered(res) == 1.0 and res.end_reason == "coverage_complete"
