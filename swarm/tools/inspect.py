@@ -7,7 +7,7 @@ import json
 from collections.abc import Iterator
 from typing import Any
 
-from schemas.messages import Alert, Detection, Event, Liveliness
+from schemas.messages import Alert, Detection, Event, Leave, Liveliness
 from swarm.outcome import Outcome, survivor_doc
 from swarm.tools.recording import Recording
 
@@ -16,6 +16,8 @@ TIMELINE_KINDS = {
     "mode",
     "wbe_start",
     "wbe_exhausted",
+    "wbe_widen",
+    "hover",
     "detection",
     "repartition",
     "membership",
@@ -76,6 +78,16 @@ def events(rec: Recording) -> list[dict[str, Any]]:
                     "survivor": m.survivor,
                     "lkp": list(m.lkp),
                     "heading": m.heading,
+                }
+            )
+        elif isinstance(m, Leave):
+            out.append(
+                {
+                    "t": m.t,
+                    "agent": m.uav,
+                    "kind": "leave",
+                    "reason": m.reason,
+                    "battery": round(m.battery, 3),
                 }
             )
         elif isinstance(m, Detection):
