@@ -11,10 +11,11 @@ Nothing is given up while there is flight time: once the team is short of a
 member (lost, or left on a low battery), nobody goes home after a find, and a
 UAV at home takes off again for the cells that lost their UAV; a WBE run that
 ends without a find is followed by wider rounds around where the survivor could
-have walked since (`wbe_widen`), until it is found or the battery calls it home. Time and messages
-come in as arguments; nothing here reads a clock or touches a socket. `step`
-updates the state it is given in place (copying the grids every step would cost
-the Monte-Carlo engine dearly) and returns that same object.
+have walked since (`wbe_widen`), until it is found or the battery calls it home.
+
+Time and messages come in as arguments; nothing here reads a clock or touches a
+socket. `step` updates the state it is given in place (copying the grids every
+step would cost the Monte-Carlo engine dearly) and returns that same object.
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ from functools import partial
 import numpy as np
 from numpy.typing import NDArray
 
-from schemas.messages import Alert, Detection, Message, Plan
+from schemas.messages import Alert, Detection, Leave, Message, Plan
 from schemas.scenario import Scenario
 from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
@@ -114,7 +114,7 @@ class _Engine:
     def take(self, out: list[Message]) -> None:
         for m in out:
             self.outcome.take(m)
-            if isinstance(m, Detection) and len(self.peers) > 1:
+            if isinstance(m, (Detection, Leave)) and len(self.peers) > 1:
                 self.outbox.append(m)
 
     def timed(self, plan: Callable[[], list[Message]]) -> list[Message]:
