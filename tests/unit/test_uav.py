@@ -206,3 +206,48 @@ def test_peer_coverage_is_not_reflown() -> None:
     flown = {GRID.cell_of(*w) for w in plan.waypoints}
     assert not flown & set(cells)
     assert from_runs(cov.runs) <= s.covered()
+
+
+def test_a_short_team_searches_on_after_a_find_and_takes_off_again() -> None:
+    # The team is whole: uav1 finds s1 and flies home (the paper's behaviour).
+    s, _ = uav.init(cfg(after_find="return"), 0.0)
+    lkp = (3.5, 1.5)
+    truth = SurvivorState(survivor="s1", t=0.5, position=lkp, velocity=(0.0, 0.0))
+    run_until(s, 60.0, msgs=[truth])
+    assert "s1" in s.found and s.mode == "done"
+    assert math.dist(s.position, HOMES["uav1"]) < 1e-6
+    home_cells = set(s.own)
+    # uav2 is lost: uav1, at home, takes off for what is uncovered of its grown cell.
+    _, out = uav.step(s, uav.Inputs(alive=frozenset({"uav1", "uav3"})), 61.0)
+    assert s.own > home_cells and s.mode == "resume", kinds(out)
+    # And it no longer goes home after a find: it finds s2 in uav2's old cell and sweeps on.
+    far = (2.5, 14.5)
+    seen = SurvivorState(survivor="s2", t=61.0, position=far, velocity=(0.0, 0.0))
+    out = run_until(s, 400.0, msgs=[seen])
+    assert "s2" in s.found and s.found["s2"].uav == "uav1"
+    assert not any(isinstance(m, Plan) and m.mode == "return" for m in out)
+    assert s.own <= s.covered()
+
+
+def test_a_peers_leave_splits_it_out_at_once() -> None:
+    s, _ = uav.init(cfg(), 0.0)
+    before = set(s.own)
+    leave = Leave(uav="uav2", t=5.0, battery=0.1)
+    _, out = uav.step(s, uav.Inputs(messages=[leave]), 5.0)
+    assert "uav2" not in s.partition.members and s.own > before
+    assert any(isinstance(m, Event) and m.kind == "repartition" for m in out)
+    # The same alive set later does not bring it back.
+    uav.step(s, uav.Inputs(alive=frozenset(HOMES)), 6.0)
+    assert "uav2" not in s.partition.members
+
+
+def test_hover_holds_position_covers_nothing_and_spends_flight_time() -> None:
+    s, _ = uav.init(cfg(), 0.0)
+    run_until(s, 10.0)
+    here, covered, flown = s.position, s.covered(), s.flown_s
+    out = uav.hover(s, 40.0)
+    assert s.t == 40.0 and s.position == here and s.covered() - covered <= {GRID.cell_of(*here)}
+    assert s.flown_s == flown + 30.0
+    assert [m.kind for m in out if isinstance(m, Event)][0] == "hover"
+    plan = next(m for m in out if isinstance(m, Plan))
+    assert plan.start == here and plan.t_start == 40.0 and plan.mode == "lawnmower"
