@@ -335,7 +335,7 @@ class Mission:
         return files
 
     def _open_node(self) -> Node:
-        return self._probe(list(self.plan.launcher_dial))
+        return self._probe(list(self.plan.router_endpoints()))
 
     def _probe(self, routers: list[str], timeout_s: float | None = None) -> Node:
         """A client session of the launcher's, through `routers`."""

@@ -71,11 +71,11 @@ class Place:
 
 @dataclass(frozen=True)
 class MeshPlan:
-    """The routers, every agent in start order (recorder last), the launcher and the noise."""
+    """The routers, every agent in start order (recorder last) and the noise; the launcher
+    dials `router_endpoints()`."""
 
     routers: tuple[Place, ...]
     agents: tuple[Place, ...]
-    launcher_dial: tuple[str, ...]
     noise: Place | None
     options: MeshOptions
 
@@ -140,7 +140,7 @@ def plan(agents: Sequence[tuple[str, str]], opts: MeshOptions, ports: Ports) -> 
         for k, ident in enumerate(clients)
     ]
     noise = Place("noise", "noise", (), _turn(own, len(places))) if opts.noise else None
-    return MeshPlan(routers, tuple(places), tuple(own), noise, opts)
+    return MeshPlan(routers, tuple(places), noise, opts)
 
 
 def moved(mesh: MeshPlan, router: str, port: int) -> MeshPlan:
@@ -158,7 +158,6 @@ def moved(mesh: MeshPlan, router: str, port: int) -> MeshPlan:
         mesh,
         routers=tuple(map(fix, mesh.routers)),
         agents=tuple(map(fix, mesh.agents)),
-        launcher_dial=swap(mesh.launcher_dial),
         noise=fix(mesh.noise) if mesh.noise is not None else None,
     )
 

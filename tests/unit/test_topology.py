@@ -44,7 +44,7 @@ def test_two_linked_routers_and_every_agent_a_client_of_both() -> None:
     # Clients take turns at which router they try first.
     firsts = [p.dial[0] for p in mesh.agents]
     assert firsts == [r1.listen[0], r2.listen[0]] * 3
-    assert set(mesh.launcher_dial) == eps
+    assert set(mesh.router_endpoints()) == eps
     assert mesh.noise is None
 
 
@@ -111,4 +111,4 @@ def test_moved_puts_a_router_on_a_new_port_for_everyone() -> None:
     assert again.place("router2").dial == (new,)
     for p in (*again.agents, again.noise):
         assert p is not None and new in p.dial and old not in p.dial
-    assert new in again.launcher_dial and old not in again.launcher_dial
+    assert new in again.router_endpoints() and old not in again.router_endpoints()
