@@ -255,6 +255,7 @@ class Mission:
             dead = [r for r in routers if not r.alive()]
             if not dead and all(self._router_up(r) for r in routers):
                 return
+            # Again: asking the routers takes up to a probe timeout each, time to die in.
             dead = [r for r in routers if not r.alive()]
             if dead:
                 r = dead[0]
@@ -354,15 +355,23 @@ class Mission:
         """
         want = set(self._ids())
         deadline = time.monotonic() + timeout_s
-        for ep in self.plan.router_endpoints():
-            with self._probe([ep]) as probe:
-                while not self.stop.is_set():
+        for r in self._routers():
+            if not r.alive():
+                continue  # a router that died in set-up: the mission goes on without it
+            try:
+                probe = self._probe([r.endpoint], ROUTER_PROBE_S)
+            except zenoh.ZError as exc:
+                if not r.alive():
+                    continue
+                raise LaunchError(f"router at {r.endpoint} does not answer: {exc}") from exc
+            with probe:
+                while not self.stop.is_set() and r.alive():
                     held = {k.rsplit("/", 1)[-1] for k in probe.alive(self.keys.all_alive)}
                     if want <= held:
                         break
                     if time.monotonic() > deadline:
                         missing = sorted(want - held)
-                        raise LaunchError(f"router at {ep} lacks the tokens of {missing}")
+                        raise LaunchError(f"router at {r.endpoint} lacks the tokens of {missing}")
                     time.sleep(POLL_S)
 
     def _listen(self) -> None:
