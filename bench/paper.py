@@ -182,7 +182,8 @@ def markdown(doc: dict[str, Any]) -> str:
         f"{t1['trials']} trials per strategy (seed {t1['seed']}, {t1['jobs']} jobs, "
         f"{t1['wall_s']:.0f} s wall). Each trial draws the survivor's start, bearing and speed",
         "(0.6 or 2 m/s) and the observers' positions; both strategies see the same draw.",
-        "Times are over the trials that found the survivor within the 30 min flight.",
+        "Times are over the trials that found the survivor before the UAV had to turn home:",
+        "its 30 min flight time less the way home and a 10 % reserve (about 1,560 s).",
         "",
         "| strategy | found | median s | p90 s | mean s | mean distance m | planning ms "
         "| median vs lawnmower |",
