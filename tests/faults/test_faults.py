@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from schemas.messages import Detection, Plan
+from swarm.peer import HOVER_GAP_S
 from tests.integration.conftest import copy_scenario
 
 from .conftest import (
@@ -271,8 +272,9 @@ FREEZE_END = FREEZE_AT + (FREEZE_S + MARGIN_S) * TIME_SCALE
 def frozen(tmp_path_factory: pytest.TempPathFactory) -> Run:
     """uav2 stopped (SIGSTOP) at t=20 for 3 s wall, watched from /proc; one run for the tests
     of what a freeze does to the team and to the frozen UAV."""
-    # A freeze shorter than the time to notice it would test nothing.
-    assert FREEZE_S > EXPIRY_SEEN_S, (FREEZE_S, EXPIRY_SEEN_S)
+    # A freeze shorter than the time to notice it (for the team: the lease; for the frozen
+    # UAV: a gap between its ticks long enough to be a stop) would test nothing.
+    assert max(EXPIRY_SEEN_S, HOVER_GAP_S) < FREEZE_S, (FREEZE_S, EXPIRY_SEEN_S, HOVER_GAP_S)
     tmp = tmp_path_factory.mktemp("freeze")
     path = copy_scenario(tmp, "paper_5uav.toml", {**RESUME, **ends_at(FREEZE_END)}, "freeze")
     spec = f"uav2@{FREEZE_AT:g}+{FREEZE_S:g}"
