@@ -88,7 +88,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
             )
             node.publish(keys.alert(args.observer), codec.encode(alert))
             sent += 1
-            time.sleep(0.1)
+            time.sleep(0.1)  # the forgeries' rate, 10 a second: no synchronisation
         peers = len(node.peers()) + len(node.routers())
     with lock:
         got = list(received)

@@ -129,12 +129,13 @@ def test_kill_the_launcher_the_mission_completes(tmp_path: Path, scenario_copy) 
     with mcap.open("rb") as f:
         rec = fmt.read(f)
     reduced = outcome(rec)
-    last = max(r.t for r in rec.records)
+    # The UAVs' own last words (the recorder's derived /scene goes on while it lingers).
+    last = max(r.message.t for r in rec.messages(Pose) if isinstance(r.message, Pose))
     rows = reduced.survivors()
     print(
         f"\n[kill launcher at t={t_kill:.1f}] agents gone {took:.1f}s wall after the kill "
         f"(budget {budget:.1f}s); recording complete={rec.complete}, {len(rec.records)} "
-        f"messages, last t={last:.1f}; "
+        f"messages, last UAV pose t={last:.1f}; "
         + ", ".join(f"{s.id}:{'found' if s.found else '-'}" for s in rows if s.alerted)
     )
     assert left == [], f"agents still running {took:.0f}s after the kill: {left}"

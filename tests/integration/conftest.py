@@ -117,7 +117,7 @@ def wait_for_agents(mission: str, count: int, timeout: float = 90.0) -> list[int
     """Wait until `count` agent processes of the mission run; return their PIDs."""
     deadline = time.monotonic() + timeout
     while len(agent_pids(mission)) < count and time.monotonic() < deadline:
-        time.sleep(0.2)
+        time.sleep(0.2)  # polling /proc: there is nothing to wait on
     pids = agent_pids(mission)
     assert len(pids) == count, f"{len(pids)} of {count} agents of {mission} running"
     return pids
