@@ -7,6 +7,7 @@ Needs root and iproute2's `ip`.
 
 from __future__ import annotations
 
+import ipaddress
 import os
 import subprocess
 from dataclasses import dataclass
@@ -20,6 +21,17 @@ def _ip(*args: str) -> None:
     proc = subprocess.run(["ip", *args], capture_output=True, text=True)
     if proc.returncode != 0:
         raise NetnsError(f"ip {' '.join(args)}: {proc.stderr.strip()}")
+
+
+def _networks_in_use() -> set[ipaddress.IPv4Network]:
+    """The IPv4 networks of this namespace's interfaces (`ip -o -4 addr show`)."""
+    proc = subprocess.run(["ip", "-o", "-4", "addr", "show"], capture_output=True, text=True)
+    out = set()
+    for line in proc.stdout.splitlines():
+        words = line.split()
+        if "inet" in words:
+            out.add(ipaddress.IPv4Interface(words[words.index("inet") + 1]).network)
+    return out
 
 
 def available() -> str | None:
@@ -44,16 +56,33 @@ class CutNet:
 
     @classmethod
     def named(cls, k: int) -> CutNet:
-        """The names and addresses of this process's k-th namespace; nothing is made yet."""
+        """The names and addresses of this process's k-th namespace; nothing is made yet.
+
+        The /30 comes from our PID, moved on past any /30 an interface here already uses:
+        two launches whose PIDs agree modulo 4000 (or one and a namespace a killed launch
+        left behind) would otherwise share one, and the root namespace would route one
+        namespace's traffic into the other's veth. That fails in silence: the cut agent
+        of the later one never links again after its cut.
+        """
         tag = f"{os.getpid() % 100000}{k}"
-        idx = ((os.getpid() % 4000) * 16 + k * 4) % 65536
+        used = _networks_in_use()
+        first = ((os.getpid() % 4000) * 16 + k * 4) % 65536
+        # Steps of 256 keep the k-th namespace's candidates apart from the other k's.
+        for step in range(256):
+            idx = (first + step * 256) % 65536
+            if ipaddress.IPv4Network(f"10.231.{idx // 256}.{idx % 256}/30") not in used:
+                break
         base = f"10.231.{idx // 256}"
         return cls(f"sar{tag}", f"vs{tag}", f"{base}.{idx % 256 + 1}", f"{base}.{idx % 256 + 2}")
 
     def make(self) -> CutNet:
-        """Add the namespace and its veth pair (on failure, remove what was made)."""
+        """Add the namespace and its veth pair (on failure, remove what was made). A /30
+        taken since `named` chose it (a launch starting at the same moment) is an error."""
         net = self
         tag = net.name.removeprefix("sar")
+        mine = ipaddress.IPv4Network(f"{net.root_ip}/30", strict=False)
+        if mine in _networks_in_use():
+            raise NetnsError(f"{mine} is in use here already: another launch took it")
         _ip("netns", "add", net.name)
         try:
             _ip("link", "add", net.veth, "type", "veth", "peer", "name", f"vn{tag}")
