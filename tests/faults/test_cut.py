@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import ipaddress
 import os
+import subprocess
 from pathlib import Path
 
 import pytest
 
+from agents.netns import CutNet, NetnsError
 from tests.integration.conftest import LAUNCH
 
 from .conftest import (
@@ -92,7 +95,8 @@ def test_cut_uav_splits_then_converges(tmp_path: Path, scenario_copy) -> None:  
     assert not run.events("membership", "uav3"), run.events("membership", "uav3")[0].message
     assert all(u["alive"] for u in run.doc["uavs"])
     assert run.doc["coverage"] == 1.0
-    assert all(s["found"] for s in run.doc["survivors"] if s["alerted"])
+    alerted = {s["id"]: s["found"] for s in run.doc["survivors"] if s["alerted"]}
+    assert alerted == {"s1": True, "s3": True, "s5": True}, alerted
     assert_agreement(run, UAVS)
     # The launcher removed the namespace and its veth pair.
     assert not (Path("/run/netns") / ns).exists(), ns
@@ -110,3 +114,25 @@ def test_cut_without_root_exits_2(
     )
     assert rc == 2
     assert "--cut needs root" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root")
+def test_a_cut_namespace_never_shares_a_subnet() -> None:
+    """A /30 in use here (another launch's veth, or one a killed launch left) is never taken
+    again: sharing one, the root namespace routes one namespace's traffic into the other's
+    veth once a cut is healed, and that agent never links again."""
+    first = CutNet.named(0)
+    taken = ipaddress.IPv4Network(f"{first.root_ip}/30", strict=False)
+    dummy = f"sdum{os.getpid() % 100000}"
+    peer = ["peer", "name", f"sdup{os.getpid() % 100000}"]
+    subprocess.run(["ip", "link", "add", dummy, "type", "veth", *peer], check=True)
+    try:
+        subprocess.run(["ip", "addr", "add", f"{first.root_ip}/30", "dev", dummy], check=True)
+        again = CutNet.named(0)
+        print(f"\n{taken} taken by {dummy}: the namespace gets {again.root_ip}/30 instead")
+        assert ipaddress.IPv4Network(f"{again.root_ip}/30", strict=False) != taken, again
+        with pytest.raises(NetnsError, match="in use"):
+            first.make()
+        assert not (Path("/run/netns") / first.name).exists()
+    finally:
+        subprocess.run(["ip", "link", "del", dummy], check=True)

@@ -84,9 +84,8 @@ def test_kill_one_uav_mid_lawnmower(tmp_path: Path, scenario_copy) -> None:  # t
     assert run.partition_senders(conv["version"]) == set(rest)
     assert orig <= covered, f"uav4's cells never covered: {sorted(orig - covered)}"
     assert run.doc["coverage"] == 1.0
-    for s in run.doc["survivors"]:
-        if s["alerted"]:
-            assert s["found"], f"{s['id']} was alerted but not found"
+    alerted = {s["id"]: s["found"] for s in run.doc["survivors"] if s["alerted"]}
+    assert alerted == {"s1": True, "s3": True, "s5": True}, alerted
     assert_agreement(run, rest)
 
 

@@ -170,7 +170,8 @@ def test_missions_sharing_a_mesh_and_ids_never_mix_under_noise(tmp_path: Path) -
     assert sa["dropped"] == {}
     for doc in (sa, sb):
         assert [p["members"] for p in doc["partitions"]] == [["uav1", "uav2", "uav3"]]
-        assert all(s["found"] for s in doc["survivors"] if s["alerted"])
+        alerted = {s["id"]: s["found"] for s in doc["survivors"] if s["alerted"]}
+        assert alerted == {"s1": True, "s2": True}, alerted
     for mission, doc in ((a, sa), (b, sb)):
         with Path(doc["recording"]).open("rb") as f:
             rec = fmt.read(f)
