@@ -58,11 +58,11 @@ class CutNet:
     def named(cls, k: int) -> CutNet:
         """The names and addresses of this process's k-th namespace; nothing is made yet.
 
-        The /30 comes from our PID, moved on past any /30 an interface here already uses:
-        two launches whose PIDs agree modulo 4000 (or one and a namespace a killed launch
-        left behind) would otherwise share one, and the root namespace would route one
-        namespace's traffic into the other's veth. That fails in silence: the cut agent
-        of the later one never links again after its cut.
+        The /30 comes from our PID, moved on past any /30 an interface here already uses.
+        Two launches whose PIDs agree modulo 4000 (or one and a namespace a killed launch
+        left behind) would otherwise share one; once one of them is cut and healed, the
+        root namespace routes its namespace's traffic into the other's veth, and its agent
+        never links again, in silence.
         """
         tag = f"{os.getpid() % 100000}{k}"
         used = _networks_in_use()
