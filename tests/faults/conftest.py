@@ -20,6 +20,7 @@ import threading
 import time
 from collections import Counter
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -48,10 +49,10 @@ from tests.integration.conftest import (  # noqa: F401  (fixture)
 
 TIME_SCALE = 10.0
 RESUME = {'after_find = "return"': 'after_find = "resume"'}
-# The launcher ends a mission as soon as every survivor is found (all_found), and whether the
-# sweep happens to find s4 (it walks east to the edge) before the sweep is complete is a coin
-# toss. Killing s4's process before the clock starts (t = 0 fires before the epoch, so it never
-# publishes its truth) means no UAV ever knows of it.
+# Whether the sweep finds s4 (it walks east to the edge) is a coin toss: uav4 passes it about
+# 0.9 m off at t=9 with a 0.83 m footprint, a few hundredths of a second from a find. Killing
+# s4's process before the clock starts (t = 0 fires before the epoch, so it never publishes
+# its truth) means no UAV ever knows of it, and the finds are the same from run to run.
 HIDE_S4 = ("--kill", "s4@0")
 
 PAPER_5UAV = parse((LAUNCH / "paper_5uav.toml").read_text(), "paper_5uav")
@@ -106,7 +107,7 @@ class Run:
     def ts(self) -> float:
         return float(self.doc["time_scale"])
 
-    @property
+    @cached_property
     def epoch(self) -> float:
         starts = {r.message.epoch for r in self.rec.messages(Start) if isinstance(r.message, Start)}
         assert len(starts) == 1, f"Start epochs in the recording: {starts}"
