@@ -244,9 +244,10 @@ class Run:
 
         It flew the plan in force between any two of its poses at most two pose periods
         apart, and for one pose period after the last pose before a longer gap (it may
-        have moved until it stopped) and before the first one after it. Over a longer gap
-        (a freeze) it did not fly. A UAV's position is a pure function of its plan and t,
-        so this is the path it flew, not an approximation of it.
+        have moved until it stopped). Over a longer gap (a freeze) it did not fly; after
+        it, only a plan made since the gap counts until the first pose, not the one it had
+        when it stopped. A UAV's position is a pure function of its plan and t, so this is
+        the path it flew, not an approximation of it.
         """
         poses = self.poses(uav)
         plans = [r.message for r in self.plans(uav) if isinstance(r.message, Plan)]
@@ -257,9 +258,12 @@ class Run:
             if b.t - a.t <= 2 * step:
                 spans.append((a.t, b.t))
             else:
-                spans += [(a.t, a.t + step), (b.t - step, b.t)]
+                spans.append((a.t, a.t + step))
+                since = [p.t for p in plans if a.t + step < p.t <= b.t]
+                if since:
+                    spans.append((min(since), b.t))
         spans.append((poses[-1].t, poses[-1].t + step))
-        tracks = [(p.t, _track(p)) for p in plans]
+        tracks = [(p.t, track_of(p)) for p in plans]
         spec = next(u for u in self.scenario.uavs if u.id == uav)
         radius = uav_radius(spec)
         cells: set[Cell] = set()
@@ -283,7 +287,7 @@ class Run:
         return [(self.sim(s.wall), s.value) for s in self.samples.get(name, [])]
 
 
-def _track(p: Plan) -> Track:
+def track_of(p: Plan) -> Track:
     """A plan's track, as the UAV flies it (`swarm.uav`: plan_track, or hold at the start)."""
     if p.waypoints:
         return plan_track(p.start, p.t_start, p.waypoints, p.speed)

@@ -39,6 +39,7 @@ from .conftest import (
     assert_timeout_end,
     ends_at,
     print_common,
+    track_of,
 )
 
 UAVS = ["uav1", "uav2", "uav3", "uav4", "uav5"]
@@ -316,18 +317,20 @@ def test_freeze_one_uav(frozen: Run) -> None:
 
 
 def test_freeze_means_hover(frozen: Run) -> None:
-    """While frozen, uav2 neither moves, covers nor sees anything: after the resume its first
-    pose is where it was stopped (within one pose step), it says so (a hover Event), it
-    never reports covered a cell its footprint did not pass over, and it reports no find
-    made while it was stopped."""
+    """While frozen, uav2 neither moves, covers nor sees anything: after the resume it says
+    so (a hover Event) and re-plans from within one pose step of its last pose before the
+    stop, its poses from then on lie on that plan (no jump), it never reports covered a cell
+    its footprint did not pass over, and it reports no find made while it was stopped."""
     run = frozen
     fault = run.fault("freeze uav2")
     resume = run.fault("resume uav2")
     t_stop = assert_stopped(run, "uav2", fault, resume)
     poses = run.poses("uav2")
     last = [p for p in poses if p.t < t_stop][-1]
+    # The pose of the tick that notices the stop may go out on the link the router expired
+    # meanwhile, so the first one heard can be a pose period later: judge it by the plan.
     first = next(p for p in poses if p.t >= resume.message.t)
-    jump = math.hypot(first.x - last.x, first.y - last.y)
+    plans = [m for r in run.plans("uav2") if isinstance(m := r.message, Plan) and m.t >= t_stop]
     spec = next(u for u in run.scenario.uavs if u.id == "uav2")
     step = spec.speed * POSE_S * TIME_SCALE
     reported = run.coverage().get("uav2", set())
@@ -340,16 +343,32 @@ def test_freeze_means_hover(frozen: Run) -> None:
         for r in run.rec.messages(Detection)
         if r.message.uav == "uav2" and t_stop <= r.message.t_seen < resume.message.t
     ]
+    assert plans, "uav2 made no plan after its freeze"
+    plan = plans[0]
+    moved = math.hypot(plan.start[0] - last.x, plan.start[1] - last.y)
+    on_plan = track_of(plan).at(first.t) if first.t < _next_t(plans, plan) else None
     print(
-        f"  last pose before the stop t={last.t:.1f} ({last.x:.2f}, {last.y:.2f}), first after "
-        f"the resume t={first.t:.1f} ({first.x:.2f}, {first.y:.2f}): {jump:.2f} m (one step "
-        f"{step:.2f} m); reported {len(reported)} cells, {len(extra)} never flown over; hover "
-        f"events {[(round(r.message.t, 1), r.message.detail) for r in hover]}"
+        f"  last pose before the stop t={last.t:.1f} ({last.x:.2f}, {last.y:.2f}); after the "
+        f"resume a plan at t={plan.t:.1f} from ({plan.start[0]:.2f}, {plan.start[1]:.2f}), "
+        f"{moved:.2f} m on (one step {step:.2f} m); first pose heard t={first.t:.1f} "
+        f"({first.x:.2f}, {first.y:.2f}); reported {len(reported)} cells, {len(extra)} never "
+        f"flown over; hover events "
+        f"{[(round(r.message.t, 1), r.message.detail) for r in hover]}"
     )
-    assert jump <= step + 1e-6, f"uav2 moved {jump:.2f} m while frozen"
     assert hover, "uav2 reported no hover after its freeze"
+    assert resume.message.t <= plan.t <= hover[0].message.t, (plan, hover[0].message)
+    assert moved <= step + 1e-6, f"uav2 re-planned from {moved:.2f} m on: it flew while frozen"
+    assert on_plan is not None, f"another plan before the first pose at t={first.t:.1f}"
+    off = math.hypot(first.x - on_plan[0], first.y - on_plan[1])
+    assert off <= 1e-6, f"uav2's first pose after the resume is {off:.2f} m off its plan"
     assert not extra, f"uav2 reports {len(extra)} cells it never flew over: {extra[:20]}"
     assert not seen, f"uav2 found a survivor while it was frozen: {seen}"
+
+
+def _next_t(plans: list[Plan], plan: Plan) -> float:
+    """When the plan after `plan` took over (inf: none did)."""
+    later = [p.t for p in plans if p.t > plan.t]
+    return min(later, default=math.inf)
 
 
 def test_kill_recorder(tmp_path: Path, scenario_copy) -> None:  # type: ignore[no-untyped-def]
