@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from schemas.messages import Coverage, Event, Heartbeat, Message, MissionState
+from schemas.messages import Coverage, Event, Heartbeat, Message, MissionState, Plan
 from schemas.scenario import Scenario
 from swarm import uav as sm
 from swarm.coverage import mask_runs
@@ -180,13 +180,15 @@ class UavPeer:
         # Stopped since the last tick: we hovered, and must not claim to have flown on.
         held = sm.hover(s, t) if wall - self._last_tick > self.timing.hover_gap_s else []
         alive, out = self._judge(wall, t)
-        out = held + out
         msgs = [m for m, _ in self._inbox]
         self._inbox.clear()
         s, stepped = sm.step(s, sm.Inputs(messages=msgs, alive=alive), t)
         # The state machine's own per-step Coverage is for its direct users: a peer batches.
-        out += [m for m in stepped if not isinstance(m, Coverage)]
-        return out + self._periodic(wall, t)
+        said = [m for m in (*held, *stepped) if not isinstance(m, Coverage)]
+        if any(isinstance(m, Plan) and m.mode == "done" for m in said):
+            # Whoever hears "done" may judge the mission by coverage at once: send it first.
+            out += self.flush(t)
+        return out + said + self._periodic(wall, t)
 
     def _judge(self, wall: float, t: float) -> tuple[frozenset[str] | None, list[Message]]:
         """Update membership from heartbeats and tokens: the new alive set (None: same)."""

@@ -296,3 +296,21 @@ def test_a_leaving_uav_is_out_of_the_split_at_once_and_its_cells_get_searched() 
     home = math.dist(res.uavs["uav2"].position, (0.0, 19.0))
     assert res.uavs["uav2"].mode == "done" and home < 1e-6
     assert covered(res) == 1.0 and res.end_reason == "coverage_complete"
+
+
+def test_going_done_sends_all_its_coverage_before_saying_so() -> None:
+    # Coverage batched every 1,000 wall s: only going done can make it go out on time.
+    p = peer(timing=PeerTiming(membership_timeout_s=None, coverage_period_s=1000.0))
+    assert p.join(0.0, 0.0, TEAM, []) is not None
+    p.tick(0.0, 0.0)  # the first batch goes out at once
+    done_at = None
+    wall = 0.0
+    while done_at is None and wall < 100.0:
+        wall = round(wall + 0.5, 3)
+        out = p.tick(wall, wall)
+        kinds_ = [type(m).__name__ if not isinstance(m, Plan) else m.mode for m in out]
+        if "done" in kinds_:
+            done_at = wall
+            assert "Coverage" in kinds_ and kinds_.index("Coverage") < kinds_.index("done")
+    assert done_at is not None and p.state is not None and p.state.mode == "done"
+    assert p.flush() == [], "coverage left unsent after going done"
