@@ -1,8 +1,9 @@
 """Fault injection for `swarm launch`: what to break and when, and how fast the swarm heals.
 
-A fault fires at a sim time; freezes and cuts last a number of wall seconds.
-After every change of who is up, `Convergence` measures the wall time until
-every UAV that is up reports the partition version of exactly that set.
+A fault fires at a sim time; freezes, cuts and splits last a number of wall
+seconds. After every change of who is up (or who can hear whom), `Convergence`
+measures the time until every UAV that is up reports the partition version of
+exactly the set it can reach.
 """
 
 from __future__ import annotations
@@ -22,8 +23,14 @@ class FaultSyntaxError(ValueError):
     """A --kill/--freeze/--cut argument that does not read ID@T or ID@T+D."""
 
 
+_SPLIT = re.compile(r"^(?P<t>[0-9.]+)\+(?P<d>[0-9.]+)$")
+
+
 def parse(kind: str, text: str) -> Fault:
-    """`uav2@30` (kill) or `uav2@30+3` (freeze, cut: D wall seconds) into a Fault."""
+    """`uav2@30` (kill), `uav2@30+3` (freeze, cut: D wall seconds) or `30+3` (split) into a
+    Fault."""
+    if kind == "split":
+        return _parse_split(text)
     m = _SPEC.match(text)
     if m is None:
         form = "ID@T" if kind == "kill" else "ID@T+D"
@@ -42,6 +49,19 @@ def parse(kind: str, text: str) -> Fault:
     return Fault(kind=kind, agent=m.group("agent"), t=t, duration=d)  # type: ignore[arg-type]
 
 
+def _parse_split(text: str) -> Fault:
+    m = _SPLIT.match(text)
+    try:
+        t, d = (float(m.group("t")), float(m.group("d"))) if m else (0.0, 0.0)
+    except ValueError:
+        raise FaultSyntaxError(f"--split: bad number in {text!r}") from None
+    if m is None or d <= 0:
+        raise FaultSyntaxError(
+            f"--split: expected T+D (sim time T, wall seconds D > 0), got {text!r}"
+        )
+    return Fault(kind="split", t=t, duration=d)
+
+
 @dataclass
 class Pending:
     """A scheduled fault and its progress."""
@@ -55,9 +75,16 @@ class Pending:
         f = self.fault
         return (
             self.fired_wall is not None
-            and f.kind in ("freeze", "cut")
+            and f.kind in ("freeze", "cut", "split")
             and now >= self.fired_wall + f.duration
         )
+
+
+class Network(Protocol):
+    """What the injector needs of the sites' network (`agents.sites.Sites`)."""
+
+    def split(self, sides: list[list[str]]) -> None: ...
+    def heal(self) -> None: ...
 
 
 class Handle(Protocol):
@@ -91,6 +118,10 @@ class Injector:
     schedule_respawn: Callable[[str, float], None]
     # Console lines, one per change.
     lines: list[str]
+    # The sites' network, for splits (None: the mission runs on one host).
+    network: Network | None = None
+    # Site ids on each side while a split lasts (None: whole).
+    sides: list[list[str]] | None = None
     # Agents frozen or cut right now.
     frozen: set[str] = field(default_factory=set)
     # One row per fault fired, for the summary.
@@ -106,18 +137,49 @@ class Injector:
         changed."""
         changed: list[str] = []
         for pf in self.pending:
-            p = self.procs.get(pf.fault.agent)
+            f = pf.fault
+            if f.kind == "split":
+                if self.network is None:
+                    continue
+                if pf.fired_wall is None and t >= f.t:
+                    pf.fired_wall = now
+                    changed.append(self._split(f, t))
+                elif pf.healed_wall is None and pf.due_to_heal(now):
+                    pf.healed_wall = now
+                    changed.append(self._rejoin(t))
+                continue
+            p = self.procs.get(f.agent or "")
             if p is None or not p.started():
                 continue
-            if pf.fired_wall is None and t >= pf.fault.t:
+            if pf.fired_wall is None and t >= f.t:
                 pf.fired_wall = now
-                changed.append(self._fire(pf.fault, p, t, now))
+                changed.append(self._fire(f, p, t, now))
             elif pf.fired_wall is not None and pf.healed_wall is None and pf.due_to_heal(now):
                 pf.healed_wall = now
-                changed.append(self._heal(pf.fault, p, t))
+                changed.append(self._heal(f, p, t))
         return changed
 
+    def _split(self, f: Fault, t: float) -> str:
+        assert self.network is not None
+        sides = [list(side) for side in f.sides]
+        detail = "|".join(",".join(side) for side in sides)
+        self.announce(t, f"split {detail} {f.duration:g}")
+        self.network.split(sides)
+        self.sides = sides
+        self.log.append({"kind": "split", "sides": sides, "t": round(t, 3), "duration": f.duration})
+        self.lines.append(f"t={t:7.1f}  launcher splits the sites {detail} for {f.duration:g}s")
+        return f"split {detail}"
+
+    def _rejoin(self, t: float) -> str:
+        assert self.network is not None
+        self.announce(t, "heal split")
+        self.network.heal()
+        self.sides = None
+        self.lines.append(f"t={t:7.1f}  launcher heals the split")
+        return "heal split"
+
     def _fire(self, f: Fault, p: Handle, t: float, now: float) -> str:
+        assert f.agent is not None
         self.announce(t, f"{f.kind} {f.agent} {f.duration:g}")
         if f.kind == "kill":
             p.expected_exit = True
@@ -140,6 +202,7 @@ class Injector:
         return f"{f.kind} {f.agent}"
 
     def _heal(self, f: Fault, p: Handle, t: float) -> str:
+        assert f.agent is not None
         self.announce(t, f"resume {f.agent}")
         if f.kind == "freeze":
             p.thaw()
@@ -152,49 +215,63 @@ class Injector:
 
 @dataclass
 class Target:
-    """One membership change to watch: the set that should now be partitioned."""
+    """One membership change to watch: the groups of UAVs that should now each agree on the
+    partition of their own group (one group, unless the sites are split)."""
 
     cause: str
     t: float
-    wall: float
-    members: tuple[str, ...]
-    version: str
+    groups: tuple[tuple[str, ...], ...]
     adopted: dict[str, float] = field(default_factory=dict)
 
-    def converged_s(self) -> float | None:
+    @property
+    def members(self) -> tuple[str, ...]:
+        return sort_ids([m for g in self.groups for m in g])
+
+    def version(self, uav: str) -> str | None:
+        return next((version_of(g) for g in self.groups if uav in g), None)
+
+    def converged_sim_s(self) -> float | None:
         if set(self.adopted) >= set(self.members):
-            return max(self.adopted[m] for m in self.members) - self.wall
+            return max(self.adopted[m] for m in self.members) - self.t
         return None
 
 
 @dataclass
 class Convergence:
-    """Wall time from each fault (or recovery) until all UAVs that are up agree on its partition."""
+    """Sim time from each fault (or recovery) until all UAVs that are up agree on the
+    partition of the UAVs they can reach, judged by the sim times the UAVs stamp on
+    their partitions and heartbeats (so a side heard only after a split heals still
+    counts from when it acted)."""
 
+    time_scale: float = 1.0
     targets: list[Target] = field(default_factory=list)
 
-    def expect(self, cause: str, t: float, wall: float, up: set[str]) -> None:
-        members = sort_ids(up)
-        self.targets.append(Target(cause, t, wall, members, version_of(members)))
+    def expect(self, cause: str, t: float, groups: list[set[str]]) -> None:
+        kept = tuple(sort_ids(g) for g in groups if g)
+        self.targets.append(Target(cause, t, kept))
 
-    def saw(self, uav: str, version: str, wall: float) -> None:
-        """UAV `uav` was heard using `version` at `wall` (a Partition or Heartbeat)."""
+    def saw(self, uav: str, version: str, t: float) -> None:
+        """UAV `uav` used `version` at sim time `t` (a Partition or Heartbeat)."""
         for tg in self.targets:
-            fresh = uav in tg.members and uav not in tg.adopted and wall >= tg.wall
-            if fresh and version == tg.version:
-                tg.adopted[uav] = wall
+            if uav in tg.adopted or t < tg.t:
+                continue
+            if version == tg.version(uav):
+                tg.adopted[uav] = t
 
     def summary(self) -> list[dict[str, Any]]:
         out = []
         for tg in self.targets:
-            conv = tg.converged_s()
+            sim = tg.converged_sim_s()
+            whole = len(tg.groups) == 1
             out.append(
                 {
                     "cause": tg.cause,
                     "t": round(tg.t, 3),
                     "members": list(tg.members),
-                    "version": tg.version,
-                    "converged_s": None if conv is None else round(conv, 4),
+                    "version": version_of(tg.members) if whole else None,
+                    "groups": [{"members": list(g), "version": version_of(g)} for g in tg.groups],
+                    "converged_sim_s": None if sim is None else round(sim, 4),
+                    "converged_s": None if sim is None else round(sim / self.time_scale, 4),
                 }
             )
         return out

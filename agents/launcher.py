@@ -9,7 +9,8 @@ once every agent's liveliness token is up.
 
 This module only wires the parts: `agents.topology` plans the mesh,
 `agents.supervisor` runs the processes, `agents.faults` injects the faults,
-`agents.progress` follows the mission and writes the summary.
+`agents.progress` follows the mission and writes the summary, `agents.sites`
+runs the network of a mission over sites.
 """
 
 from __future__ import annotations
@@ -35,8 +36,10 @@ from agents.faults import Convergence, Injector
 from agents.netns import CutNet
 from agents.node import Node, free_port, make_config
 from agents.progress import Tracker, noise_report, print_summary, status_line, summary
+from agents.radio import SiteNames
+from agents.sites import Sites, SitesError
 from agents.supervisor import POLL_S, AgentProc, LaunchError, Supervisor, stop_all
-from agents.topology import MeshOptions, MeshPlan, Place
+from agents.topology import MeshOptions, MeshPlan, Place, SiteLayout
 from schemas.messages import Event, EventKind, Heartbeat, Partition, Start
 from schemas.outcome import EndReason
 from schemas.scenario import Fault, Scenario
@@ -76,6 +79,10 @@ class LaunchOptions:
     secure: bool = False
     noise_rate: float | None = None
     noise_seed: int | None = None
+    # Run over this many sites (None: the scenario's [[sites]], if any).
+    sites: int | None = None
+    # netem words for the links between sites (None: the scenario's `link`).
+    link: str | None = None
     # Picks a free port for each endpoint; tests pass their own.
     ports: Callable[[], int] = field(default=free_port)
 
@@ -146,11 +153,36 @@ def run(
     return mission.run()
 
 
+def site_ids(scenario: Scenario, opts: LaunchOptions) -> tuple[str, ...]:
+    """The mission's sites: `--sites K` names them site1..siteK; else the scenario's."""
+    if opts.sites is not None:
+        return tuple(f"site{k + 1}" for k in range(opts.sites))
+    return tuple(site.id for site in scenario.sites)
+
+
+def resolve_splits(faults: list[Fault], sites: tuple[str, ...]) -> list[Fault]:
+    """Splits without sides put every site on a side of its own."""
+    every = [[site] for site in sites]
+    return [
+        msgspec.structs.replace(f, sides=every) if f.kind == "split" and not f.sides else f
+        for f in faults
+    ]
+
+
 def plan_mesh(
-    scenario: Scenario, opts: LaunchOptions, cut: set[str]
+    scenario: Scenario,
+    opts: LaunchOptions,
+    cut: set[str],
+    sites: tuple[str, ...] = (),
+    addresses: tuple[str, ...] = (),
 ) -> tuple[MeshPlan, dict[str, CutNet]]:
-    """The routers and clients, and the (not yet made) namespace of each agent in `cut`."""
+    """The routers and clients, and the (not yet made) namespace of each agent in `cut`;
+    over `sites` (at `addresses`), a router per site instead."""
     agents = topology.roster(scenario)
+    layout = None
+    if sites:
+        pinned = {ident: site.id for site in scenario.sites for ident in site.agents}
+        layout = SiteLayout(sites, addresses, topology.layout(sites, pinned, agents))
     mesh = MeshOptions(
         proto="tls" if opts.secure else "tcp",
         external=frozenset(opts.external),
@@ -158,6 +190,7 @@ def plan_mesh(
         record=opts.record,
         noise=bool(opts.noise_rate),
         listen=tuple(opts.listen),
+        sites=layout,
     )
     order = [ident for ident in topology.placed(agents, mesh) if ident in cut]
     nets = {ident: CutNet.named(k) for k, ident in enumerate(order)}
@@ -186,8 +219,17 @@ class Mission:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.tls_dir = opts.out_dir / "pki" / f"{self.name}-{stamp}" if opts.secure else None
         self.recording = opts.out_dir / f"{self.name}-{stamp}.mcap" if opts.record else None
-        faults = [*scenario.faults, *opts.faults]
-        self.plan, self.nets = plan_mesh(scenario, opts, _cut(faults))
+        self.site_ids = site_ids(scenario, opts)
+        self.link = scenario.link if opts.link is None else opts.link
+        faults = resolve_splits([*scenario.faults, *opts.faults], self.site_ids)
+        if any(f.kind == "split" for f in faults) and not self.site_ids:
+            raise LaunchError("a split needs sites (--sites K or [[sites]])")
+        self.site_names = SiteNames.choose(len(self.site_ids)) if self.site_ids else None
+        addresses = tuple(
+            self.site_names.ip(k) for k in range(len(self.site_ids)) if self.site_names
+        )
+        self.sites: Sites | None = None
+        self.plan, self.nets = plan_mesh(scenario, opts, _cut(faults), self.site_ids, addresses)
         seed = scenario.seed if opts.noise_seed is None else opts.noise_seed
         lease = timing(scenario).link_lease_s
         self.argv = Argv(
@@ -218,7 +260,7 @@ class Mission:
             lines=self.tracker.lines,
         )
         self.noise = self._proc(self.plan.noise) if self.plan.noise is not None else None
-        self.conv = Convergence()
+        self.conv = Convergence(self.ts)
         # The launcher is a receiver too: it checks what it hears at its sim time once started.
         self.started = Clock(None, self.ts)
         limits = Limits.for_scenario(scenario, self.ts)
@@ -235,6 +277,8 @@ class Mission:
     def _proc(self, p: Place) -> AgentProc:
         net = self.nets.get(p.ident)
         cmd = self.argv.of(p)
+        if p.site is not None and self.site_names is not None:
+            cmd = self.site_names.wrap(p.site, cmd)
         log = self.log_dir / f"{p.ident}.log"
         ep = p.listen[0] if p.listen else ""
         return AgentProc(p.kind, p.ident, ep, net.wrap(cmd) if net else cmd, log, net=net)
@@ -293,6 +337,7 @@ class Mission:
         files = self._pki()
         self.wall0 = time.monotonic()
         try:
+            self._start_sites()
             self._tls = secure.tls_settings(files[secure.LAUNCHER]) if files else None
             self._start_routers()
             self._node = self._open_node()
@@ -302,13 +347,35 @@ class Mission:
             self._take_rest()
             uavs = {u.id for u in self.sc.uavs}
             self.alive_at_end = {p.ident for p in self.sup.procs if p.alive()} & uavs
-        except LaunchError as exc:
+        except (LaunchError, SitesError) as exc:
             self.code = 1
             self.end_reason = "setup_failed"
             self.reason_line = str(exc)
         finally:
             self._shutdown()
         return self._finish()
+
+    def _start_sites(self) -> None:
+        """Start the radio that joins the sites (they live as long as it does)."""
+        if self.site_names is None:
+            return
+        # Orphaned agents carry on to the mission's end: the radio waits that long for them.
+        orphan_deadline = SETUP_TIMEOUT_S + self.t_max / self.ts + 30.0
+        self.sites = Sites.start(
+            self.site_names,
+            self.site_ids,
+            self.link,
+            self.sc.seed,
+            orphan_deadline,
+            self.log_dir / "radio.log",
+        )
+        self.injector.network = self.sites
+        per_site = ", ".join(
+            f"{site} ({self.site_names.ip(k)}): {len(self.plan.options.sites.agents_at(k))} agents"
+            for k, site in enumerate(self.site_ids)
+            if self.plan.options.sites is not None
+        )
+        print(f"sites: {per_site}" + (f"; links: {self.link}" if self.link else ""), file=self.out)
 
     @property
     def node(self) -> Node:
@@ -327,6 +394,9 @@ class Mission:
             return {}
         nets = self.nets.values()
         hosts = (topology.LOOPBACK, *(ip for n in nets for ip in (n.ns_ip, n.root_ip)))
+        if self.site_names is not None:
+            names = self.site_names
+            hosts += (*(names.ip(k) for k in range(names.count)), names.ip(None))
         ids = [*self._ids(), secure.LAUNCHER]
         files = secure.make_pki(self.tls_dir, self.name, ids, hosts)
         print(
@@ -437,7 +507,7 @@ class Mission:
             self._event(tr.t, "respawn", p.ident)
             changed.append(f"respawn {p.ident}")
         if changed:
-            self.conv.expect("; ".join(changed), tr.t, time.time(), self._up())
+            self.conv.expect("; ".join(changed), tr.t, self._groups())
         for line in tr.lines:
             print(("\r\x1b[K" if self.tty else "") + line, file=self.out)
         tr.lines.clear()
@@ -451,16 +521,25 @@ class Mission:
         return self._ended()
 
     def _take(self) -> None:
-        for key, msg, wall in self.inbox.drain_stamped():
+        for key, msg in self.inbox.drain():
             self.tracker.take(key, msg)
             if isinstance(msg, Heartbeat):
-                self.conv.saw(msg.uav, msg.partition_version, wall)
+                self.conv.saw(msg.uav, msg.partition_version, msg.t)
             elif isinstance(msg, Partition):
-                self.conv.saw(msg.uav, msg.version, wall)
+                self.conv.saw(msg.uav, msg.version, msg.t)
 
     def _take_rest(self) -> None:
         for key, msg in self.inbox.drain():
             self.tracker.take(key, msg)
+
+    def _groups(self) -> list[set[str]]:
+        """The UAVs that are up, by which of them can hear each other (split sides)."""
+        up = self._up()
+        sides, layout = self.injector.sides, self.plan.options.sites
+        if sides is None or layout is None:
+            return [up]
+        index = {site: k for k, site in enumerate(self.site_ids)}
+        return [{u for u in up if layout.of[u] in {index[s] for s in side}} for side in sides]
 
     def _up(self) -> set[str]:
         """UAVs that are running and not frozen, cut, killed or waiting to respawn."""
@@ -518,6 +597,8 @@ class Mission:
         if self._node is not None:
             self._node.close(timeout_s=2.0)
         self.sup.stop_routers()
+        if self.sites is not None:
+            self.sites.stop()
 
     def _finish(self) -> Result:
         """Print (and write) the summary; the exit code."""
@@ -558,11 +639,26 @@ class Mission:
         doc["convergence"] = self.conv.summary()
         # Who ran as which process: a test can check a faulted agent's PID really stopped.
         doc["pids"] = {p.ident: list(p.pids) for p in self.sup.procs}
+        doc["sites"] = self._sites_doc()
         return doc
+
+    def _sites_doc(self) -> dict[str, Any] | None:
+        """Which agents ran at which site, the links, and what the radio carried."""
+        layout = self.plan.options.sites
+        if layout is None or self.site_names is None:
+            return None
+        return {
+            "sites": [
+                {"id": site, "address": self.site_names.ip(k), "agents": layout.agents_at(k)}
+                for k, site in enumerate(self.site_ids)
+            ],
+            "link": self.link,
+            "radio": self.sites.report() if self.sites is not None else None,
+        }
 
 
 def _cut(faults: list[Fault]) -> set[str]:
-    return {f.agent for f in faults if f.kind == "cut"}
+    return {f.agent for f in faults if f.kind == "cut" and f.agent is not None}
 
 
 def with_overrides(scenario: Scenario, mission: str | None) -> Scenario:

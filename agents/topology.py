@@ -11,6 +11,11 @@ at which router they list first, so the load is shared. Router k dials the
 routers before it (each pair has one dialler). A cut agent lives in a network
 namespace of its own: each router opens one more listener on the root side of
 that namespace's veth, and the cut agent lists those.
+
+A mission over sites (hosts) runs one router per site instead, on the site's
+address; routers of later sites dial those of earlier ones, and every agent
+lists its own site's router first and the others after it, as fallback. The
+recorder runs at the first site.
 """
 
 from __future__ import annotations
@@ -38,6 +43,37 @@ class NsAddress(Protocol):
 
 
 @dataclass(frozen=True)
+class SiteLayout:
+    """Which site each agent runs at, and each site's router address."""
+
+    ids: tuple[str, ...]
+    addresses: tuple[str, ...]
+    # Agent id (the recorder's too) -> index of its site.
+    of: Mapping[str, int]
+
+    def agents_at(self, k: int) -> list[str]:
+        return [ident for ident, site in self.of.items() if site == k]
+
+
+def layout(
+    ids: Sequence[str], pinned: Mapping[str, str], agents: Sequence[tuple[str, str]]
+) -> dict[str, int]:
+    """Each agent's site: where the scenario pins it, else the sites in turn, kind by kind
+    (so UAVs, survivors and observers each spread over all sites); the recorder at the
+    first site."""
+    index = {site: k for k, site in enumerate(ids)}
+    out = {"recorder": 0}
+    turn: dict[str, int] = {}
+    for kind, ident in agents:
+        if ident in pinned:
+            out[ident] = index[pinned[ident]]
+        else:
+            out[ident] = turn.get(kind, 0) % len(ids)
+            turn[kind] = turn.get(kind, 0) + 1
+    return out
+
+
+@dataclass(frozen=True)
 class MeshOptions:
     """What shapes the mission's network besides the roster."""
 
@@ -53,6 +89,8 @@ class MeshOptions:
     # More listeners for the first router, for agents on other hosts.
     listen: tuple[str, ...] = ()
     routers: int = ROUTERS
+    # One router per site, agents at their site (None: every process on this host).
+    sites: SiteLayout | None = None
 
 
 @dataclass(frozen=True)
@@ -67,6 +105,8 @@ class Place:
     dial: tuple[str, ...]
     # For a cut agent: its namespace.
     ns: NsAddress | None = None
+    # Index of the site it runs at (None: on this host).
+    site: int | None = None
 
 
 @dataclass(frozen=True)
@@ -107,6 +147,8 @@ def placed(agents: Sequence[tuple[str, str]], opts: MeshOptions) -> list[str]:
 
 def plan(agents: Sequence[tuple[str, str]], opts: MeshOptions, ports: Ports) -> MeshPlan:
     """Place the routers, then every client; ports are drawn routers first."""
+    if opts.sites is not None:
+        return _plan_sites(agents, opts, opts.sites, ports)
     if opts.routers < 1:
         raise ValueError("a mission needs at least one router")
     proto = opts.proto
@@ -141,6 +183,39 @@ def plan(agents: Sequence[tuple[str, str]], opts: MeshOptions, ports: Ports) -> 
     ]
     noise = Place("noise", "noise", (), _turn(own, len(places))) if opts.noise else None
     return MeshPlan(routers, tuple(places), noise, opts)
+
+
+def _plan_sites(
+    agents: Sequence[tuple[str, str]], opts: MeshOptions, sites: SiteLayout, ports: Ports
+) -> MeshPlan:
+    """A router per site on the site's address; each client at its site, own router first."""
+    if opts.cut:
+        raise ValueError("a mission over sites cuts links between sites (split), not agents")
+    proto = opts.proto
+    own = [f"{proto}/{addr}:{ports()}" for addr in sites.addresses]
+    routers = tuple(
+        Place(
+            "router",
+            name,
+            (own[k], *(opts.listen if k == 0 else ())),
+            (*own[:k], *opts.connect),
+            site=k,
+        )
+        for k, name in enumerate(router_ids(len(own)))
+    )
+    kinds = {ident: kind for kind, ident in agents}
+    places = tuple(
+        Place(
+            kinds.get(ident, "recorder"),
+            ident,
+            (),
+            _turn(own, sites.of[ident]),
+            site=sites.of[ident],
+        )
+        for ident in placed(agents, opts)
+    )
+    noise = Place("noise", "noise", (), tuple(own)) if opts.noise else None
+    return MeshPlan(routers, places, noise, opts)
 
 
 def moved(mesh: MeshPlan, router: str, port: int) -> MeshPlan:

@@ -93,15 +93,28 @@ class ObserverSpec(_Spec, frozen=True):
 
 
 class Fault(_Spec, frozen=True):
-    """An injected fault: kill at `t`, or freeze/cut at `t` for `duration` wall s.
+    """An injected fault: kill at `t`, or freeze/cut/split at `t` for `duration` wall s.
 
-    A freeze or cut needs `duration` > 0; a kill takes none (0, the default).
+    A freeze or cut needs `duration` > 0; a kill takes none (0, the default). A kill,
+    freeze or cut names its `agent`; a split names none but cuts the links between the
+    `sides`, lists of site ids (default: every site on a side of its own).
     """
 
-    kind: Literal["kill", "freeze", "cut"]
-    agent: Id
+    kind: Literal["kill", "freeze", "cut", "split"]
     t: NonNeg
+    agent: Id | None = None
     duration: NonNeg = 0.0
+    sides: list[list[Id]] = []
+
+
+class Site(_Spec, frozen=True):
+    """A host of the mission: its own network namespace and router, and the agents it runs.
+
+    Agents no site names go to the sites in turn; the recorder runs at the first site.
+    """
+
+    id: Id
+    agents: list[Id] = []
 
 
 class MonteCarlo(_Spec, frozen=True):
@@ -122,6 +135,10 @@ class Scenario(_Spec, frozen=True):
     survivors: list[SurvivorSpec] = []
     observers: list[ObserverSpec] = []
     faults: list[Fault] = []
+    # Hosts the mission runs on, one router each (`swarm launch --sites K` makes K).
+    sites: list[Site] = []
+    # `tc netem` settings of the links between sites ("delay 50ms 10ms loss 5%").
+    link: str = ""
     mission: Id | None = None
     strategy: Literal["wbe", "lawnmower"] = "wbe"
     time_scale: Positive = 1.0

@@ -272,12 +272,14 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
         if ident not in ids:
             raise UsageError(f"--external: {ident!r} is not an agent of {path}")
     injected = _launch_faults(args, ids, path)
-    if any(f.kind == "cut" for f in [*injected, *sc.faults]):
+    faults = [*injected, *sc.faults]
+    if any(f.kind == "cut" for f in faults):
         from agents import netns
 
         why = netns.available()
         if why is not None:
             raise UsageError(why)
+    _check_sites(args, sc, faults)
     return LaunchOptions(
         time_scale=args.time_scale,
         out_dir=Path(args.out),
@@ -291,7 +293,37 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
         secure=args.secure,
         noise_rate=args.noise,
         noise_seed=args.noise_seed,
+        sites=args.sites,
+        link=args.link,
     )
+
+
+def _check_sites(args: argparse.Namespace, sc: Scenario, faults: list[Fault]) -> None:
+    """--sites, --split and --link against each other and the scenario."""
+    from agents import radio
+    from swarm.scenario import netem_args
+
+    if args.sites is not None:
+        if sc.sites:
+            raise UsageError(f"--sites: the scenario has its own {len(sc.sites)} [[sites]]")
+        if not 1 <= args.sites <= radio.MAX_SITES:
+            raise UsageError(f"--sites: 1 to {radio.MAX_SITES} sites, not {args.sites}")
+    over_sites = args.sites is not None or bool(sc.sites)
+    if any(f.kind == "split" for f in faults) and not over_sites:
+        raise UsageError("--split: a split cuts sites apart; give --sites K (or [[sites]])")
+    if args.link is not None:
+        if not over_sites:
+            raise UsageError("--link: the links are between sites; give --sites K (or [[sites]])")
+        try:
+            netem_args(args.link)
+        except ValueError as exc:
+            raise UsageError(f"--link: {exc}") from None
+    if over_sites:
+        if any(f.kind == "cut" for f in faults):
+            raise UsageError("--cut: over sites, cut the links between them with --split")
+        why = radio.available()
+        if why is not None:
+            raise UsageError(why)
 
 
 def _launch_faults(args: argparse.Namespace, ids: set[str], path: Path) -> list[Fault]:
@@ -300,6 +332,11 @@ def _launch_faults(args: argparse.Namespace, ids: set[str], path: Path) -> list[
     from agents.topology import ROUTERS, router_ids
 
     injected = []
+    for text in args.split:
+        try:
+            injected.append(fault_args.parse("split", text))
+        except fault_args.FaultSyntaxError as exc:
+            raise UsageError(str(exc)) from None
     for kind in ("kill", "freeze", "cut"):
         for text in getattr(args, kind):
             try:
@@ -435,6 +472,26 @@ def _add_launch(sub: Subparsers) -> None:
         default=[],
         metavar="ID@T+D",
         help="cut agent ID's network at sim time T for D wall seconds (root)",
+    )
+    la.add_argument(
+        "--sites",
+        type=int,
+        default=None,
+        metavar="K",
+        help="run over K sites: a network namespace and router each, joined by a radio (root)",
+    )
+    la.add_argument(
+        "--split",
+        action="append",
+        default=[],
+        metavar="T+D",
+        help="cut the links between sites at sim time T for D wall seconds",
+    )
+    la.add_argument(
+        "--link",
+        default=None,
+        metavar="NETEM",
+        help='the links between sites, in netem\'s words: "delay 50ms 10ms loss 5%%"',
     )
     la.add_argument(
         "--noise",

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import msgspec
 
-from schemas.scenario import Scenario
+from schemas.scenario import Fault, Scenario
 
 
 class ScenarioError(ValueError):
@@ -165,7 +165,12 @@ def validate(s: Scenario) -> None:
                     f"observers[{k}].alerts[{a}].survivor", f"unknown survivor {alert.survivor!r}"
                 )
     agent_ids = {u.id for u in s.uavs} | {o.id for o in s.observers} | survivor_ids
+    _check_sites(s, agent_ids)
+    site_ids = {site.id for site in s.sites}
     for k, f in enumerate(s.faults):
+        if f.kind == "split":
+            _check_split(f"faults[{k}]", f, site_ids)
+            continue
         if f.agent not in agent_ids:
             raise ScenarioError(f"faults[{k}].agent", f"unknown agent {f.agent!r}")
         if f.kind in ("freeze", "cut") and f.duration <= 0:
@@ -174,3 +179,81 @@ def validate(s: Scenario) -> None:
             raise ScenarioError(
                 f"faults[{k}].duration", "a kill takes no duration (a freeze or cut does)"
             )
+
+
+def _check_sites(s: Scenario, agent_ids: set[str]) -> None:
+    """Unique site ids; each agent pinned to at most one site, and known."""
+    seen: dict[str, int] = {}
+    placed: dict[str, int] = {}
+    for k, site in enumerate(s.sites):
+        if site.id in seen:
+            raise ScenarioError(f"sites[{k}].id", f"{site.id!r} is also sites[{seen[site.id]}]")
+        seen[site.id] = k
+        for a, ident in enumerate(site.agents):
+            if ident not in agent_ids:
+                raise ScenarioError(f"sites[{k}].agents[{a}]", f"unknown agent {ident!r}")
+            if ident in placed:
+                raise ScenarioError(
+                    f"sites[{k}].agents[{a}]", f"{ident!r} is at sites[{placed[ident]}] already"
+                )
+            placed[ident] = k
+    if s.link:
+        try:
+            netem_args(s.link)
+        except ValueError as exc:
+            raise ScenarioError("link", str(exc)) from None
+
+
+def _check_split(where: str, f: Fault, site_ids: set[str]) -> None:
+    """A split lasts, names no agent, and has sides of known sites, each on one side."""
+    if f.duration <= 0:
+        raise ScenarioError(f"{where}.duration", "a split needs a duration > 0")
+    if f.agent is not None:
+        raise ScenarioError(f"{where}.agent", "a split cuts sites apart: give `sides`, no agent")
+    if not site_ids:
+        raise ScenarioError(f"{where}.kind", "a split needs [[sites]] (or --sites K)")
+    if f.sides and len(f.sides) < 2:
+        raise ScenarioError(f"{where}.sides", "a split needs at least two sides")
+    taken: set[str] = set()
+    for j, side in enumerate(f.sides):
+        for ident in side:
+            if ident not in site_ids:
+                raise ScenarioError(f"{where}.sides[{j}]", f"unknown site {ident!r}")
+            if ident in taken:
+                raise ScenarioError(f"{where}.sides[{j}]", f"site {ident!r} is on two sides")
+            taken.add(ident)
+
+
+_NETEM_WORDS = {"delay": ("time", 2), "loss": ("percent", 1), "duplicate": ("percent", 1)}
+_NETEM_VALUE = {
+    "time": re.compile(r"^[0-9]+(\.[0-9]+)?(us|ms|s)$"),
+    "percent": re.compile(r"^[0-9]+(\.[0-9]+)?%$"),
+}
+_NETEM_EXAMPLE = {"time": "50ms", "percent": "5%"}
+
+
+def netem_args(text: str) -> list[str]:
+    """The words of a link setting in netem's terms, checked: `delay TIME [JITTER]`,
+    `loss PERCENT`, `duplicate PERCENT`, each at most once; ValueError if not."""
+    words = text.split()
+    if not words:
+        raise ValueError("empty link setting")
+    seen: set[str] = set()
+    k = 0
+    while k < len(words):
+        word = words[k]
+        if word not in _NETEM_WORDS or word in seen:
+            known = ", ".join(_NETEM_WORDS)
+            why = "given twice" if word in seen else f"not one of {known}"
+            raise ValueError(f"{word!r} is {why}")
+        seen.add(word)
+        kind, most = _NETEM_WORDS[word]
+        n = 0
+        while k + 1 + n < len(words) and n < most and _NETEM_VALUE[kind].match(words[k + 1 + n]):
+            n += 1
+        if n == 0:
+            raise ValueError(f"{word!r} needs a value such as {_NETEM_EXAMPLE[kind]}")
+        if kind == "percent" and float(words[k + 1][:-1]) > 100:
+            raise ValueError(f"{word!r} {words[k + 1]}: a percentage is at most 100%")
+        k += 1 + n
+    return words
