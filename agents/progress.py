@@ -15,6 +15,7 @@ from schemas.messages import Alert, Detection, Event, Leave, Message
 from schemas.outcome import EndReason
 from schemas.scenario import Scenario
 from swarm.outcome import Outcome, summary_doc
+from swarm.partition import sort_ids
 
 
 @dataclass
@@ -116,6 +117,7 @@ def print_summary(doc: dict[str, Any], out: TextIO) -> None:
         total = sum(c.get("total", 0) for c in doc["dropped"].values())
         worst = ", ".join(f"{a} {c.get('total', 0)}" for a, c in doc["dropped"].items())
         print(f"dropped by receivers: {total} ({worst})", file=out)
+    _print_network(doc, out)
     print(f"{'uav':<10}{'mode':>10}{'distance':>10}{'alive':>7}{'left':>9}", file=out)
     for u in doc["uavs"]:
         left = u.get("left_at")
@@ -124,6 +126,30 @@ def print_summary(doc: dict[str, Any], out: TextIO) -> None:
             f"{'yes' if u['alive'] else 'no':>7}{'-' if left is None else f'{left:.1f}':>9}",
             file=out,
         )
+
+
+def _print_network(doc: dict[str, Any], out: TextIO) -> None:
+    """The sites and the radio's counts, and each partition the UAVs took up after the first."""
+    sites = doc.get("sites")
+    if sites:
+        for site in sites["sites"]:
+            print(f"site {site['id']} ({site['address']}): {' '.join(site['agents'])}", file=out)
+        radio = (sites.get("radio") or {}).get("radio", {})
+        counts = ", ".join(f"{k} {v}" for k, v in radio.items())
+        print(f"links {sites['link'] or 'clean'}; radio packets: {counts}", file=out)
+    # One line per partition taken up: a version joined again after a change is a new line.
+    lines: list[tuple[float, list[str], list[str]]] = []
+    open_: dict[str, tuple[float, list[str], list[str]]] = {}
+    for c in doc.get("partition_changes", []):
+        line = open_.get(c["version"])
+        if line is None or c["uav"] in line[2]:
+            line = open_[c["version"]] = (c["t"], c["members"], [])
+            lines.append(line)
+        line[2].append(c["uav"])
+    if len(lines) > 1:
+        for t, members, uavs in lines:
+            who = ",".join(sort_ids(uavs))
+            print(f"t={t:7.1f}  partition of {','.join(members)} taken up by {who}", file=out)
 
 
 def noise_report(log_path: Path) -> dict[str, Any] | None:

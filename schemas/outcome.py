@@ -6,7 +6,7 @@ from typing import Literal
 
 import msgspec
 
-from schemas.messages import Id, Mode
+from schemas.messages import Detection, Id, Mode
 
 EndReason = Literal[
     "all_found",
@@ -54,6 +54,15 @@ class PartitionSeen(msgspec.Struct, frozen=True):
     members: list[Id]
 
 
+class PartitionChange(msgspec.Struct, frozen=True):
+    """A UAV took up a partition other than its previous one at sim time `t`."""
+
+    t: float
+    uav: Id
+    version: str
+    members: list[Id]
+
+
 class MissionOutcome(msgspec.Struct, frozen=True):
     """The outcome rows together: what the launch summary and the sim engines report."""
 
@@ -62,3 +71,7 @@ class MissionOutcome(msgspec.Struct, frozen=True):
     coverage: float | None
     partitions: list[PartitionSeen]
     dropped: dict[str, dict[str, int]]
+    # Every UAV's partitions in sim-time order (a split shows as two disjoint member sets).
+    partition_changes: list[PartitionChange] = []
+    # Every distinct detection (uav, survivor, t_seen), found first or not.
+    detections: list[Detection] = []

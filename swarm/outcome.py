@@ -28,6 +28,7 @@ from schemas.messages import (
 from schemas.outcome import (
     EndReason,
     MissionOutcome,
+    PartitionChange,
     PartitionSeen,
     SurvivorOutcome,
     UavOutcome,
@@ -59,11 +60,15 @@ class Outcome:
         self.covered: set[Cell] = set()
         self.dropped: dict[str, dict[str, int]] = {}
         self.left: dict[str, Leave] = {}
+        self.detections: dict[tuple[str, str, float], Detection] = {}
+        # uav -> sim t -> (version, members) of every Partition it sent.
+        self.partitions_of: dict[str, dict[float, tuple[str, list[str]]]] = {}
 
     def take(self, msg: Message) -> None:
         """Fold one message in; messages that do not bear on the outcome are ignored."""
         match msg:
             case Detection():
+                self.detections.setdefault((msg.uav, msg.survivor, msg.t_seen), msg)
                 old = self.found.get(msg.survivor)
                 if old is None or msg.t_seen < old.t_seen:
                     self.found[msg.survivor] = msg
@@ -78,6 +83,8 @@ class Outcome:
                 if plan is None or msg.t >= plan.t:
                     self.plans[msg.uav] = msg
             case Partition():
+                by_t = self.partitions_of.setdefault(msg.uav, {})
+                by_t[msg.t] = (msg.version, list(msg.members))
                 if msg.version not in self.versions_seen:
                     self.versions_seen.add(msg.version)
                     self.partitions.append(PartitionSeen(msg.t, msg.version, list(msg.members)))
@@ -208,6 +215,18 @@ class Outcome:
             )
         return rows
 
+    def partition_changes(self) -> list[PartitionChange]:
+        """Each UAV's partition each time it changed, all UAVs merged in sim-time order."""
+        out = []
+        for uav, by_t in self.partitions_of.items():
+            prev = None
+            for t in sorted(by_t):
+                version, members = by_t[t]
+                if version != prev:
+                    out.append(PartitionChange(t, uav, version, members))
+                prev = version
+        return sorted(out, key=lambda c: (c.t, c.uav))
+
     def summary(
         self, alive: Collection[str], distances: Mapping[str, float] | None = None
     ) -> MissionOutcome:
@@ -218,6 +237,8 @@ class Outcome:
             coverage=self.coverage(),
             partitions=list(self.partitions),
             dropped=dict(sorted(self.dropped.items())),
+            partition_changes=self.partition_changes(),
+            detections=sorted(self.detections.values(), key=lambda d: (d.t_seen, d.uav)),
         )
 
 
@@ -271,6 +292,19 @@ def summary_doc(
         "coverage": round(out.coverage, 4) if out.coverage is not None else None,
         "partitions": [
             {"t": p.t, "version": p.version, "members": list(p.members)} for p in out.partitions
+        ],
+        "partition_changes": [
+            {"t": round(c.t, 3), "uav": c.uav, "version": c.version, "members": list(c.members)}
+            for c in out.partition_changes
+        ],
+        "detections": [
+            {
+                "uav": d.uav,
+                "survivor": d.survivor,
+                "t_seen": round(d.t_seen, 3),
+                "position": [round(d.position[0], 3), round(d.position[1], 3)],
+            }
+            for d in out.detections
         ],
         "dropped": out.dropped,
         "recording": recording,

@@ -316,6 +316,10 @@ def test_summary_doc_is_the_launch_summary_key_for_key() -> None:
         ],
         "coverage": 0.0075,
         "partitions": [{"t": 0.0, "version": "v1", "members": UAVS}],
+        "partition_changes": [{"t": 0.0, "uav": "uav1", "version": "v1", "members": UAVS}],
+        "detections": [
+            {"uav": "uav1", "survivor": "s1", "t_seen": 14.489, "position": [5.0, 5.0]}
+        ],
         "dropped": {"uav2": {"total": 2, "stale": 2}},
         "recording": None,
     }
@@ -330,10 +334,54 @@ def test_summary_doc_is_the_launch_summary_key_for_key() -> None:
         "uavs",
         "coverage",
         "partitions",
+        "partition_changes",
+        "detections",
         "dropped",
         "recording",
     ]
     assert json.loads(json.dumps(doc)) == doc
+
+
+def test_partition_changes_show_each_uav_leaving_and_rejoining_a_partition() -> None:
+    whole, a, b = UAVS, ["uav1", "uav3"], ["uav2"]
+
+    def part(uav: str, t: float, members: list[str]) -> Partition:
+        return Partition(uav=uav, t=t, members=members, version="+".join(members), polygon=[])
+
+    # Heard out of order (the far side's arrive after the heal), and with repeats.
+    out = fed(
+        [
+            part("uav1", 0.0, whole),
+            part("uav1", 10.0, a),
+            part("uav1", 20.0, whole),
+            part("uav2", 10.5, b),
+            part("uav2", 0.0, whole),
+            part("uav2", 12.0, b),
+            part("uav2", 20.1, whole),
+        ]
+    )
+    got = [(c.t, c.uav, c.members) for c in out.partition_changes()]
+    assert got == [
+        (0.0, "uav1", whole),
+        (0.0, "uav2", whole),
+        (10.0, "uav1", a),
+        (10.5, "uav2", b),
+        (20.0, "uav1", whole),
+        (20.1, "uav2", whole),
+    ]
+    # A version heard again is not new to `partitions`, but is a change for its UAV.
+    assert [p.members for p in out.partitions] == [whole, a, b]
+
+
+def test_detections_are_each_kept_once_however_often_heard() -> None:
+    d1, d2 = find(14.0, "uav1", "s1"), find(15.0, "uav4", "s1")
+    out = fed([d2, d1, d1, d2, find(20.0, "uav2", "s2")])
+    assert [(d.uav, d.t_seen) for d in out.summary(set()).detections] == [
+        ("uav1", 14.0),
+        ("uav4", 15.0),
+        ("uav2", 20.0),
+    ]
+    assert out.found["s1"] == d1
 
 
 @pytest.fixture(scope="module")
