@@ -370,10 +370,12 @@ class Mission:
             self.log_dir / "radio.log",
         )
         self.injector.network = self.sites
+        layout = self.plan.options.sites
+        assert layout is not None
+        names = self.site_names
         per_site = ", ".join(
-            f"{site} ({self.site_names.ip(k)}): {len(self.plan.options.sites.agents_at(k))} agents"
+            f"{site} ({names.ip(k)}, netns {names.ns(k)}): {len(layout.agents_at(k))} agents"
             for k, site in enumerate(self.site_ids)
-            if self.plan.options.sites is not None
         )
         print(f"sites: {per_site}" + (f"; links: {self.link}" if self.link else ""), file=self.out)
 
