@@ -317,9 +317,7 @@ def test_summary_doc_is_the_launch_summary_key_for_key() -> None:
         "coverage": 0.0075,
         "partitions": [{"t": 0.0, "version": "v1", "members": UAVS}],
         "partition_changes": [{"t": 0.0, "uav": "uav1", "version": "v1", "members": UAVS}],
-        "detections": [
-            {"uav": "uav1", "survivor": "s1", "t_seen": 14.489, "position": [5.0, 5.0]}
-        ],
+        "detections": [{"uav": "uav1", "survivor": "s1", "t_seen": 14.489, "position": [5.0, 5.0]}],
         "dropped": {"uav2": {"total": 2, "stale": 2}},
         "recording": None,
     }
