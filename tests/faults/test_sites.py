@@ -22,7 +22,7 @@ from shapely.ops import unary_union
 from schemas.messages import Alert, Coverage, Detection, Event, Partition
 from swarm.coverage import from_runs
 from swarm.partition import version_of
-from tests.integration.conftest import agent_pids
+from tests.integration.conftest import LAUNCH, agent_pids
 
 from .conftest import RESUME, TIME_SCALE, Live, Run, ends_at, fields, print_common
 
@@ -159,13 +159,16 @@ def false_losses(run: Run) -> list[str]:
 
 
 def test_three_sites_over_lossy_slow_links_complete(tmp_path: Path, scenario_copy) -> None:  # type: ignore[no-untyped-def]
-    """Three sites whose links delay 50 ms (+-10) and lose 5 % of packets: the mission still
-    ends by itself, every alerted survivor is found, and the radio really lost packets."""
+    """Three sites whose links delay 50 ms (+-10) and lose 5 % of packets, every link TLS:
+    the mission still ends by itself, every alerted survivor is found, and the radio really
+    lost packets."""
     path = scenario_copy("paper_5uav.toml", RESUME, stem="netem3")
     link = "delay 50ms 10ms loss 5%"
-    with Live(path, tmp_path, "sites_netem", "--sites", "3", "--link", link) as live:
+    flags = ("--sites", "3", "--link", link, "--secure")
+    with Live(path, tmp_path, "sites_netem", *flags) as live:
         run = live.finish()
-    print_common(run, f"sites 3, links {link}")
+    print_common(run, f"sites 3, links {link}, mutual TLS")
+    assert run.doc["secure"] is not None
     radio = run.doc["sites"]["radio"]
     print(f"  radio: {radio}; alert to WBE plan (sim s): {alert_to_plan(run)}")
     print(f"  false losses: {false_losses(run)}")
@@ -177,6 +180,25 @@ def test_three_sites_over_lossy_slow_links_complete(tmp_path: Path, scenario_cop
     alerted = [s for s in run.doc["survivors"] if s["alerted"]]
     assert alerted and all(s["found"] for s in alerted), run.doc["survivors"]
     assert set(alert_to_plan(run)) == {s["id"] for s in alerted}
+
+
+def test_shipped_sites_scenario_pins_agents_and_splits_named_sides(tmp_path: Path) -> None:
+    """launch/paper_5uav_sites.toml: its [[sites]] pin the agents, its `link` impairs the
+    links and its split fault cuts "base" from "forward"; the mission ends by itself."""
+    with Live(LAUNCH / "paper_5uav_sites.toml", tmp_path, "sites_shipped") as live:
+        run = live.finish()
+    print_common(run, "launch/paper_5uav_sites.toml")
+    pinned = {s.id: s.agents for s in run.scenario.sites}
+    got = {s["id"]: s["agents"] for s in run.doc["sites"]["sites"]}
+    assert got == {"base": ["recorder", *pinned["base"]], "forward": pinned["forward"]}, got
+    assert run.doc["sites"]["link"] == run.scenario.link
+    assert run.doc["sites"]["radio"]["radio"]["lost"] > 0
+    (split,) = [f for f in run.doc["faults"] if f["kind"] == "split"]
+    assert split["sides"] == [["base"], ["forward"]], split
+    assert run.fault("split base|forward").message.t >= 8.0
+    assert run.doc["end_reason"] in ("coverage_complete", "all_found", "all_idle"), run.doc
+    alerted = [s for s in run.doc["survivors"] if s["alerted"]]
+    assert alerted and all(s["found"] for s in alerted), run.doc["survivors"]
 
 
 def leftovers(namespaces: list[str]) -> list[str]:
