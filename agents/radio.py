@@ -461,7 +461,12 @@ def run(names: SiteNames, impair: Impairment, seed: int, deadline_s: float) -> i
         for fd in fds:
             os.close(fd)
         remove(names)
-    doc = {"radio": dict(sorted(fab.counts.items())), "link": impair.doc(), "exit": radio.reason}
+    doc = {
+        "radio": dict(sorted(fab.counts.items())),
+        "link": impair.doc(),
+        "exit": radio.reason,
+        "cpu_s": round(time.process_time(), 3),
+    }
     print(json.dumps(doc), file=sys.stderr, flush=True)
     return 0
 
