@@ -307,11 +307,17 @@ def _widen(s: UavState, t: float, alert: Alert, out: list[Message]) -> bool:
 
 def _pursuit(s: UavState) -> Alert | None:
     """The freshest alert in the own cell whose survivor is still missing, tried or not."""
-    if s.cfg.strategy != "wbe":
-        return None
+    return _freshest(s, untried=False) if s.cfg.strategy == "wbe" else None
+
+
+def _freshest(s: UavState, *, untried: bool) -> Alert | None:
+    """The freshest alert whose LKP lies in the own cell, for a survivor not yet found (and,
+    if `untried`, not searched for since that alert)."""
     best: Alert | None = None
     for sid, a in s.alerts.items():
-        if sid in s.found or s.cfg.grid.cell_of(*a.lkp) not in s.own:
+        if sid in s.found or (untried and s.spent.get(sid, -math.inf) >= a.t_seen):
+            continue
+        if s.cfg.grid.cell_of(*a.lkp) not in s.own:
             continue
         if best is None or a.t_seen > best.t_seen:
             best = a
@@ -330,15 +336,7 @@ def _may_go_home(s: UavState) -> bool:
 
 def _actionable(s: UavState) -> Alert | None:
     """The freshest alert whose LKP lies in the own cell, for a survivor not yet found or tried."""
-    best: Alert | None = None
-    for sid, a in s.alerts.items():
-        if sid in s.found or s.spent.get(sid, -math.inf) >= a.t_seen:
-            continue
-        if s.cfg.grid.cell_of(*a.lkp) not in s.own:
-            continue
-        if best is None or a.t_seen > best.t_seen:
-            best = a
-    return best
+    return _freshest(s, untried=True)
 
 
 def _after_target(s: UavState, t: float, out: list[Message], *, found_by_me: bool) -> None:
