@@ -439,19 +439,26 @@ def launch(scenario: Path, tmp: Path, name: str, *extra: str) -> Run:
         return live.finish()
 
 
+def _first_in(run: Run, ident: str, fault: fmt.Record, states: tuple[str, ...]) -> float:
+    """The watched `ident` ran in every sample before `fault`, and was first seen in one of
+    `states` within a lease after it: that sim time."""
+    seen = run.process(ident)
+    t0 = fault.message.t
+    before = [v for t, v in seen if t < t0]
+    assert before and all(v not in DEAD + STOPPED for v in before), (ident, before[-5:])
+    hits = [t for t, v in seen if t >= t0 and v in states]
+    assert hits, f"{ident} never entered {states} after the fault at t={t0:.2f}: {seen[-5:]}"
+    assert hits[0] - t0 <= LEASE_S * run.ts, (ident, t0, hits[0])
+    return hits[0]
+
+
 def assert_killed(run: Run, ident: str, fault: fmt.Record, until: float = np.inf) -> float:
     """The watched process of `ident` ran before `fault`, was dead (a zombie or reaped)
     within a lease of it and stayed dead; nothing it made was heard after its death (until
     sim time `until`, a respawn). It is the process the launcher started first for `ident`.
     Returns the sim time it was first seen dead."""
     seen = run.process(ident)
-    t0 = fault.message.t
-    before = [v for t, v in seen if t < t0]
-    assert before and all(v not in DEAD + STOPPED for v in before), (ident, before[-5:])
-    dead = [t for t, v in seen if t >= t0 and v in DEAD]
-    assert dead, f"{ident} never died after the kill at t={t0:.2f}: {seen[-5:]}"
-    t_dead = dead[0]
-    assert t_dead - t0 <= LEASE_S * run.ts, (ident, t0, t_dead)
+    t_dead = _first_in(run, ident, fault, DEAD)
     after = [v for t, v in seen if t >= t_dead]
     assert all(v in DEAD for v in after), f"{ident} was alive again after its death: {after}"
     heard = run.said(ident, t_dead, until)
@@ -467,13 +474,8 @@ def assert_stopped(run: Run, ident: str, fault: fmt.Record, resume: fmt.Record) 
     after that; and nothing it made was heard from the stop to the resume. Returns the sim
     time it was first seen stopped."""
     seen = run.process(ident)
-    t0, t1 = fault.message.t, resume.message.t
-    before = [v for t, v in seen if t < t0]
-    assert before and all(v not in DEAD + STOPPED for v in before), (ident, before[-5:])
-    stops = [t for t, v in seen if t >= t0 and v in STOPPED]
-    assert stops, f"{ident} was never stopped after t={t0:.2f}: {seen[-5:]}"
-    t_stop = stops[0]
-    assert t_stop - t0 <= LEASE_S * run.ts, (ident, t0, t_stop)
+    t1 = resume.message.t
+    t_stop = _first_in(run, ident, fault, STOPPED)
     window = [(t, v) for t, v in seen if t_stop <= t < t1]
     # Seen all along (no blind spell of half a lease), and stopped in every reading.
     times = [t_stop] + [t for t, _ in window] + [t1]
