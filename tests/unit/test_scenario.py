@@ -610,3 +610,135 @@ def test_time_settings_must_be_positive(field: str) -> None:
     with pytest.raises(ScenarioError) as exc:
         parse(BASE.replace("heartbeat_timeout = 1.0", f"{field} = 0.0"))
     assert exc.value.path == field
+
+
+# --------------------------------------------------------------------------- sites, splits, link
+
+SITES = """
+[[sites]]
+id = "north"
+agents = ["uav1", "s1"]
+
+[[sites]]
+id = "south"
+agents = ["uav2"]
+
+[[sites]]
+id = "west"
+"""
+
+
+def with_sites(extra: str = "", sites: str = SITES, link: str | None = None) -> str:
+    """BASE (its freeze is faults[0]) with [[sites]], more tables, and a top-level `link`."""
+    head = f"link = {link!r}\n" if link is not None else ""
+    return head + BASE + sites + extra
+
+
+def split(**fields: object) -> str:
+    """One more [[faults]] table: a split at t = 8 for 5 s, with `fields` over the defaults."""
+    doc: dict[str, object] = {"kind": "split", "t": 8.0, "duration": 5.0, **fields}
+    lines = [f"{k} = {json.dumps(v)}" for k, v in doc.items() if v is not None]
+    return "\n[[faults]]\n" + "\n".join(lines) + "\n"
+
+
+def test_sites_link_and_splits_parse() -> None:
+    text = with_sites(
+        split(sides=[["north"], ["south", "west"]]) + split(t=20.0),
+        link="delay 50ms 10ms loss 5%",
+    )
+    s = parse(text)
+    assert [site.id for site in s.sites] == ["north", "south", "west"]
+    assert s.sites[0].agents == ["uav1", "s1"] and s.sites[2].agents == []
+    assert s.link == "delay 50ms 10ms loss 5%"
+    assert s.faults[1].kind == "split" and s.faults[1].sides == [["north"], ["south", "west"]]
+    assert s.faults[1].agent is None and s.faults[1].duration == 5.0
+    assert s.faults[2].sides == []  # every site on a side of its own, at launch
+
+
+SITE_BAD = [
+    (
+        "duplicate-site-id",
+        with_sites(sites=SITES.replace('id = "west"', 'id = "north"')),
+        "sites[2].id",
+        "sites[0]",
+    ),
+    (
+        "unknown-agent-at-a-site",
+        with_sites(sites=SITES.replace('["uav2"]', '["uav2", "uav9"]')),
+        "sites[1].agents[1]",
+        "uav9",
+    ),
+    (
+        "recorder-is-no-agent-of-the-scenario",
+        with_sites(sites=SITES.replace('["uav2"]', '["recorder"]')),
+        "sites[1].agents[0]",
+        "recorder",
+    ),
+    (
+        "agent-at-two-sites",
+        with_sites(sites=SITES + 'agents = ["obs1", "s1"]\n'),
+        "sites[2].agents[1]",
+        "sites[0]",
+    ),
+    (
+        "agent-twice-at-one-site",
+        with_sites(sites=SITES.replace('["uav2"]', '["uav2", "uav2"]')),
+        "sites[1].agents[1]",
+        "uav2",
+    ),
+    ("split-without-sites", BASE + split(), "faults[1].kind", "sites"),
+    (
+        "split-without-sites-even-with-sides",
+        BASE + split(sides=[["a"], ["b"]]),
+        "faults[1].kind",
+        "sites",
+    ),
+    ("split-with-an-agent", with_sites(split(agent="uav1")), "faults[1].agent", "sides"),
+    (
+        "split-with-one-side",
+        with_sites(split(sides=[["north", "south"]])),
+        "faults[1].sides",
+        "two sides",
+    ),
+    (
+        "split-with-an-unknown-site",
+        with_sites(split(sides=[["north"], ["east"]])),
+        "faults[1].sides[1]",
+        "east",
+    ),
+    (
+        "split-with-a-site-on-two-sides",
+        with_sites(split(sides=[["north", "south"], ["west", "north"]])),
+        "faults[1].sides[1]",
+        "two sides",
+    ),
+    ("split-of-zero-duration", with_sites(split(duration=0.0)), "faults[1].duration", "> 0"),
+    ("split-without-duration", with_sites(split(duration=None)), "faults[1].duration", "> 0"),
+    (
+        "second-split-is-checked-too",
+        with_sites(split() + split(sides=[["north"]])),
+        "faults[2].sides",
+        "two sides",
+    ),
+    ("split-with-negative-duration", with_sites(split(duration=-1.0)), "faults[1].duration", None),
+    ("link-unknown-word", with_sites(link="rate 1mbit"), "link", "rate"),
+    ("link-no-value", with_sites(link="delay"), "link", "delay"),
+    ("link-bad-time", with_sites(link="delay 50"), "link", "delay"),
+    ("link-bad-percent", with_sites(link="loss 5"), "link", "loss"),
+    ("link-over-100", with_sites(link="loss 150%"), "link", "100%"),
+    ("link-word-twice", with_sites(link="loss 1% loss 2%"), "link", "twice"),
+    ("link-too-many-values", with_sites(link="delay 1ms 2ms 3ms"), "link", "3ms"),
+    ("link-not-a-string", "link = 5\n" + BASE + SITES, "link", None),
+]
+
+
+@pytest.mark.parametrize(
+    "text,path,fragment", [b[1:] for b in SITE_BAD], ids=[b[0] for b in SITE_BAD]
+)
+def test_bad_sites_split_or_link_names_its_field(
+    text: str, path: str, fragment: str | None
+) -> None:
+    err = reject(text)
+    assert err.path == path, f"path {err.path!r} (message: {err.message})"
+    if fragment is not None:
+        assert fragment in err.message, err.message
