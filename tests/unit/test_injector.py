@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from agents.faults import Injector
+from agents.faults import Injector, Network, parse
 from schemas.scenario import Fault
 
 
@@ -42,6 +42,7 @@ class Rig:
     calls: list[str] = field(default_factory=list)
     respawns: dict[str, float] = field(default_factory=dict)
     lines: list[str] = field(default_factory=list)
+    network: Network | None = None
 
     def __post_init__(self) -> None:
         self.procs = {i: FakeProc(i, self.calls) for i in ("uav1", "uav2", "uav3")}
@@ -52,6 +53,7 @@ class Rig:
             respawn_delay=self.respawn_delay,
             schedule_respawn=self.respawns.__setitem__,
             lines=self.lines,
+            network=self.network,
         )
 
 
@@ -127,3 +129,102 @@ def test_faults_fire_in_sim_time_order_and_skip_agents_not_started_or_unknown() 
     assert [pf.fault.agent for pf in rig.inj.pending] == ["obs9", "uav2", "uav1", "uav3"]
     assert rig.inj.step(5.0, 1.0) == ["freeze uav1", "kill uav3"]
     assert rig.inj.pending[0].fired_wall is None and rig.inj.pending[1].fired_wall is None
+
+
+@dataclass
+class FakeNetwork:
+    calls: list[str]
+
+    def split(self, sides: list[list[str]]) -> None:
+        self.calls.append(f"split {sides}")
+
+    def heal(self) -> None:
+        self.calls.append("heal")
+
+
+def split_rig(*faults: Fault) -> Rig:
+    calls: list[str] = []
+    return Rig(list(faults), calls=calls, network=FakeNetwork(calls))
+
+
+SPLIT = Fault(kind="split", t=8.0, duration=5.0, sides=[["north"], ["south", "west"]])
+
+
+def test_a_split_fires_at_its_sim_time_and_heals_after_its_wall_duration() -> None:
+    rig = split_rig(SPLIT)
+    assert rig.inj.sides is None
+    assert rig.inj.step(7.9, 100.0) == []
+    assert rig.calls == [] and rig.inj.sides is None
+    assert rig.inj.step(8.0, 100.5) == ["split north|south,west"]
+    # Announced before the network is cut.
+    assert rig.calls == ["event split north|south,west 5", "split [['north'], ['south', 'west']]"]
+    assert rig.inj.sides == [["north"], ["south", "west"]]
+    assert rig.inj.log == [
+        {"kind": "split", "sides": [["north"], ["south", "west"]], "t": 8.0, "duration": 5.0}
+    ]
+    assert rig.lines == ["t=    8.0  launcher splits the sites north|south,west for 5s"]
+    assert rig.inj.pending[0].fired_wall == 100.5
+    # Wall seconds, not sim seconds: sim time racing ahead does not heal it.
+    assert rig.inj.step(500.0, 105.4) == []
+    assert rig.inj.sides is not None
+    assert rig.inj.step(501.0, 105.5) == ["heal split"]
+    assert rig.calls[2:] == ["event heal split", "heal"]
+    assert rig.inj.sides is None
+    assert rig.inj.pending[0].healed_wall == 105.5
+    assert rig.lines[1:] == ["t=  501.0  launcher heals the split"]
+    # Once each.
+    assert rig.inj.step(900.0, 999.0) == []
+    assert len(rig.calls) == 4 and len(rig.inj.log) == 1
+    # Nothing else was touched.
+    assert rig.inj.frozen == set()
+
+
+def test_a_split_from_the_command_line_fires_its_sides_as_resolved() -> None:
+    f = parse("split", "8+5")
+    assert (f.kind, f.t, f.duration, f.agent, f.sides) == ("split", 8.0, 5.0, None, [])
+    resolved = Fault(kind="split", t=f.t, duration=f.duration, sides=[["site1"], ["site2"]])
+    rig = split_rig(resolved)
+    assert rig.inj.step(8.0, 0.0) == ["split site1|site2"]
+    assert rig.calls[1] == "split [['site1'], ['site2']]"
+
+
+def test_the_injectors_sides_are_its_own_copy() -> None:
+    rig = split_rig(SPLIT)
+    rig.inj.step(8.0, 0.0)
+    assert rig.inj.sides is not None
+    rig.inj.sides[0].append("x")
+    assert SPLIT.sides == [["north"], ["south", "west"]]
+
+
+def test_a_split_and_agent_faults_fire_in_sim_time_order() -> None:
+    rig = split_rig(
+        Fault(kind="freeze", agent="uav1", t=9.0, duration=1.0),
+        SPLIT,
+        Fault(kind="kill", agent="uav2", t=7.0),
+    )
+    assert rig.inj.step(10.0, 50.0) == ["kill uav2", "split north|south,west", "freeze uav1"]
+    assert rig.inj.step(10.0, 51.0) == ["resume uav1"]
+    assert rig.inj.step(10.0, 55.0) == ["heal split"]
+    assert [row["kind"] for row in rig.inj.log] == ["kill", "split", "freeze"]
+
+
+def test_two_splits_one_after_the_other() -> None:
+    later = Fault(kind="split", t=20.0, duration=1.0, sides=[["north", "south"], ["west"]])
+    rig = split_rig(later, SPLIT)
+    assert rig.inj.step(8.0, 0.0) == ["split north|south,west"]
+    assert rig.inj.step(9.0, 5.0) == ["heal split"]
+    assert rig.inj.step(20.0, 6.0) == ["split north,south|west"]
+    assert rig.inj.sides == [["north", "south"], ["west"]]
+    assert rig.inj.step(21.0, 7.0) == ["heal split"]
+    assert rig.inj.sides is None
+
+
+def test_a_split_is_skipped_when_there_is_no_network() -> None:
+    rig = Rig([SPLIT, Fault(kind="kill", agent="uav3", t=9.0)])
+    assert rig.inj.network is None
+    assert rig.inj.step(10.0, 100.0) == ["kill uav3"]
+    assert rig.inj.step(30.0, 200.0) == []
+    assert rig.calls == ["event kill uav3 0", "kill uav3"]
+    assert rig.inj.sides is None
+    assert [row["kind"] for row in rig.inj.log] == ["kill"]
+    assert rig.inj.pending[0].fault.kind == "split" and rig.inj.pending[0].fired_wall is None
