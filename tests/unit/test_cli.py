@@ -139,3 +139,118 @@ def test_bad_noise_flags_exit_2(
 ) -> None:
     assert main(argv) == 2
     assert fragment in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- launch over sites
+# Each of these is a usage error found before anything starts, and without root: the tests
+# run as a user who is not root (os.geteuid patched), and a launch that got as far as
+# `launcher.run` fails the test instead of running a mission.
+
+
+@pytest.fixture
+def not_root(monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
+
+    from agents import launcher
+
+    def no_launch(*args: object, **kw: object) -> None:
+        raise AssertionError("swarm launch got past its usage checks")
+
+    monkeypatch.setattr(os, "geteuid", lambda: 1000)
+    monkeypatch.setattr(launcher, "run", no_launch)
+
+
+def with_sites(tmp_path: Path, extra: str = "") -> str:
+    text = (ROOT / "launch" / "paper_3uav.toml").read_text()
+    text += '\n[[sites]]\nid = "a"\nagents = ["uav1"]\n\n[[sites]]\nid = "b"\n' + extra
+    f = tmp_path / "sited.toml"
+    f.write_text(text)
+    return str(f)
+
+
+LAUNCH_SITES_BAD = [
+    ("split-without-sites", ["--split", "8+5"], "--split: a split cuts sites apart"),
+    ("split-malformed", ["--sites", "2", "--split", "8"], "--split: expected T+D"),
+    ("split-of-no-duration", ["--sites", "2", "--split", "8+0"], "--split: expected T+D"),
+    ("link-without-sites", ["--link", "delay 5ms"], "--link: the links are between sites"),
+    ("link-unknown-word", ["--sites", "2", "--link", "rate 1mbit"], "--link: 'rate' is not"),
+    ("link-no-value", ["--sites", "2", "--link", "delay"], "--link: 'delay' needs a value"),
+    ("link-over-100", ["--sites", "3", "--link", "loss 150%"], "--link: 'loss' 150%"),
+    ("link-empty", ["--sites", "2", "--link", ""], "--link: empty link setting"),
+    ("sites-0", ["--sites", "0"], "--sites: 1 to 200 sites, not 0"),
+    ("sites-negative", ["--sites", "-3"], "--sites: 1 to 200 sites, not -3"),
+    ("sites-too-many", ["--sites", "201"], "--sites: 1 to 200 sites, not 201"),
+    # Fails as of d6319cb for a user who is not root: `_launch_options` (swarm/cli.py:276-281)
+    # asks netns.available() for any cut before `_check_sites` (line 282) can refuse a cut
+    # over sites, so the user is told "--cut needs root" for a command that root may not run.
+    ("cut-with-sites", ["--sites", "2", "--cut", "uav1@10+3"], "--cut: over sites"),
+]
+
+
+@pytest.mark.parametrize(
+    "flags,fragment", [c[1:] for c in LAUNCH_SITES_BAD], ids=[c[0] for c in LAUNCH_SITES_BAD]
+)
+@pytest.mark.usefixtures("not_root")
+def test_bad_sites_flags_exit_2_naming_the_flag(
+    flags: list[str], fragment: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["launch", PAPER_3, "--no-record", *flags]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err, err
+
+
+@pytest.mark.usefixtures("not_root")
+def test_sites_flag_with_a_scenario_that_has_sites_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["launch", with_sites(tmp_path), "--sites", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "--sites: the scenario has its own 2 [[sites]]" in err, err
+
+
+@pytest.mark.usefixtures("not_root")
+def test_a_bad_link_over_the_scenarios_sites_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["launch", with_sites(tmp_path), "--link", "loss 5"]) == 2
+    assert "--link: 'loss' needs a value" in capsys.readouterr().err
+
+
+@pytest.mark.usefixtures("not_root")
+def test_a_cut_in_a_scenario_with_sites_is_refused_like_the_flag(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Fails as of d6319cb for a user who is not root, as cut-with-sites above does.
+    f = with_sites(
+        tmp_path, '\n[[faults]]\nkind = "cut"\nagent = "uav2"\nt = 10.0\nduration = 3.0\n'
+    )
+    assert main(["launch", f]) == 2
+    err = capsys.readouterr().err
+    assert "over sites" in err, err
+
+
+@pytest.mark.usefixtures("not_root")
+def test_good_sites_flags_reach_the_root_check(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Nothing wrong with the flags: what stops a user who is not root is the root check.
+    argv = ["launch", PAPER_3, "--sites", "2", "--split", "8+5", "--link", "delay 5ms 1ms"]
+    assert main(argv) == 2
+    assert "--sites needs root" in capsys.readouterr().err
+    assert main(["launch", with_sites(tmp_path), "--split", "8+5"]) == 2
+    assert "--sites needs root" in capsys.readouterr().err
+
+
+def test_cut_with_sites_is_refused_once_cuts_could_be_made(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # As root (where --cut's own check passes), --cut over sites is still a usage error.
+    from agents import launcher, netns
+
+    def no_launch(*args: object, **kw: object) -> None:
+        raise AssertionError("swarm launch got past its usage checks")
+
+    monkeypatch.setattr(netns, "available", lambda: None)
+    monkeypatch.setattr(launcher, "run", no_launch)
+    assert main(["launch", PAPER_3, "--sites", "2", "--cut", "uav1@10+3"]) == 2
+    assert "--cut: over sites, cut the links between them with --split" in capsys.readouterr().err
