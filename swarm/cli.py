@@ -273,13 +273,13 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
             raise UsageError(f"--external: {ident!r} is not an agent of {path}")
     injected = _launch_faults(args, ids, path)
     faults = [*injected, *sc.faults]
+    _check_sites(args, sc, faults)
     if any(f.kind == "cut" for f in faults):
         from agents import netns
 
         why = netns.available()
         if why is not None:
             raise UsageError(why)
-    _check_sites(args, sc, faults)
     return LaunchOptions(
         time_scale=args.time_scale,
         out_dir=Path(args.out),
@@ -318,6 +318,8 @@ def _check_sites(args: argparse.Namespace, sc: Scenario, faults: list[Fault]) ->
             netem_args(args.link)
         except ValueError as exc:
             raise UsageError(f"--link: {exc}") from None
+    elif sc.link and not over_sites:
+        raise UsageError("link: the scenario's links are between sites; give --sites K")
     if over_sites:
         if any(f.kind == "cut" for f in faults):
             raise UsageError("--cut: over sites, cut the links between them with --split")

@@ -222,6 +222,9 @@ def _check_split(where: str, f: Fault, site_ids: set[str]) -> None:
             if ident in taken:
                 raise ScenarioError(f"{where}.sides[{j}]", f"site {ident!r} is on two sides")
             taken.add(ident)
+    if f.sides and taken != site_ids:
+        missing = ", ".join(sorted(site_ids - taken))
+        raise ScenarioError(f"{where}.sides", f"every site must be on a side: {missing} is not")
 
 
 _NETEM_WORDS = {"delay": ("time", 2), "loss": ("percent", 1), "duplicate": ("percent", 1)}

@@ -180,9 +180,7 @@ LAUNCH_SITES_BAD = [
     ("sites-0", ["--sites", "0"], "--sites: 1 to 200 sites, not 0"),
     ("sites-negative", ["--sites", "-3"], "--sites: 1 to 200 sites, not -3"),
     ("sites-too-many", ["--sites", "201"], "--sites: 1 to 200 sites, not 201"),
-    # Fails as of d6319cb for a user who is not root: `_launch_options` (swarm/cli.py:276-281)
-    # asks netns.available() for any cut before `_check_sites` (line 282) can refuse a cut
-    # over sites, so the user is told "--cut needs root" for a command that root may not run.
+    # Refused as a usage error before any check for root: root could not run it either.
     ("cut-with-sites", ["--sites", "2", "--cut", "uav1@10+3"], "--cut: over sites"),
 ]
 
@@ -220,7 +218,6 @@ def test_a_bad_link_over_the_scenarios_sites_exits_2(
 def test_a_cut_in_a_scenario_with_sites_is_refused_like_the_flag(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # Fails as of d6319cb for a user who is not root, as cut-with-sites above does.
     f = with_sites(
         tmp_path, '\n[[faults]]\nkind = "cut"\nagent = "uav2"\nt = 10.0\nduration = 3.0\n'
     )
@@ -254,3 +251,14 @@ def test_cut_with_sites_is_refused_once_cuts_could_be_made(
     monkeypatch.setattr(launcher, "run", no_launch)
     assert main(["launch", PAPER_3, "--sites", "2", "--cut", "uav1@10+3"]) == 2
     assert "--cut: over sites, cut the links between them with --split" in capsys.readouterr().err
+
+
+@pytest.mark.usefixtures("not_root")
+def test_a_scenario_link_without_sites_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = 'link = "delay 5ms"\n' + (ROOT / "launch" / "paper_3uav.toml").read_text()
+    f = tmp_path / "linked.toml"
+    f.write_text(text)
+    assert main(["launch", str(f)]) == 2
+    assert "link: the scenario's links are between sites" in capsys.readouterr().err

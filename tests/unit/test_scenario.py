@@ -712,6 +712,12 @@ SITE_BAD = [
         "faults[1].sides[1]",
         "two sides",
     ),
+    (
+        "split-leaving-a-site-on-no-side",
+        with_sites(split(sides=[["north"], ["south"]])),
+        "faults[1].sides",
+        "west is not",
+    ),
     ("split-of-zero-duration", with_sites(split(duration=0.0)), "faults[1].duration", "> 0"),
     ("split-without-duration", with_sites(split(duration=None)), "faults[1].duration", "> 0"),
     (
