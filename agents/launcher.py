@@ -550,6 +550,11 @@ class Mission:
     def _watch(self) -> bool:
         """Note deaths; True if one ends the mission (any agent but the noise and recorder)."""
         t = self.tracker.t
+        if self.sites is not None and not self.sites.alive():
+            self.code = 1
+            self.end_reason = "agent_died"
+            self.reason_line = f"the sites' radio died (see {self.sites.log_path})"
+            return True
         respawning, died = self.sup.watch(time.time())
         for p in respawning:
             delay = self.sup.respawn_delay[p.ident]

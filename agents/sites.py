@@ -83,6 +83,9 @@ class Sites:
         self.stop()
         raise SitesError(f"the sites' radio did not start (see {self.log_path})")
 
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
     def wrap(self, k: int, cmd: list[str]) -> list[str]:
         return self.names.wrap(k, cmd)
 

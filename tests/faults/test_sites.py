@@ -246,3 +246,21 @@ def radios(namespaces: list[str]) -> list[int]:
         if b"agents.radio" in cmd and any(t.encode() in cmd for t in tags):
             out.append(int(proc.name))
     return out
+
+
+def test_the_radio_dying_ends_the_mission_and_leaves_nothing(tmp_path: Path, scenario_copy) -> None:  # type: ignore[no-untyped-def]
+    """SIGKILL the radio: no site can reach another any more, so the launcher ends the
+    mission with exit 1 naming the radio, and removes the sites itself."""
+    path = scenario_copy("paper_5uav.toml", ends_at(300.0), stem="radio_dies")
+    with Live(path, tmp_path, "sites_radio", "--sites", "2") as live:
+        names = list(sites_line(live).values())
+        live.wait_line("alerts:")
+        (radio,) = radios(names)
+        os.kill(radio, signal.SIGKILL)
+        rc = live.proc.wait(timeout=60)
+        live.reader.join(timeout=10)
+    out = "\n".join(live.lines)
+    assert rc == 1, out
+    assert "the sites' radio died" in out, out
+    assert not leftovers(names), leftovers(names)
+    assert not agent_pids(live.mission), agent_pids(live.mission)
