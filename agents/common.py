@@ -290,16 +290,18 @@ def parent_gone(parent: int) -> bool:
 
 
 def orphan_done(parent: int, clock: Clock, linger_s: float = 0.0) -> bool:
-    """Whether an agent whose launcher is gone should stop now.
+    """Whether an agent whose launcher is gone, or that no launcher started, should stop now.
 
-    Before the mission starts there is nothing to finish: stop. Once it runs,
-    carry on to its end (the Start's `t_end`), plus `linger_s` wall seconds for
-    routers and the recorder, so losing the launcher loses nothing.
+    Before the mission starts there is nothing to finish: an orphan stops, while an agent
+    started by hand (no `--parent`, say on another host) waits for the Start. Once it
+    runs, either carries on to the mission's end (the Start's `t_end`), plus `linger_s`
+    wall seconds for routers and the recorder, so losing the launcher loses nothing and
+    a hand-started agent stops on its own when the mission is over.
     """
-    if not parent_gone(parent):
+    if parent > 0 and not parent_gone(parent):
         return False
     if clock.epoch is None:
-        return True
+        return parent > 0
     return clock.now() >= clock.t_end + linger_s * clock.time_scale
 
 
