@@ -77,6 +77,8 @@ class LaunchOptions:
     faults: tuple[Fault, ...] = ()
     record: bool = True
     secure: bool = False
+    # With `secure`: the CA and certificates made beforehand (`swarm pki`), not a new set.
+    pki: Path | None = None
     noise_rate: float | None = None
     noise_seed: int | None = None
     # Run over this many sites (None: the scenario's [[sites]], if any).
@@ -218,6 +220,8 @@ class Mission:
         self.log_dir = opts.out_dir / "logs" / f"{self.name}-{stamp}"
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.tls_dir = opts.out_dir / "pki" / f"{self.name}-{stamp}" if opts.secure else None
+        if opts.secure and opts.pki is not None:
+            self.tls_dir = opts.pki
         self.recording = opts.out_dir / f"{self.name}-{stamp}.mcap" if opts.record else None
         self.site_ids = site_ids(scenario, opts)
         self.link = scenario.link if opts.link is None else opts.link
@@ -334,9 +338,9 @@ class Mission:
         """Set up, run until the mission ends, stop everything, summarise."""
         for net in self.nets.values():
             net.make()
-        files = self._pki()
         self.wall0 = time.monotonic()
         try:
+            files = self._pki()
             self._start_sites()
             self._tls = secure.tls_settings(files[secure.LAUNCHER]) if files else None
             self._start_routers()
@@ -398,6 +402,14 @@ class Mission:
             names = self.site_names
             hosts += (*(names.ip(k) for k in range(names.count)), names.ip(None))
         ids = [*self._ids(), secure.LAUNCHER]
+        if self.opts.pki is not None:
+            # Made beforehand for every host (`swarm pki`); they name the hosts given there.
+            try:
+                files = secure.load_pki(self.tls_dir, ids)
+            except FileNotFoundError as exc:
+                raise LaunchError(str(exc)) from None
+            print(f"secure: mutual TLS, the certificates in {self.tls_dir}", file=self.out)
+            return files
         files = secure.make_pki(self.tls_dir, self.name, ids, hosts)
         print(
             f"secure: mutual TLS, a new CA and {len(ids)} certificates in {self.tls_dir}",

@@ -155,6 +155,20 @@ def make_pki(
     return {ident: make_cert(folder, ident, ca_cert, ca_key, hosts) for ident in idents}
 
 
+def mission_ids(scenario: Scenario) -> list[str]:
+    """Every id that may hold a certificate of a mission: the routers the ACL lets route,
+    every agent of the scenario, the recorder and the launcher (what `swarm pki` signs)."""
+    roster = [u.id for u in scenario.uavs] + [v.id for v in scenario.survivors]
+    roster += [o.id for o in scenario.observers]
+    return [*router_ids(MAX_ROUTERS), *roster, "recorder", LAUNCHER]
+
+
+def load_pki(folder: Path, idents: list[str]) -> dict[str, TlsFiles]:
+    """The certificates of `idents` in a folder made beforehand (FileNotFoundError names
+    the first one missing)."""
+    return {ident: TlsFiles.in_dir(folder, ident) for ident in idents}
+
+
 def own_keys(scenario: Scenario, keys: Keys) -> dict[str, list[str]]:
     """Per certificate CN, the keys its holder may put on (and reply or hold a token on)."""
     p = keys.prefix

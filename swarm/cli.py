@@ -120,6 +120,33 @@ def _check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pki(args: argparse.Namespace) -> int:
+    """`swarm pki`: a CA and one certificate per id of a mission, naming the given hosts."""
+    import ipaddress
+
+    from agents import secure
+
+    sc = load_scenario(args.scenario)
+    hosts = ["127.0.0.1"]
+    for h in args.host:
+        try:
+            ip = str(ipaddress.ip_address(h))
+        except ValueError:
+            raise UsageError(f"--host: {h!r} is not an IP address") from None
+        if ip not in hosts:
+            hosts.append(ip)
+    out = Path(args.out)
+    if (out / "ca.pem").exists():
+        raise UsageError(f"--out: {out} holds a CA already (a new one would void what it signed)")
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {out} is not a folder")
+    ids = secure.mission_ids(sc)
+    secure.make_pki(out, args.mission or sc.mission or out.name, ids, tuple(hosts))
+    print(f"wrote a CA and {len(ids)} certificates ({', '.join(ids)}) to {out}")
+    print(f"they name the hosts {', '.join(hosts)}; give each agent --tls {out}")
+    return 0
+
+
 def _agent(args: argparse.Namespace) -> int:
     from agents.common import AgentContext
     from agents.node import install_stop_handlers
@@ -134,6 +161,8 @@ def _agent(args: argparse.Namespace) -> int:
         raise UsageError(f"--listen: agent {args.kind} is a Zenoh client; only a router listens")
     if args.kind == "router" and not (args.listen or args.connect):
         raise UsageError("agent router needs --listen or --connect")
+    if args.tls is not None:
+        _check_tls(args.tls, args.kind, args.id)
     stop = install_stop_handlers()
     ctx = AgentContext.from_args(args)
     if args.kind == "router":
@@ -164,6 +193,22 @@ def _agent(args: argparse.Namespace) -> int:
     else:
         from agents import observer as agent  # type: ignore[no-redef]
     return agent.main(ctx, stop)
+
+
+def _check_tls(folder: Path, kind: str, ident: str) -> None:
+    """--tls DIR holds this agent's certificate; a router's CN is one the ACL lets route."""
+    from agents import secure
+    from agents.topology import router_ids
+
+    if kind == "router" and ident not in router_ids(secure.MAX_ROUTERS):
+        raise UsageError(
+            f"--id: with --tls a router is router1 to router{secure.MAX_ROUTERS} "
+            f"(the names the routers' ACL lets forward), not {ident!r}"
+        )
+    try:
+        secure.TlsFiles.in_dir(folder, ident)
+    except FileNotFoundError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _noise(args: argparse.Namespace) -> int:
@@ -280,6 +325,8 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
         if why is not None:
             raise UsageError(why)
     _check_sites(args, sc, faults)
+    if args.pki is not None:
+        _check_pki(args, sc, faults)
     return LaunchOptions(
         time_scale=args.time_scale,
         out_dir=Path(args.out),
@@ -290,12 +337,29 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
         external=tuple(args.external),
         faults=tuple(injected),
         record=not args.no_record,
-        secure=args.secure,
+        secure=args.secure or args.pki is not None,
+        pki=Path(args.pki) if args.pki is not None else None,
         noise_rate=args.noise,
         noise_seed=args.noise_seed,
         sites=args.sites,
         link=args.link,
     )
+
+
+def _check_pki(args: argparse.Namespace, sc: Scenario, faults: list[Fault]) -> None:
+    """--pki DIR holds a certificate for everyone the launcher starts, and nothing needs
+    an address `swarm pki` could not have named."""
+    from agents import secure
+    from agents.topology import ROUTERS, roster, router_ids
+
+    if any(f.kind == "cut" for f in faults) or args.sites is not None or sc.sites:
+        raise UsageError("--pki: its certificates name only its hosts; --cut and sites: --secure")
+    ids = [ident for _, ident in roster(sc) if ident not in set(args.external)]
+    ids = [*router_ids(ROUTERS), *ids, *([] if args.no_record else ["recorder"])]
+    try:
+        secure.load_pki(Path(args.pki), [*ids, secure.LAUNCHER])
+    except FileNotFoundError as exc:
+        raise UsageError(f"--pki: {exc} (make it with swarm pki)") from None
 
 
 def _check_sites(args: argparse.Namespace, sc: Scenario, faults: list[Fault]) -> None:
@@ -407,6 +471,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_inspect(sub)
     _add_report(sub)
     _add_check(sub)
+    _add_pki(sub)
     return ap
 
 
@@ -506,6 +571,12 @@ def _add_launch(sub: Subparsers) -> None:
         action="store_true",
         help="mutual TLS on every link with a new per-mission CA, and a per-agent ACL",
     )
+    la.add_argument(
+        "--pki",
+        default=None,
+        metavar="DIR",
+        help="--secure with the CA and certificates in DIR (from swarm pki), not a new set",
+    )
     la.add_argument("--no-record", action="store_true", help="do not start the recorder")
     la.add_argument("--no-report", action="store_true", help="do not draw figures at the end")
     la.set_defaults(func=_launch)
@@ -567,6 +638,24 @@ def _add_check(sub: Subparsers) -> None:
     c = sub.add_parser("check", help="validate a scenario file")
     c.add_argument("scenario")
     c.set_defaults(func=_check)
+
+
+def _add_pki(sub: Subparsers) -> None:
+    """The parser of `swarm pki`."""
+    pk = sub.add_parser(
+        "pki", help="a CA and every agent's certificate, for a --secure mission over hosts"
+    )
+    pk.add_argument("--scenario", required=True, help="the mission's scenario")
+    pk.add_argument("--out", required=True, metavar="DIR", help="new folder to write to")
+    pk.add_argument(
+        "--host",
+        action="append",
+        default=[],
+        metavar="IP",
+        help="an address the agents will be dialled on (one per host; 127.0.0.1 always)",
+    )
+    pk.add_argument("--mission", help="mission id, for the CA's name (default: the scenario's)")
+    pk.set_defaults(func=_pki)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
