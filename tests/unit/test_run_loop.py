@@ -4,6 +4,7 @@ spins, on the real clock (timings are generous: the machine may be busy)."""
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 
@@ -11,6 +12,7 @@ import pytest
 
 from agents import common
 from agents.common import Clock, run_loop
+from schemas.messages import Start
 
 
 def ticks(
@@ -64,3 +66,17 @@ def test_a_stop_ends_the_sleep_at_once() -> None:
         t0 = time.monotonic()
         run_loop(stop, Clock(time.time(), 1.0), None, 0, lambda t: math.inf, wake)
         assert time.monotonic() - t0 < 0.5
+
+
+def test_a_hand_started_agent_waits_for_the_start_and_stops_at_the_mission_end() -> None:
+    """No --parent (started by hand, say on another host): no Start yet means wait, not
+    stop; after it, run to the Start's t_end (plus the linger of routers and recorder)."""
+    clock = Clock(None, 10.0)
+    assert not common.orphan_done(0, clock)
+    clock.on_start(Start(t=0.0, epoch=time.time() - 2.0, time_scale=10.0, t_end=30.0))
+    assert not common.orphan_done(0, clock)  # t = 20 of 30
+    clock.t_end = 15.0
+    assert common.orphan_done(0, clock)
+    assert not common.orphan_done(0, clock, linger_s=1.0)  # routers: until t = 25
+    # With a launcher that is still there, never.
+    assert not common.orphan_done(os.getppid(), clock)
