@@ -350,7 +350,8 @@ class Mission:
             self._loop()
             self._take_rest()
             uavs = {u.id for u in self.sc.uavs}
-            self.alive_at_end = {p.ident for p in self.sup.procs if p.alive()} & uavs
+            here = {p.ident for p in self.sup.procs if p.alive()}
+            self.alive_at_end = (here | self._outside_up()) & uavs
         except (LaunchError, SitesError) as exc:
             self.code = 1
             self.end_reason = "setup_failed"
@@ -554,8 +555,14 @@ class Mission:
         return [{u for u in up if layout.of[u] in {index[s] for s in side}} for side in sides]
 
     def _up(self) -> set[str]:
-        """UAVs that are running and not frozen, cut, killed or waiting to respawn."""
-        return self.sup.running(u.id for u in self.sc.uavs) - self.injector.frozen
+        """UAVs that are running and not frozen, cut, killed or waiting to respawn, and the
+        external ones (started elsewhere) whose token is up."""
+        here = self.sup.running(u.id for u in self.sc.uavs)
+        return (here | self._outside_up()) - self.injector.frozen
+
+    def _outside_up(self) -> set[str]:
+        """External UAVs whose liveliness token we hold: we have no process to watch."""
+        return {u.id for u in self.sc.uavs if u.id in self.opts.external} & set(self.tokens)
 
     def _watch(self) -> bool:
         """Note deaths; True if one ends the mission (any agent but the noise and recorder)."""
