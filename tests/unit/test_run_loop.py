@@ -71,12 +71,12 @@ def test_a_stop_ends_the_sleep_at_once() -> None:
 def test_a_hand_started_agent_waits_for_the_start_and_stops_at_the_mission_end() -> None:
     """No --parent (started by hand, say on another host): no Start yet means wait, not
     stop; after it, run to the Start's t_end (plus the linger of routers and recorder)."""
-    clock = Clock(None, 10.0)
+    clock = Clock(None, 1.0)
     assert not common.orphan_done(0, clock)
-    clock.on_start(Start(t=0.0, epoch=time.time() - 2.0, time_scale=10.0, t_end=30.0))
-    assert not common.orphan_done(0, clock)  # t = 20 of 30
-    clock.t_end = 15.0
+    clock.on_start(Start(t=0.0, epoch=time.time() - 2.0, time_scale=1.0, t_end=60.0))
+    assert not common.orphan_done(0, clock)  # t = 2 of 60
+    clock.t_end = 1.0
     assert common.orphan_done(0, clock)
-    assert not common.orphan_done(0, clock, linger_s=1.0)  # routers: until t = 25
+    assert not common.orphan_done(0, clock, linger_s=30.0)  # routers: until t = 31
     # With a launcher that is still there, never.
     assert not common.orphan_done(os.getppid(), clock)
