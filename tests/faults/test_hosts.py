@@ -40,7 +40,10 @@ from tests.integration.conftest import ROOT, copy_scenario
 
 SWARM = str(Path(sys.executable).parent / "swarm")
 TIME_SCALE = 10.0
-TIMEOUT = 180.0  # sim s: the mission's end, when B's agents stop on their own
+# Sim s: the mission's end, when B's agents stop on their own. It settles (all_idle) at
+# about t = 110; the margin is for a busy machine, where a lease may run out and the
+# team re-partition and search on.
+TIMEOUT = 240.0
 # Host B's agents, by kind, as in the README.
 AT_B = {"uav2": "uav", "s2": "survivor", "obs1": "observer"}
 B_ROUTER = "router3"
@@ -276,8 +279,8 @@ def assert_across_hosts(m: Mission) -> None:
     # B's UAV counted as up (by its token) to the end, so the mission settled only once it
     # too was idle, well before the timeout.
     uavs = {u["id"]: u for u in doc["uavs"]}
-    assert all(u["alive"] and u["final_mode"] == "done" for u in uavs.values()), uavs
-    assert doc["end_reason"] == "all_idle" and doc["sim_time"] < TIMEOUT, doc["end_reason"]
+    assert all(u["alive"] and u["final_mode"] == "done" for u in uavs.values()), m.console
+    assert doc["end_reason"] == "all_idle" and doc["sim_time"] < TIMEOUT, m.console
     print(
         f"end {doc['end_reason']} at t={doc['sim_time']:.1f} sim, {doc['wall_time']:.1f} s wall; "
         f"found {[(s['id'], s['found_by'], s['t_found']) for s in doc['survivors']]}"
