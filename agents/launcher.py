@@ -77,6 +77,8 @@ class LaunchOptions:
     faults: tuple[Fault, ...] = ()
     record: bool = True
     secure: bool = False
+    # With `secure`: the CA and certificates made beforehand (`swarm pki`), not a new set.
+    pki: Path | None = None
     noise_rate: float | None = None
     noise_seed: int | None = None
     # Run over this many sites (None: the scenario's [[sites]], if any).
@@ -218,6 +220,8 @@ class Mission:
         self.log_dir = opts.out_dir / "logs" / f"{self.name}-{stamp}"
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.tls_dir = opts.out_dir / "pki" / f"{self.name}-{stamp}" if opts.secure else None
+        if opts.secure and opts.pki is not None:
+            self.tls_dir = opts.pki
         self.recording = opts.out_dir / f"{self.name}-{stamp}.mcap" if opts.record else None
         self.site_ids = site_ids(scenario, opts)
         self.link = scenario.link if opts.link is None else opts.link
@@ -334,9 +338,9 @@ class Mission:
         """Set up, run until the mission ends, stop everything, summarise."""
         for net in self.nets.values():
             net.make()
-        files = self._pki()
         self.wall0 = time.monotonic()
         try:
+            files = self._pki()
             self._start_sites()
             self._tls = secure.tls_settings(files[secure.LAUNCHER]) if files else None
             self._start_routers()
@@ -346,7 +350,8 @@ class Mission:
             self._loop()
             self._take_rest()
             uavs = {u.id for u in self.sc.uavs}
-            self.alive_at_end = {p.ident for p in self.sup.procs if p.alive()} & uavs
+            here = {p.ident for p in self.sup.procs if p.alive()}
+            self.alive_at_end = (here | self._outside_up()) & uavs
         except (LaunchError, SitesError) as exc:
             self.code = 1
             self.end_reason = "setup_failed"
@@ -400,6 +405,14 @@ class Mission:
             names = self.site_names
             hosts += (*(names.ip(k) for k in range(names.count)), names.ip(None))
         ids = [*self._ids(), secure.LAUNCHER]
+        if self.opts.pki is not None:
+            # Made beforehand for every host (`swarm pki`); they name the hosts given there.
+            try:
+                files = secure.load_pki(self.tls_dir, ids)
+            except FileNotFoundError as exc:
+                raise LaunchError(str(exc)) from None
+            print(f"secure: mutual TLS, the certificates in {self.tls_dir}", file=self.out)
+            return files
         files = secure.make_pki(self.tls_dir, self.name, ids, hosts)
         print(
             f"secure: mutual TLS, a new CA and {len(ids)} certificates in {self.tls_dir}",
@@ -544,8 +557,14 @@ class Mission:
         return [{u for u in up if layout.of[u] in {index[s] for s in side}} for side in sides]
 
     def _up(self) -> set[str]:
-        """UAVs that are running and not frozen, cut, killed or waiting to respawn."""
-        return self.sup.running(u.id for u in self.sc.uavs) - self.injector.frozen
+        """UAVs that are running and not frozen, cut, killed or waiting to respawn, and the
+        external ones (started elsewhere) whose token is up."""
+        here = self.sup.running(u.id for u in self.sc.uavs)
+        return (here | self._outside_up()) - self.injector.frozen
+
+    def _outside_up(self) -> set[str]:
+        """External UAVs whose liveliness token we hold: we have no process to watch."""
+        return {u.id for u in self.sc.uavs if u.id in self.opts.external} & set(self.tokens)
 
     def _watch(self) -> bool:
         """Note deaths; True if one ends the mission (any agent but the noise and recorder)."""
