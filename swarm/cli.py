@@ -316,7 +316,8 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
     for ident in args.external:
         if ident not in ids:
             raise UsageError(f"--external: {ident!r} is not an agent of {path}")
-    injected = _launch_faults(args, ids, path)
+    sites = args.sites if args.sites is not None else len(sc.sites)
+    injected = _launch_faults(args, ids | {"recorder", *_routers(sites)}, path)
     faults = [*injected, *sc.faults]
     _check_sites(args, sc, faults)
     if any(f.kind == "cut" for f in faults):
@@ -387,15 +388,30 @@ def _check_sites(args: argparse.Namespace, sc: Scenario, faults: list[Fault]) ->
     if over_sites:
         if any(f.kind == "cut" for f in faults):
             raise UsageError("--cut: over sites, cut the links between them with --split")
+        from agents import secure
+
+        count = args.sites if args.sites is not None else len(sc.sites)
+        if args.secure and count > secure.MAX_ROUTERS:
+            raise UsageError(
+                f"--secure: the access control knows {secure.MAX_ROUTERS} routers, one per "
+                f"site; {count} sites are too many"
+            )
         why = radio.available()
         if why is not None:
             raise UsageError(why)
 
 
-def _launch_faults(args: argparse.Namespace, ids: set[str], path: Path) -> list[Fault]:
-    """The --kill, --freeze and --cut flags as Faults on agents of the scenario."""
-    from agents import faults as fault_args
+def _routers(sites: int) -> list[str]:
+    """The ids of the routers `swarm launch` starts: one per site, else two."""
     from agents.topology import ROUTERS, router_ids
+
+    return router_ids(sites or ROUTERS)
+
+
+def _launch_faults(args: argparse.Namespace, ids: set[str], path: Path) -> list[Fault]:
+    """The --split, --kill, --freeze and --cut flags as Faults on `ids` (the scenario's
+    agents, the recorder and the routers)."""
+    from agents import faults as fault_args
 
     injected = []
     for text in args.split:
@@ -409,7 +425,7 @@ def _launch_faults(args: argparse.Namespace, ids: set[str], path: Path) -> list[
                 f = fault_args.parse(kind, text)
             except fault_args.FaultSyntaxError as exc:
                 raise UsageError(str(exc)) from None
-            if f.agent not in ids and f.agent not in ("recorder", *router_ids(ROUTERS)):
+            if f.agent not in ids:
                 raise UsageError(f"--{kind}: {f.agent!r} is not an agent of {path}")
             injected.append(f)
     return injected

@@ -262,3 +262,20 @@ def test_a_scenario_link_without_sites_is_refused(
     f.write_text(text)
     assert main(["launch", str(f)]) == 2
     assert "link: the scenario's links are between sites" in capsys.readouterr().err
+
+
+@pytest.mark.usefixtures("not_root")
+def test_each_site_has_a_router_that_can_be_killed(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["launch", PAPER_3, "--kill", "router3@5"]) == 2
+    assert "--kill: 'router3' is not an agent" in capsys.readouterr().err
+    # Over three sites there is a router3: the flags are fine, root is what is missing.
+    assert main(["launch", PAPER_3, "--sites", "3", "--kill", "router3@5"]) == 2
+    assert "--sites needs root" in capsys.readouterr().err
+
+
+@pytest.mark.usefixtures("not_root")
+def test_secure_over_more_sites_than_the_acl_knows_is_refused(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["launch", PAPER_3, "--sites", "9", "--secure"]) == 2
+    assert "--secure: the access control knows 8 routers" in capsys.readouterr().err
