@@ -350,7 +350,7 @@ def run_loop(
     wake: threading.Event | None = None,
 ) -> None:
     """Call `tick(t_sim)` from the epoch until stopped (or orphaned), only when there is
-    something to do.
+    something to do, and never after the mission's end (the Start's `t_end`).
 
     `tick` returns the sim time at which it must run next (inf: only when woken). The
     loop sleeps until then, until `wake` is set (a message to handle: at once), or at
@@ -364,6 +364,11 @@ def run_loop(
     if wait > 0:
         stop.wait(wait)
     while not stop.is_set() and not orphan_done(parent, clock):
+        if clock.now() >= clock.t_end:
+            # The mission is over (its timeout, or the launcher said it settled): nothing is
+            # left to do or say, and judging peers that are being stopped would be wrong.
+            stop.wait(MAX_SLEEP_S)
+            continue
         started = time.monotonic()
         if wake is not None:
             wake.clear()  # before the tick: whatever arrives from now on wakes the next one

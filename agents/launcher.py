@@ -507,6 +507,11 @@ class Mission:
                 last_start = now
                 self.node.publish(self.keys.start, codec.encode(start))
             if self._tick(epoch):
+                # Say the mission is over: every agent stops acting at once (a UAV must not
+                # judge the peers we are about to stop), and those started by hand elsewhere
+                # stop on their own.
+                end = msgspec.structs.replace(start, t_end=self.tracker.t)
+                self.node.publish(self.keys.start, codec.encode(end))
                 return
             time.sleep(TICK_S)
         self.end_reason = "interrupted"

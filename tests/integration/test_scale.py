@@ -35,10 +35,7 @@ def test_20_uavs_20_survivors_30_observers_without_a_false_loss(tmp_path: Path) 
     with Path(doc["recording"]).open("rb") as f:
         rec = fmt.read(f)
     events = [r.message for r in rec.records if isinstance(r.message, Event)]
-    # Once the mission is over the launcher stops every agent at once, and a UAV still
-    # running may see a stopped peer's token go: what counts is the mission, up to its end.
-    end = doc["sim_time"]
-    lost = [e for e in events if e.kind == "membership" and "lost=" in e.detail and e.t < end]
+    lost = [e for e in events if e.kind == "membership" and "lost=" in e.detail]
     versions = {r.message.version for r in rec.records if isinstance(r.message, Partition)}
     rows = outcome(rec).survivors()
     alerted = [s for s in rows if s.alerted]

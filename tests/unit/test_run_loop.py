@@ -80,3 +80,22 @@ def test_a_hand_started_agent_waits_for_the_start_and_stops_at_the_mission_end()
     assert not common.orphan_done(0, clock, linger_s=30.0)  # routers: until t = 31
     # With a launcher that is still there, never.
     assert not common.orphan_done(os.getppid(), clock)
+
+
+def test_no_tick_once_the_mission_is_over(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The launcher's last Start moves `t_end` to the end: the loop stops acting at once
+    (but goes on until stopped), so nobody judges peers that are being stopped."""
+    monkeypatch.setattr(common, "MAX_SLEEP_S", 0.05)
+    stop = threading.Event()
+    clock = Clock(time.time(), 1.0)
+    calls: list[float] = []
+
+    def tick(t: float) -> float:
+        calls.append(t)
+        if len(calls) == 3:
+            clock.on_start(Start(t=0.0, epoch=clock.epoch or 0.0, time_scale=1.0, t_end=t))
+            threading.Timer(0.5, stop.set).start()
+        return t + 0.01
+
+    run_loop(stop, clock, None, 0, tick)
+    assert len(calls) == 3, calls
