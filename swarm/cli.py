@@ -525,7 +525,9 @@ def _add_launch(sub: Subparsers) -> None:
     la.add_argument("--timeout", type=float, default=None, help="sim seconds (default: scenario)")
     la.add_argument("--summary", help="also write the summary as JSON here")
     la.add_argument("--mission", help="mission id (default: the scenario's)")
-    la.add_argument("--listen", action="append", default=[], help="launcher's Zenoh locator")
+    la.add_argument(
+        "--listen", action="append", default=[], help="one more listener for the first router"
+    )
     la.add_argument(
         "--connect",
         action="append",
