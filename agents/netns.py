@@ -17,13 +17,14 @@ class NetnsError(RuntimeError):
     """An `ip` command failed."""
 
 
-def _ip(*args: str) -> None:
+def ip(*args: str) -> None:
+    """Run `ip ARGS`; NetnsError with its message if it fails."""
     proc = subprocess.run(["ip", *args], capture_output=True, text=True)
     if proc.returncode != 0:
         raise NetnsError(f"ip {' '.join(args)}: {proc.stderr.strip()}")
 
 
-def _networks_in_use() -> set[ipaddress.IPv4Network]:
+def networks_in_use() -> set[ipaddress.IPv4Network]:
     """The IPv4 networks of this namespace's interfaces (`ip -o -4 addr show`)."""
     proc = subprocess.run(["ip", "-o", "-4", "addr", "show"], capture_output=True, text=True)
     out = set()
@@ -65,7 +66,7 @@ class CutNet:
         never links again, in silence.
         """
         tag = f"{os.getpid() % 100000}{k}"
-        used = _networks_in_use()
+        used = networks_in_use()
         first = ((os.getpid() % 4000) * 16 + k * 4) % 65536
         # Steps of 256 keep the k-th namespace's candidates apart from the other k's.
         for step in range(256):
@@ -81,17 +82,17 @@ class CutNet:
         net = self
         tag = net.name.removeprefix("sar")
         mine = ipaddress.IPv4Network(f"{net.root_ip}/30", strict=False)
-        if mine in _networks_in_use():
+        if mine in networks_in_use():
             raise NetnsError(f"{mine} is in use here already: another launch took it")
-        _ip("netns", "add", net.name)
+        ip("netns", "add", net.name)
         try:
-            _ip("link", "add", net.veth, "type", "veth", "peer", "name", f"vn{tag}")
-            _ip("link", "set", f"vn{tag}", "netns", net.name)
-            _ip("addr", "add", f"{net.root_ip}/30", "dev", net.veth)
-            _ip("link", "set", net.veth, "up")
-            _ip("-n", net.name, "addr", "add", f"{net.ns_ip}/30", "dev", f"vn{tag}")
-            _ip("-n", net.name, "link", "set", f"vn{tag}", "up")
-            _ip("-n", net.name, "link", "set", "lo", "up")
+            ip("link", "add", net.veth, "type", "veth", "peer", "name", f"vn{tag}")
+            ip("link", "set", f"vn{tag}", "netns", net.name)
+            ip("addr", "add", f"{net.root_ip}/30", "dev", net.veth)
+            ip("link", "set", net.veth, "up")
+            ip("-n", net.name, "addr", "add", f"{net.ns_ip}/30", "dev", f"vn{tag}")
+            ip("-n", net.name, "link", "set", f"vn{tag}", "up")
+            ip("-n", net.name, "link", "set", "lo", "up")
         except NetnsError:
             net.delete()
             raise
@@ -103,7 +104,7 @@ class CutNet:
 
     def plug(self, up: bool) -> None:
         """Unplug (False) or plug back (True) the namespace's link."""
-        _ip("link", "set", self.veth, "up" if up else "down")
+        ip("link", "set", self.veth, "up" if up else "down")
 
     def delete(self) -> None:
         """Remove the namespace; its end of the veth pair goes with it."""

@@ -42,6 +42,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import IO
 
+from agents.netns import NetnsError, ip, networks_in_use
 from swarm.scenario import netem_args
 
 TUNSETIFF = 0x400454CA
@@ -68,7 +69,7 @@ def available() -> str | None:
     return None
 
 
-class RadioError(RuntimeError):
+class RadioError(NetnsError):
     """The radio could not be set up (an `ip` command or a TUN failed)."""
 
 
@@ -223,7 +224,7 @@ class SiteNames:
             raise ValueError(f"a mission has 1 to {MAX_SITES} sites, not {count}")
         pid = os.getpid() if pid is None else pid
         used_ns = _namespaces()
-        used_nets = _networks_in_use()
+        used_nets = networks_in_use()
         tag = pid % 100000
         while any(n.startswith(f"sar{tag}s") for n in used_ns):
             tag = (tag + 1) % 100000
@@ -257,23 +258,6 @@ def _namespaces() -> set[str]:
     return {line.split()[0] for line in proc.stdout.splitlines() if line.strip()}
 
 
-def _networks_in_use() -> set[ipaddress.IPv4Network]:
-    """The IPv4 networks of this namespace's interfaces (`ip -o -4 addr show`)."""
-    proc = subprocess.run(["ip", "-o", "-4", "addr", "show"], capture_output=True, text=True)
-    out = set()
-    for line in proc.stdout.splitlines():
-        words = line.split()
-        if "inet" in words:
-            out.add(ipaddress.IPv4Interface(words[words.index("inet") + 1]).network)
-    return out
-
-
-def _ip(*args: str) -> None:
-    proc = subprocess.run(["ip", *args], capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RadioError(f"ip {' '.join(args)}: {proc.stderr.strip()}")
-
-
 def _open_tun(name: str) -> int:
     fd = os.open("/dev/net/tun", os.O_RDWR | os.O_NONBLOCK)
     try:
@@ -291,16 +275,16 @@ def build(names: SiteNames) -> list[int]:
     try:
         for k in range(names.count):
             ns, tun = names.ns(k), names.tun(k)
-            _ip("netns", "add", ns)
+            ip("netns", "add", ns)
             fds.append(_open_tun(tun))
-            _ip("link", "set", tun, "netns", ns)
-            _ip("-n", ns, "addr", "add", f"{names.ip(k)}/24", "dev", tun)
-            _ip("-n", ns, "link", "set", tun, "up")
-            _ip("-n", ns, "link", "set", "lo", "up")
+            ip("link", "set", tun, "netns", ns)
+            ip("-n", ns, "addr", "add", f"{names.ip(k)}/24", "dev", tun)
+            ip("-n", ns, "link", "set", tun, "up")
+            ip("-n", ns, "link", "set", "lo", "up")
         fds.append(_open_tun(names.tun(None)))
-        _ip("addr", "add", f"{names.ip(None)}/24", "dev", names.tun(None))
-        _ip("link", "set", names.tun(None), "up")
-    except (RadioError, OSError) as exc:
+        ip("addr", "add", f"{names.ip(None)}/24", "dev", names.tun(None))
+        ip("link", "set", names.tun(None), "up")
+    except (NetnsError, OSError) as exc:
         for fd in fds:
             os.close(fd)
         remove(names)

@@ -294,7 +294,7 @@ def _launch(args: argparse.Namespace) -> int:
         result = launcher.run(sc, path, opts, stop=stop)
     except NetnsError as exc:
         print(
-            f"swarm launch: error: cannot make the network namespace for --cut: {exc}",
+            f"swarm launch: error: cannot make the network namespaces (--cut, sites): {exc}",
             file=sys.stderr,
         )
         return 1
