@@ -229,9 +229,8 @@ class Mission:
         if any(f.kind == "split" for f in faults) and not self.site_ids:
             raise LaunchError("a split needs sites (--sites K or [[sites]])")
         self.site_names = SiteNames.choose(len(self.site_ids)) if self.site_ids else None
-        addresses = tuple(
-            self.site_names.ip(k) for k in range(len(self.site_ids)) if self.site_names
-        )
+        names = self.site_names
+        addresses = tuple(names.ip(k) for k in range(names.count)) if names else ()
         self.sites: Sites | None = None
         self.plan, self.nets = plan_mesh(scenario, opts, _cut(faults), self.site_ids, addresses)
         seed = scenario.seed if opts.noise_seed is None else opts.noise_seed
