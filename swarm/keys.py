@@ -88,8 +88,8 @@ class Topic:
 TOPICS: tuple[Topic, ...] = (
     Topic("pose", "uav/*/pose", Pose, "uav", "uav"),
     Topic("heartbeat", "uav/*/heartbeat", Heartbeat, "uav", "uav"),
-    Topic("plan", "uav/*/plan", Plan, "uav", "uav", cache=8),
-    Topic("partition", "uav/*/partition", Partition, "uav", "uav", cache=16),
+    Topic("plan", "uav/*/plan", Plan, "uav", "uav", cache=2),
+    Topic("partition", "uav/*/partition", Partition, "uav", "uav", cache=4),
     # Deltas; a UAV also resends all it has covered every few seconds.
     Topic("coverage", "uav/*/coverage", Coverage, "uav", "uav", cache=16),
     Topic("detection", "uav/*/detection", Detection, "uav", "uav", cache=64),

@@ -196,6 +196,10 @@ def test_shipped_sites_scenario_pins_agents_and_splits_named_sides(tmp_path: Pat
     (split,) = [f for f in run.doc["faults"] if f["kind"] == "split"]
     assert split["sides"] == [["base"], ["forward"]], split
     assert run.fault("split base|forward").message.t >= 8.0
+    # Over lossy links too, both sides' partitions reach the summary (the far side's after
+    # the heal, from its publishers' caches).
+    sets = {tuple(c["members"]) for c in run.doc["partition_changes"]}
+    assert {("uav1", "uav3", "uav5"), ("uav2", "uav4")} <= sets, sets
     assert run.doc["end_reason"] in ("coverage_complete", "all_found", "all_idle"), run.doc
     alerted = [s for s in run.doc["survivors"] if s["alerted"]]
     assert alerted and all(s["found"] for s in alerted), run.doc["survivors"]
