@@ -21,7 +21,7 @@ from agents.common import (
     run_loop,
     subscribe,
 )
-from schemas.messages import Alert, Detection, Leave
+from schemas.messages import Alert, Coverage, Detection, Leave
 from swarm import codec
 from swarm.peer import PeerTiming, UavPeer
 
@@ -84,6 +84,11 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
 
         node.watch_liveliness(k.alive_all("router"), on_router)
         node.queryable(k.state(ctx.ident), serve_state)
+        # An empty Coverage at once: every receiver then knows our coverage publisher and
+        # its sequence before any split. A publisher first heard of after a split heals has
+        # its history fetched while its live samples arrive, and a live one that wins the
+        # race hides the older ones (seen: a side's split-time coverage never recorded).
+        publish(node, k, [Coverage(uav=ctx.ident, t=max(clock.now(), 0.0), runs=[])])
 
         def tick(t: float) -> float:
             """Step the peer; the next sim time it has something to do."""
