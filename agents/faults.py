@@ -222,13 +222,18 @@ class Target:
     t: float
     groups: tuple[tuple[str, ...], ...]
     adopted: dict[str, float] = field(default_factory=dict)
+    # Each member's group's version, hashed once (saw() asks for every message heard).
+    versions: dict[str, str] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.versions = {m: version_of(g) for g in self.groups for m in g}
 
     @property
     def members(self) -> tuple[str, ...]:
         return sort_ids([m for g in self.groups for m in g])
 
     def version(self, uav: str) -> str | None:
-        return next((version_of(g) for g in self.groups if uav in g), None)
+        return self.versions.get(uav)
 
     def converged_sim_s(self) -> float | None:
         if set(self.adopted) >= set(self.members):
