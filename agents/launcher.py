@@ -35,7 +35,7 @@ from agents.common import Clock, Inbox, subscribe
 from agents.faults import Convergence, Injector
 from agents.netns import CutNet
 from agents.node import Node, free_port, make_config
-from agents.progress import Tracker, noise_report, print_summary, status_line, summary
+from agents.progress import Tracker, closing_report, print_summary, status_line, summary
 from agents.radio import SiteNames
 from agents.sites import Sites, SitesError
 from agents.supervisor import POLL_S, AgentProc, LaunchError, Supervisor, stop_all
@@ -665,7 +665,7 @@ class Mission:
         doc["setup_s"] = round(self.setup_s, 2) if self.setup_s is not None else None
         doc["faults"] = self.injector.log
         doc["secure"] = {"pki": str(self.tls_dir)} if self.tls_dir is not None else None
-        doc["noise"] = noise_report(self.noise.log_path) if self.noise is not None else None
+        doc["noise"] = closing_report(self.noise.log_path) if self.noise is not None else None
         doc["convergence"] = self.conv.summary()
         # Who ran as which process: a test can check a faulted agent's PID really stopped.
         doc["pids"] = {p.ident: list(p.pids) for p in self.sup.procs}
@@ -683,7 +683,7 @@ class Mission:
                 for k, site in enumerate(self.site_ids)
             ],
             "link": self.link,
-            "radio": self.sites.report() if self.sites is not None else None,
+            "radio": closing_report(self.sites.log_path, '{"radio"') if self.sites else None,
         }
 
 

@@ -152,12 +152,13 @@ def _print_network(doc: dict[str, Any], out: TextIO) -> None:
             print(f"t={t:7.1f}  partition of {','.join(members)} taken up by {who}", file=out)
 
 
-def noise_report(log_path: Path) -> dict[str, Any] | None:
-    """The JSON line the noise agent prints when it stops."""
+def closing_report(log_path: Path, starts: str = "{") -> dict[str, Any] | None:
+    """The last JSON line starting with `starts` that an agent (the noise agent, the radio)
+    wrote to its log when it stopped."""
     if not log_path.exists():
         return None
     for line in reversed(log_path.read_text(errors="replace").splitlines()):
-        if line.startswith("{"):
+        if line.startswith(starts):
             try:
                 doc: dict[str, Any] = json.loads(line)
             except ValueError:

@@ -3,13 +3,12 @@
 The radio (`agents.radio`) is a process of its own, in a session of its own, so
 that it outlives a launcher that is killed: it then carries the agents' packets
 until they are done and removes the sites. This handle speaks to it on its
-stdin and reads its report from its log.
+stdin; its closing report is the last line of its log.
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
 import selectors
 import subprocess
 import sys
@@ -17,7 +16,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 from agents.radio import SiteNames, remove
 
@@ -119,12 +118,3 @@ class Sites:
             self.proc.wait(timeout=STOP_TIMEOUT_S)
         remove(self.names)
         self.log.close()
-
-    def report(self) -> dict[str, Any] | None:
-        """The radio's closing JSON line: packets carried, lost, refused by a split."""
-        text = self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
-        for line in reversed(text.splitlines()):
-            if line.startswith('{"radio"'):
-                doc: dict[str, Any] = json.loads(line)
-                return doc
-        return None
