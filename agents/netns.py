@@ -35,14 +35,16 @@ def networks_in_use() -> set[ipaddress.IPv4Network]:
     return out
 
 
-def available() -> str | None:
-    """None if cuts can be made here, else why not."""
+def available(
+    flag: str = "--cut", why: str = "it runs the agent in its own network namespace"
+) -> str | None:
+    """None if namespaces can be made here for `flag`, else why not."""
     if os.geteuid() != 0:
-        return "--cut needs root (it runs the agent in its own network namespace)"
+        return f"{flag} needs root ({why})"
     try:
         subprocess.run(["ip", "-V"], capture_output=True, check=True)
     except (OSError, subprocess.CalledProcessError):
-        return "--cut needs iproute2's `ip` command"
+        return f"{flag} needs iproute2's `ip` command"
     return None
 
 

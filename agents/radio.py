@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from typing import IO
 
 from agents.netns import NetnsError, ip, networks_in_use
+from agents.netns import available as netns_available
 from swarm.scenario import netem_args
 
 TUNSETIFF = 0x400454CA
@@ -58,15 +59,10 @@ _UNITS = {"us": 1e-6, "ms": 1e-3, "s": 1.0}
 
 def available() -> str | None:
     """None if sites can be made here, else why not."""
-    if os.geteuid() != 0:
-        return "--sites needs root (each site is a network namespace)"
-    if not os.path.exists("/dev/net/tun"):
-        return "--sites needs /dev/net/tun (the radio between sites is a TUN fabric)"
-    try:
-        subprocess.run(["ip", "-V"], capture_output=True, check=True)
-    except (OSError, subprocess.CalledProcessError):
-        return "--sites needs iproute2's `ip` command"
-    return None
+    why = netns_available("--sites", "each site is a network namespace")
+    if why is None and not os.path.exists("/dev/net/tun"):
+        why = "--sites needs /dev/net/tun (the radio between sites is a TUN fabric)"
+    return why
 
 
 class RadioError(NetnsError):
