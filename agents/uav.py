@@ -84,11 +84,12 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
 
         node.watch_liveliness(k.alive_all("router"), on_router)
         node.queryable(k.state(ctx.ident), serve_state)
-        # An empty Coverage at once: every receiver then knows our coverage publisher and
-        # its sequence before any split. A publisher first heard of after a split heals has
-        # its history fetched while its live samples arrive, and a live one that wins the
-        # race hides the older ones (seen: a side's split-time coverage never recorded).
-        publish(node, k, [Coverage(uav=ctx.ident, t=max(clock.now(), 0.0), runs=[])])
+        # An empty Coverage on the first tick (from the epoch on, when every receiver has
+        # the clock): every receiver then knows our coverage publisher and its sequence
+        # before any split. A publisher first heard of after a split heals has its history
+        # fetched while its live samples arrive, and a live one that wins the race hides the
+        # older ones (seen: a side's split-time coverage never recorded).
+        hello = [True]
 
         def tick(t: float) -> float:
             """Step the peer; the next sim time it has something to do."""
@@ -100,6 +101,9 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 if out is None:  # a late joiner waits for a peer's state: ask again
                     return t + JOIN_RETRY_S * clock.time_scale
                 publish(node, k, out)
+            if hello:
+                hello.clear()
+                publish(node, k, [Coverage(uav=ctx.ident, t=t, runs=[])])
             for _, msg, received in inbox.drain_stamped():
                 peer.receive(msg, received)
             linked = bool(node.routers())
