@@ -20,12 +20,14 @@ Point = tuple[Metres, Metres]
 NonNeg = Annotated[float, Meta(ge=0.0)]
 Angle = Annotated[float, Meta(ge=-2 * math.pi, le=2 * math.pi, description="radians, CCW from +x")]
 
-Mode = Literal["lawnmower", "wbe", "return", "resume", "done"]
+Mode = Literal["lawnmower", "wbe", "pmap", "return", "resume", "done"]
 EventKind = Literal[
     "mode",
     "wbe_start",
     "wbe_exhausted",
     "wbe_widen",
+    "pmap_start",
+    "pmap_widen",
     "detection",
     "target_found_by_peer",
     "repartition",

@@ -140,7 +140,7 @@ class Scenario(_Spec, frozen=True):
     # `tc netem` settings of the links between sites ("delay 50ms 10ms loss 5%").
     link: str = ""
     mission: Id | None = None
-    strategy: Literal["wbe", "lawnmower"] = "wbe"
+    strategy: Literal["wbe", "lawnmower", "pmap"] = "wbe"
     time_scale: Positive = 1.0
     timeout: Positive = 600.0
     # End as soon as the outcome is settled (all found, or every UAV idle); false: always

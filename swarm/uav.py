@@ -47,7 +47,7 @@ from schemas.messages import (
     SurvivorState,
 )
 from schemas.scenario import Scenario
-from swarm import lawnmower, wbe
+from swarm import lawnmower, pmap, wbe
 from swarm.coverage import from_runs, swept_cells, to_runs
 from swarm.grid import Cell, Grid, grid_of, uav_radius
 from swarm.motion import Track, first_contact, plan_track, stationary
@@ -55,7 +55,7 @@ from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute as compute_partition
 from swarm.survivor import track_from_state
 
-Strategy = Literal["wbe", "lawnmower"]
+Strategy = Literal["wbe", "lawnmower", "pmap"]
 Point = tuple[float, float]
 
 
@@ -77,6 +77,14 @@ class UavConfig:
     reserve: float = 0.0
     # The fastest a survivor may walk (the scenario's fastest), for pursuit rounds, m/s.
     survivor_speed: float = 1.0
+    # For `pmap`: the survivor motion assumed, each observer's (position m, heading deg)
+    # noise, and the strategy's tuning.
+    model: pmap.Model | None = None
+    observer_noise: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    pmap_params: pmap.Params = pmap.Params()
+    # Observers (x, y, radius) and how many survivors are missing, for pmap's prior.
+    observers: tuple[tuple[float, float, float], ...] = ()
+    missing: int = 0
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, uav_id: str) -> UavConfig:
@@ -94,7 +102,21 @@ class UavConfig:
             homes={u.id: u.home for u in scenario.uavs},
             reserve=spec.reserve * spec.endurance,
             survivor_speed=max((v.speed for v in scenario.survivors), default=1.0),
+            model=survivor_model(scenario),
+            observer_noise={o.id: (o.noise_m, o.noise_deg) for o in scenario.observers},
+            observers=tuple((*o.position, o.radius) for o in scenario.observers if o.radius > 0),
+            missing=len(scenario.survivors),
         )
+
+
+def survivor_model(scenario: Scenario) -> pmap.Model:
+    """The motion a UAV may assume: the fastest any survivor may walk (a Monte-Carlo table's
+    speeds count, so a trial's UAVs do not learn its drawn truth)."""
+    speeds = [v.speed for v in scenario.survivors]
+    if scenario.montecarlo is not None:
+        speeds += scenario.montecarlo.survivor_speeds
+    env = scenario.environment
+    return pmap.Model(env.width, env.height, max(speeds, default=1.0))
 
 
 @dataclass(frozen=True)
@@ -135,6 +157,11 @@ class UavState:
     # Pursuit rounds flown per survivor (the first is the paper's WBE run in the own cell).
     rounds: dict[str, int] = field(default_factory=dict)
     flown_s: float = 0.0
+    # `pmap`: a particle cloud per alerted survivor still missing, the peers' flight plans
+    # (their sweeps update the clouds too), and when to look again at the clouds' mass.
+    clouds: dict[str, pmap.Cloud] = field(default_factory=dict)
+    peer_tracks: dict[str, Track] = field(default_factory=dict)
+    pmap_check: float = math.inf
 
     @property
     def position(self) -> Point:
@@ -193,6 +220,8 @@ def _set_plan(
     lkp: Point | None = None,
     heading: float | None = None,
 ) -> None:
+    if s.clouds:
+        _pmap_sync(s, t)
     start = s.track.at(t)
     if mode != s.mode:
         out.append(
@@ -310,6 +339,171 @@ def _pursuit(s: UavState) -> Alert | None:
     return _freshest(s, untried=False) if s.cfg.strategy == "wbe" else None
 
 
+# Widening rounds a cloud may be seeded in; the last is repeated while flight time remains.
+PMAP_ROUNDS = 8
+
+
+@lru_cache(maxsize=16)
+def _mask_of(shape: tuple[int, int], cells: frozenset[Cell]) -> NDArray[np.bool_]:
+    m = np.zeros(shape, dtype=bool)
+    arr = _cell_array(cells)
+    m[arr[:, 0], arr[:, 1]] = True
+    m.setflags(write=False)
+    return m
+
+
+def _model(s: UavState) -> pmap.Model:
+    assert s.cfg.model is not None, "pmap needs a survivor model"
+    return s.cfg.model
+
+
+def _pmap_sync(s: UavState, t: float) -> None:
+    """Bayes on "not found" for every flight known up to t: ours and the peers' plans (and,
+    for the prior, the observers' silence)."""
+    tracks = [s.track, *s.peer_tracks.values()]
+    for c in s.clouds.values():
+        pmap.observe(c, tracks, t, s.cfg.radius, _model(s), s.cfg.pmap_params.pd)
+
+
+@lru_cache(maxsize=8)
+def _watch(observers: tuple[tuple[float, float, float], ...]) -> NDArray[np.float64]:
+    return np.array(observers, dtype=np.float64).reshape(-1, 3)
+
+
+def _pmap_seed(s: UavState, alert: Alert, t: float, round_: int = 0) -> pmap.Cloud:
+    """A cloud from an alert, minus what the coverage map says was searched since, at t."""
+    noise_m, noise_deg = s.cfg.observer_noise.get(alert.observer, (0.0, 0.0))
+    p = s.cfg.pmap_params
+    c = pmap.seed(alert, _model(s), noise_m, noise_deg, p, round_)
+    pmap.observe_cells(c, s.cfg.grid, s.covered_at, _model(s), p.pd)
+    pmap.propagate(c, t, _model(s))
+    return c
+
+
+def _pmap_clouds(s: UavState, t: float) -> bool:
+    """Seed a cloud per alerted survivor still missing (again on an LKP in a new cell), drop
+    the found ones; True if any changed."""
+    changed = False
+    for sid in [k for k in s.clouds if k in s.found]:
+        del s.clouds[sid]
+        changed = True
+    reported = len(set(s.alerts) | set(s.found))
+    if "" in s.clouds and reported >= s.cfg.missing:
+        del s.clouds[""]  # everyone missing has been reported: the prior is spent
+        changed = True
+    g = s.cfg.grid
+    for sid, a in s.alerts.items():
+        c = s.clouds.get(sid)
+        old = c.alert if c is not None else None
+        if sid in s.found or (
+            old is not None
+            and (a.t_seen <= old.t_seen or g.cell_of(*a.lkp) == g.cell_of(*old.lkp))
+        ):
+            continue
+        s.clouds[sid] = _pmap_seed(s, a, t)
+        changed = True
+    return changed
+
+
+def _pmap_widen(s: UavState, t: float, out: list[Message]) -> None:
+    """Never give up: a cloud searched nearly empty is seeded again, wider, from its alert,
+    minus what was searched since; the widest round again as the survivor's reach grows."""
+    _pmap_sync(s, t)
+    low = s.cfg.pmap_params.low_mass
+    for sid, c in list(s.clouds.items()):
+        alert = c.alert
+        if c.mass >= low or alert is None:
+            continue
+        k = c.round
+        if k >= PMAP_ROUNDS:  # the widest again: the survivor's reach has grown since
+            c = _pmap_seed(s, alert, t, k)
+        while c.mass < low and k < PMAP_ROUNDS:
+            k += 1
+            c = _pmap_seed(s, alert, t, k)
+        s.clouds[sid] = c
+        out.append(_event(s, t, "pmap_widen", f"survivor={sid} round={k} mass={c.mass:.3f}"))
+
+
+def _start_pmap(s: UavState, t: float, out: list[Message]) -> bool:
+    """Plan the next stretch of the search over the own cells; False if they hold no mass."""
+    if not s.clouds or s.cfg.id in s.left:
+        return False
+    _pmap_widen(s, t, out)
+    p = s.cfg.pmap_params
+    clouds = list(s.clouds.values())
+    path = pmap.plan(
+        clouds,
+        s.cfg.grid,
+        _mask_of(s.cfg.grid.shape, s.own),
+        s.track.at(t),
+        t,
+        s.cfg.speed,
+        _model(s),
+        p,
+    )
+    if not path.cells:
+        return False
+    alerted = [c.alert for c in clouds if c.alert is not None]
+    a = max(alerted, key=lambda x: s.clouds[x.survivor].mass) if alerted else None
+    if s.mode != "pmap":
+        who = a.survivor if a is not None else "unreported"
+        out.append(_event(s, t, "pmap_start", f"survivor={who} gain={sum(path.gain):.3f}"))
+    s.pmap_check = math.inf
+    _set_plan(
+        s,
+        t,
+        "pmap",
+        _centres(s, path.cells[: p.commit if a is not None else p.prior_commit]),
+        out,
+        target=a.survivor if a is not None else None,
+        lkp=a.lkp if a is not None else None,
+        heading=a.heading if a is not None else None,
+    )
+    return True
+
+
+def _pmap_engage(s: UavState, t: float, out: list[Message]) -> bool:
+    """Whether the own cells hold enough of the mass left to search them (the owner of a
+    fresh LKP always does), and if so start."""
+    _pmap_widen(s, t, out)
+    clouds = list(s.clouds.values())
+    mm = pmap.mass_map(clouds, s.cfg.grid, t, _model(s))
+    own = float(mm[_mask_of(s.cfg.grid.shape, s.own)].sum())
+    lkp_here = any(c.alert is None or s.cfg.grid.cell_of(*c.alert.lkp) in s.own for c in clouds)
+    share = own >= s.cfg.pmap_params.engage_share * float(mm.sum())
+    return own > 0 and (share or lkp_here) and _start_pmap(s, t, out)
+
+
+def _pmap_decide(s: UavState, t: float, out: list[Message], due: bool = False) -> None:
+    """`pmap`'s answer to alerts, finds and the clock: search the clouds' mass in the own
+    cells, re-planning when a cloud changes; a UAV not searching looks again every check_s."""
+    if s.cfg.id in s.left:
+        return
+    changed = _pmap_clouds(s, t)
+    if not s.clouds:
+        s.pmap_check = math.inf
+        return
+    if s.mode == "pmap":
+        if changed and not _start_pmap(s, t, out):
+            _sweep(s, t, "resume", out)
+    elif s.mode in ("lawnmower", "resume", "done"):
+        due = due or changed or t >= s.pmap_check
+        if due and _pmap_engage(s, t, out):
+            return
+        if due or not math.isfinite(s.pmap_check):
+            s.pmap_check = t + s.cfg.pmap_params.check_s
+
+
+def _pmap_resolved(s: UavState, t: float, out: list[Message], *, found_by_me: bool) -> None:
+    """A survivor was found while searching: go home as the paper does, or go on."""
+    for sid in [k for k in s.clouds if k in s.found]:
+        del s.clouds[sid]
+    if found_by_me and _may_go_home(s):
+        _set_plan(s, t, "return", [s.cfg.home], out)
+    elif not _start_pmap(s, t, out):
+        _sweep(s, t, "resume", out)
+
+
 def _freshest(s: UavState, *, untried: bool) -> Alert | None:
     """The freshest alert whose LKP lies in the own cell, for a survivor not yet found (and,
     if `untried`, not searched for since that alert)."""
@@ -331,7 +525,7 @@ def _short(s: UavState) -> bool:
 
 def _may_go_home(s: UavState) -> bool:
     """The paper's return after a find, unless the team is short or an alert is open here."""
-    return s.cfg.after_find == "return" and not _short(s) and _pursuit(s) is None
+    return s.cfg.after_find == "return" and not _short(s) and _pursuit(s) is None and not s.clouds
 
 
 def _actionable(s: UavState) -> Alert | None:
@@ -413,6 +607,8 @@ def _on_find(s: UavState, t: float, sid: str, out: list[Message]) -> None:
     out.append(_event(s, t, "detection", f"survivor={sid} at ({pos[0]:.2f}, {pos[1]:.2f})"))
     if s.mode == "wbe" and s.target == sid:
         _after_target(s, t, out, found_by_me=True)
+    elif s.mode == "pmap":
+        _pmap_resolved(s, t, out, found_by_me=True)
     elif _may_go_home(s) and s.mode in ("lawnmower", "resume", "wbe"):
         _set_plan(s, t, "return", [s.cfg.home], out)
 
@@ -424,6 +620,9 @@ def _on_plan_end(s: UavState, t: float, out: list[Message]) -> None:
             s.spent[s.target] = s.alerts[s.target].t_seen if s.target in s.alerts else t
             out.append(_event(s, t, "wbe_exhausted", f"survivor={s.target}"))
         _after_target(s, t, out, found_by_me=False)
+    elif s.mode == "pmap":
+        if not _start_pmap(s, t, out):
+            _sweep(s, t, "resume", out)
     elif s.mode in ("lawnmower", "resume"):
         _sweep(s, t, s.mode, out)
     elif s.mode == "return":
@@ -448,7 +647,11 @@ def _repartition(s: UavState, alive: frozenset[str], t: float, out: list[Message
         _event(s, t, "repartition", f"{len(old)}->{len(part.members)} members {part.version}")
     )
     out.append(_partition_msg(s, t))
-    if s.mode == "wbe" and s.target is not None:
+    s.peer_tracks = {u: tr for u, tr in s.peer_tracks.items() if u in part.members}
+    if s.mode == "pmap":
+        if not _start_pmap(s, t, out):
+            _sweep(s, t, "resume", out)
+    elif s.mode == "wbe" and s.target is not None:
         alert = s.alerts.get(s.target)
         if alert is not None and s.cfg.grid.cell_of(*alert.lkp) in s.own:
             _start_wbe(s, t, alert, out, replan=True)
@@ -471,6 +674,14 @@ def _absorb(s: UavState, msg: Message) -> None:
         case Detection():
             if msg.survivor not in s.found:
                 s.found[msg.survivor] = msg
+        case Plan() if msg.uav != s.cfg.id and s.cfg.strategy == "pmap":
+            if s.clouds:
+                _pmap_sync(s, msg.t_start)
+            s.peer_tracks[msg.uav] = (
+                plan_track(msg.start, msg.t_start, msg.waypoints, msg.speed)
+                if msg.waypoints
+                else stationary(msg.start)
+            )
         case Leave() if msg.uav != s.cfg.id:
             s.left.setdefault(msg.uav, msg)
         case Coverage() if msg.uav != s.cfg.id:
@@ -533,6 +744,10 @@ def init(
         s.partition = compute_partition(cfg.grid, {**homes, cfg.id: cfg.home})
         s.own = s.partition.cells_of(cfg.id)
     out: list[Message] = [_partition_msg(s, t0)]
+    if cfg.strategy == "pmap" and cfg.pmap_params.prior and cfg.missing > 0:
+        s.clouds[""] = pmap.seed_prior(
+            _model(s), cfg.pmap_params.prior_particles, _watch(cfg.observers), t0
+        )
     _sweep(s, t0, "lawnmower", out)
     _decide_alerts(s, t0, out)
     _emit_coverage(s, t0, out)
@@ -582,6 +797,8 @@ def _fly_until(s: UavState, t: float, out: list[Message]) -> None:
         check = _battery_check(s)
         if check <= horizon:
             horizon = check
+        if s.pmap_check <= horizon:
+            horizon = s.pmap_check
         det = _next_detection(s, horizon)
         if det is not None:
             _advance(s, det[0])
@@ -590,6 +807,10 @@ def _fly_until(s: UavState, t: float, out: list[Message]) -> None:
         _advance(s, horizon)
         if horizon >= check and _slack(s, horizon) <= TURN_SLACK_S:
             _leave(s, horizon, out)
+            continue
+        if horizon >= s.pmap_check:
+            s.pmap_check = math.inf  # `_pmap_decide` sets the next one if it is still due
+            _pmap_decide(s, horizon, out, due=True)
             continue
         if not s.plan_done and horizon >= plan_end:
             _on_plan_end(s, horizon, out)
@@ -613,9 +834,17 @@ def step(s: UavState, inputs: Inputs, t: float) -> tuple[UavState, list[Message]
         _absorb(s, msg)
     if inputs.alive is not None or len(s.left) != left:
         _repartition(s, s.alive if inputs.alive is None else inputs.alive, t, out)
-    if s.mode == "wbe" and s.target is not None and s.target in s.found and not target_found_before:
+    if (
+        s.mode in ("wbe", "pmap")
+        and s.target is not None
+        and s.target in s.found
+        and not target_found_before
+    ):
         out.append(_event(s, t, "target_found_by_peer", f"survivor={s.target}"))
-        _after_target(s, t, out, found_by_me=False)
+        if s.mode == "pmap":
+            _pmap_resolved(s, t, out, found_by_me=False)
+        else:
+            _after_target(s, t, out, found_by_me=False)
     _decide_alerts(s, t, out)
     if s.track.t_end <= t and not s.plan_done:
         _fly_until(s, t, out)
@@ -649,6 +878,9 @@ def hover(s: UavState, t: float) -> list[Message]:
             _start_wbe(s, t, alert, out, replan=True)
         else:
             _after_target(s, t, out, found_by_me=False)
+    elif s.mode == "pmap":
+        if not _start_pmap(s, t, out):
+            _sweep(s, t, "resume", out)
     elif s.mode == "return":
         _set_plan(s, t, "return", [s.cfg.home], out)
     _emit_coverage(s, t, out)
@@ -665,7 +897,11 @@ def _emit_coverage(s: UavState, t: float, out: list[Message]) -> None:
 
 
 def _decide_alerts(s: UavState, t: float, out: list[Message]) -> None:
-    """Switch to WBE on an alert in the own cell, or re-aim at a fresher LKP of the target."""
+    """Switch to WBE on an alert in the own cell, or re-aim at a fresher LKP of the target
+    (`pmap`: its own rules)."""
+    if s.cfg.strategy == "pmap":
+        _pmap_decide(s, t, out)
+        return
     if s.cfg.strategy != "wbe" or s.cfg.id in s.left:
         return
     if s.mode in ("lawnmower", "resume", "done"):
@@ -691,7 +927,7 @@ def next_wakeup(s: UavState) -> float:
     in `s.contact` (the one write) until the plan or the known survivors change.
     """
     end = s.track.t_end if not s.plan_done and s.track.t_end > s.t else math.inf
-    end = min(end, _battery_check(s))
+    end = min(end, _battery_check(s), s.pmap_check)
     key = (len(s.found), s.track, *s.survivors.values())
     old = s.contact
     fresh = (

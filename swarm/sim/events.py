@@ -157,7 +157,7 @@ class _Engine:
             # itself, a step would only fly, which its next step does just as exactly.
             msgs = (
                 delivered
-                if peer.cfg.strategy == "wbe"
+                if peer.cfg.strategy != "lawnmower"
                 else [m for m in delivered if not isinstance(m, Alert)]
             )
             if self.lazy and not msgs and peer.next_wakeup() > t and t < self.t_max:
@@ -233,7 +233,7 @@ def _observers(
     comes near is left out (exact, and most of a Monte-Carlo trial's observers are such)."""
     env = scenario.environment
     # Only a WBE UAV acts on alerts: a lawnmower team's search is the same without them.
-    specs = scenario.observers if scenario.strategy == "wbe" else []
+    specs = scenario.observers if scenario.strategy != "lawnmower" else []
     near = _near(
         np.array([o.position for o in specs], dtype=np.float64).reshape(-1, 2),
         np.array([o.radius for o in specs], dtype=np.float64),

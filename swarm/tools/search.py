@@ -27,7 +27,7 @@ import numpy as np
 from schemas.scenario import ObserverSpec, Scenario, SurvivorSpec
 from swarm.sim import events
 
-STRATEGIES = ("wbe", "lawnmower")
+STRATEGIES = ("wbe", "lawnmower", "pmap")
 CHUNK = 50
 
 

@@ -1,0 +1,408 @@
+"""Probability-map search (`pmap`): a particle cloud per alerted survivor, Bayes on "not
+found", and a receding-horizon path that gains the most detection probability per second.
+
+Why particles, not a grid: our survivors keep one heading and speed until the area's
+edge stops them, so a survivor's state is (x, y, heading, speed), not (x, y). A 2-D grid
+cannot carry that memory (a grid convolution spreads mass in every direction at every
+step); a particle carries it exactly, its motion is the survivors' own model (straight,
+stopping at the edge, with the random-walk turns when the scenario has them), and the
+"not found" update is exact along the continuous flight path, so no crossing between
+grid cells or ticks is missed.
+
+A cloud is seeded from an alert with a generator derived from the alert alone, so every
+UAV that hears the alert holds the same cloud; each applies its own flight and its
+peers' published plans to it, so no UAV searches mass another has just searched.
+
+Weights are not renormalised: `mass` is the prior probability the survivor is still
+where the model allows and nobody has looked. Normalised, it is the posterior.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from schemas.messages import Alert
+from swarm.grid import Cell, Grid
+from swarm.motion import Track
+
+Point = tuple[float, float]
+Floats = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Model:
+    """The survivor motion a UAV assumes: the scenario's bounds, never one survivor's truth."""
+
+    width: float
+    height: float
+    speed_max: float
+    turn_deg: float = 0.0
+    turn_every: float = 10.0
+
+
+@dataclass(frozen=True)
+class Params:
+    """Tuning of the strategy; the defaults are what `swarm bench search` measures."""
+
+    particles: int = 1000
+    # Cells in the planned horizon, and how many of them are flown before re-planning.
+    horizon: int = 16
+    commit: int = 8
+    # Probability that the camera sees a survivor inside the footprint.
+    pd: float = 1.0
+    # Floors on the observers' noise: a cloud on one exact ray would ignore rounding.
+    min_pos_sd: float = 2.0
+    min_heading_sd_deg: float = 2.0
+    # Widen when less than this of a cloud's prior mass is left; each round widens more.
+    low_mass: float = 0.02
+    widen_heading_deg: float = 30.0
+    widen_speed: float = 0.25
+    # Seconds ahead at which the planner looks at the predicted map.
+    lookahead: tuple[float, ...] = (0.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
+    # A UAV whose own cells hold at least this share of the mass left joins the search.
+    engage_share: float = 0.1
+    # How often a UAV not searching looks at whether the mass has come into its cells, s.
+    check_s: float = 15.0
+    # Search the prior of the unreported survivors (observers' silence and every sweep
+    # update it) instead of sweeping before the first alert.
+    prior: bool = True
+    prior_particles: int = 3000
+    prior_commit: int = 16
+
+
+def _legs(
+    xy: Floats, heading: Floats, speed: Floats, t: float, model: Model
+) -> tuple[Floats, Floats]:
+    """Velocity (n x 2) of straight legs from xy at t, and when each stops at the edge."""
+    v = np.stack([speed * np.cos(heading), speed * np.sin(heading)], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lim = np.where(v > 0, (np.array([model.width, model.height]) - xy) / v, -xy / v)
+    lim = np.where(v == 0, np.inf, lim)
+    return v, t + np.maximum(lim.min(axis=1), 0.0)
+
+
+@dataclass
+class Cloud:
+    """Particles of one survivor: straight legs from `xy0` at `t0` with velocity `v`, each
+    stopping for good at `t_stop` (the edge); `w` is each particle's prior mass left, and
+    `t` how far the flights applied to it reach."""
+
+    survivor: str
+    # The alert it was seeded from; None for the prior of survivors nobody has reported.
+    alert: Alert | None
+    t: float
+    t0: float
+    xy0: Floats
+    v: Floats
+    t_stop: Floats
+    heading: Floats
+    w: Floats
+    rng: np.random.Generator
+    round: int = 0
+    next_turn: float = math.inf
+    # For a prior: the observers whose silence counts, and when each particle would be seen.
+    watch: Floats | None = None
+    seen_at: Floats | None = None
+
+    @classmethod
+    def make(
+        cls,
+        survivor: str,
+        alert: Alert | None,
+        t: float,
+        xy: Floats,
+        heading: Floats,
+        speed: Floats,
+        rng: np.random.Generator,
+        model: Model,
+        round_: int = 0,
+    ) -> Cloud:
+        v, t_stop = _legs(xy, heading, speed, t, model)
+        turn = t + model.turn_every if model.turn_deg > 0 else math.inf
+        return cls(
+            survivor, alert, t, t, xy, v, t_stop, heading, np.ones(len(xy)), rng, round_, turn
+        )
+
+    @property
+    def mass(self) -> float:
+        """Prior probability not yet searched away (1 at seeding)."""
+        return float(self.w.sum()) / len(self.w)
+
+    def at(self, t: float) -> Floats:
+        """Positions at t >= t0 on the current legs (a turning model's next turns left out:
+        their mean is 0)."""
+        dt = np.minimum(self.t_stop, t) - self.t0
+        return self.xy0 + self.v * np.maximum(dt, 0.0)[:, None]
+
+    @property
+    def xy(self) -> Floats:
+        return self.at(self.t)
+
+
+def _rng(alert: Alert, round_: int) -> np.random.Generator:
+    """A generator every UAV derives the same from the same alert."""
+    key = f"{alert.survivor}|{alert.t_seen!r}|{alert.lkp[0]!r}|{alert.lkp[1]!r}|{round_}"
+    return np.random.default_rng(zlib.crc32(key.encode()))
+
+
+def seed(
+    alert: Alert,
+    model: Model,
+    noise_m: float,
+    noise_deg: float,
+    params: Params = Params(),
+    round_: int = 0,
+) -> Cloud:
+    """Particles at the alert's LKP and t_seen, spread by the observer's noise; speeds
+    uniform in [0, speed_max]. Round k > 0 widens heading and speed for a missed survivor;
+    from the fourth round on, headings are uniform."""
+    n = params.particles
+    rng = _rng(alert, round_)
+    pos_sd = max(noise_m, params.min_pos_sd)
+    head_sd = math.radians(
+        max(noise_deg, params.min_heading_sd_deg) + round_ * params.widen_heading_deg
+    )
+    xy = np.asarray(alert.lkp, dtype=np.float64) + rng.normal(0.0, pos_sd, (n, 2))
+    xy = np.clip(xy, 0.0, [model.width, model.height])
+    if round_ >= 4:
+        heading = rng.uniform(-math.pi, math.pi, n)
+    else:
+        heading = alert.heading + rng.normal(0.0, head_sd, n)
+    speed = rng.uniform(0.0, model.speed_max * (1.0 + round_ * params.widen_speed), n)
+    return Cloud.make(alert.survivor, alert, alert.t_seen, xy, heading, speed, rng, model, round_)
+
+
+def seed_prior(
+    model: Model, n: int, watch: Floats | None = None, t: float = 0.0, key: int = 0
+) -> Cloud:
+    """The mission's prior for survivors nobody has reported yet: anywhere in the area,
+    any heading, any speed up to the bound; the observers in `watch` have not seen them."""
+    rng = np.random.default_rng(key)
+    xy = rng.uniform((0.0, 0.0), (model.width, model.height), (n, 2))
+    heading = rng.uniform(-math.pi, math.pi, n)
+    speed = rng.uniform(0.0, model.speed_max, n)
+    c = Cloud.make("", None, t, xy, heading, speed, rng, model)
+    if watch is not None and len(watch):
+        c.watch = watch
+        c.seen_at = first_sighting(c, watch)
+        c.w[c.seen_at <= t] = 0.0
+    return c
+
+
+def propagate(c: Cloud, t: float, model: Model) -> None:
+    """Move the cloud forward to t with the survivors' own motion model (in place): at each
+    turn of a turning model, the particles still walking take new headings."""
+    while c.next_turn <= t:
+        tn = c.next_turn
+        xy = c.at(tn)
+        walking = c.t_stop > tn
+        c.heading = c.heading + c.rng.normal(0.0, math.radians(model.turn_deg), len(c.w))
+        speed = np.where(walking, np.hypot(c.v[:, 0], c.v[:, 1]), 0.0)
+        c.xy0, c.t0 = xy, tn
+        c.v, c.t_stop = _legs(xy, c.heading, speed, tn, model)
+        c.next_turn = tn + model.turn_every
+        if c.watch is not None and c.seen_at is not None:
+            c.seen_at = np.minimum(c.seen_at, first_sighting(c, c.watch))
+    c.t = max(c.t, t)
+
+
+def predict(c: Cloud, t: float, model: Model) -> Floats:
+    """Where the particles are expected at t >= c.t."""
+    return c.at(max(t, c.t))
+
+
+# Particles are placed exactly this often while a flight is applied; in between they move
+# along the chord: exact unless it turned or stopped at the edge in between.
+CHUNK_S = 6.0
+
+
+def observe(
+    c: Cloud, tracks: Sequence[Track], t1: float, radius: float, model: Model, pd: float
+) -> None:
+    """Bayes on "not found": fly `tracks` from c.t to t1; every particle one of them passed
+    within `radius` of keeps 1 - pd of its weight; a prior's particles an observer would
+    have seen by t1 are gone. The cloud ends at t1."""
+    t0 = c.t
+    if t1 <= t0:
+        return
+    keep = 1.0 - pd
+    r2 = radius * radius
+    margin = radius + model.speed_max * CHUNK_S + 1e-6
+    n_chunks = max(1, math.ceil((t1 - t0) / CHUNK_S - 1e-9))
+    edges = [t0 + (t1 - t0) * k / n_chunks for k in range(n_chunks + 1)]
+    qb = c.xy
+    for ca, cb in zip(edges[:-1], edges[1:], strict=False):
+        qa = qb
+        propagate(c, cb, model)
+        qb = c.xy
+        for tr in tracks:
+            ts = [ca, *tr.inside(ca, cb), cb]
+            pts = np.array([tr.at(x) for x in ts])
+            lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
+            x, y = qa[:, 0], qa[:, 1]
+            cand = np.flatnonzero((x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]))
+            if not len(cand):
+                continue
+            f = (np.asarray(ts) - ca) / (cb - ca)
+            a0, step = qa[cand], qb[cand] - qa[cand]
+            rel = pts[:, None, :] - (a0[None] + f[:, None, None] * step[None])
+            start_, d = rel[:-1], rel[1:] - rel[:-1]
+            dd = (d * d).sum(axis=-1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = np.where(dd > 0, np.clip(-(start_ * d).sum(axis=-1) / dd, 0.0, 1.0), 0.0)
+            e = start_ + u[..., None] * d
+            seen = ((e * e).sum(axis=-1) <= r2).any(axis=0)
+            c.w[cand[seen]] *= keep
+    if c.seen_at is not None:
+        c.w[c.seen_at <= t1] = 0.0
+
+
+def first_sighting(c: Cloud, watch: Floats) -> Floats:
+    """When each particle, on its current leg from `c.t0`, first comes within an observer's
+    radius (`watch`: k x 3 of x, y, radius); inf if never."""
+    best = np.full(len(c.w), np.inf)
+    vx, vy = c.v[:, 0], c.v[:, 1]
+    vv = vx * vx + vy * vy
+    span = c.t_stop - c.t0
+    for ox, oy, orad in watch:
+        px, py = c.xy0[:, 0] - ox, c.xy0[:, 1] - oy
+        c0 = px * px + py * py - orad * orad
+        b = px * vx + py * vy
+        disc = b * b - vv * c0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = np.where(c0 <= 0, 0.0, (-b - np.sqrt(np.maximum(disc, 0.0))) / vv)
+        ok = (c0 <= 0) | ((disc >= 0) & (vv > 0) & (tau >= 0) & (tau <= span))
+        best = np.where(ok & (tau < best), tau, best)
+    return c.t0 + best
+
+
+def observe_cells(
+    c: Cloud,
+    grid: Grid,
+    covered_at: NDArray[np.float64],
+    model: Model,
+    pd: float,
+    bin_s: float = 10.0,
+) -> None:
+    """Bayes on "not found" from a coverage map (cell -> last time wholly seen): for a
+    re-seeded cloud, whose past flights are known only as covered cells."""
+    ii, jj = np.nonzero(np.isfinite(covered_at) & (covered_at >= c.t))
+    if not len(ii):
+        return
+    when = covered_at[ii, jj]
+    flat = ii * grid.ny + jj
+    edges = np.unique(np.ceil(when / bin_s) * bin_s)
+    for e in edges:
+        propagate(c, float(e), model)
+        cells = flat[(when > e - bin_s) & (when <= e)]
+        mask = np.zeros(grid.nx * grid.ny, dtype=bool)
+        mask[cells] = True
+        c.w[mask[_flat_cells(grid, c.xy)]] *= 1.0 - pd
+
+
+def _flat_cells(grid: Grid, xy: Floats) -> NDArray[np.int64]:
+    i = np.clip((xy[:, 0] // grid.cell).astype(np.int64), 0, grid.nx - 1)
+    j = np.clip((xy[:, 1] // grid.cell).astype(np.int64), 0, grid.ny - 1)
+    return np.asarray(i * grid.ny + j, dtype=np.int64)
+
+
+def mass_map(clouds: Sequence[Cloud], grid: Grid, t: float, model: Model) -> Floats:
+    """Expected prior mass per cell at time t, shape (nx, ny)."""
+    m = np.zeros(grid.nx * grid.ny)
+    for c in clouds:
+        m += np.bincount(_flat_cells(grid, predict(c, t, model)), c.w, grid.nx * grid.ny) / len(c.w)
+    return m.reshape(grid.shape)
+
+
+@dataclass(frozen=True)
+class PathPlan:
+    """The planned cells, their expected arrival times, and the mass each is expected to gain."""
+
+    cells: list[Cell]
+    arrival: list[float]
+    gain: list[float]
+
+
+def plan(
+    clouds: Sequence[Cloud],
+    grid: Grid,
+    own: NDArray[np.bool_],
+    start: Point,
+    t: float,
+    speed: float,
+    model: Model,
+    params: Params = Params(),
+) -> PathPlan:
+    """A receding-horizon path over the own cells: greedily, the cell whose expected mass at
+    arrival per second of flight (getting there plus crossing it) is largest; particles a
+    chosen cell takes are not counted again."""
+    ncell = grid.nx * grid.ny
+    look = t + np.asarray(params.lookahead, dtype=np.float64)
+    nlook = len(look)
+    own_flat = own.reshape(-1)
+    out = PathPlan([], [], [])
+    parts = [c for c in clouds if c.w.any()]
+    if not parts:
+        return out
+    live = [c.w > 0 for c in parts]
+    xy0 = np.concatenate([c.xy0[k] for c, k in zip(parts, live, strict=True)])
+    v = np.concatenate([c.v[k] for c, k in zip(parts, live, strict=True)])
+    t0 = np.concatenate([np.full(int(k.sum()), c.t0) for c, k in zip(parts, live, strict=True)])
+    t_stop = np.concatenate([c.t_stop[k] for c, k in zip(parts, live, strict=True)])
+    w = np.concatenate([c.w[k] / len(c.w) for c, k in zip(parts, live, strict=True)])
+    # Every particle's cell at every look time: (look, particles).
+    dt = np.maximum(np.minimum(t_stop[None, :], look[:, None]) - t0[None, :], 0.0)
+    x = xy0[None, :, 0] + v[None, :, 0] * dt
+    y = xy0[None, :, 1] + v[None, :, 1] * dt
+    ci = np.clip((x // grid.cell).astype(np.int64), 0, grid.nx - 1)
+    cj = np.clip((y // grid.cell).astype(np.int64), 0, grid.ny - 1)
+    where = ci * grid.ny + cj
+    keep = own_flat[where].any(axis=0)
+    where, w = where[:, keep], w[keep]
+    rows = np.arange(nlook)[:, None]
+    gains_all = np.bincount(
+        (rows * ncell + where).ravel(), np.broadcast_to(w, where.shape).ravel(), nlook * ncell
+    ).reshape(nlook, ncell)
+    # Only cells some particle can be in at a look time are worth a visit.
+    cand = np.nonzero(own_flat & (gains_all > 0).any(axis=0))[0]
+    if not len(cand):
+        return out
+    ncand = len(cand)
+    index = np.full(ncell, -1, dtype=np.int64)
+    index[cand] = np.arange(ncand)
+    gains = np.ascontiguousarray(gains_all[:, cand])
+    slot = index[where]  # -1 where a particle is outside the candidates
+    centres = grid.centers.reshape(-1, 2)[cand]
+    cx, cy = centres[:, 0], centres[:, 1]
+    hx, hy = float(start[0]), float(start[1])
+    now = t
+    cross = grid.cell / speed
+    cols = np.arange(ncand)
+    for _ in range(params.horizon):
+        hop = np.hypot(cx - hx, cy - hy) / speed
+        k = np.minimum(np.searchsorted(look, now + hop), nlook - 1)
+        gain = gains[k, cols]
+        score = gain / (hop + cross)
+        best = int(np.argmax(score))
+        if not score[best] > 0.0:
+            break
+        ids = np.flatnonzero((slot[k[best]] == best) & (w > 0))
+        if len(ids):
+            sub = slot[:, ids]
+            ok = sub >= 0
+            flat = (rows * ncand + sub)[ok]
+            wt = np.broadcast_to(w[ids], sub.shape)[ok]
+            gains -= np.bincount(flat, wt, nlook * ncand).reshape(nlook, ncand)
+            w[ids] = 0.0
+        cell = int(cand[best])
+        out.cells.append((cell // grid.ny, cell % grid.ny))
+        out.arrival.append(now + float(hop[best]))
+        out.gain.append(float(gain[best]))
+        hx, hy, now = float(cx[best]), float(cy[best]), now + float(hop[best])
+    return out
