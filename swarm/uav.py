@@ -51,6 +51,7 @@ from swarm import lawnmower, wbe
 from swarm.coverage import from_runs, swept_cells, to_runs
 from swarm.grid import Cell, Grid, grid_of, uav_radius
 from swarm.motion import Track, first_contact, plan_track, stationary
+from swarm.partition import Capability, capability_of
 from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute as compute_partition
 from swarm.survivor import track_from_state
@@ -77,6 +78,9 @@ class UavConfig:
     reserve: float = 0.0
     # The fastest a survivor may walk (the scenario's fastest), for pursuit rounds, m/s.
     survivor_speed: float = 1.0
+    # The roster's speeds and flight times, which weight the partition of a mixed team
+    # (empty: plain Voronoi).
+    capabilities: Mapping[str, Capability] = field(default_factory=dict)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, uav_id: str) -> UavConfig:
@@ -94,6 +98,7 @@ class UavConfig:
             homes={u.id: u.home for u in scenario.uavs},
             reserve=spec.reserve * spec.endurance,
             survivor_speed=max((v.speed for v in scenario.survivors), default=1.0),
+            capabilities={u.id: capability_of(u) for u in scenario.uavs},
         )
 
 
@@ -438,7 +443,7 @@ def _repartition(s: UavState, alive: frozenset[str], t: float, out: list[Message
         return  # on the way home for good: the team's split is no longer ours
     homes = {u: s.cfg.homes[u] for u in alive if u in s.cfg.homes and u not in s.left}
     homes.setdefault(s.cfg.id, s.cfg.home)
-    part = compute_partition(s.cfg.grid, homes)
+    part = compute_partition(s.cfg.grid, homes, s.cfg.capabilities)
     if part.members == s.partition.members:
         return
     old = s.partition.members
@@ -497,7 +502,7 @@ def init(
     """
     members = alive if alive is not None else frozenset(cfg.homes)
     homes = {u: cfg.homes[u] for u in members if u in cfg.homes}
-    part = compute_partition(cfg.grid, {**homes, cfg.id: cfg.home})
+    part = compute_partition(cfg.grid, {**homes, cfg.id: cfg.home}, cfg.capabilities)
     hold = stationary(cfg.home)
     s = UavState(
         cfg=cfg,
@@ -530,7 +535,7 @@ def init(
             _absorb(s, msg)
     if s.left:  # peers that left before we started get no cell
         homes = {u: cfg.homes[u] for u in members if u in cfg.homes and u not in s.left}
-        s.partition = compute_partition(cfg.grid, {**homes, cfg.id: cfg.home})
+        s.partition = compute_partition(cfg.grid, {**homes, cfg.id: cfg.home}, cfg.capabilities)
         s.own = s.partition.cells_of(cfg.id)
     out: list[Message] = [_partition_msg(s, t0)]
     _sweep(s, t0, "lawnmower", out)
