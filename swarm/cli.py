@@ -45,13 +45,54 @@ def _pair(text: str, sep: str, what: str) -> tuple[float, float]:
     return a, b
 
 
+def _plan_partition(args: argparse.Namespace) -> int:
+    """`swarm plan partition`: each UAV's cells and sweep time, as used and as plain Voronoi."""
+    from swarm.grid import Grid, grid_of
+    from swarm.partition import capability_of, compute
+    from swarm.tools import plan as tool
+
+    if not args.scenario:
+        raise UsageError("partition needs --scenario F")
+    sc = load_scenario(args.scenario)
+    grid = grid_of(sc)
+    if args.cell:
+        grid = Grid(grid.width, grid.height, args.cell)
+    roster = {u.id: u.home for u in sc.uavs}
+    alive = [a for a in args.alive.split(",") if a] if args.alive else list(roster)
+    unknown = [a for a in alive if a not in roster]
+    if unknown or not alive:
+        raise UsageError(f"--alive: {', '.join(unknown) or '(none)'} not UAVs of {args.scenario}")
+    homes = {a: roster[a] for a in alive}
+    caps = {u.id: capability_of(u) for u in sc.uavs}
+    part, voronoi = compute(grid, homes, caps), compute(grid, homes)
+    doc = tool.partition_json(part, voronoi, caps)
+    if args.png:
+        tool.save(tool.draw_partition(part, voronoi, caps), Path(args.png))
+        print(f"wrote {args.png}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(doc))
+        return 0
+    print(f"partition: {doc['method']} of {len(part.members)} UAVs, version {doc['version']}")
+    head = ("uav", "m/s", "cells", "sweep s", "voronoi cells", "sweep s")
+    print("{:<8} {:>5} {:>6} {:>8}   {:>13} {:>8}".format(*head))
+    for u in doc["uavs"]:
+        print(
+            f"{u['id']:<8} {u['speed']:>5g} {u['cells']:>6} {u['sweep_s']:>8.1f}   "
+            f"{u['voronoi_cells']:>13} {u['voronoi_sweep_s']:>8.1f}"
+        )
+    print(f"slowest/fastest sweep: {doc['ratio']} (plain Voronoi {doc['voronoi_ratio']})")
+    return 0
+
+
 def _plan(args: argparse.Namespace) -> int:
     from swarm import lawnmower, wbe
     from swarm.compass import heading_from_bearing
     from swarm.grid import Grid, grid_of
-    from swarm.partition import compute
+    from swarm.partition import capability_of, compute
     from swarm.tools import plan as tool
 
+    if args.planner == "partition":
+        return _plan_partition(args)
     cells = None
     start = (0.0, 0.0)
     if args.scenario:
@@ -59,7 +100,10 @@ def _plan(args: argparse.Namespace) -> int:
         grid = grid_of(sc)
         if args.cell:
             grid = Grid(grid.width, grid.height, args.cell)
-        part = compute(grid, {u.id: u.home for u in sc.uavs})
+        # the partition the UAVs fly: capability-weighted for a mixed team
+        part = compute(
+            grid, {u.id: u.home for u in sc.uavs}, {u.id: capability_of(u) for u in sc.uavs}
+        )
         uav_id = args.uav or sc.uavs[0].id
         if uav_id not in part.members:
             raise UsageError(f"--uav: {uav_id!r} is not a UAV of {args.scenario}")
@@ -495,8 +539,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_plan(sub: Subparsers) -> None:
     """The parser of `swarm plan`."""
-    p = sub.add_parser("plan", help="one planner's order and weight maps")
-    p.add_argument("planner", choices=["wbe", "lawnmower"])
+    p = sub.add_parser("plan", help="one planner's order and weight maps, or the partition")
+    p.add_argument("planner", choices=["wbe", "lawnmower", "partition"])
     p.add_argument("--size", default="18x18", help="area W x H in metres (default 18x18)")
     p.add_argument("--cell", type=float, default=None, help="grid cell side, m (default 1)")
     p.add_argument("--lkp", help="survivor's last known position X,Y (wbe)")
@@ -504,6 +548,9 @@ def _add_plan(sub: Subparsers) -> None:
     p.add_argument("--start", help="UAV start X,Y (lawnmower; default the UAV's home or 0,0)")
     p.add_argument("--scenario", help="restrict to one UAV's partition of this scenario")
     p.add_argument("--uav", help="the UAV whose partition to plan (with --scenario)")
+    p.add_argument(
+        "--alive", help="partition: the UAVs still up, ID,ID,... (default the whole roster)"
+    )
     p.add_argument("--json", action="store_true", help="print the plan as JSON")
     p.add_argument("--png", help="draw the maps to this PNG file")
     p.set_defaults(func=_plan)

@@ -10,12 +10,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.colors import LogNorm  # noqa: E402
+from matplotlib.colors import ListedColormap, LogNorm  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from swarm import lawnmower  # noqa: E402
 from swarm.compass import bearing_from_heading  # noqa: E402
 from swarm.grid import Cell, Grid  # noqa: E402
+from swarm.partition import Capability, Partition, sweep_times  # noqa: E402
 from swarm.wbe import WbePlan  # noqa: E402
 
 
@@ -37,6 +38,90 @@ def lawnmower_json(grid: Grid, order: list[Cell], start: tuple[float, float]) ->
         "cells": len(order),
         "length_m": round(lawnmower.path_length(grid, start, order), 3),
     }
+
+
+def _ratio(times: dict[str, float]) -> float | None:
+    """Slowest over fastest sweep time (None when a UAV has no cells to sweep)."""
+    lo = min(times.values())
+    return round(max(times.values()) / lo, 4) if lo > 0 else None
+
+
+def partition_json(
+    part: Partition, voronoi: Partition, caps: dict[str, Capability]
+) -> dict[str, Any]:
+    """The documented `plan partition --json` shape: per UAV its cells and lawnmower sweep
+    time under `part` (the partition the UAVs use) and under plain `voronoi`, and each
+    partition's slowest/fastest sweep-time ratio."""
+    t_part, t_vor = sweep_times(part, caps), sweep_times(voronoi, caps)
+    weights = part.weights or (0.0,) * len(part.members)
+    return {
+        "method": "voronoi" if part.weights is None else "power",
+        "members": list(part.members),
+        "version": part.version,
+        "uavs": [
+            {
+                "id": m,
+                "speed": caps[m].speed,
+                "budget_s": round(caps[m].budget, 3),
+                "weight": round(w, 3),
+                "cells": len(part.cells_of(m)),
+                "sweep_s": round(t_part[m], 3),
+                "voronoi_cells": len(voronoi.cells_of(m)),
+                "voronoi_sweep_s": round(t_vor[m], 3),
+            }
+            for m, w in zip(part.members, weights, strict=True)
+        ],
+        "ratio": _ratio(t_part),
+        "voronoi_ratio": _ratio(t_vor),
+    }
+
+
+def draw_partition(part: Partition, voronoi: Partition, caps: dict[str, Capability]) -> Figure:
+    """Owner maps, polygons and homes of `part` and of plain `voronoi`, side by side, each
+    UAV labelled with its speed and sweep time."""
+    grid = part.grid
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.2), constrained_layout=True)
+    n = len(part.members)
+    base = plt.get_cmap("tab10" if n <= 10 else "tab20")
+    cmap = ListedColormap([base(k % base.N) for k in range(max(n, 1))])
+    for ax, p in zip(axes, (part, voronoi), strict=True):
+        times = sweep_times(p, caps)
+        ax.imshow(
+            p.owner.T,
+            origin="lower",
+            extent=_extent(grid),
+            cmap=cmap,
+            vmin=-0.5,
+            vmax=n - 0.5,
+            alpha=0.45,
+        )
+        for k, m in enumerate(p.members):
+            poly = p.polygons[m]
+            if not poly.is_empty:
+                xs, ys = poly.exterior.xy
+                ax.plot(xs, ys, "-", color="k", lw=0.8)
+            hx, hy = p.homes[k]
+            ax.plot([hx], [hy], "o", color=cmap(k), mec="k", ms=8)
+            # label on the side of the home that faces the middle of the area
+            right, up = hx < grid.width / 2, hy < grid.height / 2
+            ax.annotate(
+                f"{m} {caps[m].speed:g} m/s\n{len(p.cells_of(m))} cells, {times[m]:.0f} s",
+                (hx, hy),
+                textcoords="offset points",
+                xytext=(6 if right else -6, 6 if up else -6),
+                ha="left" if right else "right",
+                va="bottom" if up else "top",
+                fontsize="small",
+            )
+        ratio = _ratio(times)
+        kind = "Voronoi" if p.weights is None else "power diagram"
+        shown = f"{ratio:.2f}" if ratio is not None else "n/a"
+        ax.set_title(f"{kind}: slowest / fastest sweep {shown}")
+        ax.set_xlim(0, grid.width)
+        ax.set_ylim(0, grid.height)
+        ax.set_xlabel("x east (m)")
+        ax.set_ylabel("y north (m)")
+    return fig
 
 
 def _rank_map(grid: Grid, order: list[Cell]) -> np.ndarray:

@@ -17,7 +17,7 @@ the artists; `write_report` saves them all as PNGs and closes them.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
@@ -47,8 +47,8 @@ from swarm import wbe  # noqa: E402
 from swarm.compass import bearing_from_heading  # noqa: E402
 from swarm.coverage import from_runs  # noqa: E402
 from swarm.grid import Cell, Grid, grid_of  # noqa: E402
+from swarm.partition import Capability, capability_of, sort_ids  # noqa: E402
 from swarm.partition import compute as compute_partition  # noqa: E402
-from swarm.partition import sort_ids  # noqa: E402
 from swarm.tools.plan import draw_wbe  # noqa: E402
 from swarm.tools.plan import save as save_figure  # noqa: E402
 from swarm.tools.recording import Recording  # noqa: E402
@@ -99,6 +99,16 @@ def survivor_tracks(rec: Recording) -> dict[str, NDArray[np.float64]]:
     return {v: np.array(rows[v], dtype=float) for v in sort_ids(list(rows))}
 
 
+def _capabilities(rec: Recording, members: Iterable[str]) -> dict[str, Capability] | None:
+    """The scenario's capabilities of `members`, which weight a mixed team's partition as
+    the UAVs weighed it (None: no scenario, or a member it does not know: plain Voronoi)."""
+    sc = _scenario(rec)
+    if sc is None:
+        return None
+    caps = {u.id: capability_of(u) for u in sc.uavs}
+    return caps if all(m in caps for m in members) else None
+
+
 def homes(rec: Recording) -> dict[str, Point]:
     """UAV homes: the scenario's, plus any UAV only known from its heartbeats."""
     out: dict[str, Point] = {}
@@ -127,7 +137,7 @@ def partition_polygons(rec: Recording, version: str | None = None) -> dict[str, 
         grid, hs = _grid(rec), homes(rec)
         if grid is None or not hs:
             return {}
-        polys = compute_partition(grid, hs).polygons
+        polys = compute_partition(grid, hs, _capabilities(rec, hs)).polygons
         return {
             u: [(float(x), float(y)) for x, y in poly.exterior.coords]
             for u, poly in polys.items()
@@ -291,7 +301,7 @@ def partition_map(rec: Recording, version: str | None = None) -> Figure:
     _area(ax, rec)
     versions = partition_versions(rec)
     v = version if version is not None else (versions[0] if versions else "roster")
-    ax.set_title(f"Voronoi partition {v} ({len(polys)} cells)")
+    ax.set_title(f"Partition {v} ({len(polys)} cells)")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     fig.suptitle(_title(rec, "Partition of the area"))
     return fig
@@ -370,7 +380,8 @@ def own_cells(rec: Recording, start: WbeStart) -> frozenset[Cell] | None:
     member_homes = {m: hs[m] for m in start.members if m in hs}
     if grid is None or start.uav not in member_homes:
         return None
-    return compute_partition(grid, member_homes).cells_of(start.uav)
+    caps = _capabilities(rec, member_homes)
+    return compute_partition(grid, member_homes, caps).cells_of(start.uav)
 
 
 def wbe_map(rec: Recording, start: WbeStart) -> Figure:
