@@ -308,15 +308,11 @@ def _cell_index(nx: int, ny: int) -> NDArray[np.int64]:
     return out
 
 
-def sweep_times(
-    part: Partition, capabilities: Mapping[str, Capability]
-) -> dict[str, float]:
+def sweep_times(part: Partition, capabilities: Mapping[str, Capability]) -> dict[str, float]:
     """Each member's time to sweep its cells of `part` from home, s (lawnmower length / speed)."""
     gens = np.array(part.homes, dtype=float)
     sw = sweep_lengths(part.grid, gens, part.owner.ravel())
-    return {
-        m: float(sw.length[k]) / capabilities[m].speed for k, m in enumerate(part.members)
-    }
+    return {m: float(sw.length[k]) / capabilities[m].speed for k, m in enumerate(part.members)}
 
 
 # --------------------------------------------------------------------------- the solver
@@ -356,8 +352,11 @@ class _Eval:
 
 
 def _evaluate(
-    grid: Grid, gens: NDArray[np.float64], flat: NDArray[np.float64],
-    w: NDArray[np.float64], caps: list[Capability]
+    grid: Grid,
+    gens: NDArray[np.float64],
+    flat: NDArray[np.float64],
+    w: NDArray[np.float64],
+    caps: list[Capability],
 ) -> _Eval:
     """Owners under weights `w`, the exact sweep times, and how far off balance they are."""
     owner = np.argmin(flat - w, axis=1).astype(np.int64)

@@ -9,7 +9,7 @@ import pytest
 
 from swarm.cli import main
 from swarm.grid import grid_of
-from swarm.partition import compute
+from swarm.partition import capability_of, compute
 from swarm.scenario import parse
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -74,9 +74,74 @@ def test_plan_png(tmp_path: Path) -> None:
     assert out2.stat().st_size > 1000
 
 
+def test_plan_partition_json_mixed_team(capsys: pytest.CaptureFixture[str]) -> None:
+    path = ROOT / "launch" / "mixed_team.toml"
+    assert main(["plan", "partition", "--scenario", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    sc = parse(path.read_bytes(), "mixed_team")
+    grid = grid_of(sc)
+    homes = {u.id: u.home for u in sc.uavs}
+    part = compute(grid, homes, {u.id: capability_of(u) for u in sc.uavs})
+    assert doc["method"] == "power"
+    assert doc["members"] == ["uav1", "uav2", "uav3"]
+    assert doc["version"] == part.version
+    assert [u["cells"] for u in doc["uavs"]] == [len(part.cells_of(m)) for m in part.members]
+    assert sum(u["cells"] for u in doc["uavs"]) == grid.nx * grid.ny
+    voronoi = compute(grid, homes)
+    assert [u["voronoi_cells"] for u in doc["uavs"]] == [
+        len(voronoi.cells_of(m)) for m in voronoi.members
+    ]
+    sweeps = [u["sweep_s"] for u in doc["uavs"]]
+    assert doc["ratio"] == pytest.approx(max(sweeps) / min(sweeps), rel=1e-3)
+    assert doc["ratio"] <= 1.25 < 2.0 < doc["voronoi_ratio"]
+    assert [u["speed"] for u in doc["uavs"]] == [6.0, 12.0, 18.0]
+
+
+def test_plan_partition_alive_and_equal_team(capsys: pytest.CaptureFixture[str]) -> None:
+    mixed = str(ROOT / "launch" / "mixed_team.toml")
+    assert main(["plan", "partition", "--scenario", mixed, "--alive", "uav1,uav3", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["members"] == ["uav1", "uav3"] and doc["ratio"] <= 1.25
+    equal = str(ROOT / "launch" / "paper_5uav.toml")
+    assert main(["plan", "partition", "--scenario", equal, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["method"] == "voronoi"
+    assert doc["ratio"] == doc["voronoi_ratio"]
+    assert all(u["cells"] == u["voronoi_cells"] for u in doc["uavs"])
+    assert main(["plan", "partition", "--scenario", mixed]) == 0
+    text = capsys.readouterr().out
+    assert "power of 3 UAVs" in text and "slowest/fastest sweep" in text
+
+
+def test_plan_partition_png(tmp_path: Path) -> None:
+    out = tmp_path / "partition.png"
+    path = str(ROOT / "launch" / "mixed_team.toml")
+    assert main(["plan", "partition", "--scenario", path, "--png", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_plan_lawnmower_flies_the_power_cell(capsys: pytest.CaptureFixture[str]) -> None:
+    path = ROOT / "launch" / "mixed_team.toml"
+    assert main(["plan", "lawnmower", "--scenario", str(path), "--uav", "uav1", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    sc = parse(path.read_bytes(), "mixed_team")
+    caps = {u.id: capability_of(u) for u in sc.uavs}
+    own = compute(grid_of(sc), {u.id: u.home for u in sc.uavs}, caps).cells_of("uav1")
+    assert {tuple(c) for c in doc["order"]} == own
+
+
 @pytest.mark.parametrize(
     "argv",
     [
+        ["plan", "partition"],
+        [
+            "plan",
+            "partition",
+            "--scenario",
+            str(ROOT / "launch" / "mixed_team.toml"),
+            "--alive",
+            "uav1,uav9",
+        ],
         ["plan", "wbe", "--size", "18by18", "--lkp", "1,1"],
         ["plan", "wbe", "--lkp", "30,1"],
         ["plan", "wbe"],

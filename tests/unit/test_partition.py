@@ -1,9 +1,13 @@
-"""Voronoi partition (paper eq. 5): polygons tile the area, grid cells go to the nearest home."""
+"""Voronoi partition (paper eq. 5): polygons tile the area, grid cells go to the nearest home.
+
+Power diagram (mixed teams): sweep times balanced, equal teams exactly Voronoi, deterministic,
+re-solved on a smaller alive set, polygons that agree with the owner array."""
 
 from __future__ import annotations
 
 import itertools
 import math
+from pathlib import Path
 
 import hypothesis.strategies as st
 import numpy as np
@@ -12,8 +16,22 @@ import shapely
 from hypothesis import given, settings
 from shapely.geometry import box
 
-from swarm.grid import Grid
-from swarm.partition import compute, id_key, sort_ids, version_of, voronoi_cells
+from schemas.messages import Partition as PartitionMessage
+from swarm import lawnmower, uav
+from swarm.grid import Grid, grid_of
+from swarm.partition import (
+    Capability,
+    Partition,
+    capability_of,
+    compute,
+    id_key,
+    sort_ids,
+    sweep_lengths,
+    sweep_times,
+    version_of,
+    voronoi_cells,
+)
+from swarm.scenario import parse
 
 PAPER_5 = [(0.0, 0.0), (0.0, 19.0), (19.0, 19.0), (19.0, 0.0), (9.0, 9.0)]
 IDS = ["uav1", "uav2", "uav3", "uav4", "uav5", "uav6", "uav7", "uav8", "uav9", "uav10", "uav11"]
@@ -222,3 +240,261 @@ def test_partition_version_matches_members():
     homes = dict(zip(IDS[:5], PAPER_5, strict=True))
     part = compute(Grid(20.0, 20.0, 1.0), homes)
     assert part.version == version_of(list(reversed(IDS[:5])))
+
+
+# --------------------------------------------------------------------------- power diagram
+
+ROOT = Path(__file__).resolve().parents[2]
+MIXED = ROOT / "launch" / "mixed_team.toml"
+PAPER_LAYOUTS = {
+    3: [(0.0, 0.0), (0.0, 19.0), (19.0, 19.0)],
+    4: [(0.0, 0.0), (0.0, 19.0), (19.0, 19.0), (19.0, 0.0)],
+    5: PAPER_5,
+}
+SPEEDS = [6.0, 12.0, 18.0, 9.0, 15.0]
+
+
+def ratio(times: dict[str, float]) -> float:
+    """Slowest over fastest sweep time (inf when someone has nothing to sweep)."""
+    lo = min(times.values())
+    return max(times.values()) / lo if lo > 0 else math.inf
+
+
+def mixed_scenario():
+    sc = parse(MIXED.read_bytes(), "mixed_team")
+    grid = grid_of(sc)
+    homes = {u.id: u.home for u in sc.uavs}
+    caps = {u.id: capability_of(u) for u in sc.uavs}
+    return sc, grid, homes, caps
+
+
+def test_launch_mixed_team_is_balanced_and_voronoi_is_not():
+    sc, grid, homes, caps = mixed_scenario()
+    assert sorted(c.speed for c in caps.values()) == [6.0, 12.0, 18.0]
+    part, plain = compute(grid, homes, caps), compute(grid, homes)
+    assert part.weights is not None and plain.weights is None
+    assert ratio(sweep_times(part, caps)) <= 1.25
+    assert ratio(sweep_times(plain, caps)) > 2.0
+    # the fast UAV takes the most cells, the slow one the fewest; every cell owned once
+    counts = {m: len(part.cells_of(m)) for m in part.members}
+    assert counts["uav1"] < counts["uav2"] < counts["uav3"]
+    assert sum(counts.values()) == grid.nx * grid.ny
+    # the version stays the hash of the member set
+    assert part.version == plain.version == version_of(list(homes))
+
+
+@pytest.mark.parametrize("scale", [1.0, 30.0], ids=["20m", "600m"])
+@pytest.mark.parametrize("n", [3, 4, 5])
+@pytest.mark.parametrize("shift", [0, 1, 2])
+def test_paper_layouts_with_mixed_speeds_balance_within_1_25(scale, n, shift):
+    grid = Grid(20.0, 20.0, 1.0) if scale == 1.0 else Grid(600.0, 600.0, 18.0)
+    homes = {IDS[k]: (x * scale, y * scale) for k, (x, y) in enumerate(PAPER_LAYOUTS[n])}
+    caps = {IDS[k]: Capability(SPEEDS[(k + shift) % 5]) for k in range(n)}
+    part = compute(grid, homes, caps)
+    assert ratio(sweep_times(part, caps)) <= 1.25
+    assert ratio(sweep_times(part, caps)) <= ratio(sweep_times(compute(grid, homes), caps))
+
+
+def test_sweep_time_is_the_lawnmower_path_over_speed():
+    """The solver's sweep length is what `lawnmower.plan` would fly, member by member."""
+    sc, grid, homes, caps = mixed_scenario()
+    for part in (compute(grid, homes, caps), compute(grid, homes)):
+        times = sweep_times(part, caps)
+        for k, m in enumerate(part.members):
+            start = part.homes[k]
+            order = lawnmower.plan(grid, part.cells_of(m), start)
+            length = lawnmower.path_length(grid, start, order)
+            assert times[m] * caps[m].speed == pytest.approx(length, rel=1e-12, abs=1e-9)
+
+
+@st.composite
+def mixed_team(draw: st.DrawFn, max_n: int = 8):
+    """A grid and 2..max_n homes with speeds of which at least two differ."""
+    w, h, pts = draw(rect_and_points(max_n=max_n).filter(lambda c: len(c[2]) >= 2))
+    cell = draw(st.sampled_from([1.0, 2.5, 3.0]))
+    speeds = draw(
+        st.lists(st.sampled_from(SPEEDS), min_size=len(pts), max_size=len(pts)).filter(
+            lambda v: len(set(v)) > 1
+        )
+    )
+    homes = dict(zip(IDS, pts, strict=False))
+    caps = {m: Capability(v) for m, v in zip(IDS, speeds, strict=False)}
+    return Grid(w, h, cell), homes, caps
+
+
+@settings(derandomize=True, max_examples=60, deadline=None)
+@given(mixed_team())
+def test_power_never_balances_worse_than_voronoi(case):
+    """The solver starts from Voronoi (w = 0) and keeps only steps that improve the balance."""
+    grid, homes, caps = case
+    part = compute(grid, homes, caps)
+    assert ratio(sweep_times(part, caps)) <= ratio(sweep_times(compute(grid, homes), caps))
+
+
+def _owner_from_weights(grid: Grid, part: Partition) -> np.ndarray:
+    g = np.array(part.homes)
+    d2 = ((grid.centers[:, :, None, :] - g[None, None, :, :]) ** 2).sum(axis=-1)
+    return np.argmin(d2 - np.array(part.weights), axis=-1)
+
+
+@settings(derandomize=True, max_examples=60, deadline=None)
+@given(mixed_team())
+def test_power_polygons_agree_with_owner_array(case):
+    grid, homes, caps = case
+    part = compute(grid, homes, caps)
+    assert part.weights is not None
+    # owners are the power diagram of the published weights, ties to the lower id
+    assert np.array_equal(part.owner, _owner_from_weights(grid, part))
+    polys = part.polygons
+    env_area = grid.width * grid.height
+    union = shapely.union_all([p for p in polys.values() if not p.is_empty])
+    assert union.area == pytest.approx(env_area, rel=1e-6)
+    assert sum(p.area for p in polys.values()) == pytest.approx(env_area, rel=1e-6)
+    for a, b in itertools.combinations(polys.values(), 2):
+        assert a.intersection(b).area <= 1e-9 * env_area
+    tol = 1e-7 * max(grid.width, grid.height)
+    for c in grid.cells():
+        x, y = grid.center(c)
+        assert polys[part.owner_of(c)].distance(shapely.Point(x, y)) <= tol, c
+    for m, poly in polys.items():
+        if poly.is_empty:
+            assert not part.cells_of(m)
+
+
+@settings(derandomize=True, max_examples=40, deadline=None)
+@given(mixed_team())
+def test_sweep_lengths_match_the_planner(case):
+    grid, homes, caps = case
+    part = compute(grid, homes, caps)
+    sw = sweep_lengths(grid, np.array(part.homes), part.owner.ravel())
+    for k, m in enumerate(part.members):
+        order = lawnmower.plan(grid, part.cells_of(m), part.homes[k])
+        length = lawnmower.path_length(grid, part.homes[k], order)
+        assert sw.length[k] == pytest.approx(length, rel=1e-12, abs=1e-9)
+        if order:
+            assert sw.back[k] == pytest.approx(math.dist(grid.center(order[-1]), part.homes[k]))
+
+
+def _same(a: Partition, b: Partition) -> None:
+    assert a.members == b.members and a.homes == b.homes
+    assert a.owner.dtype == b.owner.dtype and np.array_equal(a.owner, b.owner)
+    assert a.weights == b.weights
+    assert a.version == b.version
+    for m in a.members:
+        pa, pb = a.polygons[m], b.polygons[m]
+        assert pa.wkb == pb.wkb
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "launch").glob("*.toml")), ids=lambda p: p.stem)
+def test_equal_team_is_plain_voronoi_bit_for_bit(path):
+    sc = parse(path.read_bytes(), path.stem)
+    if len({capability_of(u) for u in sc.uavs}) > 1:
+        pytest.skip("a mixed team")
+    grid = grid_of(sc)
+    homes = {u.id: u.home for u in sc.uavs}
+    caps = {u.id: capability_of(u) for u in sc.uavs}
+    part = compute(grid, homes, caps)
+    assert part.weights is None
+    _same(part, compute(grid, homes))
+    # and the UAV state machine, configured from the scenario, starts on that same partition
+    s, _ = uav.init(uav.UavConfig.from_scenario(sc, sc.uavs[0].id), 0.0)
+    _same(s.partition, compute(grid, homes))
+
+
+@settings(derandomize=True, max_examples=100, deadline=None)
+@given(partition_case(integer=False), st.sampled_from(SPEEDS), st.sampled_from([600.0, math.inf]))
+def test_equal_capabilities_give_voronoi(case, speed, budget):
+    grid, homes = case
+    caps = {m: Capability(speed, budget) for m in homes}
+    _same(compute(grid, homes, caps), compute(grid, homes))
+
+
+def test_losing_the_odd_member_gives_plain_voronoi():
+    """Losing the one odd member leaves an equal team: plain Voronoi again."""
+    grid = Grid(600.0, 600.0, 18.0)
+    homes = {IDS[k]: (x * 30.0, y * 30.0) for k, (x, y) in enumerate(PAPER_LAYOUTS[4])}
+    caps = {m: Capability(12.0) for m in homes} | {"uav4": Capability(18.0)}
+    assert compute(grid, homes, caps).weights is not None
+    rest = {m: h for m, h in homes.items() if m != "uav4"}
+    _same(compute(grid, rest, caps), compute(grid, rest))
+
+
+def test_power_partition_is_deterministic():
+    sc, grid, homes, caps = mixed_scenario()
+    first = compute(grid, homes, caps)
+    again = compute(grid, dict(reversed(list(homes.items()))), dict(reversed(list(caps.items()))))
+    _same(first, again)
+    _same(first, compute(grid, homes, caps))
+
+
+def test_smaller_alive_set_after_a_loss_re_solves():
+    sc, grid, homes, caps = mixed_scenario()
+    full = compute(grid, homes, caps)
+    for lost in homes:
+        alive = {m: h for m, h in homes.items() if m != lost}
+        part = compute(grid, alive, caps)
+        assert part.members == tuple(m for m in full.members if m != lost)
+        assert part.version == version_of(list(alive))
+        # the survivors share the whole grid, balanced again
+        assert sum(len(part.cells_of(m)) for m in part.members) == grid.nx * grid.ny
+        assert ratio(sweep_times(part, caps)) <= 1.25
+        assert ratio(sweep_times(part, caps)) <= ratio(sweep_times(compute(grid, alive), caps))
+        # the same solver on the smaller set: what a fresh solve gives, not a patch of the old
+        _same(part, compute(grid, dict(alive), dict(caps)))
+        assert not np.array_equal(part.owner, full.owner)
+
+
+def test_uav_state_machine_uses_the_power_partition_and_re_solves():
+    sc, grid, homes, caps = mixed_scenario()
+    cfg = uav.UavConfig.from_scenario(sc, "uav2")
+    assert dict(cfg.capabilities) == caps
+    s, out = uav.init(cfg, 0.0)
+    _same(s.partition, compute(grid, homes, caps))
+    msg = next(m for m in out if isinstance(m, PartitionMessage))
+    poly = compute(grid, homes, caps).polygons["uav2"]
+    assert shapely.Polygon(msg.polygon).symmetric_difference(poly).area <= 1e-6 * poly.area
+    assert msg.cells == len(s.own) == len(compute(grid, homes, caps).cells_of("uav2"))
+    s, out = uav.step(s, uav.Inputs(alive=frozenset({"uav1", "uav2"})), 1.0)
+    smaller = compute(grid, {m: homes[m] for m in ("uav1", "uav2")}, caps)
+    _same(s.partition, smaller)
+    assert s.own == smaller.cells_of("uav2")
+
+
+def test_endurance_caps_a_share_and_the_others_absorb_it():
+    sc, grid, homes, caps = mixed_scenario()
+    capped = dict(caps) | {"uav3": Capability(18.0, 300.0)}
+    part = compute(grid, homes, capped)
+    times = sweep_times(part, capped)
+    sw = sweep_lengths(grid, np.array(part.homes), part.owner.ravel())
+    k = part.members.index("uav3")
+    # uav3's sweep and its way home fit its 300 s (within a lane's flight of it)
+    assert times["uav3"] + sw.back[k] / 18.0 <= 300.0 + grid.nx * grid.cell / 18.0
+    assert len(part.cells_of("uav3")) < len(compute(grid, homes, caps).cells_of("uav3"))
+    # the other two share the rest evenly, taking longer than uav3
+    assert ratio({m: times[m] for m in ("uav1", "uav2")}) <= 1.25
+    assert min(times["uav1"], times["uav2"]) > times["uav3"]
+
+
+def test_team_short_of_flight_time_shares_by_budget():
+    """When the area cannot fit the team's flight time, each gets the same fraction of its own."""
+    sc, grid, homes, caps = mixed_scenario()
+    short = {"uav1": Capability(6.0, 300.0), "uav2": Capability(12.0, 300.0)}
+    short["uav3"] = Capability(18.0, 150.0)
+    part = compute(grid, homes, short)
+    times = sweep_times(part, short)
+    sw = sweep_lengths(grid, np.array(part.homes), part.owner.ravel())
+    share = {
+        m: times[m] / (short[m].budget - sw.back[k] / short[m].speed)
+        for k, m in enumerate(part.members)
+    }
+    assert min(share.values()) > 1.0  # nobody fits
+    assert ratio(share) <= 1.25
+
+
+def test_capabilities_must_name_every_member():
+    with pytest.raises(ValueError, match="uav3"):
+        compute(
+            Grid(20.0, 20.0, 1.0),
+            {"uav1": (0.0, 0.0), "uav2": (19.0, 0.0), "uav3": (9.0, 9.0)},
+            {"uav1": Capability(1.0), "uav2": Capability(2.0)},
+        )
