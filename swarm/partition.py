@@ -14,7 +14,8 @@ to `lawnmower.path_length(lawnmower.plan(...))`), divided by its speed. The
 solver is a damped Newton iteration on grid-cell ownership: the Jacobian of
 the cell counts in the weights is the graph Laplacian of the cells' shared
 edges (edge count / (2 |g_i - g_j| c)); a step is kept only if it improves
-the balance, and halved otherwise; it stops after a fixed number of steps.
+the balance, and halved otherwise; it stops after at most MAX_STEPS tries,
+or earlier once balanced within GOOD_ENOUGH or when a step moves no cell.
 The balance reached is limited by the grid: a power bisector moves a whole
 row of cells at a time where it runs along the grid.
 
