@@ -8,9 +8,10 @@ Ranges: lengths, speeds, durations and rates are > 0 wherever 0 would make the
 mission meaningless (area, cell, UAV speed, altitude, footprint, endurance,
 time scale, timeout, membership timeout, link lease, stale window); >= 0 where 0 means something (a
 survivor's speed 0: it stays put; observer radius 0: scheduled alerts only;
-noise 0: exact reports; respawn delay 0: at once; times t = 0: at the start).
-The camera FOV lies strictly inside (0, 180) degrees, bearings in [0, 360),
-angular noise (a standard deviation) in [0, 180]. The seed is a non-negative
+noise 0: exact reports; a survivor's turn std 0: a straight line; respawn delay 0:
+at once; times t = 0: at the start). The camera FOV lies strictly inside (0, 180)
+degrees, bearings in [0, 360), angular noise and a survivor's turn (standard
+deviations) in [0, 180]. The seed is a non-negative
 64-bit integer (what numpy's generators accept, TOML's integer range).
 """
 
@@ -65,12 +66,20 @@ class UavSpec(_Spec, frozen=True):
 
 
 class SurvivorSpec(_Spec, frozen=True):
-    """One survivor: start point, compass bearing and speed; stops at the boundary."""
+    """One survivor: start point, compass bearing and speed; stops at the boundary.
+
+    With `turn_deg` > 0 it walks straight legs of `turn_every` s and turns between them,
+    its bearing changing by a normal draw of std `turn_deg` at each turn (a heading
+    random walk, seeded by the scenario's seed and the survivor's id: see
+    `swarm.survivor.track`). 0, the default, is a straight line.
+    """
 
     id: Id
     start: Point
     bearing_deg: Bearing
     speed: NonNeg
+    turn_deg: AngleNoise = 0.0
+    turn_every: Positive = 10.0
 
 
 class ScheduledAlert(_Spec, frozen=True):
@@ -118,13 +127,22 @@ class Site(_Spec, frozen=True):
 
 
 class MonteCarlo(_Spec, frozen=True):
-    """What a Monte-Carlo trial randomises: survivor start, bearing, observer positions."""
+    """What a Monte-Carlo trial randomises: survivor start, bearing, observer positions.
+
+    The noise of every drawn observer is `observer_noise_m` and `observer_noise_deg`.
+    `survivor_turn_deg` and `survivor_turn_every`, when given, replace every drawn
+    survivor's `turn_deg` and `turn_every`; unset, each keeps its own.
+    """
 
     observers: Annotated[int, Meta(ge=0)] = 30
     observer_radius: NonNeg = 30.0
     survivor_speeds: Annotated[list[NonNeg], Meta(min_length=1)] = msgspec.field(
         default_factory=lambda: [0.6, 2.0]
     )
+    observer_noise_m: NonNeg = 0.0
+    observer_noise_deg: AngleNoise = 0.0
+    survivor_turn_deg: AngleNoise | None = None
+    survivor_turn_every: Positive | None = None
 
 
 class Scenario(_Spec, frozen=True):

@@ -35,6 +35,10 @@ class ScenarioError(ValueError):
 # zero; what must not happen is two UAVs starting on top of each other.
 MIN_HOME_SEPARATION = 0.5  # m
 
+# A turning survivor's legs are computed up front, to the mission's timeout: at most this
+# many (a 30-minute mission turning every 0.02 s), so that no scenario can stall its start.
+MAX_TURNS = 100_000
+
 _FIELD = re.compile(r"^Object (?:contains unknown|missing required) field `([^`]+)`")
 _AT = re.compile(r"^(?P<msg>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
 
@@ -106,6 +110,16 @@ def _check_finite(path: str, value: object) -> None:
             _check_finite(f"{path}[{k}]", item)
 
 
+def _check_turns(path: str, every: float, timeout: float) -> None:
+    """A turning survivor's path is precomputed to the timeout: keep it a sane size."""
+    if timeout / every > MAX_TURNS:
+        raise ScenarioError(
+            path,
+            f"a turn every {every:g} s is more than {MAX_TURNS:,} turns in the "
+            f"{timeout:g} s timeout",
+        )
+
+
 @dataclass(frozen=True)
 class Timing:
     """A mission's time settings, each with one meaning and its unit in its name."""
@@ -156,6 +170,14 @@ def validate(s: Scenario) -> None:
                 )
     for k, v in enumerate(s.survivors):
         _check_point(f"survivors[{k}].start", v.start, w, h)
+        if v.turn_deg > 0:
+            _check_turns(f"survivors[{k}].turn_every", v.turn_every, s.timeout)
+    mc = s.montecarlo
+    if mc is not None and mc.survivor_turn_every is not None:
+        _check_turns("montecarlo.survivor_turn_every", mc.survivor_turn_every, s.timeout)
+    elif mc is not None and mc.survivor_turn_deg:  # drawn survivors turn on their own legs
+        for k, v in enumerate(s.survivors):
+            _check_turns(f"survivors[{k}].turn_every", v.turn_every, s.timeout)
     survivor_ids = {v.id for v in s.survivors}
     for k, o in enumerate(s.observers):
         _check_point(f"observers[{k}].position", o.position, w, h)

@@ -3,7 +3,7 @@
 Between events nothing needs deciding: a UAV flies its plan and `swarm.uav.step`
 finds detections analytically (first contact of footprint and survivor path),
 so the runner only stops when something can change a decision: a plan ends, an
-observer raises an alert, a survivor's velocity changes, or a find must reach
+observer raises an alert, a survivor's velocity changes (it turns or stops), or a find must reach
 the other UAVs. A 30-minute trial then costs a few hundred steps instead of the
 7,200 ticks of `swarm.sim.mission`.
 """
@@ -53,7 +53,7 @@ class Trial:
 
 
 def _truth_times(paths: dict[str, Track]) -> list[tuple[float, str]]:
-    """When each survivor's velocity changes (it reaches the boundary), in order."""
+    """When each survivor's velocity changes (it turns or reaches the boundary), in order."""
     return sorted((float(t), sid) for sid, p in paths.items() for t in p.times[1:])
 
 
@@ -190,9 +190,8 @@ def run(
     at every event, which must give the same finds (a test holds the two together).
     Virtual wall time equals sim time here.
     """
-    env = scenario.environment
     t_max = scenario.timeout if t_max is None else t_max
-    paths = {v.id: survivor_sm.track(v, env.width, env.height) for v in scenario.survivors}
+    paths = survivor_sm.tracks(scenario, t_max)
     timing = mc_timing()
     peers = {u.id: UavPeer.for_scenario(scenario, u.id, timing, 0.0, 0.0) for u in scenario.uavs}
     trial = Trial(0.0, "timeout", {}, {}, {})

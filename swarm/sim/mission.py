@@ -128,7 +128,7 @@ def run(
     env = scenario.environment
     t_max = scenario.timeout if t_max is None else t_max
     bus = Bus(log=[] if keep_log else None)
-    paths = {v.id: survivor_sm.track(v, env.width, env.height) for v in scenario.survivors}
+    paths = survivor_sm.tracks(scenario, t_max)
     observers = [
         observer_sm.init(o, env.width, env.height, seed=scenario.seed + k)
         for k, o in enumerate(scenario.observers)

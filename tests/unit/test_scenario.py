@@ -256,6 +256,71 @@ BAD = [
         None,
     ),
     ("survivor-speed-negative", edit("speed = 0.5", "speed = -0.5"), "survivors[0].speed", None),
+    (
+        "turn-deg-negative",
+        edit("speed = 0.5", "speed = 0.5\nturn_deg = -5.0"),
+        "survivors[0].turn_deg",
+        ">= 0",
+    ),
+    (
+        "turn-deg-over-180",
+        edit("speed = 0.5", "speed = 0.5\nturn_deg = 181.0"),
+        "survivors[0].turn_deg",
+        "<= 180",
+    ),
+    (
+        "turn-every-zero",
+        edit("speed = 0.5", "speed = 0.5\nturn_every = 0.0"),
+        "survivors[0].turn_every",
+        "> 0",
+    ),
+    (
+        "turn-every-too-short",
+        edit("speed = 0.5", "speed = 0.5\nturn_deg = 10.0\nturn_every = 0.001"),
+        "survivors[0].turn_every",
+        "turns",
+    ),
+    (
+        "mc-noise-m-negative",
+        edit("observers = 30", "observers = 30\nobserver_noise_m = -1.0"),
+        "montecarlo.observer_noise_m",
+        None,
+    ),
+    (
+        "mc-noise-deg-over-180",
+        edit("observers = 30", "observers = 30\nobserver_noise_deg = 200.0"),
+        "montecarlo.observer_noise_deg",
+        "<= 180",
+    ),
+    (
+        "mc-turn-deg-negative",
+        edit("observers = 30", "observers = 30\nsurvivor_turn_deg = -1.0"),
+        "montecarlo.survivor_turn_deg",
+        None,
+    ),
+    (
+        "mc-turn-every-zero",
+        edit("observers = 30", "observers = 30\nsurvivor_turn_every = 0.0"),
+        "montecarlo.survivor_turn_every",
+        None,
+    ),
+    (
+        "mc-turns-on-too-short-legs",
+        edit(
+            "observers = 30",
+            "observers = 30\nsurvivor_turn_deg = 5.0",
+            "speed = 0.5",
+            "speed = 0.5\nturn_every = 0.001",
+        ),
+        "survivors[0].turn_every",
+        "turns",
+    ),
+    (
+        "mc-turn-every-too-short",
+        edit("observers = 30", "observers = 30\nsurvivor_turn_every = 0.001"),
+        "montecarlo.survivor_turn_every",
+        "turns",
+    ),
     ("time-scale-zero", edit("time_scale = 10.0", "time_scale = 0.0"), "time_scale", None),
     ("speed-nan", edit("speed = 1.5", "speed = nan"), "uavs[0].speed", None),
     ("speed-inf", edit("speed = 1.5", "speed = inf"), "uavs[0].speed", None),
@@ -490,6 +555,9 @@ def test_homes_at_the_minimum_separation_are_fine():
         ("fov_deg = 45.0", "fov_deg = 179.9"),
         ("speed = 1.5", "speed = 2"),  # an integer where a float is expected
         ("bearing_deg = 180.0", "bearing_deg = 0.0"),
+        ("speed = 0.5", "speed = 0.5\nturn_deg = 0.0"),  # a straight line
+        ("speed = 0.5", "speed = 0.5\nturn_deg = 180.0\nturn_every = 0.003"),  # 100,000 turns
+        ("speed = 0.5", "speed = 0.5\nturn_every = 0.001"),  # no turns: any leg will do
     ],
 )
 def test_boundary_values_that_mean_something_are_accepted(old, new):

@@ -25,6 +25,11 @@ CASES = [
     ("uav-speed-zero", edit("speed = 1.5", "speed = 0.0"), "uavs[0].speed"),
     ("uav-speed-negative", edit("speed = 1.7", "speed = -1.7"), "uavs[2].speed"),
     ("survivor-speed-negative", edit("speed = 0.5", "speed = -0.5"), "survivors[0].speed"),
+    (
+        "survivor-turn-deg-negative",
+        edit("speed = 0.5", "speed = 0.5\nturn_deg = -10.0"),
+        "survivors[0].turn_deg",
+    ),
     ("altitude-zero", edit("altitude = 2.0", "altitude = 0.0"), "uavs[0].altitude"),
     ("timeout-negative", edit("timeout = 300.0", "timeout = -1.0"), "timeout"),
     ("fov-0", edit("fov_deg = 45.0", "fov_deg = 0.0"), "uavs[0].fov_deg"),

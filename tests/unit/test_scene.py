@@ -210,7 +210,7 @@ def test_plan_is_a_strip_through_start_and_waypoints(
 
 def test_survivors_are_dead_reckoned(scenario: Scenario, log: list[tuple[float, Message]]) -> None:
     env = scenario.environment
-    truth = {s.id: survivor.track(s, env.width, env.height) for s in scenario.survivors}
+    truth = survivor.tracks(scenario)
     for t in (0.0, 3.3, 12.7, log[-1][0]):
         ents = by_id(built(scenario, log, t))
         states = latest(log, SurvivorState, "survivor", t)
