@@ -51,18 +51,32 @@ def flight_time(scenario: Scenario) -> float:
 
 
 def draw(base: Scenario, seed: int, trial: int, strategy: str) -> Scenario:
-    """Trial `trial`'s situation, the same for every strategy."""
+    """Trial `trial`'s situation, the same for every strategy.
+
+    Each survivor gets a uniform start and bearing and one of `survivor_speeds`, and
+    `survivor_turn_deg` and `survivor_turn_every` where the table gives them (its turns
+    then come from the drawn scenario's seed, see `swarm.survivor.track`); each observer
+    a uniform position, `observer_radius`, `observer_noise_m` and `observer_noise_deg`.
+    The random numbers drawn do not depend on the noise and turn settings: with them
+    at their defaults, a draw is what it was before they existed.
+    """
     mc = base.montecarlo
     if mc is None:
         raise ValueError("the scenario has no [montecarlo] table")
     rng = np.random.default_rng([seed, trial])
     w, h = base.environment.width, base.environment.height
+    turns: dict[str, float] = {}
+    if mc.survivor_turn_deg is not None:
+        turns["turn_deg"] = mc.survivor_turn_deg
+    if mc.survivor_turn_every is not None:
+        turns["turn_every"] = mc.survivor_turn_every
     survivors = [
         msgspec.structs.replace(
             v,
             start=(float(rng.uniform(0, w)), float(rng.uniform(0, h))),
             bearing_deg=float(rng.uniform(0, 360)),
             speed=float(mc.survivor_speeds[int(rng.integers(len(mc.survivor_speeds)))]),
+            **turns,
         )
         for v in (base.survivors or [SurvivorSpec(id="s1", start=(0, 0), bearing_deg=0, speed=0)])
     ]
@@ -71,6 +85,8 @@ def draw(base: Scenario, seed: int, trial: int, strategy: str) -> Scenario:
             id=f"obs{k + 1}",
             position=(float(rng.uniform(0, w)), float(rng.uniform(0, h))),
             radius=mc.observer_radius,
+            noise_m=mc.observer_noise_m,
+            noise_deg=mc.observer_noise_deg,
         )
         for k in range(mc.observers)
     ]

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from swarm import survivor
 from swarm import uav as sm
 from swarm.scenario import parse
 from swarm.sim import events, mission
@@ -94,3 +95,77 @@ def test_summary_rows() -> None:
         assert 0.0 <= r["found_fraction"] <= 1.0
         assert r["median_time"] <= r["p90_time"] or math.isinf(r["p90_time"])
     assert rows[1]["median_vs_lawnmower"] == 1.0
+
+
+def test_default_draws_and_trials_are_what_they_were() -> None:
+    """With the noise and turn settings at their defaults, a draw and a trial are bit for bit
+    what they were before those settings existed (values from before them)."""
+    base = load("montecarlo_600m")
+    d = search.draw(base, 5, 3, "wbe")
+    v = d.survivors[0]
+    assert (v.start, v.bearing_deg, v.speed, d.seed) == (
+        (427.0949194633187, 26.988518743674362),
+        230.07371996222858,
+        0.6,
+        838960876,
+    )
+    assert d.observers[0].position == (15.72427759403665, 91.64618895844663)
+    assert d.observers[29].position == (271.4622094932668, 425.91484738676775)
+    assert v.turn_deg == 0.0 and all(o.noise_m == o.noise_deg == 0.0 for o in d.observers)
+    got = [(r.time, r.distance, r.events) for r in search.run(base, 2, ["wbe"], seed=2026)]
+    assert got == [
+        (30.873421394628327, 370.48105673554005, 34),
+        (446.78815347569673, 5361.457841708362, 45),
+    ]
+
+
+@pytest.mark.parametrize("name", ["montecarlo_600m_noisy", "montecarlo_600m_turning"])
+def test_draws_apply_the_tables_noise_and_turns_to_the_same_situation(name: str) -> None:
+    """The noisy and turning studies draw the plain study's situations, then add noise to
+    every observer and turns to every survivor."""
+    plain, hard = load("montecarlo_600m"), load(name)
+    mc = hard.montecarlo
+    assert mc is not None
+    for k in range(5):
+        a, b = search.draw(plain, 5, k, "wbe"), search.draw(hard, 5, k, "wbe")
+        assert a.seed == b.seed
+        assert [(o.position, o.radius) for o in a.observers] == [
+            (o.position, o.radius) for o in b.observers
+        ]
+        assert [(v.start, v.bearing_deg, v.speed) for v in a.survivors] == [
+            (v.start, v.bearing_deg, v.speed) for v in b.survivors
+        ]
+        for o in b.observers:
+            assert (o.noise_m, o.noise_deg) == (mc.observer_noise_m, mc.observer_noise_deg)
+        for v in b.survivors:
+            assert v.turn_deg == (mc.survivor_turn_deg or 0.0)
+            assert v.turn_every == (mc.survivor_turn_every or 10.0)
+
+
+def test_noisy_observers_report_off_the_truth() -> None:
+    base = load("montecarlo_600m_noisy")
+    seen = 0
+    for k in range(12):
+        sc = search.draw(base, SEED, k, "wbe")
+        trial = events.run(sc, t_max=1800.0)
+        assert trial.outcome is not None
+        truth = survivor.tracks(sc, 1800.0)
+        for sid, a in trial.outcome.alerts.items():
+            seen += 1
+            assert math.dist(a.lkp, truth[sid].at(a.t_seen)) > 1e-6
+    assert seen >= 3
+
+
+def test_turning_trials_skip_idle_steps_exactly() -> None:
+    """Lazy stepping gives the same finds with turning survivors as eager stepping."""
+    base = load("montecarlo_600m_turning")
+    for k in range(6):
+        for strategy in ("wbe", "lawnmower"):
+            sc = search.draw(base, SEED, k, strategy)
+            lazy = events.run(sc, t_max=1800.0)
+            eager = events.run(sc, t_max=1800.0, lazy=False)
+            assert lazy.time_to_find("s1") == eager.time_to_find("s1"), (k, strategy)
+            assert lazy.events == eager.events
+            # every turn before the end was an event
+            turns = [b for b in survivor.tracks(sc, 1800.0)["s1"].times[1:] if b < lazy.t_end]
+            assert lazy.events > len(turns)

@@ -18,6 +18,7 @@ from swarm import survivor as sm
 from swarm.motion import Track, bounded_linear_track
 from swarm.scenario import parse
 from swarm.sim import events, mission
+from swarm.tools import search
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -78,6 +79,19 @@ def test_the_walk_is_seeded_by_scenario_seed_and_survivor_id() -> None:
     assert len(a.times) > 3
     assert a != sm.track(s, 100.0, 100.0, seed=8, horizon=600.0)
     assert a != sm.track(msgspec.structs.replace(s, id="s2"), 100.0, 100.0, seed=7, horizon=600.0)
+
+
+def test_every_process_builds_the_same_walk() -> None:
+    """The survivor agent, both engines and a Monte-Carlo trial all call `tracks`."""
+    base = parse((ROOT / "launch/montecarlo_600m_turning.toml").read_bytes(), "turning")
+    sc = search.draw(base, 3, 1, "wbe")
+    v = sc.survivors[0]
+    assert v.turn_deg == 30.0
+    got = sm.tracks(sc)[v.id]
+    assert got == sm.track(v, 600.0, 600.0, seed=sc.seed, horizon=sc.timeout)
+    # a fresh generator for every build: nothing carries over from one to the next
+    assert sm.tracks(sc)[v.id] == got
+    assert len(got.times) > 2
 
 
 @settings(derandomize=True, max_examples=300, deadline=None)
@@ -305,3 +319,16 @@ def test_model_of_a_monte_carlo_scenario_covers_every_draw() -> None:
     got = sm.model_of(scenario(montecarlo=only_every))
     assert (got.turn_deg, got.turn_every) == (90.0, 3.0)  # TURNING's own s2, every 3 s
     assert sm.model_of(scenario(survivors=[], montecarlo=MonteCarlo())).speed_max == 2.0
+
+
+@pytest.mark.parametrize("name", ["montecarlo_600m", "montecarlo_600m_turning"])
+def test_a_trial_learns_nothing_of_its_draw_from_the_model(name: str) -> None:
+    base = parse((ROOT / "launch" / f"{name}.toml").read_bytes(), name)
+    want = sm.model_of(base)
+    assert want.speed_max == 2.0
+    speeds = set()
+    for k in range(20):
+        sc = search.draw(base, 11, k, "wbe")
+        speeds.add(sc.survivors[0].speed)
+        assert sm.model_of(sc) == want
+    assert speeds == {0.6, 2.0}
