@@ -54,7 +54,7 @@ from swarm.motion import Track, first_contact, plan_track, stationary
 from swarm.partition import Capability, capability_of
 from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute as compute_partition
-from swarm.survivor import track_from_state
+from swarm.survivor import model_of, track_from_state
 
 Strategy = Literal["wbe", "lawnmower", "pmap"]
 Point = tuple[float, float]
@@ -115,13 +115,11 @@ class UavConfig:
 
 
 def survivor_model(scenario: Scenario) -> pmap.Model:
-    """The motion a UAV may assume: the fastest any survivor may walk (a Monte-Carlo table's
-    speeds count, so a trial's UAVs do not learn its drawn truth)."""
-    speeds = [v.speed for v in scenario.survivors]
-    if scenario.montecarlo is not None:
-        speeds += scenario.montecarlo.survivor_speeds
+    """The motion a UAV may assume: the scenario's bounds (a Monte-Carlo table's speeds and
+    turns count, so a trial's UAVs do not learn its drawn truth)."""
+    m = model_of(scenario)
     env = scenario.environment
-    return pmap.Model(env.width, env.height, max(speeds, default=1.0))
+    return pmap.Model(env.width, env.height, m.speed_max, m.turn_deg, m.turn_every)
 
 
 @dataclass(frozen=True)
