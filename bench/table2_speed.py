@@ -435,11 +435,38 @@ def cross_check() -> list[dict[str, Any]]:
     return rows
 
 
+def where_at_paper_times(uav_speed: float = 0.59) -> list[dict[str, Any]]:
+    """Where the UAV is at the paper's 0.3 m/s T_W (63 s, 66 s), flying the speed that fits
+    the 0.6 m/s column: the survivor walks out of the area, so nothing ends the WBE run."""
+    rows = []
+    for size in (18, 20):
+        t = PAPER[(size, 0.3)]
+        with motion(stop_at_edge=False):
+            sc = scenario_for((size, 0.6), Variant(uav_speed=uav_speed, stop_at_edge=False))
+            st = events.run(sc, t_max=t).uavs["uav1"]
+        x, y = st.track.at(t)
+        cx, cy = lkp(sc)
+        (i, j), (li, lj) = (int(x), int(y)), (int(cx), int(cy))  # 1 m cells
+        rows.append(
+            {
+                "size": size,
+                "t": t,
+                "uav_speed": uav_speed,
+                "mode": st.mode,
+                "position": [round(x, 2), round(y, 2)],
+                "from_lkp_m": round(math.hypot(x - cx, y - cy), 2),
+                "ring": max(abs(i - li), abs(j - lj)),
+            }
+        )
+    return rows
+
+
 def main(out_dir: Path, args: dict[str, Any] | None = None) -> dict[str, Any]:
     t0 = time.monotonic()
     all_setups = setups()
     wall = time.monotonic() - t0
     engines = cross_check()
+    where = where_at_paper_times()
     runs = sum(len(s["points"]) for s in all_setups if s["setup"] != "uav_speed_plus_offset")
     doc: dict[str, Any] = {
         "benchmark": "table2_speed",
@@ -453,6 +480,7 @@ def main(out_dir: Path, args: dict[str, Any] | None = None) -> dict[str, Any]:
         "best": {s["setup"]: best(s) for s in all_setups},
         "best_speed_dependent": {s["setup"]: best_dependent(s) for s in all_setups},
         "engines_agree": engines,
+        "uav_at_paper_slow_T_W": where,
         "reproducing": [
             {"setup": s["setup"], **p} for s in all_setups for p in s["points"] if p["reproduces"]
         ],
@@ -468,6 +496,11 @@ def main(out_dir: Path, args: dict[str, Any] | None = None) -> dict[str, Any]:
     print(f"{doc['runs']} runs in {wall:.1f} s; reproducing points: {len(doc['reproducing'])}")
     gap = max(abs(r["events_T_W"] - r["mission_T_W"]) for r in engines)
     print(f"tick engine vs event engine on {len(engines)} runs: at most {gap:.1f} s apart")
+    for w in where:
+        print(
+            f"at the paper's {w['size']} m / 0.3 m/s T_W ({w['t']:.0f} s) a {w['uav_speed']} m/s "
+            f"UAV flies WBE ring {w['ring']}, {w['from_lkp_m']} m from the LKP"
+        )
     write(doc, out_dir / "table2_speed.json")
     return doc
 
