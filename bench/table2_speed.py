@@ -307,6 +307,14 @@ def setups() -> list[dict[str, Any]]:
             note="ground detection radius (ours: 2 m x tan 22.5 deg = 0.83 m)",
         ),
         _sweep(
+            "uav_speed_and_radius",
+            "uav_speed_m_s_radius_m",
+            [(u, r) for r in (2.0, 4.0) for u in (0.4, 0.5, 0.59, 0.75, 1.0, 1.25, 1.5, 2.0)],
+            lambda v, _u: Variant(uav_speed=v[0], radius=v[1]),
+            speeds=(LAUNCH_UAV_SPEED,),
+            note="the UAV's speed and its detection radius together",
+        ),
+        _sweep(
             "survivor_speed_factor",
             "factor",
             [1.0, 0.5, 0.4, *(round(0.37 - 0.005 * k, 3) for k in range(9)), 0.3, 0.25, 0.2],
@@ -387,7 +395,7 @@ def best_dependent(setup: dict[str, Any]) -> dict[str, Any] | None:
 def _label(setup: dict[str, Any], p: dict[str, Any]) -> str:
     """What the point set: the swept value, the UAV speed, the offset."""
     parts = [] if setup["varies"] == "none" else [f"{p[setup['varies']]}"]
-    if setup["varies"] != "uav_speed_m_s":
+    if not setup["varies"].startswith("uav_speed"):
         parts.append(f"u={p['uav_speed']}")
     if "offset_s" in p:
         parts.append(f"c={p['offset_s']}")
@@ -461,12 +469,30 @@ def where_at_paper_times(uav_speed: float = 0.59) -> list[dict[str, Any]]:
     return rows
 
 
+def lawnmower_times() -> dict[str, dict[str, float | None]]:
+    """T_L (the same cases with `strategy = "lawnmower"`) at the two UAV speeds."""
+    out = {}
+    for u in UAV_SPEEDS:
+        out[str(u)] = {
+            key(c): _fin(
+                events.run(
+                    msgspec.structs.replace(
+                        scenario_for(c, Variant(uav_speed=u)), strategy="lawnmower"
+                    )
+                ).time_to_find("s1")
+            )
+            for c in CASES
+        }
+    return out
+
+
 def main(out_dir: Path, args: dict[str, Any] | None = None) -> dict[str, Any]:
     t0 = time.monotonic()
     all_setups = setups()
     wall = time.monotonic() - t0
     engines = cross_check()
     where = where_at_paper_times()
+    t_l = lawnmower_times()
     runs = sum(len(s["points"]) for s in all_setups if s["setup"] != "uav_speed_plus_offset")
     doc: dict[str, Any] = {
         "benchmark": "table2_speed",
@@ -481,6 +507,8 @@ def main(out_dir: Path, args: dict[str, Any] | None = None) -> dict[str, Any]:
         "best_speed_dependent": {s["setup"]: best_dependent(s) for s in all_setups},
         "engines_agree": engines,
         "uav_at_paper_slow_T_W": where,
+        "T_L": t_l,
+        "paper_T_L": {"18m/0.6": 624.0, "20m/0.6": 669.0, "18m/0.3": 600.0, "20m/0.3": 663.0},
         "reproducing": [
             {"setup": s["setup"], **p} for s in all_setups for p in s["points"] if p["reproduces"]
         ],
