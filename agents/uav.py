@@ -41,7 +41,9 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         follow_start(node, k, clock, inbox)
         # No heartbeats: behind routers, tokens tell deaths (see PeerTiming.for_scenario), and
         # 100 UAVs hearing each other's beats would cost 10,000 deliveries a second.
-        subscribe(node, k, ("truth", "alert", "detection", "coverage", "leave"), inbox.push)
+        kinds = ("truth", "alert", "detection", "coverage", "leave")
+        # pmap applies the peers' flights to its clouds: no two search the same mass.
+        subscribe(node, k, (*kinds, "plan") if sc.strategy == "pmap" else kinds, inbox.push)
         # Watch the team from the start: when the Start comes we know it already (a
         # query at the Start, with 100 UAVs on 2 cores, can come back short).
         peer: UavPeer | None = None

@@ -10,13 +10,16 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, TypeAlias
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 from schemas.scenario import Fault, Scenario
 from swarm.scenario import ScenarioError, parse
 
 if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
     from agents.launcher import LaunchOptions
+    from swarm.grid import Cell, Grid
     from swarm.tools.recording import Recording
 
     Subparsers: TypeAlias = argparse._SubParsersAction[argparse.ArgumentParser]
@@ -84,6 +87,62 @@ def _plan_partition(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plan_pmap(
+    args: argparse.Namespace,
+    grid: Grid,
+    cells: frozenset[Cell] | None,
+    start: tuple[float, float],
+    sc: Scenario | None,
+) -> tuple[dict[str, Any], Figure | None]:
+    """`swarm plan pmap`: the cloud of a survivor reported at --lkp, --since seconds ago,
+    and the path the UAV plans over it."""
+    import numpy as np
+
+    from schemas.messages import Alert
+    from swarm import pmap
+    from swarm.compass import heading_from_bearing
+    from swarm.tools import plan as tool
+    from swarm.uav import survivor_model
+
+    if not args.lkp:
+        raise UsageError("pmap needs --lkp X,Y")
+    lkp = _pair(args.lkp, ",", "--lkp")
+    if not (0 <= lkp[0] <= grid.width and 0 <= lkp[1] <= grid.height):
+        raise UsageError(f"--lkp: {lkp} is outside the {grid.width:g} x {grid.height:g} m area")
+    if args.since < 0 or args.noise_m < 0 or not 0 <= args.noise_deg <= 180:
+        raise UsageError("--since and --noise-m must be >= 0, --noise-deg in [0, 180]")
+    if sc is not None:
+        model = survivor_model(sc)
+        speed = next(u.speed for u in sc.uavs if u.id == (args.uav or sc.uavs[0].id))
+    else:
+        model = pmap.Model(grid.width, grid.height, args.speed_max or 2.0)
+        speed = args.uav_speed
+    if args.speed_max is not None and sc is not None:  # the flag wins over the scenario
+        model = pmap.Model(
+            grid.width, grid.height, args.speed_max, model.turn_deg, model.turn_every
+        )
+    alert = Alert(
+        observer="cli",
+        t=0.0,
+        survivor="s",
+        lkp=lkp,
+        heading=heading_from_bearing(args.bearing % 360.0),
+        speed=0.0,
+        t_seen=0.0,
+    )
+    cloud = pmap.seed(alert, model, args.noise_m, args.noise_deg)
+    pmap.propagate(cloud, args.since, model)
+    own = np.ones(grid.shape, dtype=bool)
+    if cells is not None:
+        own[:] = False
+        for c in cells:
+            own[c] = True
+    path = pmap.plan([cloud], grid, own, start, args.since, speed, model)
+    mass = pmap.mass_map([cloud], grid, args.since, model)
+    doc = tool.pmap_json(grid, mass, path, start, args.since)
+    return doc, (tool.draw_pmap(grid, mass, path, start, args.since) if args.png else None)
+
+
 def _plan(args: argparse.Namespace) -> int:
     from swarm import lawnmower, wbe
     from swarm.compass import heading_from_bearing
@@ -95,6 +154,7 @@ def _plan(args: argparse.Namespace) -> int:
         return _plan_partition(args)
     cells = None
     start = (0.0, 0.0)
+    sc: Scenario | None = None
     if args.scenario:
         sc = load_scenario(args.scenario)
         grid = grid_of(sc)
@@ -127,6 +187,8 @@ def _plan(args: argparse.Namespace) -> int:
         p = wbe.plan(grid, lkp, heading_from_bearing(args.bearing % 360.0), cells)
         doc = tool.wbe_json(p)
         fig = tool.draw_wbe(grid, p) if args.png else None
+    elif args.planner == "pmap":
+        doc, fig = _plan_pmap(args, grid, cells, start, sc)
     else:
         order = lawnmower.plan(grid, cells if cells is not None else grid.cells(), start)
         doc = tool.lawnmower_json(grid, order, start)
@@ -540,12 +602,24 @@ def build_parser() -> argparse.ArgumentParser:
 def _add_plan(sub: Subparsers) -> None:
     """The parser of `swarm plan`."""
     p = sub.add_parser("plan", help="one planner's order and weight maps, or the partition")
-    p.add_argument("planner", choices=["wbe", "lawnmower", "partition"])
+    p.add_argument("planner", choices=["wbe", "lawnmower", "pmap", "partition"])
     p.add_argument("--size", default="18x18", help="area W x H in metres (default 18x18)")
     p.add_argument("--cell", type=float, default=None, help="grid cell side, m (default 1)")
     p.add_argument("--lkp", help="survivor's last known position X,Y (wbe)")
     p.add_argument("--bearing", type=float, default=0.0, help="survivor's compass bearing, deg")
     p.add_argument("--start", help="UAV start X,Y (lawnmower; default the UAV's home or 0,0)")
+    p.add_argument(
+        "--since", type=float, default=30.0, help="pmap: seconds since the report (default 30)"
+    )
+    p.add_argument(
+        "--speed-max",
+        type=float,
+        default=None,
+        help="pmap: the fastest the survivor may walk, m/s (default the scenario's, else 2)",
+    )
+    p.add_argument("--uav-speed", type=float, default=12.0, help="pmap without --scenario: UAV m/s")
+    p.add_argument("--noise-m", type=float, default=0.0, help="pmap: observer position noise")
+    p.add_argument("--noise-deg", type=float, default=0.0, help="pmap: observer heading noise")
     p.add_argument("--scenario", help="restrict to one UAV's partition of this scenario")
     p.add_argument("--uav", help="the UAV whose partition to plan (with --scenario)")
     p.add_argument(

@@ -339,70 +339,64 @@ def plan(
     model: Model,
     params: Params = Params(),
 ) -> PathPlan:
-    """A receding-horizon path over the own cells: greedily, the cell whose expected mass at
-    arrival per second of flight (getting there plus crossing it) is largest; particles a
-    chosen cell takes are not counted again."""
+    """A receding-horizon path over the own cells: greedily, the cell with the most mass per
+    second of flight (getting there plus crossing it); what a chosen cell takes is not
+    counted again. An alerted survivor's particles count where the UAV, flying straight,
+    would first meet them; a prior is spread thin and slow, so its map is taken as it is now.
+    """
     ncell = grid.nx * grid.ny
-    look = t + np.asarray(params.lookahead, dtype=np.float64)
-    nlook = len(look)
     own_flat = own.reshape(-1)
     out = PathPlan([], [], [])
-    parts = [c for c in clouds if c.w.any()]
-    if not parts:
-        return out
-    live = [c.w > 0 for c in parts]
-    xy0 = np.concatenate([c.xy0[k] for c, k in zip(parts, live, strict=True)])
-    v = np.concatenate([c.v[k] for c, k in zip(parts, live, strict=True)])
-    t0 = np.concatenate([np.full(int(k.sum()), c.t0) for c, k in zip(parts, live, strict=True)])
-    t_stop = np.concatenate([c.t_stop[k] for c, k in zip(parts, live, strict=True)])
-    w = np.concatenate([c.w[k] / len(c.w) for c, k in zip(parts, live, strict=True)])
-    # Every particle's cell at every look time: (look, particles).
-    dt = np.maximum(np.minimum(t_stop[None, :], look[:, None]) - t0[None, :], 0.0)
-    x = xy0[None, :, 0] + v[None, :, 0] * dt
-    y = xy0[None, :, 1] + v[None, :, 1] * dt
-    ci = np.clip((x // grid.cell).astype(np.int64), 0, grid.nx - 1)
-    cj = np.clip((y // grid.cell).astype(np.int64), 0, grid.ny - 1)
-    where = ci * grid.ny + cj
-    keep = own_flat[where].any(axis=0)
-    where, w = where[:, keep], w[keep]
-    rows = np.arange(nlook)[:, None]
-    gains_all = np.bincount(
-        (rows * ncell + where).ravel(), np.broadcast_to(w, where.shape).ravel(), nlook * ncell
-    ).reshape(nlook, ncell)
-    # Only cells some particle can be in at a look time are worth a visit.
-    cand = np.nonzero(own_flat & (gains_all > 0).any(axis=0))[0]
-    if not len(cand):
-        return out
-    ncand = len(cand)
-    index = np.full(ncell, -1, dtype=np.int64)
-    index[cand] = np.arange(ncand)
-    gains = np.ascontiguousarray(gains_all[:, cand])
-    slot = index[where]  # -1 where a particle is outside the candidates
-    centres = grid.centers.reshape(-1, 2)[cand]
-    cx, cy = centres[:, 0], centres[:, 1]
+    prior = np.zeros(ncell)
+    for c in clouds:
+        if c.alert is None and c.w.any():
+            prior += np.bincount(_flat_cells(grid, c.at(t)), c.w, ncell) / len(c.w)
+    prior[~own_flat] = 0.0
+    parts = [(c, c.w > 0) for c in clouds if c.alert is not None]
+    parts = [(c, k) for c, k in parts if k.any()]
+    xy0 = np.concatenate([c.xy0[k] for c, k in parts]) if parts else np.zeros((0, 2))
+    v = np.concatenate([c.v[k] for c, k in parts]) if parts else np.zeros((0, 2))
+    t0 = np.concatenate([np.full(int(k.sum()), c.t0) for c, k in parts]) if parts else np.zeros(0)
+    t_stop = np.concatenate([c.t_stop[k] for c, k in parts]) if parts else np.zeros(0)
+    w = np.concatenate([c.w[k] / len(c.w) for c, k in parts]) if parts else np.zeros(0)
+    vv = (v * v).sum(axis=1)
+    stop = xy0 + v * (t_stop - t0)[:, None]
+    centres = grid.centers.reshape(-1, 2)
     hx, hy = float(start[0]), float(start[1])
     now = t
     cross = grid.cell / speed
-    cols = np.arange(ncand)
+    s2 = speed * speed
+    cell_of = np.zeros(0, dtype=np.int64)
     for _ in range(params.horizon):
-        hop = np.hypot(cx - hx, cy - hy) / speed
-        k = np.minimum(np.searchsorted(look, now + hop), nlook - 1)
-        gain = gains[k, cols]
-        score = gain / (hop + cross)
-        best = int(np.argmax(score))
-        if not score[best] > 0.0:
+        gain = prior
+        if len(w):
+            # Where the UAV, flying straight from here, first meets each particle.
+            dt = np.minimum(now, t_stop) - t0
+            qx, qy = xy0[:, 0] + v[:, 0] * dt - hx, xy0[:, 1] + v[:, 1] * dt - hy
+            b = qx * v[:, 0] + qy * v[:, 1]
+            a = s2 - vv
+            tau = (b + np.sqrt(b * b + a * (qx * qx + qy * qy))) / a
+            late = (t_stop <= now) | (now + tau > t_stop)
+            mx = np.where(late, stop[:, 0], qx + hx + v[:, 0] * tau)
+            my = np.where(late, stop[:, 1], qy + hy + v[:, 1] * tau)
+            ci = np.clip((mx // grid.cell).astype(np.int64), 0, grid.nx - 1)
+            cj = np.clip((my // grid.cell).astype(np.int64), 0, grid.ny - 1)
+            cell_of = ci * grid.ny + cj
+            alerted = np.bincount(cell_of, w, ncell)
+            alerted[~own_flat] = 0.0
+            gain = prior + alerted
+        cand = np.flatnonzero(gain > 0)
+        if not len(cand):
             break
-        ids = np.flatnonzero((slot[k[best]] == best) & (w > 0))
-        if len(ids):
-            sub = slot[:, ids]
-            ok = sub >= 0
-            flat = (rows * ncand + sub)[ok]
-            wt = np.broadcast_to(w[ids], sub.shape)[ok]
-            gains -= np.bincount(flat, wt, nlook * ncand).reshape(nlook, ncand)
-            w[ids] = 0.0
-        cell = int(cand[best])
-        out.cells.append((cell // grid.ny, cell % grid.ny))
-        out.arrival.append(now + float(hop[best]))
+        hop = np.hypot(centres[cand, 0] - hx, centres[cand, 1] - hy) / speed
+        k = int(np.argmax(gain[cand] / (hop + cross)))
+        best = int(cand[k])
         out.gain.append(float(gain[best]))
-        hx, hy, now = float(cx[best]), float(cy[best]), now + float(hop[best])
+        prior[best] = 0.0
+        if len(w):
+            w = np.where(cell_of == best, 0.0, w)
+        out.cells.append((best // grid.ny, best % grid.ny))
+        now += float(hop[k])
+        out.arrival.append(now)
+        hx, hy = float(centres[best, 0]), float(centres[best, 1])
     return out

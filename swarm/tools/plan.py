@@ -17,6 +17,7 @@ from swarm import lawnmower  # noqa: E402
 from swarm.compass import bearing_from_heading  # noqa: E402
 from swarm.grid import Cell, Grid  # noqa: E402
 from swarm.partition import Capability, Partition, sweep_times  # noqa: E402
+from swarm.pmap import PathPlan  # noqa: E402
 from swarm.wbe import WbePlan  # noqa: E402
 
 
@@ -178,6 +179,43 @@ def draw_lawnmower(grid: Grid, order: list[Cell], start: tuple[float, float]) ->
     ax.set_ylabel("y north (m)")
     ax.legend(loc="upper right")
     fig.colorbar(im, ax=ax, label="visit order")
+    return fig
+
+
+def pmap_json(
+    grid: Grid, mass: np.ndarray, path: PathPlan, start: tuple[float, float], t: float
+) -> dict[str, Any]:
+    """The documented `--json` shape of `swarm plan pmap`; `mass_map[i][j]` is cell (i, j)."""
+    return {
+        "t": t,
+        "start": list(start),
+        "order": [list(c) for c in path.cells],
+        "arrival": [round(x, 3) for x in path.arrival],
+        "gain": [round(g, 6) for g in path.gain],
+        "expected_gain": round(float(sum(path.gain)), 6),
+        "mass": round(float(mass.sum()), 6),
+        "mass_map": np.round(mass, 6).tolist(),
+    }
+
+
+def draw_pmap(
+    grid: Grid, mass: np.ndarray, path: PathPlan, start: tuple[float, float], t: float
+) -> Figure:
+    """The survivor's probability map at the planning time, and the planned path on it."""
+    fig, ax = plt.subplots(figsize=(6.5, 5.5), constrained_layout=True)
+    m = np.where(mass > 0, mass, np.nan)
+    im = ax.imshow(m.T, origin="lower", extent=_extent(grid), cmap="viridis")
+    pts = np.array([start] + [grid.center(c) for c in path.cells])
+    ax.plot(pts[:, 0], pts[:, 1], "-o", color="white", lw=1.0, ms=3)
+    ax.plot([start[0]], [start[1]], "ro", ms=7, label="UAV")
+    ax.set_title(
+        f"pmap at t = {t:g} s: mass left {mass.sum():.2f}, "
+        f"{len(path.cells)} cells gain {sum(path.gain):.2f}"
+    )
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.legend(loc="upper right")
+    fig.colorbar(im, ax=ax, label="probability per cell")
     return fig
 
 
