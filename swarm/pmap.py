@@ -226,8 +226,9 @@ def observe(
     c: Cloud, tracks: Sequence[Track], t1: float, radius: float, model: Model, pd: float
 ) -> None:
     """Bayes on "not found": fly `tracks` from c.t to t1; every particle one of them passed
-    within `radius` of keeps 1 - pd of its weight; a prior's particles an observer would
-    have seen by t1 are gone. The cloud ends at t1."""
+    within `radius` of keeps 1 - pd of its weight (one look per call: a pass split across
+    calls a few seconds apart counts twice); a prior's particles an observer would have
+    seen by t1 are gone. The cloud ends at t1."""
     t0 = c.t
     if t1 <= t0:
         return
@@ -237,6 +238,7 @@ def observe(
     n_chunks = max(1, math.ceil((t1 - t0) / CHUNK_S - 1e-9))
     edges = [t0 + (t1 - t0) * k / n_chunks for k in range(n_chunks + 1)]
     qb = c.xy
+    seen_any = np.zeros(len(c.w), dtype=bool)
     for ca, cb in zip(edges[:-1], edges[1:], strict=False):
         qa = qb
         propagate(c, cb, model)
@@ -257,8 +259,8 @@ def observe(
             with np.errstate(divide="ignore", invalid="ignore"):
                 u = np.where(dd > 0, np.clip(-(start_ * d).sum(axis=-1) / dd, 0.0, 1.0), 0.0)
             e = start_ + u[..., None] * d
-            seen = ((e * e).sum(axis=-1) <= r2).any(axis=0)
-            c.w[cand[seen]] *= keep
+            seen_any[cand[((e * e).sum(axis=-1) <= r2).any(axis=0)]] = True
+    c.w[seen_any] *= keep
     if c.seen_at is not None:
         c.w[c.seen_at <= t1] = 0.0
 

@@ -206,7 +206,7 @@ def draw_pmap(
     m = np.where(mass > 0, mass, np.nan)
     im = ax.imshow(m.T, origin="lower", extent=_extent(grid), cmap="viridis")
     pts = np.array([start] + [grid.center(c) for c in path.cells])
-    ax.plot(pts[:, 0], pts[:, 1], "-o", color="white", lw=1.0, ms=3)
+    ax.plot(pts[:, 0], pts[:, 1], "-o", color="tab:red", lw=1.0, ms=3)
     ax.plot([start[0]], [start[1]], "ro", ms=7, label="UAV")
     ax.set_title(
         f"pmap at t = {t:g} s: mass left {mass.sum():.2f}, "
