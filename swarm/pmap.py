@@ -74,6 +74,13 @@ class Params:
     prior: bool = True
     prior_particles: int = 3000
     prior_commit: int = 16
+    # A survivor's cloud is seeded again from a report in a new cell at most this often, s.
+    refresh_s: float = 5.0
+    # Seconds of the first sweep before the prior takes over the search.
+    prior_after_s: float = 60.0
+    # Plan on the prior's 3 x 3 mean: a count of a few particles per cell would send the UAV
+    # hopping between lucky cells.
+    smooth: bool = True
 
 
 def _legs(
@@ -331,6 +338,17 @@ class PathPlan:
     gain: list[float]
 
 
+def _box_mean(m: Floats) -> Floats:
+    """Each cell's mean over its 3 x 3 neighbourhood (fewer at the edges)."""
+    p = np.pad(m, 1)
+    n = np.pad(np.ones_like(m), 1)
+    tot = sum(p[1 + di : p.shape[0] - 1 + di, 1 + dj : p.shape[1] - 1 + dj]
+              for di in (-1, 0, 1) for dj in (-1, 0, 1))  # fmt: skip
+    cnt = sum(n[1 + di : n.shape[0] - 1 + di, 1 + dj : n.shape[1] - 1 + dj]
+              for di in (-1, 0, 1) for dj in (-1, 0, 1))  # fmt: skip
+    return np.asarray(tot / cnt)
+
+
 def plan(
     clouds: Sequence[Cloud],
     grid: Grid,
@@ -353,6 +371,8 @@ def plan(
     for c in clouds:
         if c.alert is None and c.w.any():
             prior += np.bincount(_flat_cells(grid, c.at(t)), c.w, ncell) / len(c.w)
+    if params.smooth and prior.any():
+        prior = _box_mean(prior.reshape(grid.shape)).reshape(-1)
     prior[~own_flat] = 0.0
     parts = [(c, c.w > 0) for c in clouds if c.alert is not None]
     parts = [(c, k) for c, k in parts if k.any()]

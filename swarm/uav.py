@@ -384,8 +384,9 @@ def _pmap_seed(s: UavState, alert: Alert, t: float, round_: int = 0) -> pmap.Clo
 
 
 def _pmap_clouds(s: UavState, t: float) -> bool:
-    """Seed a cloud per alerted survivor still missing (again on an LKP in a new cell), drop
-    the found ones; True if any changed."""
+    """Seed a cloud per alerted survivor still missing (again on a report in a new cell, at
+    most every refresh_s: noisy repeats would otherwise re-seed every second), drop the
+    found ones; True if any changed."""
     changed = False
     for sid in [k for k in s.clouds if k in s.found]:
         del s.clouds[sid]
@@ -398,9 +399,12 @@ def _pmap_clouds(s: UavState, t: float) -> bool:
     for sid, a in s.alerts.items():
         c = s.clouds.get(sid)
         old = c.alert if c is not None else None
+        refresh = s.cfg.pmap_params.refresh_s
         if sid in s.found or (
             old is not None
-            and (a.t_seen <= old.t_seen or g.cell_of(*a.lkp) == g.cell_of(*old.lkp))
+            and (
+                a.t_seen < old.t_seen + refresh or g.cell_of(*a.lkp) == g.cell_of(*old.lkp)
+            )
         ):
             continue
         s.clouds[sid] = _pmap_seed(s, a, t)
@@ -751,6 +755,7 @@ def init(
         s.clouds[""] = pmap.seed_prior(
             _model(s), cfg.pmap_params.prior_particles, _watch(cfg.observers), t0
         )
+        s.pmap_check = t0 + cfg.pmap_params.prior_after_s
     _sweep(s, t0, "lawnmower", out)
     _decide_alerts(s, t0, out)
     _emit_coverage(s, t0, out)

@@ -114,7 +114,11 @@ class _Engine:
     def take(self, out: list[Message]) -> None:
         for m in out:
             self.outcome.take(m)
-            if isinstance(m, (Detection, Leave)) and len(self.peers) > 1:
+            # pmap's UAVs take their peers' sweeps out of their clouds: plans travel too.
+            shared = isinstance(m, (Detection, Leave)) or (
+                isinstance(m, Plan) and self.scenario.strategy == "pmap"
+            )
+            if shared and len(self.peers) > 1:
                 self.outbox.append(m)
 
     def timed(self, plan: Callable[[], list[Message]]) -> list[Message]:
