@@ -348,7 +348,8 @@ def _bench_search(args: argparse.Namespace) -> int:
     strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
     bad = [s for s in strategies if s not in search.STRATEGIES]
     if bad or not strategies:
-        raise UsageError(f"--strategies: unknown {', '.join(bad) or '(none)'} (wbe, lawnmower)")
+        known = ", ".join(search.STRATEGIES)
+        raise UsageError(f"--strategies: unknown {', '.join(bad) or '(none)'} ({known})")
     if args.trials < 1:
         raise UsageError("--trials must be at least 1")
     jobs = args.jobs or search.default_jobs()
@@ -746,10 +747,10 @@ def _add_bench(sub: Subparsers) -> None:
     """The parser of `swarm bench`."""
     be = sub.add_parser("bench", help="benchmarks that run in this process")
     bsub = be.add_subparsers(dest="bench", required=True)
-    bs = bsub.add_parser("search", help="Monte-Carlo time-to-find study, WBE vs lawnmower")
+    bs = bsub.add_parser("search", help="Monte-Carlo time-to-find study: wbe, lawnmower, pmap")
     bs.add_argument("--scenario", required=True, help="scenario with a [montecarlo] table")
     bs.add_argument("--trials", type=int, default=1000)
-    bs.add_argument("--strategies", default="wbe,lawnmower")
+    bs.add_argument("--strategies", default="wbe,lawnmower,pmap")
     bs.add_argument("--seed", type=int, default=0)
     bs.add_argument("--jobs", type=int, default=None, help="processes (default: one per core)")
     bs.add_argument("--json", action="store_true", help="print JSON instead of a table")

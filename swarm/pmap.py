@@ -382,7 +382,8 @@ def plan(
     t_stop = np.concatenate([c.t_stop[k] for c, k in parts]) if parts else np.zeros(0)
     w = np.concatenate([c.w[k] / len(c.w) for c, k in parts]) if parts else np.zeros(0)
     vv = (v * v).sum(axis=1)
-    stop = xy0 + v * (t_stop - t0)[:, None]
+    walk = np.where(np.isfinite(t_stop), t_stop - t0, 0.0)  # a standing one never stops
+    stop = xy0 + v * walk[:, None]
     centres = grid.centers.reshape(-1, 2)
     hx, hy = float(start[0]), float(start[1])
     now = t

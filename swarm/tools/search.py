@@ -1,4 +1,4 @@
-"""`swarm bench search`: a Monte-Carlo study of time-to-find, WBE against lawnmower.
+"""`swarm bench search`: a Monte-Carlo study of time-to-find: WBE, lawnmower and pmap.
 
 Every trial redraws what the scenario's `[montecarlo]` table says may vary:
 each survivor's start (uniform in the area), bearing (uniform) and speed (one
@@ -179,22 +179,42 @@ def summarise(results: list[TrialResult], strategies: Sequence[str]) -> list[dic
     for r in rows:
         ok = lm and math.isfinite(lm[0]) and lm[0] > 0
         r["median_vs_lawnmower"] = round(float(r["median_time"]) / lm[0], 3) if ok else None
+    by = {s: {r.trial: r.time for r in results if r.strategy == s} for s in strategies}
+    for r in rows:
+        # Over every trial, the unfound as never: the time by which half were found.
+        everyone = sorted(by[r["strategy"]].values())
+        r["median_all"] = round(_pct(everyone, 50), 2) if everyone else math.inf
+        # On the trials both this and WBE found, like for like.
+        both = [k for k, t in by[r["strategy"]].items() if math.isfinite(t)]
+        both = [k for k in both if math.isfinite(by.get("wbe", {}).get(k, math.inf))]
+        mine = _pct([by[r["strategy"]][k] for k in both], 50)
+        theirs = _pct([by["wbe"][k] for k in both], 50) if both else math.inf
+        r["paired_median_vs_wbe"] = (
+            round(mine / theirs, 3) if both and "wbe" in by and theirs > 0 else None
+        )
     return rows
 
 
 def table(rows: list[dict[str, Any]]) -> str:
     head = (
-        f"{'strategy':<11}{'trials':>7}{'found':>8}{'median s':>10}{'p90 s':>9}{'mean s':>9}"
-        f"{'dist m':>9}{'plan ms':>9}{'vs LM':>7}"
+        f"{'strategy':<11}{'trials':>7}{'found':>8}{'median s':>10}{'all s':>8}{'p90 s':>9}"
+        f"{'mean s':>9}{'dist m':>9}{'plan ms':>9}{'vs LM':>7}{'vs WBE':>8}"
     )
     lines = [head]
     for r in rows:
         ratio = "-" if r["median_vs_lawnmower"] is None else f"{r['median_vs_lawnmower']:.2f}"
+        paired = r.get("paired_median_vs_wbe")
+        vs_wbe = "-" if paired is None else f"{paired:.2f}"
         lines.append(
             f"{r['strategy']:<11}{r['trials']:>7}{100 * r['found_fraction']:>7.1f}%"
-            f"{r['median_time']:>10.1f}{r['p90_time']:>9.1f}{r['mean_time']:>9.1f}"
-            f"{r['mean_distance']:>9.0f}{r['planning_ms']:>9.2f}{ratio:>7}"
+            f"{r['median_time']:>10.1f}{r.get('median_all', math.inf):>8.1f}"
+            f"{r['p90_time']:>9.1f}{r['mean_time']:>9.1f}"
+            f"{r['mean_distance']:>9.0f}{r['planning_ms']:>9.2f}{ratio:>7}{vs_wbe:>8}"
         )
+    lines.append(
+        "median s: over the trials found; all s: over every trial (half found by then); "
+        "vs WBE: median on the trials both found"
+    )
     return "\n".join(lines)
 
 
