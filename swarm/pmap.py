@@ -113,6 +113,9 @@ class Cloud:
     rng: np.random.Generator
     round: int = 0
     next_turn: float = math.inf
+    # The t_seen of the last report taken in, and of the last that changed the plan.
+    heard: float = -math.inf
+    planned: float = -math.inf
     # For a prior: the observers whose silence counts, and when each particle would be seen.
     watch: Floats | None = None
     seen_at: Floats | None = None
@@ -182,7 +185,46 @@ def seed(
     else:
         heading = alert.heading + rng.normal(0.0, head_sd, n)
     speed = rng.uniform(0.0, model.speed_max * (1.0 + round_ * params.widen_speed), n)
-    return Cloud.make(alert.survivor, alert, alert.t_seen, xy, heading, speed, rng, model, round_)
+    c = Cloud.make(alert.survivor, alert, alert.t_seen, xy, heading, speed, rng, model, round_)
+    c.heard = c.planned = alert.t_seen
+    return c
+
+
+def report(c: Cloud, alert: Alert, noise_m: float, noise_deg: float, model: Model,
+           params: Params = Params()) -> bool:  # fmt: skip
+    """Bayes on a new report of the same survivor: weight each particle by how likely the
+    observer's position and heading are from it, then resample if few carry the weight.
+    False if the cloud cannot explain the report (then seed a new one)."""
+    sd = max(noise_m, params.min_pos_sd)
+    hsd = math.radians(max(noise_deg, params.min_heading_sd_deg))
+    d = c.at(alert.t_seen) - np.asarray(alert.lkp)
+    turn = np.angle(np.exp(1j * (c.heading - alert.heading)))
+    like = np.exp(-0.5 * ((d * d).sum(axis=1) / (sd * sd) + (turn / hsd) ** 2))
+    w = c.w * like
+    total = float(w.sum())
+    if not total > 1e-9 * max(float(c.w.sum()), 1e-300):
+        return False
+    n = len(w)
+    w *= n / total  # seen just now: whatever was searched away, it is among these
+    c.alert = alert
+    if (w.sum() ** 2) / (w * w).sum() >= n / 4:
+        c.w = w
+        return True
+    # Systematic resampling, jittered by a tenth of the report's spread.
+    idx = np.searchsorted(np.cumsum(w), (c.rng.random() + np.arange(n)) * (w.sum() / n))
+    idx = np.minimum(idx, n - 1)
+    xy = c.at(c.t)[idx] + c.rng.normal(0.0, 0.1 * sd, (n, 2))
+    xy = np.clip(xy, 0.0, [model.width, model.height])
+    heading = c.heading[idx] + c.rng.normal(0.0, 0.1 * hsd, n)
+    speed = np.hypot(c.v[idx, 0], c.v[idx, 1])
+    walking = speed > 0
+    speed = np.where(
+        walking, np.clip(speed + c.rng.normal(0.0, 0.02 * model.speed_max, n), 0.0, None), 0.0
+    )
+    c.xy0, c.t0, c.heading = xy, c.t, heading
+    c.v, c.t_stop = _legs(xy, heading, speed, c.t, model)
+    c.w = np.ones(n)
+    return True
 
 
 def seed_prior(

@@ -384,9 +384,9 @@ def _pmap_seed(s: UavState, alert: Alert, t: float, round_: int = 0) -> pmap.Clo
 
 
 def _pmap_clouds(s: UavState, t: float) -> bool:
-    """Seed a cloud per alerted survivor still missing (again on a report in a new cell, at
-    most every refresh_s: noisy repeats would otherwise re-seed every second), drop the
-    found ones; True if any changed."""
+    """Seed a cloud per alerted survivor still missing, take each later report into it
+    (a new cloud if it cannot explain the report), drop the found ones; True if the plan
+    should change: a new cloud, or a report in a new cell (at most every refresh_s)."""
     changed = False
     for sid in [k for k in s.clouds if k in s.found]:
         del s.clouds[sid]
@@ -398,15 +398,22 @@ def _pmap_clouds(s: UavState, t: float) -> bool:
     g = s.cfg.grid
     for sid, a in s.alerts.items():
         c = s.clouds.get(sid)
-        old = c.alert if c is not None else None
-        refresh = s.cfg.pmap_params.refresh_s
-        if sid in s.found or (
-            old is not None
-            and (
-                a.t_seen < old.t_seen + refresh or g.cell_of(*a.lkp) == g.cell_of(*old.lkp)
-            )
-        ):
+        if sid in s.found or (c is not None and c.alert is not None and a.t_seen <= c.heard):
             continue
+        if c is not None and c.alert is not None:
+            seen = c.alert
+            noise_m, noise_deg = s.cfg.observer_noise.get(a.observer, (0.0, 0.0))
+            if pmap.report(c, a, noise_m, noise_deg, _model(s), s.cfg.pmap_params):
+                c.heard = a.t_seen
+                # Re-plan on a report in a new cell, at most every refresh_s.
+                if g.cell_of(*a.lkp) != g.cell_of(*seen.lkp) and (
+                    a.t_seen >= c.planned + s.cfg.pmap_params.refresh_s
+                ):
+                    c.planned = a.t_seen
+                    changed = True
+                else:
+                    c.alert = seen
+                continue
         s.clouds[sid] = _pmap_seed(s, a, t)
         changed = True
     return changed
