@@ -65,6 +65,8 @@ MAX_STEPS = 40
 MIN_DAMPING = 1.0 / 64.0
 # Balance (max/min of sweep time over target) at which the solver stops early.
 GOOD_ENOUGH = 1.02
+# Power-cell vertices closer than this (times the area's longer side) are one vertex.
+WELD = 1e-9
 
 
 def id_key(ident: str) -> tuple[tuple[int, int, str], ...]:
@@ -130,21 +132,89 @@ def power_cells(
 ) -> list[Polygon]:
     """Power cells {x : |x-g_i|^2 - w_i <= |x-g_j|^2 - w_j for all j} clipped to the area.
 
-    Each is the area box cut by the half-planes of its power bisectors (convex);
-    a cell that vanishes is an empty Polygon."""
+    Each is the area box cut by the half-planes of its power bisectors (convex), its
+    vertices then welded to the other cells' (`_weld`) so that neighbours share their edges
+    bit for bit; a cell that vanishes is an empty Polygon."""
+    rings = [_power_ring(width, height, generators, weights, i) for i in range(len(generators))]
+    welded = _weld(rings, width, height)
     cells: list[Polygon] = []
-    for i, (gi, wi) in enumerate(zip(generators, weights, strict=True)):
-        poly: list[Point] = [(0.0, 0.0), (width, 0.0), (width, height), (0.0, height)]
-        for j, (gj, wj) in enumerate(zip(generators, weights, strict=True)):
-            if j == i or not poly:
-                continue
-            # |x-gi|^2 - wi <= |x-gj|^2 - wj  <=>  2 x.(gj-gi) <= |gj|^2 - |gi|^2 - wj + wi
-            a = (2.0 * (gj[0] - gi[0]), 2.0 * (gj[1] - gi[1]))
-            b = gj[0] ** 2 + gj[1] ** 2 - gi[0] ** 2 - gi[1] ** 2 - wj + wi
-            poly = _clip(poly, a, b)
-        cell = Polygon(poly) if len(poly) >= 3 else Polygon()
+    for raw, ring in zip(rings, welded, strict=True):
+        cell = Polygon(ring) if len(ring) >= 3 else Polygon()
+        if cell.area > 0.0 and not cell.is_valid:
+            cell = Polygon(raw)  # welding folded a sliver thinner than WELD: keep it unwelded
         cells.append(cell if cell.area > 0.0 else Polygon())
     return cells
+
+
+def _power_ring(
+    width: float, height: float, generators: list[Point], weights: list[float], i: int
+) -> list[Point]:
+    """The vertices of generator i's power cell in the area box (empty if it vanishes)."""
+    gi, wi = generators[i], weights[i]
+    poly: list[Point] = [(0.0, 0.0), (width, 0.0), (width, height), (0.0, height)]
+    for j, (gj, wj) in enumerate(zip(generators, weights, strict=True)):
+        if j == i or not poly:
+            continue
+        # |x-gi|^2 - wi <= |x-gj|^2 - wj  <=>  2 x.(gj-gi) <= |gj|^2 - |gi|^2 - wj + wi
+        a = (2.0 * (gj[0] - gi[0]), 2.0 * (gj[1] - gi[1]))
+        b = gj[0] ** 2 + gj[1] ** 2 - gi[0] ** 2 - gi[1] ** 2 - wj + wi
+        poly = _clip(poly, a, b)
+    return poly
+
+
+def _weld(rings: list[list[Point]], width: float, height: float) -> list[list[Point]]:
+    """The rings with every vertex replaced by one representative of all the vertices (of any
+    ring) within WELD * max(width, height) of it, chained (single linkage); consecutive
+    repeats dropped.
+
+    Each cell is clipped on its own, so the corner that neighbours share comes out of each
+    of them a few ulps apart, and their common edge is two nearly coincident segments
+    instead of one. GEOS overlay can get such input badly wrong (libgeos/geos#1344: the
+    intersection of two touching cells as big as one of them, a union missing a cell).
+    Welded, the shared edge is the same segment in both, as in `voronoi_cells`. The
+    representative is the one on the most box sides, then the lowest (x, y), so that the
+    box's corners and sides stay exact."""
+    pts = [p for ring in rings for p in ring]
+    if not pts:
+        return [[] for _ in rings]
+    xy = np.array(pts, dtype=float)
+    tol = WELD * max(width, height)
+    near = np.abs(xy[:, None, :] - xy[None, :, :]).max(axis=-1) <= tol
+    root = list(range(len(pts)))
+
+    def find(k: int) -> int:
+        while root[k] != k:
+            root[k] = root[root[k]]
+            k = root[k]
+        return k
+
+    for a, b in zip(*np.nonzero(np.triu(near, 1)), strict=True):
+        ra, rb = find(int(a)), find(int(b))
+        if ra != rb:
+            root[max(ra, rb)] = min(ra, rb)
+
+    def rank(p: Point) -> tuple[int, float, float]:
+        sides = (p[0] in (0.0, width)) + (p[1] in (0.0, height))
+        return (-sides, p[0], p[1])
+
+    rep: dict[int, Point] = {}
+    for k, p in enumerate(pts):
+        r = find(k)
+        if r not in rep or rank(p) < rank(rep[r]):
+            rep[r] = p
+    out: list[list[Point]] = []
+    k = 0
+    for ring in rings:
+        welded: list[Point] = []
+        for _ in ring:
+            q = rep[find(k)]
+            k += 1
+            if not welded or welded[-1] != q:
+                welded.append(q)
+        while len(welded) > 1 and welded[-1] == welded[0]:
+            welded.pop()
+        out.append(welded)
+    return out
 
 
 @dataclass(frozen=True)

@@ -5,21 +5,24 @@ re-solved on a smaller alive set, polygons that agree with the owner array."""
 
 from __future__ import annotations
 
+import importlib.util
 import itertools
 import math
+import sys
 from pathlib import Path
 
 import hypothesis.strategies as st
 import numpy as np
 import pytest
 import shapely
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from shapely.geometry import box
 
 from schemas.messages import Partition as PartitionMessage
 from swarm import lawnmower, uav
 from swarm.grid import Grid, grid_of
 from swarm.partition import (
+    WELD,
     Capability,
     Partition,
     capability_of,
@@ -32,6 +35,9 @@ from swarm.partition import (
     voronoi_cells,
 )
 from swarm.scenario import parse
+
+# Examples that do not change with the set of modules loaded (see the fixture)
+pytestmark = pytest.mark.usefixtures("hypothesis_without_local_constants")
 
 PAPER_5 = [(0.0, 0.0), (0.0, 19.0), (19.0, 19.0), (19.0, 0.0), (9.0, 9.0)]
 IDS = ["uav1", "uav2", "uav3", "uav4", "uav5", "uav6", "uav7", "uav8", "uav9", "uav10", "uav11"]
@@ -337,8 +343,30 @@ def _owner_from_weights(grid: Grid, part: Partition) -> np.ndarray:
     return np.argmin(d2 - np.array(part.weights), axis=-1)
 
 
+# Two cells whose shared edge came out of each cell's own clipping a few ulps apart: GEOS
+# took the intersection of uav2's and uav4's cells (which only touch) for all of uav4's.
+GEOS_NEAR_COINCIDENT_EDGE = (
+    Grid(width=87.05337737060213, height=69.06433793582167, cell=2.5),
+    {
+        "uav1": (8.726300379227848, 22.80120052409174),
+        "uav2": (14.141478932520739, 35.68327026905941),
+        "uav3": (64.47105621880043, 42.0390758278224),
+        "uav4": (7.179661145201955, 40.15837330383092),
+        "uav5": (64.71167209158547, 0.0),
+        "uav6": (37.39798150978241, 67.51172321119269),
+        "uav7": (0.0, 68.55266090936162),
+        "uav8": (0.0, 14.439807781615439),
+    },
+    {
+        m: Capability(speed=v, budget=math.inf)
+        for m, v in zip(IDS, [6.0, 18.0, 6.0, 6.0, 15.0, 6.0, 6.0, 6.0], strict=False)
+    },
+)
+
+
 @settings(derandomize=True, max_examples=60, deadline=None)
 @given(mixed_team())
+@example(GEOS_NEAR_COINCIDENT_EDGE)
 def test_power_polygons_agree_with_owner_array(case):
     grid, homes, caps = case
     part = compute(grid, homes, caps)
@@ -359,6 +387,46 @@ def test_power_polygons_agree_with_owner_array(case):
     for m, poly in polys.items():
         if poly.is_empty:
             assert not part.cells_of(m)
+    # neighbours share their corners bit for bit: two vertices are one or clearly apart
+    verts = np.unique(
+        np.concatenate([np.asarray(p.exterior.coords) for p in polys.values() if not p.is_empty]),
+        axis=0,
+    )
+    gap = np.abs(verts[:, None, :] - verts[None, :, :]).max(axis=-1)
+    np.fill_diagonal(gap, np.inf)
+    assert gap.min() > WELD * max(grid.width, grid.height)
+
+
+def test_examples_do_not_depend_on_the_loaded_modules(tmp_path):
+    """Loading one more module of constants leaves this file's examples as they were.
+
+    Hypothesis would otherwise draw some values from the constants of every loaded module
+    (here, floats and integers that `mixed_team` can take), and a whole-suite run loads
+    many more modules than this file alone."""
+    seen: list[str] = []
+
+    @settings(derandomize=True, max_examples=40, deadline=None)
+    @given(mixed_team())
+    def draw(case):
+        seen.append(repr(case))
+
+    draw()
+    alone = list(seen)
+    bait = tmp_path / "partition_constants_bait.py"
+    floats = ", ".join(f"{5.0 + 0.37 * k!r}" for k in range(200))
+    bait.write_text(f"FLOATS = ({floats})\nINTS = ({', '.join(map(str, range(200)))})\n")
+    spec = importlib.util.spec_from_file_location(bait.stem, bait)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[bait.stem] = module
+    try:
+        spec.loader.exec_module(module)
+        seen.clear()
+        draw()
+    finally:
+        del sys.modules[bait.stem]
+    assert len(alone) == 40
+    assert seen == alone
 
 
 @settings(derandomize=True, max_examples=40, deadline=None)
@@ -385,11 +453,26 @@ def _same(a: Partition, b: Partition) -> None:
         assert pa.wkb == pb.wkb
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "launch").glob("*.toml")), ids=lambda p: p.stem)
+def _is_mixed(path: Path) -> bool:
+    """Whether the launch file's UAVs differ in capability."""
+    sc = parse(path.read_bytes(), path.stem)
+    return len({capability_of(u) for u in sc.uavs}) > 1
+
+
+LAUNCH_FILES = sorted((ROOT / "launch").glob("*.toml"))
+MIXED_TEAMS = [p for p in LAUNCH_FILES if _is_mixed(p)]
+EQUAL_TEAMS = [p for p in LAUNCH_FILES if p not in MIXED_TEAMS]
+
+
+def test_launch_files_split_into_equal_and_mixed_teams():
+    """The bit-for-bit test below runs on the equal teams; the mixed one is mixed indeed."""
+    assert MIXED in MIXED_TEAMS
+    assert EQUAL_TEAMS and len(EQUAL_TEAMS) + len(MIXED_TEAMS) == len(LAUNCH_FILES)
+
+
+@pytest.mark.parametrize("path", EQUAL_TEAMS, ids=lambda p: p.stem)
 def test_equal_team_is_plain_voronoi_bit_for_bit(path):
     sc = parse(path.read_bytes(), path.stem)
-    if len({capability_of(u) for u in sc.uavs}) > 1:
-        pytest.skip("a mixed team")
     grid = grid_of(sc)
     homes = {u.id: u.home for u in sc.uavs}
     caps = {u.id: capability_of(u) for u in sc.uavs}
