@@ -257,7 +257,7 @@ def propagate(c: Cloud, t: float, model: Model) -> None:
         c.v, c.t_stop = _legs(xy, c.heading, speed, tn, model)
         c.next_turn = tn + model.turn_every
         if c.watch is not None and c.seen_at is not None:
-            c.seen_at = np.minimum(c.seen_at, first_sighting(c, c.watch))
+            c.seen_at = np.minimum(c.seen_at, first_sighting(c, c.watch, c.next_turn))
     c.t = max(c.t, t)
 
 
@@ -314,23 +314,27 @@ def observe(
         c.w[c.seen_at <= t1] = 0.0
 
 
-def first_sighting(c: Cloud, watch: Floats) -> Floats:
-    """When each particle, on its current leg from `c.t0`, first comes within an observer's
-    radius (`watch`: k x 3 of x, y, radius); inf if never."""
-    best = np.full(len(c.w), np.inf)
-    vx, vy = c.v[:, 0], c.v[:, 1]
-    vv = vx * vx + vy * vy
-    span = c.t_stop - c.t0
-    for ox, oy, orad in watch:
-        px, py = c.xy0[:, 0] - ox, c.xy0[:, 1] - oy
-        c0 = px * px + py * py - orad * orad
-        b = px * vx + py * vy
-        disc = b * b - vv * c0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tau = np.where(c0 <= 0, 0.0, (-b - np.sqrt(np.maximum(disc, 0.0))) / vv)
-        ok = (c0 <= 0) | ((disc >= 0) & (vv > 0) & (tau >= 0) & (tau <= span))
-        best = np.where(ok & (tau < best), tau, best)
-    return c.t0 + best
+def first_sighting(c: Cloud, watch: Floats, until: float = math.inf) -> Floats:
+    """When each particle still carrying weight, on its current leg from `c.t0`, first comes
+    within an observer's radius (`watch`: k x 3 of x, y, radius) before `until`; inf if
+    not."""
+    out = np.full(len(c.w), np.inf)
+    live = np.flatnonzero(c.w > 0)
+    if not len(live) or not len(watch):
+        return out
+    xy0, v = c.xy0[live], c.v[live]
+    span = np.minimum(c.t_stop[live], until) - c.t0
+    vv = (v * v).sum(axis=1)
+    px = xy0[None, :, 0] - watch[:, 0, None]
+    py = xy0[None, :, 1] - watch[:, 1, None]
+    c0 = px * px + py * py - (watch[:, 2] ** 2)[:, None]
+    b = px * v[None, :, 0] + py * v[None, :, 1]
+    disc = b * b - vv[None, :] * c0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.where(c0 <= 0, 0.0, (-b - np.sqrt(np.maximum(disc, 0.0))) / vv[None, :])
+    ok = (c0 <= 0) | ((disc >= 0) & (vv[None, :] > 0) & (tau >= 0) & (tau <= span[None, :]))
+    out[live] = c.t0 + np.where(ok, tau, np.inf).min(axis=0)
+    return out
 
 
 def observe_cells(
