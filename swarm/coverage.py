@@ -8,7 +8,7 @@ cell is inside it exactly when all four of its corners are.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,16 +39,19 @@ def _seg_dist(
     return np.asarray(np.hypot(px - (ax + u * dx), py - (ay + u * dy)))
 
 
-def _hits(
+Box = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]
+
+
+def _hit_pairs(
     grid: Grid,
     a: NDArray[np.float64],
     b: NDArray[np.float64],
-    box: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]],
+    box: Box,
     size: int,
     radius: float,
-) -> NDArray[np.int64]:
-    """Flat indices (i * ny + j) of the cells swept by segments a[k]-b[k] within their boxes
-    (i0, j0, i1, j1), tried on a `size` x `size` window of cells from (i0, j0)."""
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(segment, flat index i * ny + j) of the cells swept by segments a[k]-b[k] within their
+    boxes (i0, j0, i1, j1), tried on a `size` x `size` window of cells from (i0, j0)."""
     i0, j0, i1, j1 = box
     c = grid.cell
     off = np.arange(size)
@@ -65,7 +68,8 @@ def _hits(
     cx, cy = np.stack([x0, x0, x1, x1]), np.stack([y0, y1, y0, y1])
     worst = _seg_dist(cx, cy, ax, ay, dx, dy, dd).max(axis=0)
     hit = valid & (worst <= radius + 1e-9)
-    return np.asarray(ii[hit] * grid.ny + jj[hit], dtype=np.int64)
+    seg = np.nonzero(hit)[0]
+    return seg, np.asarray(ii[hit] * grid.ny + jj[hit], dtype=np.int64)
 
 
 def _swept_few(grid: Grid, pts: list[list[float]], radius: float) -> set[Cell]:
@@ -104,8 +108,19 @@ def swept_cells(grid: Grid, path: NDArray[np.float64], radius: float) -> set[Cel
         return set()
     if len(path) <= _FEW_POINTS and (np.ptp(path, axis=0).max() + 2 * radius) < 4 * grid.cell:
         return _swept_few(grid, path.tolist(), radius)
+    _, flat = _segment_hits(grid, path[:-1], path[1:], radius)
+    if not len(flat):
+        return set()
+    flat = np.unique(flat)
+    return set(zip((flat // grid.ny).tolist(), (flat % grid.ny).tolist(), strict=True))
+
+
+def _segment_hits(
+    grid: Grid, a: NDArray[np.float64], b: NDArray[np.float64], radius: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Every (segment, flat cell) with the cell wholly inside the footprint swept along
+    segment a[k]-b[k]; segments with a small cell box go together, in one array."""
     c = grid.cell
-    a, b = path[:-1], path[1:]
     lo = np.minimum(a, b) - radius
     hi = np.maximum(a, b) + radius
     i0 = np.maximum((lo[:, 0] // c).astype(np.int64), 0)
@@ -115,19 +130,36 @@ def swept_cells(grid: Grid, path: NDArray[np.float64], radius: float) -> set[Cel
     span = np.maximum(i1 - i0, j1 - j0) + 1
     ok = (i1 >= i0) & (j1 >= j0)
     small = ok & (span <= _BATCH_CELLS)
-    found = []
+    segs, found = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
     k = np.nonzero(small)[0]
     if len(k):
         size = int(span[k].max())
-        found.append(_hits(grid, a[k], b[k], (i0[k], j0[k], i1[k], j1[k]), size, radius))
+        seg, flat = _hit_pairs(grid, a[k], b[k], (i0[k], j0[k], i1[k], j1[k]), size, radius)
+        segs.append(k[seg])
+        found.append(flat)
     for n in np.nonzero(ok & ~small)[0]:
         one = slice(n, n + 1)
         box = (i0[one], j0[one], i1[one], j1[one])
-        found.append(_hits(grid, a[one], b[one], box, int(span[n]), radius))
-    if not found:
-        return set()
-    flat = np.unique(np.concatenate(found))
-    return set(zip((flat // grid.ny).tolist(), (flat % grid.ny).tolist(), strict=True))
+        seg, flat = _hit_pairs(grid, a[one], b[one], box, int(span[n]), radius)
+        segs.append(seg + n)
+        found.append(flat)
+    return np.concatenate(segs), np.concatenate(found)
+
+
+def swept_paths(
+    grid: Grid, paths: Sequence[NDArray[np.float64]], radius: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """`swept_cells` of many polylines at once: every (path index, flat cell i * ny + j) with
+    the cell in `swept_cells(grid, paths[k], radius)`, each pair once."""
+    keep = [k for k, p in enumerate(paths) if len(p) >= 2]
+    if not keep:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    a = np.concatenate([paths[k][:-1] for k in keep])
+    b = np.concatenate([paths[k][1:] for k in keep])
+    owner = np.repeat(np.array(keep, dtype=np.int64), [len(paths[k]) - 1 for k in keep])
+    seg, flat = _segment_hits(grid, a, b, radius)
+    pairs = np.unique(owner[seg] * (grid.nx * grid.ny) + flat)
+    return pairs // (grid.nx * grid.ny), pairs % (grid.nx * grid.ny)
 
 
 def to_runs(cells: Iterable[Cell]) -> list[Run]:

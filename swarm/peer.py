@@ -148,7 +148,10 @@ class UavPeer:
         for peer in self.roster - {self.cfg.id}:
             self.members.tokens.setdefault(peer, False)
         self.members.current = self.members.alive(wall)
-        self.state, out = sm.init(self.cfg, t, alive=self.members.current, prior=states)
+        # Lazy: the state machine's own Coverage is dropped below, `flush` reads `mine`.
+        self.state, out = sm.init(
+            self.cfg, t, alive=self.members.current, prior=states, lazy=True
+        )
         self._sent = np.zeros(self.state.mine.shape, dtype=bool)
         self._last_tick = wall
         if self._late:

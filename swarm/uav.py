@@ -20,9 +20,10 @@ step would cost the Monte-Carlo engine dearly) and returns that same object.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import lru_cache
 from itertools import chain
 from typing import Literal
@@ -48,7 +49,7 @@ from schemas.messages import (
 )
 from schemas.scenario import Scenario
 from swarm import lawnmower, wbe
-from swarm.coverage import from_runs, swept_cells, to_runs
+from swarm.coverage import from_runs, swept_cells, swept_paths, to_runs
 from swarm.grid import Cell, Grid, grid_of, uav_radius
 from swarm.motion import Track, first_contact, plan_track, stationary
 from swarm.partition import Partition as PartitionMap
@@ -117,8 +118,10 @@ class UavState:
     plan: Plan
     partition: PartitionMap
     own: frozenset[Cell]
-    covered_at: NDArray[np.float64]
-    mine: NDArray[np.bool_]
+    # When each cell was last swept (-inf: never) and which this UAV covered first: read
+    # them through `covered_at` and `mine`, which sweep what was flown first.
+    covered_raw: NDArray[np.float64]
+    mine_raw: NDArray[np.bool_]
     alerts: dict[str, Alert] = field(default_factory=dict)
     spent: dict[str, float] = field(default_factory=dict)
     found: dict[str, Detection] = field(default_factory=dict)
@@ -135,10 +138,31 @@ class UavState:
     # Pursuit rounds flown per survivor (the first is the paper's WBE run in the own cell).
     rounds: dict[str, int] = field(default_factory=dict)
     flown_s: float = 0.0
+    # What was flown (track, from, to) and not yet swept for coverage: the cells come when
+    # coverage is read (the same cells and times as sweeping every step).
+    unswept: list[tuple[Track, float, float]] = field(default_factory=list)
+    # No per-step Coverage (a peer batches from `mine`), so nothing is swept until read.
+    lazy: bool = False
 
     @property
     def position(self) -> Point:
         return self.track.at(self.t)
+
+    @property
+    def covered_at(self) -> NDArray[np.float64]:
+        """When each cell was last swept (-inf: never), up to s.t."""
+        if self.unswept:
+            _sweep_flown(self)
+        return self.covered_raw
+
+    @property
+    def mine(self) -> NDArray[np.bool_]:
+        """The cells this UAV covered first: up to its last Coverage, or (lazy) up to s.t."""
+        if self.lazy:
+            if self.unswept:
+                _sweep_flown(self)
+            _fold_newly(self)
+        return self.mine_raw
 
     def covered(self) -> set[Cell]:
         ii, jj = np.nonzero(np.isfinite(self.covered_at))
@@ -354,11 +378,38 @@ def _after_target(s: UavState, t: float, out: list[Message], *, found_by_me: boo
 
 
 def _mark_covered(s: UavState, cells: set[Cell], t: float) -> set[Cell]:
-    new = {c for c in cells if not math.isfinite(s.covered_at[c])}
+    # Sweeping what was flown first or after gives the same: times only go up (the later
+    # wins) and a cell is new once either way; `newly` gets the union.
+    at = s.covered_raw
+    new = {c for c in cells if not math.isfinite(at[c])}
     for c in cells:
-        if not s.covered_at[c] >= t:
-            s.covered_at[c] = t
+        if not at[c] >= t:
+            at[c] = t
     return new
+
+
+def _sweep_flown(s: UavState) -> None:
+    """Sweep what was flown since the last read, all at once: each piece's cells get the time
+    it ended, as `_mark_covered(swept_cells(path of the piece), its end)` piece by piece."""
+    flown, s.unswept = s.unswept, []
+    piece, flat = swept_paths(
+        s.cfg.grid, [tr.path_between(t0, t1) for tr, t0, t1 in flown], s.cfg.radius
+    )
+    if not len(flat):
+        return
+    at = s.covered_raw.reshape(-1)
+    new = np.unique(flat[~np.isfinite(at[flat])])
+    np.maximum.at(at, flat, np.array([t1 for _, _, t1 in flown])[piece])
+    ny = s.cfg.grid.ny
+    s.newly.update(zip((new // ny).tolist(), (new % ny).tolist(), strict=True))
+
+
+def _fold_newly(s: UavState) -> None:
+    """What this UAV newly covered, into `mine`."""
+    if s.newly:
+        ii, jj = zip(*s.newly, strict=True)
+        s.mine_raw[ii, jj] = True
+        s.newly = set()
 
 
 def _landed(s: UavState) -> bool:
@@ -375,7 +426,7 @@ def _advance(s: UavState, t1: float) -> None:
     path = s.track.path_between(s.t, t1)
     s.distance += float(np.hypot(*np.diff(path, axis=0).T).sum())
     if s.mode != "return":
-        s.newly |= _mark_covered(s, swept_cells(s.cfg.grid, path, s.cfg.radius), t1)
+        s.unswept.append((s.track, s.t, t1))  # swept when coverage is read
     s.t = t1
 
 
@@ -490,11 +541,49 @@ def init(
     t0: float,
     alive: frozenset[str] | None = None,
     prior: Sequence[Message] = (),
+    lazy: bool = False,
 ) -> tuple[UavState, list[Message]]:
     """A UAV at home at t0, sweeping its cell of the partition among `alive` (default: roster).
 
     `prior` is what peers told a (re)starting UAV: their alerts, finds, coverage and survivors.
+    `lazy`: the caller takes no per-step Coverage (it reads `mine`), so what is flown is
+    swept for coverage only when coverage is read.
+
+    A start with no `prior` is remembered (Monte-Carlo trials start alike thousands of
+    times): the same configuration gets a copy of the same start.
     """
+    if prior:
+        return _init(cfg, t0, alive, prior, lazy)
+    key = (_config_key(cfg), t0, alive, lazy)
+    start = _STARTS.get(key)
+    if start is None:
+        if len(_STARTS) >= _STARTS_MAX:
+            _STARTS.clear()
+        start = _STARTS[key] = _init(cfg, t0, alive, (), lazy)
+    state, out = start
+    # Deep, but for what nothing changes in place (the plan, track, partition, sets).
+    shared = (state.cfg, state.track, state.plan, state.partition, state.own, state.alive)
+    fresh = copy.deepcopy(state, {id(x): x for x in shared})
+    fresh.cfg = cfg
+    return fresh, list(out)
+
+
+# Starts remembered by `init`, by (configuration, t0, alive, lazy).
+_STARTS: dict[tuple[object, ...], tuple[UavState, list[Message]]] = {}
+_STARTS_MAX = 64
+
+
+def _config_key(cfg: UavConfig) -> tuple[object, ...]:
+    """Every field of a configuration, hashable (the homes as sorted pairs)."""
+    return tuple(
+        tuple(sorted(cfg.homes.items())) if f.name == "homes" else getattr(cfg, f.name)
+        for f in fields(cfg)
+    )
+
+
+def _init(
+    cfg: UavConfig, t0: float, alive: frozenset[str] | None, prior: Sequence[Message], lazy: bool
+) -> tuple[UavState, list[Message]]:
     members = alive if alive is not None else frozenset(cfg.homes)
     homes = {u: cfg.homes[u] for u in members if u in cfg.homes}
     part = compute_partition(cfg.grid, {**homes, cfg.id: cfg.home})
@@ -516,9 +605,10 @@ def init(
         ),
         partition=part,
         own=part.cells_of(cfg.id),
-        covered_at=np.full(cfg.grid.shape, -np.inf),
-        mine=np.zeros(cfg.grid.shape, dtype=bool),
+        covered_raw=np.full(cfg.grid.shape, -np.inf),
+        mine_raw=np.zeros(cfg.grid.shape, dtype=bool),
         alive=members,
+        lazy=lazy,
     )
     for msg in prior:
         if isinstance(msg, MissionState):
@@ -656,12 +746,16 @@ def hover(s: UavState, t: float) -> list[Message]:
 
 
 def _emit_coverage(s: UavState, t: float, out: list[Message]) -> None:
-    """What this UAV newly covered since the last step: one Coverage, and into `mine`."""
+    """What this UAV newly covered since the last step: one Coverage, and into `mine`.
+
+    Lazy, nobody takes it: what was flown is swept when coverage is read."""
+    if s.lazy:
+        return
+    if s.unswept:
+        _sweep_flown(s)
     if s.newly:
         out.append(Coverage(uav=s.cfg.id, t=t, runs=to_runs(s.newly)))
-        ii, jj = zip(*s.newly, strict=True)
-        s.mine[ii, jj] = True
-        s.newly = set()
+        _fold_newly(s)
 
 
 def _decide_alerts(s: UavState, t: float, out: list[Message]) -> None:
