@@ -22,6 +22,8 @@ Run = tuple[int, int, int]
 _FEW_POINTS = 4
 # Segments whose cell box is at most this many cells a side are done together, in one array.
 _BATCH_CELLS = 6
+# Boxes at most this many cells a side (legs between neighbouring centres) are batched apart.
+_NEAR_CELLS = 4
 
 
 def _seg_dist(
@@ -47,16 +49,16 @@ def _hit_pairs(
     a: NDArray[np.float64],
     b: NDArray[np.float64],
     box: Box,
-    size: int,
+    size: tuple[int, int],
     radius: float,
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """(segment, flat index i * ny + j) of the cells swept by segments a[k]-b[k] within their
-    boxes (i0, j0, i1, j1), tried on a `size` x `size` window of cells from (i0, j0)."""
+    boxes (i0, j0, i1, j1), tried on a window of `size` (cells along i, along j) from (i0, j0)."""
     i0, j0, i1, j1 = box
     c = grid.cell
-    off = np.arange(size)
     ii, jj = np.broadcast_arrays(
-        i0[:, None, None] + off[None, :, None], j0[:, None, None] + off[None, None, :]
+        i0[:, None, None] + np.arange(size[0])[None, :, None],
+        j0[:, None, None] + np.arange(size[1])[None, None, :],
     )
     valid = (ii <= i1[:, None, None]) & (jj <= j1[:, None, None])
     ax, ay = a[:, 0, None, None], a[:, 1, None, None]
@@ -127,20 +129,23 @@ def _segment_hits(
     i1 = np.minimum((hi[:, 0] // c).astype(np.int64), grid.nx - 1)
     j0 = np.maximum((lo[:, 1] // c).astype(np.int64), 0)
     j1 = np.minimum((hi[:, 1] // c).astype(np.int64), grid.ny - 1)
-    span = np.maximum(i1 - i0, j1 - j0) + 1
-    ok = (i1 >= i0) & (j1 >= j0)
-    small = ok & (span <= _BATCH_CELLS)
+    si, sj = i1 - i0 + 1, j1 - j0 + 1
+    ok = (si >= 1) & (sj >= 1)
+    small = ok & (np.maximum(si, sj) <= _BATCH_CELLS)
+    # Legs between neighbouring centres (boxes up to 4 x 4) on the smallest window they need,
+    # other small boxes on theirs, and big ones one by one.
+    near = (si <= _NEAR_CELLS) & (sj <= _NEAR_CELLS)
     segs, found = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
-    k = np.nonzero(small)[0]
-    if len(k):
-        size = int(span[k].max())
-        seg, flat = _hit_pairs(grid, a[k], b[k], (i0[k], j0[k], i1[k], j1[k]), size, radius)
-        segs.append(k[seg])
-        found.append(flat)
+    for k in (np.nonzero(small & near)[0], np.nonzero(small & ~near)[0]):
+        if len(k):
+            size = (int(si[k].max()), int(sj[k].max()))
+            seg, flat = _hit_pairs(grid, a[k], b[k], (i0[k], j0[k], i1[k], j1[k]), size, radius)
+            segs.append(k[seg])
+            found.append(flat)
     for n in np.nonzero(ok & ~small)[0]:
         one = slice(n, n + 1)
         box = (i0[one], j0[one], i1[one], j1[one])
-        seg, flat = _hit_pairs(grid, a[one], b[one], box, int(span[n]), radius)
+        seg, flat = _hit_pairs(grid, a[one], b[one], box, (int(si[n]), int(sj[n])), radius)
         segs.append(seg + n)
         found.append(flat)
     return np.concatenate(segs), np.concatenate(found)

@@ -58,6 +58,8 @@ class PeerTiming:
     join_wait_s: float = 5.0
     # A longer gap between ticks was a stop: the UAV hovered (inf: engines that skip time).
     hover_gap_s: float = math.inf
+    # False: no Coverage at all, not even before "done" (an engine that reads none of it).
+    say_coverage: bool = True
 
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> PeerTiming:
@@ -149,9 +151,7 @@ class UavPeer:
             self.members.tokens.setdefault(peer, False)
         self.members.current = self.members.alive(wall)
         # Lazy: the state machine's own Coverage is dropped below, `flush` reads `mine`.
-        self.state, out = sm.init(
-            self.cfg, t, alive=self.members.current, prior=states, lazy=True
-        )
+        self.state, out = sm.init(self.cfg, t, alive=self.members.current, prior=states, lazy=True)
         self._sent = np.zeros(self.state.mine.shape, dtype=bool)
         self._last_tick = wall
         if self._late:
@@ -188,7 +188,7 @@ class UavPeer:
         s, stepped = sm.step(s, sm.Inputs(messages=msgs, alive=alive), t)
         # The state machine's own per-step Coverage is for its direct users: a peer batches.
         said = [m for m in (*held, *stepped) if not isinstance(m, Coverage)]
-        if any(isinstance(m, Plan) and m.mode == "done" for m in said):
+        if self.timing.say_coverage and any(isinstance(m, Plan) and m.mode == "done" for m in said):
             # Whoever hears "done" may judge the mission by coverage at once: send it first.
             out += self.flush(t)
         return out + said + self._periodic(wall, t)
@@ -234,7 +234,7 @@ class UavPeer:
             out.append(sm.heartbeat(s, t, self._seq))
         if self._due("resend", wall, tm.coverage_resend_s):
             self._resend()
-        if self._due("cov", wall, tm.coverage_period_s):
+        if self._due("cov", wall, tm.coverage_period_s) and tm.say_coverage:
             out += self.flush(t)
         return out
 

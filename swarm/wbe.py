@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from collections.abc import Collection, Iterable
 from dataclasses import dataclass
+from functools import lru_cache
+from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,13 +71,7 @@ def _wrap(a: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def quadrants(di: NDArray[np.int64], dj: NDArray[np.int64], heading: float) -> NDArray[np.int64]:
     """Quadrant 1..4 of each offset from the LKP (5 for the LKP); boundaries go to the higher."""
-    phi = _wrap(np.arctan2(dj, di) - heading)
-    q = np.full(phi.shape, 4, dtype=np.int64)
-    q[(phi >= -3 * math.pi / 4 - _EPS) & (phi < -math.pi / 4 + _EPS)] = 3
-    q[(phi > math.pi / 4 - _EPS) & (phi <= 3 * math.pi / 4 + _EPS)] = 2
-    q[np.abs(phi) <= math.pi / 4 + _EPS] = 1
-    q[(di == 0) & (dj == 0)] = 5
-    return q
+    return _quadrants(np.arctan2(dj, di), di, dj, heading)
 
 
 @dataclass(frozen=True)
@@ -104,31 +100,24 @@ def plan(
     LKP cell, which always comes first when it is one of `cells`.
     """
     lkp_cell = grid.cell_of(*lkp)
-    n = steps_to_boundary(grid, lkp_cell)
-    w = weights(n)
-    ii, jj = np.meshgrid(np.arange(grid.nx), np.arange(grid.ny), indexing="ij")
-    di, dj = ii - lkp_cell[0], jj - lkp_cell[1]
-    ring = np.maximum(np.abs(di), np.abs(dj)).astype(np.int64)
-    quad = quadrants(di, dj, heading)
+    f = _frame(grid, lkp_cell)
+    n, w, ring = f.n, f.weights, f.ring
+    quad = _quadrants(f.angle, f.di, f.dj, heading)
     # Weights grow as N^4: int64 holds them exactly far beyond any grid we fly.
     exact = np.int64 if w.W5 * (n + 1) < 2**62 else object
     qw = np.array([0, w.W1, w.W2, w.W3, w.W4, w.W5], dtype=exact)[quad]
     weight = np.where(quad == 5, qw, qw * (n + 1 - ring))
-    allowed = np.zeros(grid.shape, dtype=bool)
-    if cells is None:
-        allowed[:] = True
-    else:
-        for c in cells:
-            allowed[c] = True
+    allowed = _mask(grid, cells)
     weight_map = np.where(allowed, weight, 0).astype(np.int64)
 
     centre = _CENTRE_OF[quad]
-    along = _wrap(np.arctan2(dj, di) - heading - centre)
-    direction = np.where(ring % 2 == 1, 1.0, -1.0)
+    along = _wrap(f.angle - heading - centre)
+    direction = f.direction
     keep = allowed.copy()
-    for c in covered:
-        if grid.contains(c) and c != lkp_cell:
-            keep[c] = False
+    skip = _cell_array([c for c in covered if c != lkp_cell])
+    if len(skip):
+        inside = (skip >= 0).all(axis=1) & (skip[:, 0] < grid.nx) & (skip[:, 1] < grid.ny)
+        keep[skip[inside, 0], skip[inside, 1]] = False
     sel_i, sel_j = np.nonzero(keep)
     # Highest weight first; within one (quadrant, ring) sweep by angle, alternating per ring.
     keys = np.lexsort(
@@ -138,4 +127,73 @@ def plan(
         )
     )
     order = list(zip(sel_i[keys].tolist(), sel_j[keys].tolist(), strict=True))
-    return WbePlan(lkp_cell, heading, w, order, weight_map, quad, ring)
+    return WbePlan(lkp_cell, heading, w, order, weight_map, quad, ring.copy())
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """What a WBE plan around one LKP cell owes nothing to the heading: N, the weights, and
+    each cell's offset, ring, angle from the LKP and sweep direction (by ring parity)."""
+
+    n: int
+    weights: Weights
+    di: NDArray[np.int64]
+    dj: NDArray[np.int64]
+    ring: NDArray[np.int64]
+    angle: NDArray[np.float64]
+    direction: NDArray[np.float64]
+
+
+@lru_cache(maxsize=4096)
+def _frame(grid: Grid, lkp_cell: Cell) -> _Frame:
+    """The heading-free part of `plan` for an LKP cell, remembered (trials share LKP cells)."""
+    n = steps_to_boundary(grid, lkp_cell)
+    ii, jj = np.meshgrid(np.arange(grid.nx), np.arange(grid.ny), indexing="ij")
+    di, dj = ii - lkp_cell[0], jj - lkp_cell[1]
+    ring = np.maximum(np.abs(di), np.abs(dj)).astype(np.int64)
+    direction = np.where(ring % 2 == 1, 1.0, -1.0)
+    frame = _Frame(n, weights(n), di, dj, ring, np.arctan2(dj, di), direction)
+    for a in (di, dj, ring, frame.angle, direction):
+        a.flags.writeable = False
+    return frame
+
+
+def _quadrants(
+    angle: NDArray[np.float64], di: NDArray[np.int64], dj: NDArray[np.int64], heading: float
+) -> NDArray[np.int64]:
+    """`quadrants` with the offsets' angle arctan2(dj, di) given."""
+    phi = _wrap(angle - heading)
+    q = np.full(phi.shape, 4, dtype=np.int64)
+    q[(phi >= -3 * math.pi / 4 - _EPS) & (phi < -math.pi / 4 + _EPS)] = 3
+    q[(phi > math.pi / 4 - _EPS) & (phi <= 3 * math.pi / 4 + _EPS)] = 2
+    q[np.abs(phi) <= math.pi / 4 + _EPS] = 1
+    q[(di == 0) & (dj == 0)] = 5
+    return q
+
+
+def _cell_array(cells: Iterable[Cell]) -> NDArray[np.int64]:
+    """Cells as an (n, 2) int array."""
+    seq = cells if isinstance(cells, (list, tuple)) else list(cells)
+    flat = np.fromiter(chain.from_iterable(seq), dtype=np.int64, count=2 * len(seq))
+    return flat.reshape(-1, 2)
+
+
+def _mask(grid: Grid, cells: Iterable[Cell] | None) -> NDArray[np.bool_]:
+    """The grid cells of `cells` (all of them for None), as a new mask."""
+    if cells is None:
+        return np.ones(grid.shape, dtype=bool)
+    if isinstance(cells, frozenset):
+        return _frozen_mask(grid, cells).copy()
+    allowed = np.zeros(grid.shape, dtype=bool)
+    arr = _cell_array(cells)
+    allowed[arr[:, 0], arr[:, 1]] = True
+    return allowed
+
+
+@lru_cache(maxsize=64)
+def _frozen_mask(grid: Grid, cells: frozenset[Cell]) -> NDArray[np.bool_]:
+    """`_mask` of a frozen set (a UAV's own cells), remembered."""
+    allowed = np.zeros(grid.shape, dtype=bool)
+    arr = _cell_array(cells)
+    allowed[arr[:, 0], arr[:, 1]] = True
+    return allowed

@@ -76,9 +76,12 @@ def _near(
     return near
 
 
-def mc_timing() -> PeerTiming:
+def mc_timing(coverage: bool = True) -> PeerTiming:
     """Peers in a Monte-Carlo trial: nobody fails, so tokens alone decide who is alive, and
-    only finds travel between UAVs (as before peers existed): no periodic output at all."""
+    only finds travel between UAVs (as before peers existed): no periodic output at all.
+
+    Without `coverage` not even the Coverage said before "done" (it only tells the end
+    reason `coverage_complete` from `all_idle`), so a UAV never sweeps what it flew for it."""
     inf = math.inf
     return PeerTiming(
         membership_timeout_s=None,
@@ -86,6 +89,7 @@ def mc_timing() -> PeerTiming:
         heartbeat_period_s=inf,
         coverage_period_s=inf,
         coverage_resend_s=inf,
+        say_coverage=coverage,
     )
 
 
@@ -183,17 +187,20 @@ def run(
     timer: Callable[[], float] | None = None,
     stop_when_found: bool = True,
     lazy: bool = True,
+    coverage: bool = True,
 ) -> Trial:
     """Run `scenario` from t = 0 to the end; `timer` (e.g. perf_counter) times the decisions.
 
     `lazy` skips steps that could only fly (the default); without it every UAV steps
     at every event, which must give the same finds (a test holds the two together).
-    Virtual wall time equals sim time here.
+    Without `coverage` the UAVs say no Coverage (the same finds; `coverage_complete` ends
+    show as `all_idle`), which spares sweeping for it what they flew. Virtual wall time
+    equals sim time here.
     """
     env = scenario.environment
     t_max = scenario.timeout if t_max is None else t_max
     paths = {v.id: survivor_sm.track(v, env.width, env.height) for v in scenario.survivors}
-    timing = mc_timing()
+    timing = mc_timing(coverage)
     peers = {u.id: UavPeer.for_scenario(scenario, u.id, timing, 0.0, 0.0) for u in scenario.uavs}
     trial = Trial(0.0, "timeout", {}, {}, {})
     eng = _Engine(

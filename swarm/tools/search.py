@@ -86,7 +86,8 @@ def draw(base: Scenario, seed: int, trial: int, strategy: str) -> Scenario:
 
 def run_trial(base: Scenario, seed: int, trial: int, strategy: str) -> TrialResult:
     sc = draw(base, seed, trial, strategy)
-    r = events.run(sc, t_max=flight_time(base), timer=time.perf_counter)
+    # Only finds are kept: no Coverage to say, so none is swept for it.
+    r = events.run(sc, t_max=flight_time(base), timer=time.perf_counter, coverage=False)
     t = min((r.time_to_find(v.id) for v in sc.survivors), default=math.inf)
     return TrialResult(
         trial,
