@@ -169,7 +169,10 @@ class UavState:
         return set(zip(ii.tolist(), jj.tolist(), strict=True))
 
     def covered_since(self, t: float) -> set[Cell]:
-        ii, jj = np.nonzero(self.covered_at >= t)
+        # What was flown before t ends before t: it cannot make a cell covered since t.
+        if self.unswept:
+            _sweep_flown(self, since=t)
+        ii, jj = np.nonzero(self.covered_raw >= t)
         return set(zip(ii.tolist(), jj.tolist(), strict=True))
 
     def own_uncovered(self) -> set[Cell]:
@@ -247,9 +250,22 @@ def _set_plan(
 def _centres(s: UavState, cells: list[Cell]) -> list[Point]:
     if not cells:
         return []
-    flat = np.fromiter(chain.from_iterable(cells), dtype=np.int64, count=2 * len(cells))
-    xy = s.cfg.grid.centres_of(flat.reshape(-1, 2))
-    return list(map(tuple, xy.tolist()))
+    try:
+        return list(map(_centre_table(s.cfg.grid).__getitem__, cells))
+    except (KeyError, TypeError):  # a cell off the grid, or not a tuple
+        flat = np.fromiter(chain.from_iterable(cells), dtype=np.int64, count=2 * len(cells))
+        xs, ys = s.cfg.grid.centres_of(flat.reshape(-1, 2)).T.tolist()
+        return list(zip(xs, ys, strict=True))
+
+
+@lru_cache(maxsize=8)
+def _centre_table(grid: Grid) -> dict[Cell, Point]:
+    """Every cell's centre (as `Grid.centres_of` gives it), to look plans' waypoints up in."""
+    ii, jj = np.meshgrid(np.arange(grid.nx), np.arange(grid.ny), indexing="ij")
+    cells = np.stack([ii.ravel(), jj.ravel()], axis=1)
+    xs, ys = grid.centres_of(cells).T.tolist()
+    keys = zip(cells[:, 0].tolist(), cells[:, 1].tolist(), strict=True)
+    return dict(zip(keys, zip(xs, ys, strict=True), strict=True))
 
 
 def _sweep(s: UavState, t: float, mode: Mode, out: list[Message]) -> None:
@@ -388,10 +404,12 @@ def _mark_covered(s: UavState, cells: set[Cell], t: float) -> set[Cell]:
     return new
 
 
-def _sweep_flown(s: UavState) -> None:
-    """Sweep what was flown since the last read, all at once: each piece's cells get the time
-    it ended, as `_mark_covered(swept_cells(path of the piece), its end)` piece by piece."""
-    flown, s.unswept = s.unswept, []
+def _sweep_flown(s: UavState, since: float = -math.inf) -> None:
+    """Sweep what was flown since the last read (the pieces that end at `since` or later; the
+    others wait), all at once: each piece's cells get the time it ended, as
+    `_mark_covered(swept_cells(path of the piece), its end)` piece by piece."""
+    flown = [p for p in s.unswept if p[2] >= since]
+    s.unswept = [p for p in s.unswept if p[2] < since] if len(flown) < len(s.unswept) else []
     piece, flat = swept_paths(
         s.cfg.grid, [tr.path_between(t0, t1) for tr, t0, t1 in flown], s.cfg.radius
     )
