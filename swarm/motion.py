@@ -110,6 +110,18 @@ class Track:
         """Breakpoint times strictly between t0 and t1 (a slice: times are sorted)."""
         return self.times[bisect_right(self.times, t0) : bisect_left(self.times, t1)]
 
+    def inside_array(self, t0: float, t1: float) -> NDArray[np.float64]:
+        """`inside` as a slice of the times array."""
+        return self.arrays[0][bisect_right(self.times, t0) : bisect_left(self.times, t1)]
+
+    @cached_property
+    def coords(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The points' x and y, each a contiguous array."""
+        import numpy as np
+
+        pts = self.arrays[1]
+        return np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+
     def next_break(self, t: float) -> float:
         """The first breakpoint time after t (where the velocity may change), or inf."""
         k = bisect_right(self.times, t)
@@ -229,22 +241,45 @@ def first_contact(a: Track, b: Track, t0: float, t1: float, radius: float) -> fl
 
 
 def _first_contact_many(a: Track, b: Track, t0: float, t1: float, r2: float) -> float | None:
-    """`first_contact` over many pieces: numpy finds the first piece that can hold one."""
+    """`first_contact` over many pieces: numpy finds the pieces that can hold one.
+
+    The arithmetic of `_pieces` and `_scan`, coordinate by coordinate (x*x + y*y is what
+    summing the pair gives): only the pieces that can hold a root are looked at one by one.
+    """
     import numpy as np
 
-    ts, r0, dr = _pieces(a, b, t0, t1)
-    c = (r0 * r0).sum(axis=1) - r2
-    aa = (dr * dr).sum(axis=1)
-    bb = 2.0 * (r0 * dr).sum(axis=1)
+    ts = np.unique(np.concatenate([[t0, t1], a.inside_array(t0, t1), b.inside_array(t0, t1)]))
+    (ax, ay), (bx, by) = a.coords, b.coords
+    ta, tb = a.arrays[0], b.arrays[0]
+    rx = np.interp(ts, ta, ax) - np.interp(ts, tb, bx)
+    ry = np.interp(ts, ta, ay) - np.interp(ts, tb, by)
+    x0, y0 = rx[:-1], ry[:-1]
+    dx, dy = rx[1:] - x0, ry[1:] - y0
+    c = (x0 * x0 + y0 * y0) - r2
+    aa = dx * dx + dy * dy
+    bb = 2.0 * (x0 * dx + y0 * dy)
     disc = bb * bb - 4.0 * aa * c
-    maybe = (c <= 0.0) | ((aa > 0.0) & (disc >= 0.0))
-    if not maybe.any():
+    maybe = np.flatnonzero((c <= 0.0) | ((aa > 0.0) & (disc >= 0.0)))
+    if not len(maybe):
         return None
-    return _scan(ts, c, aa, bb, int(np.argmax(maybe)))
+    # Elsewhere `_scan` would pass over: no contact (c > 0) and no root (aa <= 0 or disc < 0).
+    return _scan(
+        ts[maybe].tolist(),
+        c[maybe].tolist(),
+        aa[maybe].tolist(),
+        bb[maybe].tolist(),
+        0,
+        ends=ts[maybe + 1].tolist(),
+    )
 
 
-def _scan(ts: Floats, c: Floats, aa: Floats, bb: Floats, start: int) -> float | None:
-    """The first root of |r0 + u dr|^2 = r^2 with u in [0, 1], piece by piece from `start`."""
+def _scan(
+    ts: Floats, c: Floats, aa: Floats, bb: Floats, start: int, ends: Floats | None = None
+) -> float | None:
+    """The first root of |r0 + u dr|^2 = r^2 with u in [0, 1], piece by piece from `start`;
+    piece k runs from ts[k] to ends[k] (default: ts[k + 1])."""
+    if ends is None:
+        ends = ts[1:]
     for k in range(start, len(c)):
         if c[k] <= 0.0:
             return float(ts[k])
@@ -255,5 +290,5 @@ def _scan(ts: Floats, c: Floats, aa: Floats, bb: Floats, start: int) -> float | 
             continue
         u = (-bb[k] - math.sqrt(disc)) / (2.0 * aa[k])
         if 0.0 <= u <= 1.0:
-            return float(ts[k] + u * (ts[k + 1] - ts[k]))
+            return float(ts[k] + u * (ends[k] - ts[k]))
     return None
