@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import copy
 import math
+from bisect import bisect_left, bisect_right
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from functools import lru_cache
@@ -410,9 +411,28 @@ def _sweep_flown(s: UavState, since: float = -math.inf) -> None:
     `_mark_covered(swept_cells(path of the piece), its end)` piece by piece."""
     flown = [p for p in s.unswept if p[2] >= since]
     s.unswept = [p for p in s.unswept if p[2] < since] if len(flown) < len(s.unswept) else []
-    piece, flat = swept_paths(
-        s.cfg.grid, [tr.path_between(t0, t1) for tr, t0, t1 in flown], s.cfg.radius
-    )
+    grid, radius = s.cfg.grid, s.cfg.radius
+    paths: list[NDArray[np.float64]] = []
+    owner: list[int] = []
+    known: list[tuple[int, NDArray[np.int64]]] = []
+    for k, (tr, t0, t1) in enumerate(flown):
+        legs = _shared_legs(tr, grid, radius)
+        lo, hi = bisect_right(tr.times, t0), bisect_left(tr.times, t1)
+        if legs is None or hi - lo < 2:
+            paths.append(tr.path_between(t0, t1))
+            owner.append(k)
+            continue
+        # The whole legs in between were swept once; only the two part legs are left.
+        ptr, cells = legs
+        known.append((k, cells[ptr[lo] : ptr[hi - 1]]))
+        ends = tr.at_many(np.array([t0, t1]))
+        paths += [np.array([ends[0], tr.points[lo]]), np.array([tr.points[hi - 1], ends[1]])]
+        owner += [k, k]
+    piece, flat = swept_paths(grid, paths, radius)
+    piece = np.array(owner, dtype=np.int64)[piece]
+    if known:
+        piece = np.concatenate([piece, *(np.full(len(f), k, dtype=np.int64) for k, f in known)])
+        flat = np.concatenate([flat, *(f for _, f in known)])
     if not len(flat):
         return
     at = s.covered_raw.reshape(-1)
@@ -420,6 +440,27 @@ def _sweep_flown(s: UavState, since: float = -math.inf) -> None:
     np.maximum.at(at, flat, np.array([t1 for _, _, t1 in flown])[piece])
     ny = s.cfg.grid.ny
     s.newly.update(zip((new // ny).tolist(), (new % ny).tolist(), strict=True))
+
+
+# The tracks every remembered start shares (its first sweep), by id, with the cells of each
+# leg once swept: (track, grid, radius, (ptr, cells)), leg j's cells cells[ptr[j]:ptr[j+1]].
+# The track is kept here, so its id stays its own.
+_LEGS: dict[int, tuple[Track, Grid, float, tuple[NDArray[np.int64], NDArray[np.int64]] | None]] = {}
+
+
+def _shared_legs(
+    tr: Track, grid: Grid, radius: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64]] | None:
+    """The swept cells of each leg of a shared track (swept on first use), or None."""
+    entry = _LEGS.get(id(tr))
+    if entry is None or entry[0] is not tr or entry[1] != grid or entry[2] != radius:
+        return None
+    if entry[3] is None:
+        pts = tr.arrays[1]
+        leg, cells = swept_paths(grid, [pts[j : j + 2] for j in range(len(pts) - 1)], radius)
+        ptr = np.searchsorted(leg, np.arange(len(pts)))  # pairs come sorted by leg
+        entry = _LEGS[id(tr)] = (tr, grid, radius, (ptr, cells))
+    return entry[3]
 
 
 def _fold_newly(s: UavState) -> None:
@@ -577,7 +618,10 @@ def init(
     if start is None:
         if len(_STARTS) >= _STARTS_MAX:
             _STARTS.clear()
+            _LEGS.clear()
         start = _STARTS[key] = _init(cfg, t0, alive, (), lazy)
+        tr = start[0].track
+        _LEGS.setdefault(id(tr), (tr, cfg.grid, cfg.radius, None))
     state, out = start
     # Deep, but for what nothing changes in place (the plan, track, partition, sets).
     shared = (state.cfg, state.track, state.plan, state.partition, state.own, state.alive)
