@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_left, bisect_right
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import FrozenInstanceError
 from functools import cached_property
 from itertools import chain
 from typing import TYPE_CHECKING
@@ -25,17 +25,50 @@ if TYPE_CHECKING:
 Point = tuple[float, float]
 
 
-@dataclass(frozen=True)
 class Track:
     """Breakpoint times (non-decreasing) and the points reached at them.
 
     Plain tuples and scalar queries in pure Python, so that a survivor or an
     observer process never loads numpy; the vectorised queries (`at_many`,
     `path_between`, contact over many pieces) use arrays made on first use.
+    Immutable, and equal (and hashing) by times and points. A track made from
+    arrays (a UAV's plan, a thousand points) makes the tuple of points only if
+    asked for it: its scalar queries read the coordinates as two lists.
     """
 
     times: tuple[float, ...]
-    points: tuple[Point, ...]
+
+    def __init__(self, times: tuple[float, ...], points: tuple[Point, ...]) -> None:
+        self.__dict__.update(times=times, points=points)
+
+    @cached_property
+    def points(self) -> tuple[Point, ...]:
+        """The points reached at `times`."""
+        xs, ys = self._xy
+        return tuple(zip(xs, ys, strict=True))
+
+    @cached_property
+    def _xy(self) -> tuple[list[float], list[float]]:
+        """The points' x and y as lists (the same floats)."""
+        pts = self.points
+        return [p[0] for p in pts], [p[1] for p in pts]
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise FrozenInstanceError(f"cannot assign to field {name!r}")
+
+    def __delattr__(self, name: str) -> None:
+        raise FrozenInstanceError(f"cannot delete field {name!r}")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Track):
+            return NotImplemented
+        return self is other or (self.times == other.times and self.points == other.points)
+
+    def __hash__(self) -> int:
+        return hash((self.times, self.points))
+
+    def __repr__(self) -> str:
+        return f"Track(times={self.times!r}, points={self.points!r})"
 
     @cached_property
     def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -47,12 +80,12 @@ class Track:
     @cached_property
     def max_speed(self) -> float:
         """The fastest leg, m/s (0 when stationary): bounds how far it gets in a while."""
-        ts, ps = self.times, self.points
+        ts, (xs, ys) = self.times, self._xy
         best = 0.0
         for k in range(len(ts) - 1):
             dt = ts[k + 1] - ts[k]
             if dt > 0:
-                step = math.hypot(ps[k + 1][0] - ps[k][0], ps[k + 1][1] - ps[k][1])
+                step = math.hypot(xs[k + 1] - xs[k], ys[k + 1] - ys[k])
                 best = max(best, step / dt)
         return best
 
@@ -62,16 +95,16 @@ class Track:
 
     def at(self, t: float) -> Point:
         """Position at time t (the same arithmetic as numpy.interp, so the same bits)."""
-        ts, ps = self.times, self.points
+        ts, (xs, ys) = self.times, self._xy
         if t <= ts[0]:
-            return ps[0]
+            return (xs[0], ys[0])
         if t >= ts[-1]:
-            return ps[-1]
+            return (xs[-1], ys[-1])
         k = bisect_right(ts, t) - 1
         t0 = ts[k]
         if t == t0:
-            return ps[k]
-        (x0, y0), (x1, y1) = ps[k], ps[k + 1]
+            return (xs[k], ys[k])
+        x0, y0, x1, y1 = xs[k], ys[k], xs[k + 1], ys[k + 1]
         dt = ts[k + 1] - t0
         return ((x1 - x0) / dt * (t - t0) + x0, (y1 - y0) / dt * (t - t0) + y0)
 
@@ -79,10 +112,9 @@ class Track:
         """Positions at many times, shape (len(ts), 2)."""
         import numpy as np
 
-        times, points = self.arrays
-        return np.stack(
-            [np.interp(ts, times, points[:, 0]), np.interp(ts, times, points[:, 1])], axis=-1
-        )
+        times = self.arrays[0]
+        xs, ys = self.coords
+        return np.stack([np.interp(ts, times, xs), np.interp(ts, times, ys)], axis=-1)
 
     def velocity(self, t: float) -> tuple[float, float]:
         """Velocity on the leg in progress at t (zero when stopped)."""
@@ -92,15 +124,16 @@ class Track:
         dt = self.times[k] - self.times[k - 1]
         if dt <= 0:
             return (0.0, 0.0)
-        (x0, y0), (x1, y1) = self.points[k - 1], self.points[k]
-        return ((x1 - x0) / dt, (y1 - y0) / dt)
+        xs, ys = self._xy
+        return ((xs[k] - xs[k - 1]) / dt, (ys[k] - ys[k - 1]) / dt)
 
     def heading(self, t: float, default: float = 0.0) -> float:
         """Direction of travel at t (radians CCW from +x), or the last one when stopped."""
         k = bisect_right(self.times, t)
         k = min(max(k, 1), len(self.times) - 1)
+        xs, ys = self._xy
         while k >= 1:
-            (x0, y0), (x1, y1) = self.points[k - 1], self.points[k]
+            x0, y0, x1, y1 = xs[k - 1], ys[k - 1], xs[k], ys[k]
             if x1 - x0 != 0.0 or y1 - y0 != 0.0:
                 return math.atan2(y1 - y0, x1 - x0)
             k -= 1
@@ -131,17 +164,18 @@ class Track:
         """The polyline flown between t0 and t1 (at least two points)."""
         import numpy as np
 
-        inner = self.inside(t0, t1)
-        if not inner:  # a UAV's usual step, on one leg: no interpolation over arrays
+        lo, hi = bisect_right(self.times, t0), bisect_left(self.times, t1)
+        if lo >= hi:  # a UAV's usual step, on one leg: no interpolation over arrays
             return np.array([self.at(t0), self.at(t1)])
-        return self.at_many(np.concatenate([[t0], inner, [t1]]))
+        return self.at_many(np.concatenate([[t0], self.arrays[0][lo:hi], [t1]]))
 
 
 def _from_arrays(times: NDArray[np.float64], points: NDArray[np.float64]) -> Track:
     """A track from numpy arrays, keeping them as its `arrays`."""
-    xs, ys = points.T.tolist()
-    tr = Track(tuple(times.tolist()), tuple(zip(xs, ys, strict=True)))
-    tr.__dict__["arrays"] = (times, points)  # what cached_property would store
+    # What the cached properties would store; `points` is left to be made if asked for.
+    tr = Track.__new__(Track)
+    tr.__dict__.update(times=tuple(times.tolist()), _xy=tuple(points.T.tolist()))
+    tr.__dict__["arrays"] = (times, points)
     return tr
 
 

@@ -425,8 +425,8 @@ def _sweep_flown(s: UavState, since: float = -math.inf) -> None:
         # The whole legs in between were swept once; only the two part legs are left.
         ptr, cells = legs
         known.append((k, cells[ptr[lo] : ptr[hi - 1]]))
-        ends = tr.at_many(np.array([t0, t1]))
-        paths += [np.array([ends[0], tr.points[lo]]), np.array([tr.points[hi - 1], ends[1]])]
+        ends, pts = tr.at_many(np.array([t0, t1])), tr.arrays[1]
+        paths += [np.stack([ends[0], pts[lo]]), np.stack([pts[hi - 1], ends[1]])]
         owner += [k, k]
     piece, flat = swept_paths(grid, paths, radius)
     piece = np.array(owner, dtype=np.int64)[piece]
