@@ -262,7 +262,7 @@ def first_contact(a: Track, b: Track, t0: float, t1: float, radius: float) -> fl
     inner = a.inside(t0, t1) + b.inside(t0, t1)
     r2 = radius * radius
     if len(inner) >= _FEW_PIECES:
-        return _first_contact_many(a, b, t0, t1, r2)
+        return _first_contact_chunks(a, b, t0, t1, r2)
     ts = sorted({t0, t1, *inner})
     rel = [(pa[0] - pb[0], pa[1] - pb[1]) for pa, pb in ((a.at(t), b.at(t)) for t in ts)]
     c, aa, bb = [], [], []
@@ -272,6 +272,26 @@ def first_contact(a: Track, b: Track, t0: float, t1: float, radius: float) -> fl
         aa.append(dx * dx + dy * dy)
         bb.append(2.0 * (x0 * dx + y0 * dy))
     return _scan(ts, c, aa, bb, 0)
+
+
+# A long track is searched this many of its legs first, then four times as many each time.
+_FIRST_CHUNK = 64
+
+
+def _first_contact_chunks(a: Track, b: Track, t0: float, t1: float, r2: float) -> float | None:
+    """`_first_contact_many` over a's legs in growing chunks, as a contact mostly comes early
+    on a long plan. Chunks end at a's breakpoints, which split [t0, t1] anyway: the pieces
+    are the same as in one pass, and so is the first root."""
+    lo, hi = bisect_right(a.times, t0), bisect_left(a.times, t1)
+    start, k, size = t0, lo + _FIRST_CHUNK, _FIRST_CHUNK
+    while k < hi - _FIRST_CHUNK:
+        mid = a.times[k]
+        tc = _first_contact_many(a, b, start, mid, r2)
+        if tc is not None:
+            return tc
+        start, size = mid, 4 * size
+        k += size
+    return _first_contact_many(a, b, start, t1, r2)
 
 
 def _first_contact_many(a: Track, b: Track, t0: float, t1: float, r2: float) -> float | None:

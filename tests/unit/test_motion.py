@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
+from swarm import motion
 from swarm.motion import (
     Track,
     bounded_linear_track,
@@ -219,3 +220,23 @@ def test_contact_explicit_crossing_between_ticks():
     assert first_contact(a, b, 2.0, 1.0, 1.0) is None
     assert first_contact(a, b, 1.0, 1.0, 1.0) == 1.0
     assert first_contact(a, b, 0.0, 0.0, 1.0) is None
+
+
+@settings(derandomize=True, max_examples=300, deadline=None)
+@given(
+    st.lists(point, min_size=20, max_size=400),
+    point,
+    st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0)),
+    st.floats(0.0, 50.0),
+    st.floats(0.0, 400.0),
+    st.floats(0.1, 8.0),
+)
+def test_first_contact_in_chunks_is_one_pass(waypoints, start, velocity, t0, length, r):
+    """A long plan is searched for contact in growing chunks of its legs: the same pieces,
+    so the very same first contact (or none) as one pass over them all."""
+    a = plan_track(waypoints[0], 0.0, waypoints[1:], 7.0)
+    b = bounded_linear_track(start, velocity, 3.0, 50.0, 50.0)
+    t1 = t0 + length
+    assert motion._first_contact_chunks(a, b, t0, t1, r * r) == motion._first_contact_many(
+        a, b, t0, t1, r * r
+    )
