@@ -482,8 +482,14 @@ def _advance(s: UavState, t1: float) -> None:
         return
     if not _landed(s):
         s.flown_s += t1 - s.t
-    path = s.track.path_between(s.t, t1)
-    s.distance += float(np.hypot(*np.diff(path, axis=0).T).sum())
+    tr = s.track
+    if bisect_right(tr.times, s.t) >= bisect_left(tr.times, t1):
+        # On one leg: the sum over the two-point path, without making it.
+        (x0, y0), (x1, y1) = tr.at(s.t), tr.at(t1)
+        s.distance += float(np.hypot(x1 - x0, y1 - y0))
+    else:
+        path = tr.path_between(s.t, t1)
+        s.distance += float(np.hypot(*np.diff(path, axis=0).T).sum())
     if s.mode != "return":
         s.unswept.append((s.track, s.t, t1))  # swept when coverage is read
     s.t = t1
@@ -623,11 +629,28 @@ def init(
         tr = start[0].track
         _LEGS.setdefault(id(tr), (tr, cfg.grid, cfg.radius, None))
     state, out = start
-    # Deep, but for what nothing changes in place (the plan, track, partition, sets).
-    shared = (state.cfg, state.track, state.plan, state.partition, state.own, state.alive)
-    fresh = copy.deepcopy(state, {id(x): x for x in shared})
+    # A copy as deep as it must be: what nothing changes in place is shared.
+    fresh = copy.copy(state)
+    for name, value in vars(state).items():
+        if not isinstance(value, _IMMUTABLE):
+            setattr(fresh, name, copy.deepcopy(value))
     fresh.cfg = cfg
     return fresh, list(out)
+
+
+# What a UAV state holds that nothing changes in place (a remembered start shares it).
+_IMMUTABLE = (
+    UavConfig,
+    Track,
+    Plan,
+    PartitionMap,
+    frozenset,
+    tuple,
+    str,
+    int,
+    float,
+    type(None),
+)
 
 
 # Starts remembered by `init`, by (configuration, t0, alive, lazy).

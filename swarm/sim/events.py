@@ -241,6 +241,8 @@ def _observers(
     env = scenario.environment
     # Only a WBE UAV acts on alerts: a lawnmower team's search is the same without them.
     specs = scenario.observers if scenario.strategy == "wbe" else []
+    if not specs:
+        return []
     near = _near(
         np.array([o.position for o in specs], dtype=np.float64).reshape(-1, 2),
         np.array([o.radius for o in specs], dtype=np.float64),
