@@ -1,11 +1,13 @@
 """Monte-Carlo engine throughput: trials per second per core, and the 10,000-trial study.
 
-Runs `swarm.tools.search` on the Table 1 setup (both strategies, the same draws):
-once on one process to get trials per second per core, and once with one process
-per core for the full study, whose wall time is the figure to beat (60 s for
-10,000 trials of each strategy on 2 cores).
+Runs `swarm.tools.search` on the Table 1 setup (every strategy on the same draws; by
+default all of `search.STRATEGIES`): each strategy alone on one process, for its time
+per trial and the trials per second per core, then one process per core for the full
+study, whose wall time is the figure to beat (60 s for 10,000 trials of each of three
+strategies on 2 cores).
 
     .venv/bin/python bench/montecarlo.py [--trials 10000] [--single 500] [--jobs 2]
+        [--strategies wbe,lawnmower,...]
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,49 +28,79 @@ from swarm.scenario import parse  # noqa: E402
 from swarm.tools import search  # noqa: E402
 
 SCENARIO = ROOT / "launch" / "montecarlo_600m.toml"
+TARGET_WALL_S = 60.0
 
 
-def timed(trials: int, jobs: int, seed: int) -> tuple[float, list[dict[str, Any]]]:
+def timed(
+    trials: int, jobs: int, seed: int, strategies: Sequence[str]
+) -> tuple[float, list[dict[str, Any]]]:
     base = parse(SCENARIO.read_bytes(), SCENARIO.stem)
+    label = f"{jobs} jobs {','.join(strategies)}"
     t0 = time.monotonic()
-    results = search.run(
-        base, trials, search.STRATEGIES, seed, jobs, search.Progress(sys.stderr, f"{jobs} jobs")
-    )
-    return time.monotonic() - t0, search.summarise(results, search.STRATEGIES)
+    results = search.run(base, trials, strategies, seed, jobs, search.Progress(sys.stderr, label))
+    return time.monotonic() - t0, search.summarise(results, strategies)
 
 
 def main(
-    trials: int, single: int, jobs: int, seed: int, out: Path, args: dict[str, Any] | None = None
+    trials: int,
+    single: int,
+    jobs: int,
+    seed: int,
+    out: Path,
+    strategies: Sequence[str] = search.STRATEGIES,
+    args: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    print(f"montecarlo: {trials} trials, seed {seed}", flush=True)
-    one_wall, _ = timed(single, 1, seed)
-    per_core = 2 * single / one_wall
-    full_wall, rows = timed(trials, jobs, seed)
+    n = len(strategies)
+    print(f"montecarlo: {trials} trials x {n} strategies ({', '.join(strategies)}), seed {seed}")
+    # One process, one strategy at a time: each one's cost per trial.
+    walls = {s: timed(single, 1, seed, [s])[0] for s in strategies}
+    one_wall = sum(walls.values())
+    per_core = n * single / one_wall
+    full_wall, rows = timed(trials, jobs, seed, strategies)
     doc = {
         "benchmark": "montecarlo",
         **stamp(args),
         "scenario": str(SCENARIO.relative_to(ROOT)),
         "seed": seed,
-        "single_process": {"trials": single, "strategies": 2, "wall_s": round(one_wall, 2)},
+        "strategies": list(strategies),
+        "single_process": {
+            "trials": single,
+            "strategies": n,
+            "wall_s": round(one_wall, 2),
+            "ms_per_trial": {s: round(1000 * w / single, 2) for s, w in walls.items()},
+        },
         "trials_per_s_per_core": round(per_core, 1),
         "study": {
             "trials": trials,
-            "strategies": 2,
+            "strategies": n,
             "jobs": jobs,
             "wall_s": round(full_wall, 2),
-            "trials_per_s": round(2 * trials / full_wall, 1),
-            "target_wall_s": 60.0,
+            "trials_per_s": round(n * trials / full_wall, 1),
+            "target_wall_s": TARGET_WALL_S,
         },
         "results": rows,
     }
-    print(f"one process: {2 * single} trials in {one_wall:.1f} s = {per_core:.0f} trials/s/core")
+    each = ", ".join(f"{s} {1000 * w / single:.2f} ms" for s, w in walls.items())
     print(
-        f"{jobs} processes: {2 * trials} trials in {full_wall:.1f} s "
-        f"({2 * trials / full_wall:.0f} trials/s; target 60 s)"
+        f"one process: {n * single} trials in {one_wall:.1f} s = {per_core:.0f} trials/s/core"
+        f" ({each} per trial)"
+    )
+    print(
+        f"{jobs} processes: {n * trials} trials in {full_wall:.1f} s "
+        f"({n * trials / full_wall:.0f} trials/s; target {TARGET_WALL_S:.0f} s)"
     )
     print(search.table(rows))
     write(doc, out)
     return doc
+
+
+def strategy_list(text: str) -> list[str]:
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    bad = [s for s in names if s not in search.STRATEGIES]
+    if bad or not names:
+        known = ", ".join(search.STRATEGIES)
+        raise argparse.ArgumentTypeError(f"unknown {', '.join(bad) or '(none)'} ({known})")
+    return names
 
 
 if __name__ == "__main__":
@@ -76,6 +109,12 @@ if __name__ == "__main__":
     ap.add_argument("--single", type=int, default=500)
     ap.add_argument("--jobs", type=int, default=search.default_jobs())
     ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument(
+        "--strategies",
+        type=strategy_list,
+        default=list(search.STRATEGIES),
+        help="comma-separated (default: all of search.STRATEGIES)",
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "montecarlo.json")
     a = ap.parse_args()
-    main(a.trials, a.single, a.jobs, a.seed, a.out, vars(a))
+    main(a.trials, a.single, a.jobs, a.seed, a.out, a.strategies, vars(a))

@@ -13,6 +13,7 @@ from typing import Any
 
 import pytest
 
+from swarm.tools import search
 from tests.integration.conftest import ROOT, swarm_cmd
 
 
@@ -115,10 +116,28 @@ def test_paper_and_montecarlo_scripts(tmp_path: Path) -> None:
         assert row in md, row
     out = tmp_path / "mc.json"
     bench("montecarlo.py", "--trials", "4", "--single", "2", "--jobs", "1", "--out", str(out))
-    doc = load(out, trials=4, single=2, jobs=1)
+    every = list(search.STRATEGIES)  # the default
+    doc = load(out, trials=4, single=2, jobs=1, strategies=every)
     assert doc["trials_per_s_per_core"] > 0
-    assert [r["strategy"] for r in doc["results"]] == ["wbe", "lawnmower"]
+    assert [r["strategy"] for r in doc["results"]] == every
+    assert list(doc["single_process"]["ms_per_trial"]) == every
     assert all(r["trials"] == 4 for r in doc["results"])
+    bench(
+        "montecarlo.py",
+        "--trials",
+        "2",
+        "--single",
+        "1",
+        "--jobs",
+        "1",
+        "--out",
+        str(out),
+        "--strategies",
+        "lawnmower",
+    )
+    doc = load(out, trials=2, strategies=["lawnmower"])
+    assert [r["strategy"] for r in doc["results"]] == ["lawnmower"]
+    assert doc["study"]["strategies"] == 1
 
 
 def test_latency_and_recorder_scripts(tmp_path: Path) -> None:
