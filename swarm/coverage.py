@@ -24,6 +24,8 @@ _FEW_POINTS = 4
 _BATCH_CELLS = 6
 # Boxes at most this many cells a side (legs between neighbouring centres) are batched apart.
 _NEAR_CELLS = 4
+# Up to this many segments in all, `swept_paths` goes through the plain-Python version.
+_FEW_SEGMENTS = 16
 
 
 def _seg_dist(
@@ -159,6 +161,14 @@ def swept_paths(
     keep = [k for k, p in enumerate(paths) if len(p) >= 2]
     if not keep:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    if sum(len(paths[k]) - 1 for k in keep) <= _FEW_SEGMENTS:  # numpy's overhead dominates
+        pairs = sorted(
+            (k, i * grid.ny + j)
+            for k in keep
+            for i, j in _swept_few(grid, paths[k].tolist(), radius)
+        )
+        both = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+        return both[:, 0], both[:, 1]
     a = np.concatenate([paths[k][:-1] for k in keep])
     b = np.concatenate([paths[k][1:] for k in keep])
     owner = np.repeat(np.array(keep, dtype=np.int64), [len(paths[k]) - 1 for k in keep])
