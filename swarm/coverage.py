@@ -162,12 +162,12 @@ def swept_paths(
     if not keep:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     if sum(len(paths[k]) - 1 for k in keep) <= _FEW_SEGMENTS:  # numpy's overhead dominates
-        pairs = sorted(
+        few = sorted(
             (k, i * grid.ny + j)
             for k in keep
             for i, j in _swept_few(grid, paths[k].tolist(), radius)
         )
-        both = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+        both = np.array(few, dtype=np.int64).reshape(-1, 2)
         return both[:, 0], both[:, 1]
     a = np.concatenate([paths[k][:-1] for k in keep])
     b = np.concatenate([paths[k][1:] for k in keep])
