@@ -66,13 +66,11 @@ def draw(base: Scenario, seed: int, trial: int, strategy: str) -> Scenario:
         )
         for v in (base.survivors or [SurvivorSpec(id="s1", start=(0, 0), bearing_deg=0, speed=0)])
     ]
+    # x, y, x, y, ...: the draws one uniform(0, w) and one uniform(0, h) at a time would give.
+    xy = rng.uniform(0.0, np.tile([w, h], mc.observers)).tolist()
     observers = [
-        ObserverSpec(
-            id=f"obs{k + 1}",
-            position=(float(rng.uniform(0, w)), float(rng.uniform(0, h))),
-            radius=mc.observer_radius,
-        )
-        for k in range(mc.observers)
+        ObserverSpec(id=f"obs{k + 1}", position=(x, y), radius=mc.observer_radius)
+        for k, (x, y) in enumerate(zip(xy[0::2], xy[1::2], strict=True))
     ]
     return msgspec.structs.replace(
         base,

@@ -84,6 +84,27 @@ def test_draws_are_seeded_and_shared_by_strategies() -> None:
     assert 0 <= v.start[0] <= 600 and 0 <= v.start[1] <= 600 and v.speed in (0.6, 2.0)
 
 
+def test_draws_are_those_of_one_uniform_at_a_time() -> None:
+    """The observers' positions are drawn at once: the same numbers, and the same seed after
+    them, as drawing x and y one by one."""
+    import numpy as np
+
+    base = load("montecarlo_600m")
+    env = base.environment
+    for k in range(20):
+        rng = np.random.default_rng([SEED, k])
+        assert base.montecarlo is not None
+        # The survivor's start, bearing and speed come first.
+        rng.uniform(0, env.width), rng.uniform(0, env.height), rng.uniform(0, 360)
+        rng.integers(len(base.montecarlo.survivor_speeds))
+        xy = [
+            (float(rng.uniform(0, env.width)), float(rng.uniform(0, env.height))) for _ in range(30)
+        ]
+        sc = search.draw(base, SEED, k, "wbe")
+        assert [o.position for o in sc.observers] == xy
+        assert sc.seed == int(rng.integers(2**31))
+
+
 def test_summary_rows() -> None:
     base = load("montecarlo_600m")
     results = search.run(base, 6, ["wbe", "lawnmower"], seed=SEED, jobs=1)
