@@ -445,12 +445,11 @@ def _sweep_flown(s: UavState, since: float = -math.inf) -> None:
 # The tracks every remembered start shares (its first sweep), by id, with the cells of each
 # leg once swept: (track, grid, radius, (ptr, cells)), leg j's cells cells[ptr[j]:ptr[j+1]].
 # The track is kept here, so its id stays its own.
-_LEGS: dict[int, tuple[Track, Grid, float, tuple[NDArray[np.int64], NDArray[np.int64]] | None]] = {}
+_Legs = tuple[NDArray[np.int64], NDArray[np.int64]]
+_LEGS: dict[int, tuple[Track, Grid, float, _Legs | None]] = {}
 
 
-def _shared_legs(
-    tr: Track, grid: Grid, radius: float
-) -> tuple[NDArray[np.int64], NDArray[np.int64]] | None:
+def _shared_legs(tr: Track, grid: Grid, radius: float) -> _Legs | None:
     """The swept cells of each leg of a shared track (swept on first use), or None."""
     entry = _LEGS.get(id(tr))
     if entry is None or entry[0] is not tr or entry[1] != grid or entry[2] != radius:
