@@ -11,8 +11,9 @@ from __future__ import annotations
 import math
 from bisect import bisect_left, bisect_right
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import FrozenInstanceError
 from functools import cached_property
+from itertools import chain
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -24,17 +25,50 @@ if TYPE_CHECKING:
 Point = tuple[float, float]
 
 
-@dataclass(frozen=True)
 class Track:
     """Breakpoint times (non-decreasing) and the points reached at them.
 
     Plain tuples and scalar queries in pure Python, so that a survivor or an
     observer process never loads numpy; the vectorised queries (`at_many`,
     `path_between`, contact over many pieces) use arrays made on first use.
+    Immutable, and equal (and hashing) by times and points. A track made from
+    arrays (a UAV's plan, a thousand points) makes the tuple of points only if
+    asked for it: its scalar queries read the coordinates as two lists.
     """
 
     times: tuple[float, ...]
-    points: tuple[Point, ...]
+
+    def __init__(self, times: tuple[float, ...], points: tuple[Point, ...]) -> None:
+        self.__dict__.update(times=times, points=points)
+
+    @cached_property
+    def points(self) -> tuple[Point, ...]:
+        """The points reached at `times`."""
+        xs, ys = self._xy
+        return tuple(zip(xs, ys, strict=True))
+
+    @cached_property
+    def _xy(self) -> tuple[list[float], list[float]]:
+        """The points' x and y as lists (the same floats)."""
+        pts = self.points
+        return [p[0] for p in pts], [p[1] for p in pts]
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise FrozenInstanceError(f"cannot assign to field {name!r}")
+
+    def __delattr__(self, name: str) -> None:
+        raise FrozenInstanceError(f"cannot delete field {name!r}")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Track):
+            return NotImplemented
+        return self is other or (self.times == other.times and self.points == other.points)
+
+    def __hash__(self) -> int:
+        return hash((self.times, self.points))
+
+    def __repr__(self) -> str:
+        return f"Track(times={self.times!r}, points={self.points!r})"
 
     @cached_property
     def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -46,12 +80,12 @@ class Track:
     @cached_property
     def max_speed(self) -> float:
         """The fastest leg, m/s (0 when stationary): bounds how far it gets in a while."""
-        ts, ps = self.times, self.points
+        ts, (xs, ys) = self.times, self._xy
         best = 0.0
         for k in range(len(ts) - 1):
             dt = ts[k + 1] - ts[k]
             if dt > 0:
-                step = math.hypot(ps[k + 1][0] - ps[k][0], ps[k + 1][1] - ps[k][1])
+                step = math.hypot(xs[k + 1] - xs[k], ys[k + 1] - ys[k])
                 best = max(best, step / dt)
         return best
 
@@ -61,16 +95,16 @@ class Track:
 
     def at(self, t: float) -> Point:
         """Position at time t (the same arithmetic as numpy.interp, so the same bits)."""
-        ts, ps = self.times, self.points
+        ts, (xs, ys) = self.times, self._xy
         if t <= ts[0]:
-            return ps[0]
+            return (xs[0], ys[0])
         if t >= ts[-1]:
-            return ps[-1]
+            return (xs[-1], ys[-1])
         k = bisect_right(ts, t) - 1
         t0 = ts[k]
         if t == t0:
-            return ps[k]
-        (x0, y0), (x1, y1) = ps[k], ps[k + 1]
+            return (xs[k], ys[k])
+        x0, y0, x1, y1 = xs[k], ys[k], xs[k + 1], ys[k + 1]
         dt = ts[k + 1] - t0
         return ((x1 - x0) / dt * (t - t0) + x0, (y1 - y0) / dt * (t - t0) + y0)
 
@@ -78,10 +112,9 @@ class Track:
         """Positions at many times, shape (len(ts), 2)."""
         import numpy as np
 
-        times, points = self.arrays
-        return np.stack(
-            [np.interp(ts, times, points[:, 0]), np.interp(ts, times, points[:, 1])], axis=-1
-        )
+        times = self.arrays[0]
+        xs, ys = self.coords
+        return np.stack([np.interp(ts, times, xs), np.interp(ts, times, ys)], axis=-1)
 
     def velocity(self, t: float) -> tuple[float, float]:
         """Velocity on the leg in progress at t (zero when stopped)."""
@@ -91,15 +124,16 @@ class Track:
         dt = self.times[k] - self.times[k - 1]
         if dt <= 0:
             return (0.0, 0.0)
-        (x0, y0), (x1, y1) = self.points[k - 1], self.points[k]
-        return ((x1 - x0) / dt, (y1 - y0) / dt)
+        xs, ys = self._xy
+        return ((xs[k] - xs[k - 1]) / dt, (ys[k] - ys[k - 1]) / dt)
 
     def heading(self, t: float, default: float = 0.0) -> float:
         """Direction of travel at t (radians CCW from +x), or the last one when stopped."""
         k = bisect_right(self.times, t)
         k = min(max(k, 1), len(self.times) - 1)
+        xs, ys = self._xy
         while k >= 1:
-            (x0, y0), (x1, y1) = self.points[k - 1], self.points[k]
+            x0, y0, x1, y1 = xs[k - 1], ys[k - 1], xs[k], ys[k]
             if x1 - x0 != 0.0 or y1 - y0 != 0.0:
                 return math.atan2(y1 - y0, x1 - x0)
             k -= 1
@@ -108,6 +142,18 @@ class Track:
     def inside(self, t0: float, t1: float) -> tuple[float, ...]:
         """Breakpoint times strictly between t0 and t1 (a slice: times are sorted)."""
         return self.times[bisect_right(self.times, t0) : bisect_left(self.times, t1)]
+
+    def inside_array(self, t0: float, t1: float) -> NDArray[np.float64]:
+        """`inside` as a slice of the times array."""
+        return self.arrays[0][bisect_right(self.times, t0) : bisect_left(self.times, t1)]
+
+    @cached_property
+    def coords(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The points' x and y, each a contiguous array."""
+        import numpy as np
+
+        pts = self.arrays[1]
+        return np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
 
     def next_break(self, t: float) -> float:
         """The first breakpoint time after t (where the velocity may change), or inf."""
@@ -118,16 +164,18 @@ class Track:
         """The polyline flown between t0 and t1 (at least two points)."""
         import numpy as np
 
-        inner = self.inside(t0, t1)
-        if not inner:  # a UAV's usual step, on one leg: no interpolation over arrays
+        lo, hi = bisect_right(self.times, t0), bisect_left(self.times, t1)
+        if lo >= hi:  # a UAV's usual step, on one leg: no interpolation over arrays
             return np.array([self.at(t0), self.at(t1)])
-        return self.at_many(np.concatenate([[t0], inner, [t1]]))
+        return self.at_many(np.concatenate([[t0], self.arrays[0][lo:hi], [t1]]))
 
 
 def _from_arrays(times: NDArray[np.float64], points: NDArray[np.float64]) -> Track:
     """A track from numpy arrays, keeping them as its `arrays`."""
-    tr = Track(tuple(times.tolist()), tuple((x, y) for x, y in points.tolist()))
-    tr.__dict__["arrays"] = (times, points)  # what cached_property would store
+    # What the cached properties would store; `points` is left to be made if asked for.
+    tr = Track.__new__(Track)
+    tr.__dict__.update(times=tuple(times.tolist()), _xy=tuple(points.T.tolist()))
+    tr.__dict__["arrays"] = (times, points)
     return tr
 
 
@@ -139,7 +187,9 @@ def plan_track(start: Point, t_start: float, waypoints: Sequence[Point], speed: 
     """Fly from `start` at `t_start` through `waypoints` at constant `speed`, then hold."""
     import numpy as np
 
-    pts = np.array([start, *waypoints], dtype=float).reshape(-1, 2)
+    # fromiter over the flat coordinates: twice as fast as np.array on a list of pairs.
+    flat = chain((start[0], start[1]), chain.from_iterable(waypoints))
+    pts = np.fromiter(flat, dtype=np.float64, count=2 * len(waypoints) + 2).reshape(-1, 2)
     seg = np.hypot(*np.diff(pts, axis=0).T) if len(pts) > 1 else np.zeros(0)
     keep = np.concatenate([[True], seg > 1e-12])
     pts = pts[keep]
@@ -212,7 +262,7 @@ def first_contact(a: Track, b: Track, t0: float, t1: float, radius: float) -> fl
     inner = a.inside(t0, t1) + b.inside(t0, t1)
     r2 = radius * radius
     if len(inner) >= _FEW_PIECES:
-        return _first_contact_many(a, b, t0, t1, r2)
+        return _first_contact_chunks(a, b, t0, t1, r2)
     ts = sorted({t0, t1, *inner})
     rel = [(pa[0] - pb[0], pa[1] - pb[1]) for pa, pb in ((a.at(t), b.at(t)) for t in ts)]
     c, aa, bb = [], [], []
@@ -224,23 +274,66 @@ def first_contact(a: Track, b: Track, t0: float, t1: float, radius: float) -> fl
     return _scan(ts, c, aa, bb, 0)
 
 
+# A long track is searched this many of its legs first, then four times as many each time.
+_FIRST_CHUNK = 64
+
+
+def _first_contact_chunks(a: Track, b: Track, t0: float, t1: float, r2: float) -> float | None:
+    """`_first_contact_many` over a's legs in growing chunks, as a contact mostly comes early
+    on a long plan. Chunks end at a's breakpoints, which split [t0, t1] anyway: the pieces
+    are the same as in one pass, and so is the first root."""
+    lo, hi = bisect_right(a.times, t0), bisect_left(a.times, t1)
+    start, k, size = t0, lo + _FIRST_CHUNK, _FIRST_CHUNK
+    while k < hi - _FIRST_CHUNK:
+        mid = a.times[k]
+        tc = _first_contact_many(a, b, start, mid, r2)
+        if tc is not None:
+            return tc
+        start, size = mid, 4 * size
+        k += size
+    return _first_contact_many(a, b, start, t1, r2)
+
+
 def _first_contact_many(a: Track, b: Track, t0: float, t1: float, r2: float) -> float | None:
-    """`first_contact` over many pieces: numpy finds the first piece that can hold one."""
+    """`first_contact` over many pieces: numpy finds the pieces that can hold one.
+
+    The arithmetic of `_pieces` and `_scan`, coordinate by coordinate (x*x + y*y is what
+    summing the pair gives): only the pieces that can hold a root are looked at one by one.
+    """
     import numpy as np
 
-    ts, r0, dr = _pieces(a, b, t0, t1)
-    c = (r0 * r0).sum(axis=1) - r2
-    aa = (dr * dr).sum(axis=1)
-    bb = 2.0 * (r0 * dr).sum(axis=1)
+    ts = np.unique(np.concatenate([[t0, t1], a.inside_array(t0, t1), b.inside_array(t0, t1)]))
+    (ax, ay), (bx, by) = a.coords, b.coords
+    ta, tb = a.arrays[0], b.arrays[0]
+    rx = np.interp(ts, ta, ax) - np.interp(ts, tb, bx)
+    ry = np.interp(ts, ta, ay) - np.interp(ts, tb, by)
+    x0, y0 = rx[:-1], ry[:-1]
+    dx, dy = rx[1:] - x0, ry[1:] - y0
+    c = (x0 * x0 + y0 * y0) - r2
+    aa = dx * dx + dy * dy
+    bb = 2.0 * (x0 * dx + y0 * dy)
     disc = bb * bb - 4.0 * aa * c
-    maybe = (c <= 0.0) | ((aa > 0.0) & (disc >= 0.0))
-    if not maybe.any():
+    maybe = np.flatnonzero((c <= 0.0) | ((aa > 0.0) & (disc >= 0.0)))
+    if not len(maybe):
         return None
-    return _scan(ts, c, aa, bb, int(np.argmax(maybe)))
+    # Elsewhere `_scan` would pass over: no contact (c > 0) and no root (aa <= 0 or disc < 0).
+    return _scan(
+        ts[maybe].tolist(),
+        c[maybe].tolist(),
+        aa[maybe].tolist(),
+        bb[maybe].tolist(),
+        0,
+        ends=ts[maybe + 1].tolist(),
+    )
 
 
-def _scan(ts: Floats, c: Floats, aa: Floats, bb: Floats, start: int) -> float | None:
-    """The first root of |r0 + u dr|^2 = r^2 with u in [0, 1], piece by piece from `start`."""
+def _scan(
+    ts: Floats, c: Floats, aa: Floats, bb: Floats, start: int, ends: Floats | None = None
+) -> float | None:
+    """The first root of |r0 + u dr|^2 = r^2 with u in [0, 1], piece by piece from `start`;
+    piece k runs from ts[k] to ends[k] (default: ts[k + 1])."""
+    if ends is None:
+        ends = ts[1:]
     for k in range(start, len(c)):
         if c[k] <= 0.0:
             return float(ts[k])
@@ -251,5 +344,5 @@ def _scan(ts: Floats, c: Floats, aa: Floats, bb: Floats, start: int) -> float | 
             continue
         u = (-bb[k] - math.sqrt(disc)) / (2.0 * aa[k])
         if 0.0 <= u <= 1.0:
-            return float(ts[k] + u * (ts[k + 1] - ts[k]))
+            return float(ts[k] + u * (ends[k] - ts[k]))
     return None

@@ -58,6 +58,8 @@ class PeerTiming:
     join_wait_s: float = 5.0
     # A longer gap between ticks was a stop: the UAV hovered (inf: engines that skip time).
     hover_gap_s: float = math.inf
+    # False: no Coverage at all, not even before "done" (an engine that reads none of it).
+    say_coverage: bool = True
 
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> PeerTiming:
@@ -148,7 +150,8 @@ class UavPeer:
         for peer in self.roster - {self.cfg.id}:
             self.members.tokens.setdefault(peer, False)
         self.members.current = self.members.alive(wall)
-        self.state, out = sm.init(self.cfg, t, alive=self.members.current, prior=states)
+        # Lazy: the state machine's own Coverage is dropped below, `flush` reads `mine`.
+        self.state, out = sm.init(self.cfg, t, alive=self.members.current, prior=states, lazy=True)
         self._sent = np.zeros(self.state.mine.shape, dtype=bool)
         self._last_tick = wall
         if self._late:
@@ -185,7 +188,7 @@ class UavPeer:
         s, stepped = sm.step(s, sm.Inputs(messages=msgs, alive=alive), t)
         # The state machine's own per-step Coverage is for its direct users: a peer batches.
         said = [m for m in (*held, *stepped) if not isinstance(m, Coverage)]
-        if any(isinstance(m, Plan) and m.mode == "done" for m in said):
+        if self.timing.say_coverage and any(isinstance(m, Plan) and m.mode == "done" for m in said):
             # Whoever hears "done" may judge the mission by coverage at once: send it first.
             out += self.flush(t)
         return out + said + self._periodic(wall, t)
@@ -231,7 +234,7 @@ class UavPeer:
             out.append(sm.heartbeat(s, t, self._seq))
         if self._due("resend", wall, tm.coverage_resend_s):
             self._resend()
-        if self._due("cov", wall, tm.coverage_period_s):
+        if self._due("cov", wall, tm.coverage_period_s) and tm.say_coverage:
             out += self.flush(t)
         return out
 

@@ -20,9 +20,11 @@ step would cost the Monte-Carlo engine dearly) and returns that same object.
 
 from __future__ import annotations
 
+import copy
 import math
+from bisect import bisect_left, bisect_right
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import lru_cache
 from itertools import chain
 from typing import Literal
@@ -48,7 +50,7 @@ from schemas.messages import (
 )
 from schemas.scenario import Scenario
 from swarm import lawnmower, pmap, wbe
-from swarm.coverage import from_runs, swept_cells, to_runs
+from swarm.coverage import from_runs, swept_cells, swept_paths, to_runs
 from swarm.grid import Cell, Grid, grid_of, uav_radius
 from swarm.motion import Track, first_contact, plan_track, stationary
 from swarm.partition import Capability, capability_of
@@ -142,8 +144,10 @@ class UavState:
     plan: Plan
     partition: PartitionMap
     own: frozenset[Cell]
-    covered_at: NDArray[np.float64]
-    mine: NDArray[np.bool_]
+    # When each cell was last swept (-inf: never) and which this UAV covered first: read
+    # them through `covered_at` and `mine`, which sweep what was flown first.
+    covered_raw: NDArray[np.float64]
+    mine_raw: NDArray[np.bool_]
     alerts: dict[str, Alert] = field(default_factory=dict)
     spent: dict[str, float] = field(default_factory=dict)
     found: dict[str, Detection] = field(default_factory=dict)
@@ -165,17 +169,41 @@ class UavState:
     clouds: dict[str, pmap.Cloud] = field(default_factory=dict)
     peer_tracks: dict[str, Track] = field(default_factory=dict)
     pmap_check: float = math.inf
+    # What was flown (track, from, to) and not yet swept for coverage: the cells come when
+    # coverage is read (the same cells and times as sweeping every step).
+    unswept: list[tuple[Track, float, float]] = field(default_factory=list)
+    # No per-step Coverage (a peer batches from `mine`), so nothing is swept until read.
+    lazy: bool = False
 
     @property
     def position(self) -> Point:
         return self.track.at(self.t)
+
+    @property
+    def covered_at(self) -> NDArray[np.float64]:
+        """When each cell was last swept (-inf: never), up to s.t."""
+        if self.unswept:
+            _sweep_flown(self)
+        return self.covered_raw
+
+    @property
+    def mine(self) -> NDArray[np.bool_]:
+        """The cells this UAV covered first: up to its last Coverage, or (lazy) up to s.t."""
+        if self.lazy:
+            if self.unswept:
+                _sweep_flown(self)
+            _fold_newly(self)
+        return self.mine_raw
 
     def covered(self) -> set[Cell]:
         ii, jj = np.nonzero(np.isfinite(self.covered_at))
         return set(zip(ii.tolist(), jj.tolist(), strict=True))
 
     def covered_since(self, t: float) -> set[Cell]:
-        ii, jj = np.nonzero(self.covered_at >= t)
+        # What was flown before t ends before t: it cannot make a cell covered since t.
+        if self.unswept:
+            _sweep_flown(self, since=t)
+        ii, jj = np.nonzero(self.covered_raw >= t)
         return set(zip(ii.tolist(), jj.tolist(), strict=True))
 
     def own_uncovered(self) -> set[Cell]:
@@ -255,9 +283,22 @@ def _set_plan(
 def _centres(s: UavState, cells: list[Cell]) -> list[Point]:
     if not cells:
         return []
-    flat = np.fromiter(chain.from_iterable(cells), dtype=np.int64, count=2 * len(cells))
-    xy = s.cfg.grid.centres_of(flat.reshape(-1, 2))
-    return list(map(tuple, xy.tolist()))
+    try:
+        return list(map(_centre_table(s.cfg.grid).__getitem__, cells))
+    except (KeyError, TypeError):  # a cell off the grid, or not a tuple
+        flat = np.fromiter(chain.from_iterable(cells), dtype=np.int64, count=2 * len(cells))
+        xs, ys = s.cfg.grid.centres_of(flat.reshape(-1, 2)).T.tolist()
+        return list(zip(xs, ys, strict=True))
+
+
+@lru_cache(maxsize=8)
+def _centre_table(grid: Grid) -> dict[Cell, Point]:
+    """Every cell's centre (as `Grid.centres_of` gives it), to look plans' waypoints up in."""
+    ii, jj = np.meshgrid(np.arange(grid.nx), np.arange(grid.ny), indexing="ij")
+    cells = np.stack([ii.ravel(), jj.ravel()], axis=1)
+    xs, ys = grid.centres_of(cells).T.tolist()
+    keys = zip(cells[:, 0].tolist(), cells[:, 1].tolist(), strict=True)
+    return dict(zip(keys, zip(xs, ys, strict=True), strict=True))
 
 
 def _sweep(s: UavState, t: float, mode: Mode, out: list[Message]) -> None:
@@ -562,11 +603,79 @@ def _after_target(s: UavState, t: float, out: list[Message], *, found_by_me: boo
 
 
 def _mark_covered(s: UavState, cells: set[Cell], t: float) -> set[Cell]:
-    new = {c for c in cells if not math.isfinite(s.covered_at[c])}
+    # Sweeping what was flown first or after gives the same: times only go up (the later
+    # wins) and a cell is new once either way; `newly` gets the union.
+    at = s.covered_raw
+    new = {c for c in cells if not math.isfinite(at[c])}
     for c in cells:
-        if not s.covered_at[c] >= t:
-            s.covered_at[c] = t
+        if not at[c] >= t:
+            at[c] = t
     return new
+
+
+def _sweep_flown(s: UavState, since: float = -math.inf) -> None:
+    """Sweep what was flown since the last read (the pieces that end at `since` or later; the
+    others wait), all at once: each piece's cells get the time it ended, as
+    `_mark_covered(swept_cells(path of the piece), its end)` piece by piece."""
+    flown = [p for p in s.unswept if p[2] >= since]
+    s.unswept = [p for p in s.unswept if p[2] < since] if len(flown) < len(s.unswept) else []
+    grid, radius = s.cfg.grid, s.cfg.radius
+    paths: list[NDArray[np.float64]] = []
+    owner: list[int] = []
+    known: list[tuple[int, NDArray[np.int64]]] = []
+    for k, (tr, t0, t1) in enumerate(flown):
+        legs = _shared_legs(tr, grid, radius)
+        lo, hi = bisect_right(tr.times, t0), bisect_left(tr.times, t1)
+        if legs is None or hi - lo < 2:
+            paths.append(tr.path_between(t0, t1))
+            owner.append(k)
+            continue
+        # The whole legs in between were swept once; only the two part legs are left.
+        ptr, cells = legs
+        known.append((k, cells[ptr[lo] : ptr[hi - 1]]))
+        ends, pts = tr.at_many(np.array([t0, t1])), tr.arrays[1]
+        paths += [np.stack([ends[0], pts[lo]]), np.stack([pts[hi - 1], ends[1]])]
+        owner += [k, k]
+    piece, flat = swept_paths(grid, paths, radius)
+    piece = np.array(owner, dtype=np.int64)[piece]
+    if known:
+        piece = np.concatenate([piece, *(np.full(len(f), k, dtype=np.int64) for k, f in known)])
+        flat = np.concatenate([flat, *(f for _, f in known)])
+    if not len(flat):
+        return
+    at = s.covered_raw.reshape(-1)
+    new = np.unique(flat[~np.isfinite(at[flat])])
+    np.maximum.at(at, flat, np.array([t1 for _, _, t1 in flown])[piece])
+    ny = s.cfg.grid.ny
+    s.newly.update(zip((new // ny).tolist(), (new % ny).tolist(), strict=True))
+
+
+# The tracks every remembered start shares (its first sweep), by id, with the cells of each
+# leg once swept: (track, grid, radius, (ptr, cells)), leg j's cells cells[ptr[j]:ptr[j+1]].
+# The track is kept here, so its id stays its own.
+_Legs = tuple[NDArray[np.int64], NDArray[np.int64]]
+_LEGS: dict[int, tuple[Track, Grid, float, _Legs | None]] = {}
+
+
+def _shared_legs(tr: Track, grid: Grid, radius: float) -> _Legs | None:
+    """The swept cells of each leg of a shared track (swept on first use), or None."""
+    entry = _LEGS.get(id(tr))
+    if entry is None or entry[0] is not tr or entry[1] != grid or entry[2] != radius:
+        return None
+    if entry[3] is None:
+        pts = tr.arrays[1]
+        leg, cells = swept_paths(grid, [pts[j : j + 2] for j in range(len(pts) - 1)], radius)
+        ptr = np.searchsorted(leg, np.arange(len(pts)))  # pairs come sorted by leg
+        entry = _LEGS[id(tr)] = (tr, grid, radius, (ptr, cells))
+    return entry[3]
+
+
+def _fold_newly(s: UavState) -> None:
+    """What this UAV newly covered, into `mine`."""
+    if s.newly:
+        ii, jj = zip(*s.newly, strict=True)
+        s.mine_raw[ii, jj] = True
+        s.newly = set()
 
 
 def _landed(s: UavState) -> bool:
@@ -580,10 +689,16 @@ def _advance(s: UavState, t1: float) -> None:
         return
     if not _landed(s):
         s.flown_s += t1 - s.t
-    path = s.track.path_between(s.t, t1)
-    s.distance += float(np.hypot(*np.diff(path, axis=0).T).sum())
+    tr = s.track
+    if bisect_right(tr.times, s.t) >= bisect_left(tr.times, t1):
+        # On one leg: the sum over the two-point path, without making it.
+        (x0, y0), (x1, y1) = tr.at(s.t), tr.at(t1)
+        s.distance += float(np.hypot(x1 - x0, y1 - y0))
+    else:
+        path = tr.path_between(s.t, t1)
+        s.distance += float(np.hypot(*np.diff(path, axis=0).T).sum())
     if s.mode != "return":
-        s.newly |= _mark_covered(s, swept_cells(s.cfg.grid, path, s.cfg.radius), t1)
+        s.unswept.append((s.track, s.t, t1))  # swept when coverage is read
     s.t = t1
 
 
@@ -715,11 +830,90 @@ def init(
     t0: float,
     alive: frozenset[str] | None = None,
     prior: Sequence[Message] = (),
+    lazy: bool = False,
 ) -> tuple[UavState, list[Message]]:
     """A UAV at home at t0, sweeping its cell of the partition among `alive` (default: roster).
 
     `prior` is what peers told a (re)starting UAV: their alerts, finds, coverage and survivors.
+    `lazy`: the caller takes no per-step Coverage (it reads `mine`), so what is flown is
+    swept for coverage only when coverage is read.
+
+    A start with no `prior` is remembered (Monte-Carlo trials start alike thousands of
+    times): the same configuration gets a copy of the same start.
     """
+    if prior:
+        s, out = _init(cfg, t0, alive, prior, lazy)
+        _seed_prior(s, t0)
+        return s, out
+    key = (_config_key(cfg), t0, alive, lazy)
+    start = _STARTS.get(key)
+    if start is None:
+        if len(_STARTS) >= _STARTS_MAX:
+            _STARTS.clear()
+            _LEGS.clear()
+        start = _STARTS[key] = _init(cfg, t0, alive, (), lazy)
+        tr = start[0].track
+        _LEGS.setdefault(id(tr), (tr, cfg.grid, cfg.radius, None))
+    state, out = start
+    # A copy as deep as it must be: what nothing changes in place is shared.
+    fresh = copy.copy(state)
+    for name, value in vars(state).items():
+        if not isinstance(value, _IMMUTABLE):
+            setattr(fresh, name, copy.deepcopy(value))
+    fresh.cfg = cfg
+    _seed_prior(fresh, t0)
+    return fresh, list(out)
+
+
+def _seed_prior(s: UavState, t0: float) -> None:
+    """pmap's prior of the unreported survivors, from the observers of this mission (after
+    a remembered start: they are what differs between Monte-Carlo trials)."""
+    cfg = s.cfg
+    unreported = cfg.missing - len(set(s.alerts) | set(s.found))
+    if cfg.strategy == "pmap" and cfg.pmap_params.prior and unreported > 0:
+        s.clouds[""] = pmap.seed_prior(
+            _model(s), cfg.pmap_params.prior_particles, _watch(cfg.observers), t0
+        )
+        s.pmap_check = t0 + cfg.pmap_params.prior_after_s
+
+
+# What a UAV state holds that nothing changes in place (a remembered start shares it).
+_IMMUTABLE = (
+    UavConfig,
+    Track,
+    Plan,
+    PartitionMap,
+    frozenset,
+    tuple,
+    str,
+    int,
+    float,
+    type(None),
+)
+
+
+# Starts remembered by `init`, by (configuration, t0, alive, lazy).
+_STARTS: dict[tuple[object, ...], tuple[UavState, list[Message]]] = {}
+_STARTS_MAX = 64
+
+
+# What a start does not depend on: the observers enter only pmap's prior, seeded after.
+_NOT_IN_START = frozenset({"observers", "observer_noise"})
+
+
+def _config_key(cfg: UavConfig) -> tuple[object, ...]:
+    """Every field of a configuration a start depends on, hashable (mappings as sorted
+    pairs)."""
+    return tuple(
+        tuple(sorted(v.items())) if isinstance(v := getattr(cfg, f.name), Mapping) else v
+        for f in fields(cfg)
+        if f.name not in _NOT_IN_START
+    )
+
+
+def _init(
+    cfg: UavConfig, t0: float, alive: frozenset[str] | None, prior: Sequence[Message], lazy: bool
+) -> tuple[UavState, list[Message]]:
     members = alive if alive is not None else frozenset(cfg.homes)
     homes = {u: cfg.homes[u] for u in members if u in cfg.homes}
     part = compute_partition(cfg.grid, {**homes, cfg.id: cfg.home}, cfg.capabilities)
@@ -741,9 +935,10 @@ def init(
         ),
         partition=part,
         own=part.cells_of(cfg.id),
-        covered_at=np.full(cfg.grid.shape, -np.inf),
-        mine=np.zeros(cfg.grid.shape, dtype=bool),
+        covered_raw=np.full(cfg.grid.shape, -np.inf),
+        mine_raw=np.zeros(cfg.grid.shape, dtype=bool),
         alive=members,
+        lazy=lazy,
     )
     for msg in prior:
         if isinstance(msg, MissionState):
@@ -758,11 +953,6 @@ def init(
         s.partition = compute_partition(cfg.grid, {**homes, cfg.id: cfg.home}, cfg.capabilities)
         s.own = s.partition.cells_of(cfg.id)
     out: list[Message] = [_partition_msg(s, t0)]
-    if cfg.strategy == "pmap" and cfg.pmap_params.prior and cfg.missing > 0:
-        s.clouds[""] = pmap.seed_prior(
-            _model(s), cfg.pmap_params.prior_particles, _watch(cfg.observers), t0
-        )
-        s.pmap_check = t0 + cfg.pmap_params.prior_after_s
     _sweep(s, t0, "lawnmower", out)
     _decide_alerts(s, t0, out)
     _emit_coverage(s, t0, out)
@@ -903,12 +1093,16 @@ def hover(s: UavState, t: float) -> list[Message]:
 
 
 def _emit_coverage(s: UavState, t: float, out: list[Message]) -> None:
-    """What this UAV newly covered since the last step: one Coverage, and into `mine`."""
+    """What this UAV newly covered since the last step: one Coverage, and into `mine`.
+
+    Lazy, nobody takes it: what was flown is swept when coverage is read."""
+    if s.lazy:
+        return
+    if s.unswept:
+        _sweep_flown(s)
     if s.newly:
         out.append(Coverage(uav=s.cfg.id, t=t, runs=to_runs(s.newly)))
-        ii, jj = zip(*s.newly, strict=True)
-        s.mine[ii, jj] = True
-        s.newly = set()
+        _fold_newly(s)
 
 
 def _decide_alerts(s: UavState, t: float, out: list[Message]) -> None:

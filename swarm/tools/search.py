@@ -80,15 +80,17 @@ def draw(base: Scenario, seed: int, trial: int, strategy: str) -> Scenario:
         )
         for v in (base.survivors or [SurvivorSpec(id="s1", start=(0, 0), bearing_deg=0, speed=0)])
     ]
+    # x, y, x, y, ...: the draws one uniform(0, w) and one uniform(0, h) at a time would give.
+    xy = rng.uniform(0.0, np.tile([w, h], mc.observers)).tolist()
     observers = [
         ObserverSpec(
             id=f"obs{k + 1}",
-            position=(float(rng.uniform(0, w)), float(rng.uniform(0, h))),
+            position=(x, y),
             radius=mc.observer_radius,
             noise_m=mc.observer_noise_m,
             noise_deg=mc.observer_noise_deg,
         )
-        for k in range(mc.observers)
+        for k, (x, y) in enumerate(zip(xy[0::2], xy[1::2], strict=True))
     ]
     return msgspec.structs.replace(
         base,
@@ -102,7 +104,8 @@ def draw(base: Scenario, seed: int, trial: int, strategy: str) -> Scenario:
 
 def run_trial(base: Scenario, seed: int, trial: int, strategy: str) -> TrialResult:
     sc = draw(base, seed, trial, strategy)
-    r = events.run(sc, t_max=flight_time(base), timer=time.perf_counter)
+    # Only finds are kept: no Coverage to say, so none is swept for it.
+    r = events.run(sc, t_max=flight_time(base), timer=time.perf_counter, coverage=False)
     t = min((r.time_to_find(v.id) for v in sc.survivors), default=math.inf)
     return TrialResult(
         trial,
