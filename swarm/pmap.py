@@ -327,13 +327,20 @@ def first_sighting(c: Cloud, watch: Floats, until: float = math.inf) -> Floats:
     vv = (v * v).sum(axis=1)
     px = xy0[None, :, 0] - watch[:, 0, None]
     py = xy0[None, :, 1] - watch[:, 1, None]
-    c0 = px * px + py * py - (watch[:, 2] ** 2)[:, None]
-    b = px * v[None, :, 0] + py * v[None, :, 1]
-    disc = b * b - vv[None, :] * c0
+    # Only a path whose line passes within the radius can enter the circle.
+    cross = px * v[None, :, 1] - py * v[None, :, 0]
+    r2 = (watch[:, 2] ** 2)[:, None]
+    k, n = np.nonzero(cross * cross <= r2 * vv[None, :])
+    px, py, vx, vy, w2 = px[k, n], py[k, n], v[n, 0], v[n, 1], vv[n]
+    c0 = px * px + py * py - r2[k, 0]
+    b = px * vx + py * vy
+    disc = b * b - w2 * c0
     with np.errstate(divide="ignore", invalid="ignore"):
-        tau = np.where(c0 <= 0, 0.0, (-b - np.sqrt(np.maximum(disc, 0.0))) / vv[None, :])
-    ok = (c0 <= 0) | ((disc >= 0) & (vv[None, :] > 0) & (tau >= 0) & (tau <= span[None, :]))
-    out[live] = c.t0 + np.where(ok, tau, np.inf).min(axis=0)
+        tau = np.where(c0 <= 0, 0.0, (-b - np.sqrt(np.maximum(disc, 0.0))) / w2)
+    ok = (c0 <= 0) | ((disc >= 0) & (w2 > 0) & (tau >= 0) & (tau <= span[n]))
+    best = np.full(len(live), np.inf)
+    np.minimum.at(best, n[ok], tau[ok])
+    out[live] = c.t0 + best
     return out
 
 
