@@ -72,10 +72,12 @@ class Params:
     # Search the prior of the unreported survivors (observers' silence and every sweep
     # update it) instead of sweeping before the first alert.
     prior: bool = True
-    prior_particles: int = 3000
-    prior_commit: int = 16
-    # A survivor's cloud is seeded again from a report in a new cell at most this often, s.
+    prior_particles: int = 1000
+    prior_commit: int = 24
+    # A report in a new cell re-plans at most this often; repeats (an observer reports
+    # every second while it sees the survivor) are taken in at most every fuse_s.
     refresh_s: float = 5.0
+    fuse_s: float = 3.0
     # Seconds of the first sweep before the prior takes over the search.
     prior_after_s: float = 60.0
     # Plan on the prior's 3 x 3 mean: a count of a few particles per cell would send the UAV
@@ -198,8 +200,9 @@ def report(c: Cloud, alert: Alert, noise_m: float, noise_deg: float, model: Mode
     sd = max(noise_m, params.min_pos_sd)
     hsd = math.radians(max(noise_deg, params.min_heading_sd_deg))
     d = c.at(alert.t_seen) - np.asarray(alert.lkp)
-    turn = np.angle(np.exp(1j * (c.heading - alert.heading)))
-    like = np.exp(-0.5 * ((d * d).sum(axis=1) / (sd * sd) + (turn / hsd) ** 2))
+    # A von Mises kernel in the heading (its normal limit for small spreads), no wrapping.
+    turn = np.cos(c.heading - alert.heading) - 1.0
+    like = np.exp(turn / (hsd * hsd) - 0.5 * (d * d).sum(axis=1) / (sd * sd))
     w = c.w * like
     total = float(w.sum())
     if not total > 1e-9 * max(float(c.w.sum()), 1e-300):
@@ -268,7 +271,9 @@ def predict(c: Cloud, t: float, model: Model) -> Floats:
 
 # Particles are placed exactly this often while a flight is applied; in between they move
 # along the chord: exact unless it turned or stopped at the edge in between.
+# A prior is spread over the whole area and never needs the precision: 24 s.
 CHUNK_S = 6.0
+PRIOR_CHUNK_S = 24.0
 
 
 def observe(
@@ -283,8 +288,9 @@ def observe(
         return
     keep = 1.0 - pd
     r2 = radius * radius
-    margin = radius + model.speed_max * CHUNK_S + 1e-6
-    n_chunks = max(1, math.ceil((t1 - t0) / CHUNK_S - 1e-9))
+    chunk = CHUNK_S if c.alert is not None else PRIOR_CHUNK_S
+    margin = radius + model.speed_max * chunk + 1e-6
+    n_chunks = max(1, math.ceil((t1 - t0) / chunk - 1e-9))
     edges = [t0 + (t1 - t0) * k / n_chunks for k in range(n_chunks + 1)]
     qb = c.xy
     seen_any = np.zeros(len(c.w), dtype=bool)
@@ -369,8 +375,9 @@ def observe_cells(
 
 
 def _flat_cells(grid: Grid, xy: Floats) -> NDArray[np.int64]:
-    i = np.clip((xy[:, 0] // grid.cell).astype(np.int64), 0, grid.nx - 1)
-    j = np.clip((xy[:, 1] // grid.cell).astype(np.int64), 0, grid.ny - 1)
+    inv = 1.0 / grid.cell
+    i = np.minimum(np.maximum(xy[:, 0] * inv, 0.0).astype(np.int64), grid.nx - 1)
+    j = np.minimum(np.maximum(xy[:, 1] * inv, 0.0).astype(np.int64), grid.ny - 1)
     return np.asarray(i * grid.ny + j, dtype=np.int64)
 
 
@@ -402,6 +409,31 @@ def _box_mean(m: Floats) -> Floats:
     return np.asarray(tot / cnt)
 
 
+def _plan_map(
+    mass: Floats, grid: Grid, start: Point, t: float, speed: float, horizon: int
+) -> PathPlan:
+    """`plan` on a map that holds still: the greedy steps over the cells with mass only."""
+    out = PathPlan([], [], [])
+    cand = np.flatnonzero(mass > 0)
+    gain = mass[cand]
+    cx, cy = grid.centers.reshape(-1, 2)[cand].T
+    hx, hy, now = float(start[0]), float(start[1]), t
+    cross = grid.cell / speed
+    for _ in range(min(horizon, len(cand))):
+        hop = np.hypot(cx - hx, cy - hy) / speed
+        k = int(np.argmax(gain / (hop + cross)))
+        if not gain[k] > 0.0:
+            break
+        best = int(cand[k])
+        out.gain.append(float(gain[k]))
+        gain[k] = 0.0
+        out.cells.append((best // grid.ny, best % grid.ny))
+        now += float(hop[k])
+        out.arrival.append(now)
+        hx, hy = float(cx[k]), float(cy[k])
+    return out
+
+
 def plan(
     clouds: Sequence[Cloud],
     grid: Grid,
@@ -411,8 +443,10 @@ def plan(
     speed: float,
     model: Model,
     params: Params = Params(),
+    steps: int | None = None,
 ) -> PathPlan:
-    """A receding-horizon path over the own cells: greedily, the cell with the most mass per
+    """A receding-horizon path of `steps` cells (default the horizon) over the own cells:
+    greedily, the cell with the most mass per
     second of flight (getting there plus crossing it); what a chosen cell takes is not
     counted again. An alerted survivor's particles count where the UAV, flying straight,
     would first meet them; a prior is spread thin and slow, so its map is taken as it is now.
@@ -442,21 +476,31 @@ def plan(
     now = t
     cross = grid.cell / speed
     s2 = speed * speed
+    x0, y0 = np.ascontiguousarray(xy0[:, 0]), np.ascontiguousarray(xy0[:, 1])
+    vx, vy = np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1])
+    sx, sy = np.ascontiguousarray(stop[:, 0]), np.ascontiguousarray(stop[:, 1])
+    a = s2 - vv
+    inv_a = 1.0 / a
+    inv_cell = 1.0 / grid.cell
     cell_of = np.zeros(0, dtype=np.int64)
-    for _ in range(params.horizon):
+    n_steps = params.horizon if steps is None else steps
+    if not len(w):
+        return _plan_map(prior, grid, start, t, speed, n_steps)
+    for _ in range(n_steps):
         gain = prior
         if len(w):
             # Where the UAV, flying straight from here, first meets each particle.
             dt = np.minimum(now, t_stop) - t0
-            qx, qy = xy0[:, 0] + v[:, 0] * dt - hx, xy0[:, 1] + v[:, 1] * dt - hy
-            b = qx * v[:, 0] + qy * v[:, 1]
-            a = s2 - vv
-            tau = (b + np.sqrt(b * b + a * (qx * qx + qy * qy))) / a
-            late = (t_stop <= now) | (now + tau > t_stop)
-            mx = np.where(late, stop[:, 0], qx + hx + v[:, 0] * tau)
-            my = np.where(late, stop[:, 1], qy + hy + v[:, 1] * tau)
-            ci = np.clip((mx // grid.cell).astype(np.int64), 0, grid.nx - 1)
-            cj = np.clip((my // grid.cell).astype(np.int64), 0, grid.ny - 1)
+            qx = x0 + vx * dt - hx
+            qy = y0 + vy * dt - hy
+            b = qx * vx + qy * vy
+            tau = (b + np.sqrt(b * b + a * (qx * qx + qy * qy))) * inv_a
+            late = tau > t_stop - now
+            mx = np.where(late, sx, qx + (vx * tau + hx))
+            my = np.where(late, sy, qy + (vy * tau + hy))
+            # Positions are inside the area: truncation is the floor.
+            ci = np.minimum((mx * inv_cell).astype(np.int64), grid.nx - 1)
+            cj = np.minimum((my * inv_cell).astype(np.int64), grid.ny - 1)
             cell_of = ci * grid.ny + cj
             alerted = np.bincount(cell_of, w, ncell)
             alerted[~own_flat] = 0.0

@@ -439,7 +439,10 @@ def _pmap_clouds(s: UavState, t: float) -> bool:
     g = s.cfg.grid
     for sid, a in s.alerts.items():
         c = s.clouds.get(sid)
-        if sid in s.found or (c is not None and c.alert is not None and a.t_seen <= c.heard):
+        fuse = s.cfg.pmap_params.fuse_s
+        if sid in s.found or (
+            c is not None and c.alert is not None and a.t_seen < c.heard + fuse
+        ):
             continue
         if c is not None and c.alert is not None:
             seen = c.alert
@@ -486,6 +489,8 @@ def _start_pmap(s: UavState, t: float, out: list[Message]) -> bool:
     _pmap_widen(s, t, out)
     p = s.cfg.pmap_params
     clouds = list(s.clouds.values())
+    alerted = [c.alert for c in clouds if c.alert is not None]
+    # Greedy: the first cells of a longer horizon are these, so only what is flown is planned.
     path = pmap.plan(
         clouds,
         s.cfg.grid,
@@ -495,10 +500,10 @@ def _start_pmap(s: UavState, t: float, out: list[Message]) -> bool:
         s.cfg.speed,
         _model(s),
         p,
+        steps=p.commit if alerted else p.prior_commit,
     )
     if not path.cells:
         return False
-    alerted = [c.alert for c in clouds if c.alert is not None]
     a = max(alerted, key=lambda x: s.clouds[x.survivor].mass) if alerted else None
     if s.mode != "pmap":
         who = a.survivor if a is not None else "unreported"
@@ -508,7 +513,7 @@ def _start_pmap(s: UavState, t: float, out: list[Message]) -> bool:
         s,
         t,
         "pmap",
-        _centres(s, path.cells[: p.commit if a is not None else p.prior_commit]),
+        _centres(s, path.cells),
         out,
         target=a.survivor if a is not None else None,
         lkp=a.lkp if a is not None else None,
