@@ -504,7 +504,12 @@ def _start_pmap(s: UavState, t: float, out: list[Message]) -> bool:
     )
     if not path.cells:
         return False
-    a = max(alerted, key=lambda x: s.clouds[x.survivor].mass) if alerted else None
+    own = _mask_of(s.cfg.grid.shape, s.own)
+
+    def here(x: Alert) -> float:  # the cloud's mass in the own cells now
+        return float(pmap.mass_map([s.clouds[x.survivor]], s.cfg.grid, t, _model(s))[own].sum())
+
+    a = max(alerted, key=here) if len(alerted) > 1 else (alerted[0] if alerted else None)
     if s.mode != "pmap":
         who = a.survivor if a is not None else "unreported"
         out.append(_event(s, t, "pmap_start", f"survivor={who} gain={sum(path.gain):.3f}"))
