@@ -83,6 +83,31 @@ def test_paper_team_missions(name: str, tmp_path: Path) -> None:
     assert all(u["alive"] for u in doc["uavs"])
 
 
+def test_pmap_team_mission(tmp_path: Path) -> None:
+    """The paper's team under pmap, as processes: every survivor found, the UAVs of the
+    alerted cells searched by probability and published those plans."""
+    from schemas.messages import Event, Plan
+
+    path = LAUNCH / "paper_5uav_pmap.toml"
+    sc = load_scenario(path)
+    mission = f"pmap_{os.getpid()}"
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    listener = Tap(mission, ep)
+    try:
+        doc, proc = run_launch(
+            path, tmp_path, "--time-scale", "20", "--mission", mission, "--listen", ep
+        )
+    finally:
+        time.sleep(0.2)
+        listener.close()
+    print(f"\npmap: end {doc['end_reason']} at t={doc['sim_time']}s")
+    assert doc["end_reason"] == "all_found", doc["survivors"]
+    assert {s["id"] for s in doc["survivors"] if s["found"]} == {v.id for v in sc.survivors}
+    starts = [e for e in listener.messages(Event) if e.kind == "pmap_start"]
+    assert {e.agent for e in starts} >= {"uav1", "uav3", "uav5"}  # the alerted cells' UAVs
+    assert any(p.mode == "pmap" for p in listener.messages(Plan))
+
+
 def test_table2_wbe_beats_lawnmower(tmp_path: Path, scenario_copy) -> None:  # type: ignore[no-untyped-def]
     times = {}
     for strategy in ("wbe", "lawnmower"):
