@@ -41,20 +41,27 @@ def settled_reason(doc: dict) -> str:  # type: ignore[type-arg]
     return "coverage_complete" if doc["coverage"] >= 0.99 else "all_idle"
 
 
-@pytest.mark.parametrize("name", ["paper_3uav", "paper_4uav", "paper_5uav"])
-def test_paper_team_missions(name: str, tmp_path: Path) -> None:
-    path = LAUNCH / f"{name}.toml"
-    sc = load_scenario(path)
+def _launch_tapped(path: Path, tmp_path: Path, name: str) -> tuple[dict, Tap]:  # type: ignore[type-arg]
+    """Launch a mission at time scale 20 with a Tap listening on the bus; its summary and
+    what the Tap heard."""
     mission = f"{name}_{os.getpid()}"
     ep = f"tcp/127.0.0.1:{free_port()}"
     listener = Tap(mission, ep)
     try:
-        doc, proc = run_launch(
+        doc, _ = run_launch(
             path, tmp_path, "--time-scale", "20", "--mission", mission, "--listen", ep
         )
     finally:
         time.sleep(0.2)
         listener.close()
+    return doc, listener
+
+
+@pytest.mark.parametrize("name", ["paper_3uav", "paper_4uav", "paper_5uav"])
+def test_paper_team_missions(name: str, tmp_path: Path) -> None:
+    path = LAUNCH / f"{name}.toml"
+    sc = load_scenario(path)
+    doc, listener = _launch_tapped(path, tmp_path, name)
     part = compute(grid_of(sc), {u.id: u.home for u in sc.uavs})
     alerted = {s["id"]: s for s in doc["survivors"] if s["alerted"]}
     scheduled = {a.survivor for o in sc.observers for a in o.alerts}
@@ -90,16 +97,7 @@ def test_pmap_team_mission(tmp_path: Path) -> None:
 
     path = LAUNCH / "paper_5uav_pmap.toml"
     sc = load_scenario(path)
-    mission = f"pmap_{os.getpid()}"
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    listener = Tap(mission, ep)
-    try:
-        doc, proc = run_launch(
-            path, tmp_path, "--time-scale", "20", "--mission", mission, "--listen", ep
-        )
-    finally:
-        time.sleep(0.2)
-        listener.close()
+    doc, listener = _launch_tapped(path, tmp_path, "pmap")
     print(f"\npmap: end {doc['end_reason']} at t={doc['sim_time']}s")
     assert doc["end_reason"] == "all_found", doc["survivors"]
     assert {s["id"] for s in doc["survivors"] if s["found"]} == {v.id for v in sc.survivors}
