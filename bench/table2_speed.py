@@ -78,7 +78,9 @@ def lkp(sc: Scenario) -> tuple[float, float]:
 def _walk_later(walk_at: float) -> Callable[..., Track]:
     """`survivor.track` for a survivor that stands at its start until `walk_at`, then walks."""
 
-    def track(spec: SurvivorSpec, width: float, height: float, t0: float = 0.0) -> Track:
+    def track(
+        spec: SurvivorSpec, width: float, height: float, t0: float = 0.0, **_: object
+    ) -> Track:  # the Table 2 survivors walk straight: no seed or horizon needed
         v = survivor_sm.velocity(spec.bearing_deg, spec.speed)
         walk = survivor_sm.bounded_linear_track(spec.start, v, t0 + walk_at, width, height)
         if walk_at <= 0.0:
