@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import TYPE_CHECKING
 
 from schemas.scenario import Scenario, UavSpec
@@ -114,3 +114,17 @@ def grid_of(scenario: Scenario) -> Grid:
         else min(default_cell(uav_radius(u)) for u in scenario.uavs)
     )
     return Grid(env.width, env.height, cell)
+
+
+@lru_cache(maxsize=64)
+def cell_mask(grid: Grid, cells: frozenset[Cell]) -> NDArray[np.bool_]:
+    """A frozen cell set (a UAV's own cells) as a read-only grid mask; partitions repeat,
+    so it is remembered."""
+    import numpy as np
+
+    mask = np.zeros(grid.shape, dtype=bool)
+    if cells:
+        ii, jj = zip(*cells, strict=True)
+        mask[list(ii), list(jj)] = True
+    mask.setflags(write=False)
+    return mask

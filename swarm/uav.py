@@ -51,7 +51,7 @@ from schemas.messages import (
 from schemas.scenario import Scenario
 from swarm import lawnmower, pmap, wbe
 from swarm.coverage import from_runs, swept_cells, swept_paths, to_runs
-from swarm.grid import Cell, Grid, grid_of, uav_radius
+from swarm.grid import Cell, Grid, cell_mask, grid_of, uav_radius
 from swarm.motion import Track, first_contact, plan_track, stationary
 from swarm.partition import Capability, capability_of
 from swarm.partition import Partition as PartitionMap
@@ -387,15 +387,6 @@ def _pursuit(s: UavState) -> Alert | None:
 PMAP_ROUNDS = 8
 
 
-@lru_cache(maxsize=16)
-def _mask_of(shape: tuple[int, int], cells: frozenset[Cell]) -> NDArray[np.bool_]:
-    m = np.zeros(shape, dtype=bool)
-    arr = _cell_array(cells)
-    m[arr[:, 0], arr[:, 1]] = True
-    m.setflags(write=False)
-    return m
-
-
 def _model(s: UavState) -> pmap.Model:
     assert s.cfg.model is not None, "pmap needs a survivor model"
     return s.cfg.model
@@ -494,7 +485,7 @@ def _start_pmap(s: UavState, t: float, out: list[Message]) -> bool:
     path = pmap.plan(
         clouds,
         s.cfg.grid,
-        _mask_of(s.cfg.grid.shape, s.own),
+        cell_mask(s.cfg.grid, s.own),
         s.track.at(t),
         t,
         s.cfg.speed,
@@ -504,7 +495,7 @@ def _start_pmap(s: UavState, t: float, out: list[Message]) -> bool:
     )
     if not path.cells:
         return False
-    own = _mask_of(s.cfg.grid.shape, s.own)
+    own = cell_mask(s.cfg.grid, s.own)
 
     def here(x: Alert) -> float:  # the cloud's mass in the own cells now
         return float(pmap.mass_map([s.clouds[x.survivor]], s.cfg.grid, t, _model(s))[own].sum())
@@ -533,7 +524,7 @@ def _pmap_engage(s: UavState, t: float, out: list[Message]) -> bool:
     _pmap_widen(s, t, out)
     clouds = list(s.clouds.values())
     mm = pmap.mass_map(clouds, s.cfg.grid, t, _model(s))
-    own = float(mm[_mask_of(s.cfg.grid.shape, s.own)].sum())
+    own = float(mm[cell_mask(s.cfg.grid, s.own)].sum())
     lkp_here = any(c.alert is None or s.cfg.grid.cell_of(*c.alert.lkp) in s.own for c in clouds)
     share = own >= s.cfg.pmap_params.engage_share * float(mm.sum())
     return own > 0 and (share or lkp_here) and _start_pmap(s, t, out)

@@ -19,7 +19,7 @@ from itertools import chain
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.grid import Cell, Grid
+from swarm.grid import Cell, Grid, cell_mask
 
 _EPS = 1e-9
 # Direction of each quadrant's centre relative to the heading: along, left, right, opposite.
@@ -183,17 +183,10 @@ def _mask(grid: Grid, cells: Iterable[Cell] | None) -> NDArray[np.bool_]:
     if cells is None:
         return np.ones(grid.shape, dtype=bool)
     if isinstance(cells, frozenset):
-        return _frozen_mask(grid, cells).copy()
+        return cell_mask(grid, cells).copy()
     allowed = np.zeros(grid.shape, dtype=bool)
     arr = _cell_array(cells)
     allowed[arr[:, 0], arr[:, 1]] = True
     return allowed
 
 
-@lru_cache(maxsize=64)
-def _frozen_mask(grid: Grid, cells: frozenset[Cell]) -> NDArray[np.bool_]:
-    """`_mask` of a frozen set (a UAV's own cells), remembered."""
-    allowed = np.zeros(grid.shape, dtype=bool)
-    arr = _cell_array(cells)
-    allowed[arr[:, 0], arr[:, 1]] = True
-    return allowed
