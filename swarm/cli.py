@@ -138,7 +138,7 @@ def _plan_pmap(
         for c in cells:
             own[c] = True
     path = pmap.plan([cloud], grid, own, start, args.since, speed, model)
-    mass = pmap.mass_map([cloud], grid, args.since, model)
+    mass = pmap.mass_map([cloud], grid, args.since)
     doc = tool.pmap_json(grid, mass, path, start, args.since)
     return doc, (tool.draw_pmap(grid, mass, path, start, args.since) if args.png else None)
 

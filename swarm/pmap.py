@@ -63,8 +63,6 @@ class Params:
     low_mass: float = 0.02
     widen_heading_deg: float = 30.0
     widen_speed: float = 0.25
-    # Seconds ahead at which the planner looks at the predicted map.
-    lookahead: tuple[float, ...] = (0.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
     # A UAV whose own cells hold at least this share of the mass left joins the search.
     engage_share: float = 0.1
     # How often a UAV not searching looks at whether the mass has come into its cells, s.
@@ -264,11 +262,6 @@ def propagate(c: Cloud, t: float, model: Model) -> None:
     c.t = max(c.t, t)
 
 
-def predict(c: Cloud, t: float, model: Model) -> Floats:
-    """Where the particles are expected at t >= c.t."""
-    return c.at(max(t, c.t))
-
-
 # Particles are placed exactly this often while a flight is applied; in between they move
 # along the chord: exact unless it turned or stopped at the edge in between.
 # A prior is spread over the whole area and never needs the precision: 24 s.
@@ -371,21 +364,24 @@ def observe_cells(
         cells = flat[(when > e - bin_s) & (when <= e)]
         mask = np.zeros(grid.nx * grid.ny, dtype=bool)
         mask[cells] = True
-        c.w[mask[_flat_cells(grid, c.xy)]] *= 1.0 - pd
+        xy = c.xy
+        c.w[mask[_flat_cells(grid, xy[:, 0], xy[:, 1])]] *= 1.0 - pd
 
 
-def _flat_cells(grid: Grid, xy: Floats) -> NDArray[np.int64]:
+def _flat_cells(grid: Grid, x: Floats, y: Floats) -> NDArray[np.int64]:
+    """The flat cell index (i * ny + j) of each point."""
     inv = 1.0 / grid.cell
-    i = np.minimum(np.maximum(xy[:, 0] * inv, 0.0).astype(np.int64), grid.nx - 1)
-    j = np.minimum(np.maximum(xy[:, 1] * inv, 0.0).astype(np.int64), grid.ny - 1)
+    i = np.minimum(np.maximum(x * inv, 0.0).astype(np.int64), grid.nx - 1)
+    j = np.minimum(np.maximum(y * inv, 0.0).astype(np.int64), grid.ny - 1)
     return np.asarray(i * grid.ny + j, dtype=np.int64)
 
 
-def mass_map(clouds: Sequence[Cloud], grid: Grid, t: float, model: Model) -> Floats:
-    """Expected prior mass per cell at time t, shape (nx, ny)."""
+def mass_map(clouds: Sequence[Cloud], grid: Grid, t: float) -> Floats:
+    """Expected prior mass per cell at time t >= each cloud's, shape (nx, ny)."""
     m = np.zeros(grid.nx * grid.ny)
     for c in clouds:
-        m += np.bincount(_flat_cells(grid, predict(c, t, model)), c.w, grid.nx * grid.ny) / len(c.w)
+        xy = c.at(max(t, c.t))
+        m += np.bincount(_flat_cells(grid, xy[:, 0], xy[:, 1]), c.w, grid.nx * grid.ny) / len(c.w)
     return m.reshape(grid.shape)
 
 
@@ -457,7 +453,8 @@ def plan(
     prior = np.zeros(ncell)
     for c in clouds:
         if c.alert is None and c.w.any():
-            prior += np.bincount(_flat_cells(grid, c.at(t)), c.w, ncell) / len(c.w)
+            xy = c.at(t)
+            prior += np.bincount(_flat_cells(grid, xy[:, 0], xy[:, 1]), c.w, ncell) / len(c.w)
     if params.smooth and prior.any():
         prior = _box_mean(prior.reshape(grid.shape)).reshape(-1)
     prior[~own_flat] = 0.0
@@ -481,7 +478,6 @@ def plan(
     sx, sy = np.ascontiguousarray(stop[:, 0]), np.ascontiguousarray(stop[:, 1])
     a = s2 - vv
     inv_a = 1.0 / a
-    inv_cell = 1.0 / grid.cell
     cell_of = np.zeros(0, dtype=np.int64)
     n_steps = params.horizon if steps is None else steps
     if not len(w):
@@ -498,10 +494,7 @@ def plan(
             late = tau > t_stop - now
             mx = np.where(late, sx, qx + (vx * tau + hx))
             my = np.where(late, sy, qy + (vy * tau + hy))
-            # Positions are inside the area: truncation is the floor.
-            ci = np.minimum((mx * inv_cell).astype(np.int64), grid.nx - 1)
-            cj = np.minimum((my * inv_cell).astype(np.int64), grid.ny - 1)
-            cell_of = ci * grid.ny + cj
+            cell_of = _flat_cells(grid, mx, my)
             alerted = np.bincount(cell_of, w, ncell)
             alerted[~own_flat] = 0.0
             gain = prior + alerted

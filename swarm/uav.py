@@ -498,7 +498,7 @@ def _start_pmap(s: UavState, t: float, out: list[Message]) -> bool:
     own = cell_mask(s.cfg.grid, s.own)
 
     def here(x: Alert) -> float:  # the cloud's mass in the own cells now
-        return float(pmap.mass_map([s.clouds[x.survivor]], s.cfg.grid, t, _model(s))[own].sum())
+        return float(pmap.mass_map([s.clouds[x.survivor]], s.cfg.grid, t)[own].sum())
 
     a = max(alerted, key=here) if len(alerted) > 1 else (alerted[0] if alerted else None)
     if s.mode != "pmap":
@@ -523,7 +523,7 @@ def _pmap_engage(s: UavState, t: float, out: list[Message]) -> bool:
     fresh LKP always does), and if so start."""
     _pmap_widen(s, t, out)
     clouds = list(s.clouds.values())
-    mm = pmap.mass_map(clouds, s.cfg.grid, t, _model(s))
+    mm = pmap.mass_map(clouds, s.cfg.grid, t)
     own = float(mm[cell_mask(s.cfg.grid, s.own)].sum())
     lkp_here = any(c.alert is None or s.cfg.grid.cell_of(*c.alert.lkp) in s.own for c in clouds)
     share = own >= s.cfg.pmap_params.engage_share * float(mm.sum())
