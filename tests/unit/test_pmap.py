@@ -97,7 +97,7 @@ def test_nothing_flown_near_the_cloud_keeps_all_its_mass() -> None:
     far = plan_track((10.0, 10.0), c.t, [(10.0, 590.0)], 12.0)
     pmap.observe(c, [far], c.t + 40.0, 12.7, MODEL, 1.0)
     assert c.mass == pytest.approx(1.0)
-    assert c.t == pytest.approx(c.t0 + 40.0 - (c.t0 - 10.0))
+    assert c.t == pytest.approx(50.0)  # seeded at t_seen = 10, flown for 40 s
 
 
 @pytest.mark.parametrize("pd", [1.0, 0.8])
