@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from agents.node import Mode, Node, make_config
-from schemas.messages import Dropped, Event, Message, MissionState, Start
+from schemas.messages import Dropped, Event, Liveliness, Message, MissionState, Start
 from schemas.scenario import Scenario
 from swarm import codec
-from swarm.keys import BY_KIND, Keys
+from swarm.keys import BY_KIND, TOPICS, Keys
 from swarm.scenario import parse, timing
 from swarm.validate import Limits, Rejected, Validator
 
@@ -328,6 +328,23 @@ def subscribe(
     and recovery, so nothing published before our link came up is missed."""
     for kind in kinds:
         node.subscribe(keys.pattern(kind), handler, durable=BY_KIND[kind].durable)
+
+
+def listen_all(node: Node, keys: Keys, handler: Callable[[str, bytes], None]) -> None:
+    """Hand every message of the mission to `handler` once (durable topics with their
+    history), and every liveliness change as an encoded Liveliness on the token's key:
+    what the recorder and the live view see."""
+
+    def on_best_effort(key: str, payload: bytes) -> None:
+        if not keys.cache_of(key):  # durable topics come through their own subscribers
+            handler(key, payload)
+
+    def on_alive(key: str, alive: bool) -> None:
+        handler(key, codec.encode(Liveliness(t=time.time(), key=key, alive=alive)))
+
+    node.subscribe(keys.all, on_best_effort)
+    subscribe(node, keys, [t.kind for t in TOPICS if t.durable], handler)
+    node.watch_liveliness(keys.all_alive, on_alive)
 
 
 def ask_team(

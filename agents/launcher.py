@@ -53,7 +53,16 @@ SETUP_TIMEOUT_S = 90.0
 # lease, so on a small machine they must not wait for CPU behind 200 agents (a starved
 # router expires healthy clients). Raising it needs root; without, `nice` says so and
 # runs the router at the default.
-NICENESS = {"router": -5, "recorder": 0, "uav": 5, "survivor": 5, "observer": 5, "noise": 5}
+# The viewer yields to everyone: watching must never slow the mission.
+NICENESS = {
+    "router": -5,
+    "recorder": 0,
+    "uav": 5,
+    "survivor": 5,
+    "observer": 5,
+    "noise": 5,
+    "viewer": 10,
+}
 ROUTER_PROBE_S = 2.0
 START_EVERY_S = 0.2
 TICK_S = 0.1
@@ -76,6 +85,8 @@ class LaunchOptions:
     # Faults on top of the scenario's.
     faults: tuple[Fault, ...] = ()
     record: bool = True
+    # Serve the mission live over the Foxglove WebSocket here ("HOST:PORT"), or not.
+    view: str | None = None
     secure: bool = False
     # With `secure`: the CA and certificates made beforehand (`swarm pki`), not a new set.
     pki: Path | None = None
@@ -109,6 +120,7 @@ class Argv:
     recording: Path | None
     noise_rate: float | None
     noise_seed: int
+    view: str | None = None
 
     def of(self, p: Place) -> list[str]:
         cmd = ["nice", "-n", str(NICENESS.get(p.kind, 0))] if shutil.which("nice") else []
@@ -125,6 +137,8 @@ class Argv:
             cmd += ["--tls", str(self.tls)]
         if p.kind == "recorder":
             cmd += ["--out", str(self.recording)]
+        elif p.kind == "viewer" and self.view is not None:
+            cmd += ["--view", self.view]
         elif p.kind == "noise":
             cmd += ["--noise-rate", repr(self.noise_rate), "--seed", str(self.noise_seed)]
         return cmd
@@ -190,6 +204,7 @@ def plan_mesh(
         external=frozenset(opts.external),
         connect=tuple(opts.connect),
         record=opts.record,
+        view=opts.view is not None,
         noise=bool(opts.noise_rate),
         listen=tuple(opts.listen),
         sites=layout,
@@ -244,6 +259,7 @@ class Mission:
             self.recording,
             opts.noise_rate,
             seed,
+            opts.view,
         )
         self.tokens: set[str] = set()
         self.tracker = Tracker(scenario)
@@ -393,7 +409,8 @@ class Mission:
         """Every agent of the mission, external ones included."""
         ids = [r.ident for r in self.plan.routers]
         ids += [ident for _, ident in topology.roster(self.sc)]
-        return [*ids, "recorder"] if self.opts.record else ids
+        ids += ["recorder"] if self.opts.record else []
+        return [*ids, "viewer"] if self.opts.view is not None else ids
 
     def _pki(self) -> dict[str, secure.TlsFiles]:
         if self.tls_dir is None:
@@ -476,6 +493,9 @@ class Mission:
             (self.tokens.add if up else self.tokens.discard)(ident)
 
         self.node.watch_liveliness(self.keys.all_alive, on_alive)
+        # `swarm view --mission M` asks for the scenario here.
+        text = self.path.read_bytes()
+        self.node.queryable(self.keys.scenario, lambda key, payload: text)
 
     def _setup(self) -> None:
         """Start everyone, wait for every token (external agents' too), then the noise."""
@@ -489,6 +509,11 @@ class Mission:
         # If stopped meanwhile, the loop below ends at once as interrupted.
         if self.sup.wait_up(set(self._ids()), SETUP_TIMEOUT_S + 1.0 * n):
             self._wait_heard(SETUP_TIMEOUT_S)
+        if self.opts.view is not None:
+            from agents.viewer import Address
+
+            at = Address.parse(self.opts.view)
+            print(f"live view: ws://{at.host}:{at.port} (Foxglove: Open connection)", file=self.out)
         if self.noise is not None:
             self.sup.add(self.noise)
             print(f"noise: flooding {self.name} at {self.opts.noise_rate:g} msg/s", file=self.out)
@@ -594,6 +619,11 @@ class Mission:
             dead.expected_exit = True
             self.reason_line = f"router {dead.ident} died unexpectedly (see {dead.log_path})"
             print(f"{dead.ident} died: its clients fail over to the other routers", file=self.out)
+        elif dead.kind == "viewer":
+            # Nobody needs the live view: go on, and say so at the end.
+            dead.expected_exit = True
+            self.reason_line = f"the live view died unexpectedly (see {dead.log_path})"
+            print(f"viewer died: the live view is gone (see {dead.log_path})", file=self.out)
         elif dead.kind == "recorder":
             # The swarm does not need the recorder: go on, and say so at the end.
             dead.expected_exit = True

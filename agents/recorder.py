@@ -1,4 +1,4 @@
-"""`swarm agent recorder`: write every message of a mission to MCAP, plus a Foxglove `/scene`.
+"""`swarm agent recorder`: write every message of a mission to MCAP, plus the derived channels.
 
 Callbacks only queue (key, bytes, receive time); the main loop writes. The file
 is flushed twice a second, so a SIGKILLed recorder loses at most the last half
@@ -21,19 +21,15 @@ from agents.common import (
     Inbox,
     follow_start,
     linger,
+    listen_all,
     orphan_done,
-    subscribe,
 )
 from agents.recording import RecordingWriter
-from schemas.foxglove import SCENE_SCHEMA, SCENE_TOPIC
 from schemas.messages import Liveliness, Start
 from swarm import codec
-from swarm.keys import TOPICS
-from swarm.scene import SceneBuilder
-from swarm.scene import encode as encode_scene
+from swarm.derived import Derived, Out
 
 FLUSH_PERIOD = 0.5
-SCENE_PERIOD = 0.2
 LOOP_PERIOD = 0.05
 
 
@@ -43,7 +39,7 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
     queue: deque[tuple[str, bytes, int]] = deque()
     clock = Clock(ctx.epoch, ctx.time_scale)
     inbox = Inbox.for_mission(ctx, clock)
-    scene = SceneBuilder(ctx.scenario)
+    derived = Derived(ctx.scenario, k)
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("wb") as stream, ctx.open() as node:
         writer = RecordingWriter(stream)
@@ -55,21 +51,17 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
         def on_sample(key: str, payload: bytes) -> None:
             queue.append((key, payload, time.time_ns()))
 
-        def on_best_effort(key: str, payload: bytes) -> None:
-            if not k.cache_of(key):  # durable topics come through their own subscribers
-                queue.append((key, payload, time.time_ns()))
-
-        def on_alive(key: str, alive: bool) -> None:
-            msg = Liveliness(t=time.time(), key=key, alive=alive)
-            queue.append((key, codec.encode(msg), time.time_ns()))
-
         follow_start(node, k, clock, inbox)
-        node.subscribe(k.all, on_best_effort)
-        subscribe(node, k, [t.kind for t in TOPICS if t.durable], on_sample)
-        node.watch_liveliness(k.all_alive, on_alive)
+        listen_all(node, k, on_sample)
         node.liveliness_token(k.alive("recorder", ctx.ident))
+        # `swarm view --mission M` learns the scenario here (or from the launcher).
+        node.queryable(k.scenario, lambda key, payload: scenario_text.encode())
         errors = ErrorReporter(node, k, ctx.ident, inbox)
-        last_flush = last_scene = time.monotonic()
+        last_flush = time.monotonic()
+
+        def put(outs: list[Out], log_ns: int, t: float) -> None:
+            for o in outs:
+                writer.write(o.topic, o.schema, o.data, log_ns, int(t * 1e9))
 
         def drain() -> None:
             while queue:
@@ -90,22 +82,14 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
                         inbox.count("stale")
                         continue
                     inbox.retime(clock.time_scale)
-                scene.take(msg)
+                put(derived.take(msg, log_ns), log_ns, max(clock.now_or_none() or 0.0, 0.0))
 
         while not stop.is_set() and not orphan_done(ctx.parent, clock, linger(ctx)):
             drain()
             now = time.monotonic()
             t = max(clock.now(), 0.0) if clock.epoch is not None else 0.0
-            if now - last_scene >= SCENE_PERIOD:
-                last_scene = now
-                log_ns = time.time_ns()
-                writer.write(
-                    SCENE_TOPIC,
-                    SCENE_SCHEMA,
-                    encode_scene(scene.update(log_ns, t)),
-                    log_ns,
-                    int(t * 1e9),
-                )
+            log_ns = time.time_ns()
+            put(derived.tick(now, t, log_ns), log_ns, t)
             if now - last_flush >= FLUSH_PERIOD:
                 last_flush = now
                 writer.flush()

@@ -1,23 +1,19 @@
 """Writing a mission's MCAP recording, for the recorder (the reader is `swarm.tools.recording`).
 
 One channel per key, `message_encoding = "json"`, and a `jsonschema` schema per
-message type named after the type. Message bytes are stored exactly as they
-came off the bus. `log_time` is the receive wall time and `publish_time` the
-sender's sim time, both in ns. I/O is a stream passed in, so tests use BytesIO.
+message type named after the type; the derived channels (`swarm.derived`) beside
+them. Message bytes are stored exactly as they came off the bus. `log_time` is the
+receive wall time and `publish_time` the sender's sim time, both in ns. I/O is a
+stream passed in, so tests use BytesIO.
 """
 
 from __future__ import annotations
 
-import json
 from typing import IO
 
 from mcap.writer import CompressionType, Writer
 
-from schemas.foxglove import SCENE_SCHEMA, scene_schema
-from schemas.messages import MESSAGE_TYPES
-from swarm import codec
-
-_BY_NAME = {k.__name__: k for k in MESSAGE_TYPES}
+from swarm.derived import schema_bytes
 
 
 class RecordingWriter:
@@ -36,11 +32,7 @@ class RecordingWriter:
     def _schema(self, name: str) -> int:
         sid = self._schemas.get(name)
         if sid is None:
-            data = (
-                scene_schema()
-                if name == SCENE_SCHEMA
-                else json.dumps(codec.schema(_BY_NAME[name])).encode()
-            )
+            data = schema_bytes(name)
             sid = self._writer.register_schema(name=name, encoding="jsonschema", data=data)
             self._schemas[name] = sid
         return sid

@@ -85,6 +85,8 @@ class MeshOptions:
     # Agents to run in a namespace of their own, and its addresses.
     cut: Mapping[str, NsAddress] = field(default_factory=dict)
     record: bool = True
+    # A live Foxglove view of the mission (`swarm agent viewer`), on this host.
+    view: bool = False
     noise: bool = False
     # More listeners for the first router, for agents on other hosts.
     listen: tuple[str, ...] = ()
@@ -140,9 +142,15 @@ def router_ids(n: int) -> list[str]:
 
 
 def placed(agents: Sequence[tuple[str, str]], opts: MeshOptions) -> list[str]:
-    """Ids of the clients the launcher starts, in start order (externals out, recorder in)."""
+    """Ids of the clients the launcher starts, in start order (externals out; the recorder
+    and the viewer, if any, last)."""
     ids = [ident for _, ident in agents if ident not in opts.external]
-    return [*ids, "recorder"] if opts.record else ids
+    return [*ids, *(["recorder"] if opts.record else []), *(["viewer"] if opts.view else [])]
+
+
+def _kinds(agents: Sequence[tuple[str, str]]) -> dict[str, str]:
+    """Each client's kind: the roster's, and the recorder's and viewer's own."""
+    return {"recorder": "recorder", "viewer": "viewer", **{i: k for k, i in agents}}
 
 
 def plan(agents: Sequence[tuple[str, str]], opts: MeshOptions, ports: Ports) -> MeshPlan:
@@ -154,7 +162,7 @@ def plan(agents: Sequence[tuple[str, str]], opts: MeshOptions, ports: Ports) -> 
     proto = opts.proto
     names = router_ids(opts.routers)
     own = [f"{proto}/{LOOPBACK}:{ports()}" for _ in names]
-    kinds = {ident: kind for kind, ident in agents}
+    kinds = _kinds(agents)
     clients = placed(agents, opts)
     # Each router listens on the root side of every cut agent's veth; the agent lists those.
     ns_eps = {
@@ -173,7 +181,7 @@ def plan(agents: Sequence[tuple[str, str]], opts: MeshOptions, ports: Ports) -> 
     )
     places = [
         Place(
-            kinds.get(ident, "recorder"),
+            kinds[ident],
             ident,
             (),
             _turn(ns_eps.get(ident, own), k),
@@ -203,15 +211,12 @@ def _plan_sites(
         )
         for k, name in enumerate(router_ids(len(own)))
     )
-    kinds = {ident: kind for kind, ident in agents}
+    kinds = _kinds(agents)
+    # The viewer serves this host's loopback, so it runs here, dialling every site.
     places = tuple(
-        Place(
-            kinds.get(ident, "recorder"),
-            ident,
-            (),
-            _turn(own, sites.of[ident]),
-            site=sites.of[ident],
-        )
+        Place(kinds[ident], ident, (), tuple(own))
+        if ident == "viewer"
+        else Place(kinds[ident], ident, (), _turn(own, sites.of[ident]), site=sites.of[ident])
         for ident in placed(agents, opts)
     )
     noise = Place("noise", "noise", (), tuple(own)) if opts.noise else None

@@ -258,7 +258,7 @@ def _agent(args: argparse.Namespace) -> int:
     from agents.node import install_stop_handlers
 
     if args.id is None:
-        if args.kind not in ("recorder", "noise", "router"):
+        if args.kind not in ("recorder", "noise", "router", "viewer"):
             raise UsageError(f"agent {args.kind} needs --id")
         args.id = args.kind
     if args.kind == "noise":
@@ -285,6 +285,10 @@ def _agent(args: argparse.Namespace) -> int:
             Path(args.out) if args.out else Path("recordings") / f"{ctx.keys.mission}-{stamp}.mcap"
         )
         return recorder.main(ctx, stop, out, Path(args.scenario).read_text())
+    if args.kind == "viewer":
+        from agents import viewer
+
+        return _serve(ctx, stop, _view_address(args.view or str(viewer.DEFAULT_PORT)))
     roster = {
         "uav": [u.id for u in ctx.scenario.uavs],
         "survivor": [v.id for v in ctx.scenario.survivors],
@@ -380,6 +384,64 @@ def _bench_search(args: argparse.Namespace) -> int:
     return 0
 
 
+def _view_address(text: str) -> Any:
+    from agents.viewer import Address
+
+    try:
+        return Address.parse(text)
+    except ValueError as exc:
+        raise UsageError(f"--view: {exc}") from None
+
+
+def _serve(ctx: Any, stop: Any, at: Any) -> int:
+    from agents import viewer
+
+    try:
+        return viewer.main(ctx, stop, at)
+    except viewer.ViewError as exc:
+        print(f"swarm: error: {exc}", file=sys.stderr)
+        return 1
+
+
+def _view(args: argparse.Namespace) -> int:
+    """`swarm view`: join a running mission as a client of its routers, and serve it live."""
+    from agents import viewer
+    from agents.common import AgentContext
+    from agents.node import install_stop_handlers
+    from swarm.keys import Keys
+    from swarm.scenario import timing
+
+    if not args.connect:
+        raise UsageError("view needs --connect ENDPOINT (a router of the mission)")
+    if args.scenario is None and args.mission is None:
+        raise UsageError("view needs --mission NAME (or --scenario F)")
+    at = _view_address(f"{args.host}:{args.port}")
+    if args.scenario is not None:
+        sc = load_scenario(args.scenario)
+    else:
+        try:
+            text = viewer.fetch_scenario(args.connect, args.mission, 2.0, args.wait)
+        except viewer.ViewError as exc:
+            print(f"swarm: error: {exc}", file=sys.stderr)
+            return 1
+        sc = parse(text, args.mission)
+    mission = args.mission or sc.mission or Path(args.scenario).stem
+    ctx = AgentContext(
+        scenario=sc,
+        keys=Keys(mission),
+        ident=args.id,
+        kind="viewer",
+        listen=[],
+        connect=list(args.connect),
+        lease=timing(sc).link_lease_s,
+        parent=0,
+        rate=None,
+        epoch=None,
+        time_scale=sc.time_scale,
+    )
+    return _serve(ctx, install_stop_handlers(), at)
+
+
 def _launch(args: argparse.Namespace) -> int:
     import signal
     import threading
@@ -435,6 +497,10 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
             raise UsageError(why)
     if args.pki is not None:
         _check_pki(args, sc, faults)
+    if args.view is not None:
+        _view_address(args.view)
+        if args.secure or args.pki is not None:
+            raise UsageError("--view: the live view has no certificate; not with --secure")
     return LaunchOptions(
         time_scale=args.time_scale,
         out_dir=Path(args.out),
@@ -445,6 +511,7 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
         external=tuple(args.external),
         faults=tuple(injected),
         record=not args.no_record,
+        view=args.view,
         secure=args.secure or args.pki is not None,
         pki=Path(args.pki) if args.pki is not None else None,
         noise_rate=args.noise,
@@ -592,6 +659,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_schemas(sub)
     _add_launch(sub)
     _add_agent(sub)
+    _add_view(sub)
     _add_bench(sub)
     _add_inspect(sub)
     _add_report(sub)
@@ -719,6 +787,12 @@ def _add_launch(sub: Subparsers) -> None:
         metavar="DIR",
         help="--secure with the CA and certificates in DIR (from swarm pki), not a new set",
     )
+    la.add_argument(
+        "--view",
+        default=None,
+        metavar="[HOST:]PORT",
+        help="also serve the mission live over the Foxglove WebSocket (e.g. 8765)",
+    )
     la.add_argument("--no-record", action="store_true", help="do not start the recorder")
     la.add_argument("--no-report", action="store_true", help="do not draw figures at the end")
     la.set_defaults(func=_launch)
@@ -727,7 +801,10 @@ def _add_launch(sub: Subparsers) -> None:
 def _add_agent(sub: Subparsers) -> None:
     """The parser of `swarm agent`."""
     ag = sub.add_parser("agent", help="run one agent (what launch starts)")
-    ag.add_argument("kind", choices=["router", "uav", "survivor", "observer", "recorder", "noise"])
+    ag.add_argument(
+        "kind", choices=["router", "uav", "survivor", "observer", "recorder", "noise", "viewer"]
+    )
+    ag.add_argument("--view", metavar="[HOST:]PORT", help="viewer: where to serve (default 8765)")
     ag.add_argument(
         "--out", help="recorder: the .mcap to write (default recordings/<mission>-<UTC>.mcap)"
     )
@@ -741,6 +818,27 @@ def _add_agent(sub: Subparsers) -> None:
 
     add_common_args(ag)
     ag.set_defaults(func=_agent)
+
+
+def _add_view(sub: Subparsers) -> None:
+    """The parser of `swarm view`."""
+    v = sub.add_parser("view", help="live Foxglove WebSocket view of a running mission")
+    v.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="a router of the mission, e.g. tcp/127.0.0.1:7447 (repeat for more)",
+    )
+    v.add_argument("--mission", help="the mission's id (its scenario is asked of the mission)")
+    v.add_argument("--scenario", help="the mission's scenario file, instead of asking for it")
+    v.add_argument("--port", type=int, default=8765, help="WebSocket port (default 8765; 0: any)")
+    v.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
+    v.add_argument("--id", default="view", help="this viewer's id on the bus (default view)")
+    v.add_argument(
+        "--wait", type=float, default=10.0, help="seconds to wait for the mission to answer"
+    )
+    v.set_defaults(func=_view)
 
 
 def _add_bench(sub: Subparsers) -> None:

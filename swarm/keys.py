@@ -264,6 +264,11 @@ class Keys:
         """Where the launcher announces the epoch and time scale."""
         return self.key("start")
 
+    @property
+    def scenario(self) -> str:
+        """Where the launcher and the recorder answer with the scenario's TOML text."""
+        return f"{self.prefix}/control/scenario"
+
     def alive(self, kind: str, ident: str) -> str:
         return f"{self.prefix}/{ALIVE}/{kind}/{ident}"
 

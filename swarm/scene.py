@@ -1,10 +1,16 @@
 """The mission as a Foxglove 3D scene: bus messages in, `foxglove.SceneUpdate` JSON out.
 
-The recorder feeds every message it records to a `SceneBuilder` and, now and
-then, writes `update(log_ns, t)` to a derived `/scene` channel (schema name
+The recorder and the live view feed every message they see to a `SceneBuilder`
+and write its updates to a derived `/scene` channel (schema name
 `foxglove.SceneUpdate`, encoding `json`), so the mission moves in Foxglove's 3D
-panel. Each update is the whole current picture; entity ids are stable
-(`uav/uav1`, `plan/uav1`, ...) so every update replaces the previous one.
+panel. Entity ids are stable (`uav/uav1`, `plan/uav1`, ...), so an entity sent
+again replaces the one before. `snapshot()` is the whole picture, led by an ALL
+deletion so that nothing older survives it (what a viewer needs after a seek or
+on joining); `delta()` is only what changed since the last update: plans,
+partitions, alerts and finds when a newer message came, UAVs and survivors when
+they moved by a quarter marker or turned, and deletions for the plan and
+partition of a UAV whose liveliness token went away. Positions are rounded to
+the millimetre, which keeps the JSON small.
 
 Everything is in frame `map`: ENU metres, z up (DESIGN.md sec. 2). The JSON
 follows `schemas/json/foxglove.SceneUpdate.json` (@foxglove/schemas 2.1.0):
@@ -54,9 +60,16 @@ OBSERVER = (0.95, 0.85, 0.2, 1.0)
 ALERT = (1.0, 0.55, 0.0, 1.0)
 LABEL = (1.0, 1.0, 1.0, 1.0)
 
+LOST = (0.5, 0.5, 0.5, 1.0)
+
 _FONT_PX = 14.0
 _LINE_PX = 2.0
 _CIRCLE_SIDES = 48
+MATCHING_ID = 0
+DELETE_ALL = 1
+# A mover is sent again once it has moved this many marker units, or turned this far.
+MOVE_UNITS = 0.25
+TURN_RAD = math.radians(15.0)
 
 
 def stamp(log_ns: int) -> Json:
@@ -73,7 +86,7 @@ def encode(update: Json) -> bytes:
 
 
 def _vec(x: float, y: float, z: float) -> Json:
-    return {"x": float(x), "y": float(y), "z": float(z)}
+    return {"x": round(float(x), 3), "y": round(float(y), 3), "z": round(float(z), 3)}
 
 
 def _color(c: Rgba, alpha: float | None = None) -> Json:
@@ -86,7 +99,12 @@ def _pose(x: float = 0.0, y: float = 0.0, z: float = 0.0, yaw: float = 0.0) -> J
     half = 0.5 * float(yaw)
     return {
         "position": _vec(x, y, z),
-        "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
+        "orientation": {
+            "x": 0.0,
+            "y": 0.0,
+            "z": round(math.sin(half), 6),
+            "w": round(math.cos(half), 6),
+        },
     }
 
 
@@ -194,8 +212,12 @@ def _newer(old: Any, new: Any) -> bool:
     return old is None or new.t >= old.t
 
 
+def _deletion(ts: Json, eid: str = "", kind: int = MATCHING_ID) -> Json:
+    return {"timestamp": ts, "type": kind, "id": eid}
+
+
 class SceneBuilder:
-    """Keeps the latest of each thing worth drawing and renders it as one SceneUpdate."""
+    """Keeps the latest of each thing worth drawing; renders it whole or as what changed."""
 
     def __init__(self, scenario: Scenario) -> None:
         env = scenario.environment
@@ -217,6 +239,13 @@ class SceneBuilder:
         self.survivors: dict[str, SurvivorState] = {}
         self.alerts: dict[str, Alert] = {}
         self.detections: dict[str, Detection] = {}
+        # UAVs whose liveliness token went away (and has not come back).
+        self.lost: set[str] = set()
+        # What delta() owes: ids of entities a newer message changed, and ids to delete.
+        self._dirty: set[str] = set()
+        self._gone: set[str] = set()
+        # Mover id -> (x, y, yaw, label) as last sent.
+        self._sent: dict[str, tuple[float, float, float, str]] = {}
 
     def colour(self, uav: str) -> Rgba:
         """The UAV's colour: its roster position, else a stable hash of its id."""
@@ -232,20 +261,40 @@ class SceneBuilder:
             case Plan():
                 if _newer(self.plans.get(msg.uav), msg):
                     self.plans[msg.uav] = msg
+                    self._dirty.add(f"plan/{msg.uav}")
             case Partition():
                 if _newer(self.partitions.get(msg.uav), msg):
                     self.partitions[msg.uav] = msg
+                    self._dirty.add(f"partition/{msg.uav}")
             case SurvivorState():
                 if _newer(self.survivors.get(msg.survivor), msg):
                     self.survivors[msg.survivor] = msg
             case Alert():
                 if _newer(self.alerts.get(msg.survivor), msg):
+                    old = self.alerts.get(msg.survivor)
                     self.alerts[msg.survivor] = msg
+                    if old is None or (old.lkp, old.heading) != (msg.lkp, msg.heading):
+                        self._dirty.add(f"alert/{msg.survivor}")
             case Detection():
                 # The first find of a survivor is the one that counts.
-                self.detections.setdefault(msg.survivor, msg)
+                if msg.survivor not in self.detections:
+                    self.detections[msg.survivor] = msg
+                    self._dirty.add(f"detection/{msg.survivor}")
             case _:
                 pass
+
+    def set_alive(self, uav: str, alive: bool) -> None:
+        """A UAV's liveliness token came or went: a lost UAV is drawn grey, its plan and
+        partition deleted (the team takes its area over); back, they are drawn again."""
+        owned = (f"plan/{uav}", f"partition/{uav}")
+        if not alive and uav not in self.lost:
+            self.lost.add(uav)
+            self._gone.update(owned)
+            self._dirty.difference_update(owned)
+        elif alive and uav in self.lost:
+            self.lost.discard(uav)
+            self._gone.difference_update(owned)
+            self._dirty.update(owned)
 
     def uav_position(self, uav: str, t: float) -> tuple[float, float, float, float, str]:
         """(x, y, z, yaw, mode): the latest Pose, else dead-reckoned from the Plan, else home."""
@@ -273,6 +322,52 @@ class SceneBuilder:
         entities += [*self._plans(ts), *self._survivors(ts, t), *self._alerts(ts)]
         entities += self._detections(ts)
         return {"deletions": [], "entities": entities}
+
+    def snapshot(self, log_ns: int, t: float) -> Json:
+        """`update()` led by an ALL deletion; delta() then owes nothing."""
+        full = self.update(log_ns, t)
+        self._dirty.clear()
+        self._gone.clear()
+        self._sent = {e["id"]: self._signature(e) for e in full["entities"] if _moves(e["id"])}
+        return {"deletions": [_deletion(stamp(log_ns), kind=DELETE_ALL)], **full}
+
+    def delta(self, log_ns: int, t: float) -> Json | None:
+        """What changed since the last snapshot or delta; None if nothing did."""
+        ts = stamp(log_ns)
+        entities = [e for e in self._movers(ts, t) if self._moved(e)]
+        for e in entities:
+            self._sent[e["id"]] = self._signature(e)
+        dirty, self._dirty = self._dirty, set()
+        entities += self._changed(ts, dirty)
+        deletions = [_deletion(ts, eid) for eid in sorted(self._gone)]
+        self._gone.clear()
+        if not entities and not deletions:
+            return None
+        return {"deletions": deletions, "entities": entities}
+
+    def _movers(self, ts: Json, t: float) -> list[Json]:
+        return [*self._uavs(ts, t), *self._survivors(ts, t)]
+
+    def _changed(self, ts: Json, ids: set[str]) -> list[Json]:
+        out = [*self._partitions(ts, ids), *self._plans(ts, ids)]
+        return [*out, *self._alerts(ts, ids), *self._detections(ts, ids)]
+
+    @staticmethod
+    def _signature(e: Json) -> tuple[float, float, float, str]:
+        """Where a mover is, where it points, and its label (mode, found or lost)."""
+        p = e["spheres"][0]["pose"]["position"]
+        q = e["arrows"][0]["pose"]["orientation"] if e["arrows"] else {"z": 0.0, "w": 1.0}
+        label = e["texts"][0]["text"] + repr(e["spheres"][0]["color"])
+        return p["x"], p["y"], 2.0 * math.atan2(q["z"], q["w"]), label
+
+    def _moved(self, e: Json) -> bool:
+        old = self._sent.get(e["id"])
+        if old is None:
+            return True
+        x, y, yaw, label = self._signature(e)
+        turn = abs(math.remainder(yaw - old[2], 2.0 * math.pi))
+        far = math.hypot(x - old[0], y - old[1]) >= MOVE_UNITS * self.unit
+        return label != old[3] or far or turn >= TURN_RAD
 
     def _static(self, ts: Json) -> list[Json]:
         u, w, h = self.unit, self.width, self.height
@@ -315,8 +410,11 @@ class SceneBuilder:
         out = []
         for uid in sorted(set(self.uav_ids) | set(self.poses) | set(self.plans)):
             x, y, z, yaw, mode = self.uav_position(uid, t)
-            c = self.colour(uid)
+            lost = uid in self.lost
+            c = LOST if lost else self.colour(uid)
             r = self.radii.get(uid, 0.0)
+            # The footprint as a flat translucent disc: one primitive, not a 48-point ring.
+            disc = [_cylinder(x, y, 0.02, 2.0 * r, 0.01, (c[0], c[1], c[2], 0.2))]
             out.append(
                 _entity(
                     f"uav/{uid}",
@@ -324,14 +422,14 @@ class SceneBuilder:
                     "uav",
                     spheres=[_sphere(x, y, z, 0.6 * u, c)],
                     arrows=[_arrow(x, y, z, yaw, 1.2 * u, 0.1 * u, c)],
-                    lines=[_line(_circle(x, y, r), 0.02, c, LINE_LOOP)] if r > 0 else [],
-                    texts=[_text(x, y, z + 0.8 * u, f"{uid} {mode}")],
-                    metadata=[("mode", mode)],
+                    cylinders=disc if r > 0 and not lost else [],
+                    texts=[_text(x, y, z + 0.8 * u, f"{uid} {'lost' if lost else mode}")],
+                    metadata=[("mode", mode), ("alive", "false" if lost else "true")],
                 )
             )
         return out
 
-    def _partitions(self, ts: Json) -> list[Json]:
+    def _partitions(self, ts: Json, ids: set[str] | None = None) -> list[Json]:
         return [
             _entity(
                 f"partition/{uid}",
@@ -343,11 +441,14 @@ class SceneBuilder:
                 metadata=[("version", p.version), ("cells", str(p.cells))],
             )
             for uid, p in sorted(self.partitions.items())
+            if uid not in self.lost and _wanted(f"partition/{uid}", ids)
         ]
 
-    def _plans(self, ts: Json) -> list[Json]:
+    def _plans(self, ts: Json, ids: set[str] | None = None) -> list[Json]:
         out = []
         for uid, p in sorted(self.plans.items()):
+            if uid in self.lost or not _wanted(f"plan/{uid}", ids):
+                continue
             z = self.altitudes.get(uid, 0.0)
             c = self.colour(uid)
             out.append(
@@ -379,7 +480,7 @@ class SceneBuilder:
             )
         return out
 
-    def _alerts(self, ts: Json) -> list[Json]:
+    def _alerts(self, ts: Json, ids: set[str] | None = None) -> list[Json]:
         u = self.unit
         return [
             _entity(
@@ -391,12 +492,15 @@ class SceneBuilder:
                 metadata=[("observer", a.observer), ("t_seen", f"{a.t_seen:g}")],
             )
             for sid, a in sorted(self.alerts.items())
+            if _wanted(f"alert/{sid}", ids)
         ]
 
-    def _detections(self, ts: Json) -> list[Json]:
+    def _detections(self, ts: Json, ids: set[str] | None = None) -> list[Json]:
         u = self.unit
         out = []
         for sid, d in sorted(self.detections.items()):
+            if not _wanted(f"detection/{sid}", ids):
+                continue
             x, y = d.position
             out.append(
                 _entity(
@@ -409,3 +513,11 @@ class SceneBuilder:
                 )
             )
         return out
+
+
+def _wanted(eid: str, ids: set[str] | None) -> bool:
+    return ids is None or eid in ids
+
+
+def _moves(eid: str) -> bool:
+    return eid.startswith(("uav/", "survivor/"))

@@ -37,6 +37,8 @@ SCHEMA = json.loads((ROOT / "schemas/json/foxglove.SceneUpdate.json").read_bytes
 VALIDATOR_CLS = jsonschema.validators.validator_for(SCHEMA, default=jsonschema.Draft7Validator)
 VALIDATOR = VALIDATOR_CLS(SCHEMA)
 LOG_NS = 1_700_000_000_123_456_789
+# Positions go out rounded to the millimetre.
+MM = 5e-4 * math.sqrt(2.0)
 
 
 @pytest.fixture(scope="module")
@@ -143,7 +145,7 @@ def test_uav_follows_its_plan_without_poses(
     for uid, p in plans.items():
         x, y = plan_track(p.start, p.t_start, p.waypoints, p.speed).at(t)
         pos = ents[f"uav/{uid}"]["spheres"][0]["pose"]["position"]
-        assert (pos["x"], pos["y"]) == pytest.approx((x, y))
+        assert (pos["x"], pos["y"]) == pytest.approx((x, y), abs=MM)
         assert ents[f"uav/{uid}"]["texts"][0]["text"] == f"{uid} {p.mode}"
 
 
@@ -204,7 +206,8 @@ def test_plan_is_a_strip_through_start_and_waypoints(
     for uid, p in latest(log, Plan, "uav", t).items():
         (line,) = ents[f"plan/{uid}"]["lines"]
         assert line["type"] == scene.LINE_STRIP
-        assert [(q["x"], q["y"]) for q in line["points"]] == [p.start, *p.waypoints]
+        pts = [(q["x"], q["y"]) for q in line["points"]]
+        assert pts == [pytest.approx(w, abs=MM) for w in [p.start, *p.waypoints]]
         assert {q["z"] for q in line["points"]} == {alt[uid]}
 
 
@@ -218,8 +221,8 @@ def test_survivors_are_dead_reckoned(scenario: Scenario, log: list[tuple[float, 
         for sid, st in states.items():
             pos = ents[f"survivor/{sid}"]["spheres"][0]["pose"]["position"]
             expect = track_from_state(st, env.width, env.height).at(t)
-            assert (pos["x"], pos["y"]) == pytest.approx(expect)
-            assert (pos["x"], pos["y"]) == pytest.approx(truth[sid].at(t), abs=1e-9)
+            assert (pos["x"], pos["y"]) == pytest.approx(expect, abs=MM)
+            assert (pos["x"], pos["y"]) == pytest.approx(truth[sid].at(t), abs=MM)
 
 
 def test_survivor_stops_at_the_boundary(scenario: Scenario) -> None:
@@ -241,12 +244,12 @@ def test_alerts_are_arrows_along_the_heading(
     for sid, a in alerts.items():
         (arrow,) = ents[f"alert/{sid}"]["arrows"]
         p, q = arrow["pose"]["position"], arrow["pose"]["orientation"]
-        assert (p["x"], p["y"]) == pytest.approx(a.lkp)
+        assert (p["x"], p["y"]) == pytest.approx(a.lkp, abs=MM)
         assert q["x"] == q["y"] == 0.0
         # Rotating +x by the quaternion gives the heading's direction.
         yaw = 2.0 * math.atan2(q["z"], q["w"])
         assert (math.cos(yaw), math.sin(yaw)) == pytest.approx(
-            (math.cos(a.heading), math.sin(a.heading))
+            (math.cos(a.heading), math.sin(a.heading)), abs=1e-5
         )
 
 
@@ -258,7 +261,7 @@ def test_detections_mark_the_find(scenario: Scenario, log: list[tuple[float, Mes
     for d in dets:
         e = ents[f"detection/{d.survivor}"]
         p = e["cylinders"][0]["pose"]["position"]
-        assert (p["x"], p["y"]) == pytest.approx(d.position)
+        assert (p["x"], p["y"]) == pytest.approx(d.position, abs=MM)
         assert d.uav in e["texts"][0]["text"]
         s = ents[f"survivor/{d.survivor}"]
         assert s["spheres"][0]["color"] == scene._color(scene.FOUND)
@@ -276,7 +279,7 @@ def test_observers_with_and_without_radius(scenario: Scenario) -> None:
     assert ring["type"] == scene.LINE_LOOP
     assert len(ring["points"]) >= 16
     for q in ring["points"]:
-        assert math.hypot(q["x"] - 10.0, q["y"] - 10.0) == pytest.approx(3.0)
+        assert math.hypot(q["x"] - 10.0, q["y"] - 10.0) == pytest.approx(3.0, abs=MM)
 
 
 def test_area_outline(scenario: Scenario) -> None:

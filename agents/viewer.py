@@ -1,0 +1,170 @@
+"""`swarm view` and `swarm agent viewer`: a running mission, live, over the Foxglove WebSocket.
+
+A Zenoh client that only listens, like the recorder, and serves what the
+recording holds: every raw key as it is (named after its message type, with
+that type's JSON Schema) and the derived channels of `swarm.derived`. Log times
+are sim time in ns (a raw message at its sender's `t`, like the recording's
+publish_time), and the server broadcasts the sim clock. A viewer that subscribes
+gets the whole scene, the survivor table and the latest message of each raw key
+at once. Zenoh callbacks and the server's listener only queue; the loop here
+encodes and logs. foxglove-sdk keeps a bounded backlog per client and drops its
+oldest messages, so a slow or vanished viewer holds up neither this loop nor,
+since the viewer only listens, the mission.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import foxglove
+from foxglove.websocket import Capability, ChannelView, Client, ServerListener
+
+from agents.common import (
+    AgentContext,
+    Clock,
+    ErrorReporter,
+    Inbox,
+    follow_start,
+    listen_all,
+    orphan_done,
+)
+from agents.node import Node, make_config
+from schemas.messages import Liveliness
+from swarm import codec
+from swarm.derived import Derived, Out, schema_bytes
+from swarm.keys import Keys
+
+LOOP_PERIOD = 0.05
+# Messages a client may fall behind by before the oldest are dropped (foxglove-sdk's knob).
+BACKLOG = 512
+DEFAULT_PORT = 8765
+
+
+class ViewError(Exception):
+    """The live view cannot start: no mission answered, or its port is taken."""
+
+
+@dataclass(frozen=True)
+class Address:
+    """Where the WebSocket server listens."""
+
+    host: str
+    port: int
+
+    @classmethod
+    def parse(cls, text: str) -> Address:
+        """`PORT` or `HOST:PORT` (port 0: any free one)."""
+        host, _, port = text.rpartition(":")
+        if not port.isdigit() or not 0 <= int(port) <= 65535:
+            raise ValueError(f"{text!r} is not [HOST:]PORT")
+        return cls(host or "127.0.0.1", int(port))
+
+
+class _Joins(ServerListener):
+    """Notes the topics viewers subscribe to (called on the server's threads)."""
+
+    def __init__(self) -> None:
+        self.topics: deque[str] = deque()
+
+    def on_subscribe(self, client: Client, channel: ChannelView) -> None:
+        self.topics.append(channel.topic)
+
+
+def fetch_scenario(connect: list[str], mission: str, lease_s: float, timeout_s: float) -> bytes:
+    """The scenario TOML of a running mission, from its launcher or recorder."""
+    keys = Keys(mission)
+    config = make_config([], connect, lease_s, mode="client", connect_timeout_s=timeout_s)
+    deadline = time.monotonic() + timeout_s
+    with Node(config) as node:
+        while time.monotonic() < deadline:
+            got = node.get(keys.scenario, timeout_s=min(1.0, timeout_s))
+            if got:
+                return got[0][1]
+            time.sleep(0.2)
+    raise ViewError(f"no mission {mission!r} answered at {', '.join(connect)} in {timeout_s:g} s")
+
+
+def main(ctx: AgentContext, stop: threading.Event, at: Address) -> int:
+    """Serve the mission until stopped (or, started by a launcher, until it ends)."""
+    k = ctx.keys
+    queue: deque[tuple[str, bytes]] = deque()
+    clock = Clock(ctx.epoch, ctx.time_scale)
+    inbox = Inbox.for_mission(ctx, clock)
+    derived = Derived(ctx.scenario, k)
+    fox = foxglove.Context()
+    joins = _Joins()
+    try:
+        server = foxglove.start_server(
+            name=f"sar-swarm {k.mission}",
+            host=at.host,
+            port=at.port,
+            capabilities=[Capability.Time],
+            server_listener=joins,
+            context=fox,
+            message_backlog_size=BACKLOG,
+        )
+    except RuntimeError as exc:
+        raise ViewError(f"cannot serve on {at.host}:{at.port}: {exc}") from None
+    channels: dict[str, foxglove.Channel] = {}
+    # Raw key -> (schema, bytes, log ns) of its latest message, for viewers that join.
+    latest: dict[str, tuple[str, bytes, int]] = {}
+
+    def log(topic: str, schema: str, data: bytes, ns: int) -> None:
+        ch = channels.get(topic)
+        if ch is None:
+            spec = foxglove.Schema(name=schema, encoding="jsonschema", data=schema_bytes(schema))
+            ch = foxglove.Channel(
+                topic,
+                schema=spec,
+                message_encoding="json",
+                context=fox,
+            )
+            channels[topic] = ch
+        ch.log(data, log_time=max(ns, 0))
+
+    def put(outs: list[Out], ns: int) -> None:
+        for o in outs:
+            log(o.topic, o.schema, o.data, ns)
+
+    print(f"viewer: ws://{at.host}:{server.port} serves mission {k.mission}", file=sys.stderr)
+    sys.stderr.flush()
+    with ctx.open() as node:
+        follow_start(node, k, clock, inbox)
+
+        listen_all(node, k, lambda key, payload: queue.append((key, payload)))
+        node.liveliness_token(k.alive("viewer", ctx.ident))
+        errors = ErrorReporter(node, k, ctx.ident, inbox)
+        # The derived channels exist before anything is said, so a viewer sees them at once.
+        put(derived.current(0.0, 0), 0)
+        while not stop.is_set() and not orphan_done(ctx.parent, clock, 0.0):
+            t = max(clock.now(), 0.0) if clock.epoch is not None else 0.0
+            now_ns = int(t * 1e9)
+            while queue:
+                key, data = queue.popleft()
+                # Liveliness records are made by listen_all; everything else came off the bus.
+                alive = k.is_alive(key)
+                msg = codec.decode_as(Liveliness, data) if alive else inbox.accept(key, data)
+                if msg is None:
+                    continue
+                ns = now_ns if alive else int(getattr(msg, "t", 0.0) * 1e9)
+                latest[key] = (type(msg).__name__, data, ns)
+                log(key, *latest[key])
+                put(derived.take(msg, now_ns), now_ns)
+            if joins.topics:
+                topics = set()
+                while joins.topics:
+                    topics.add(joins.topics.popleft())
+                put(derived.current(t, now_ns), now_ns)
+                for topic in topics & latest.keys():
+                    log(topic, *latest[topic])
+            put(derived.tick(time.monotonic(), t, now_ns), now_ns)
+            server.broadcast_time(now_ns)
+            errors.tick(t)
+            stop.wait(LOOP_PERIOD)
+    server.stop()
+    print(f"viewer: stopped, {inbox.error_total()} dropped {dict(inbox.counts())}", file=sys.stderr)
+    return 0
