@@ -329,7 +329,7 @@ class SceneBuilder:
         self._dirty.clear()
         self._gone.clear()
         self._sent = {e["id"]: self._signature(e) for e in full["entities"] if _moves(e["id"])}
-        return {"deletions": [_deletion(stamp(log_ns), kind=DELETE_ALL)], **full}
+        return {**full, "deletions": [_deletion(stamp(log_ns), kind=DELETE_ALL)]}
 
     def delta(self, log_ns: int, t: float) -> Json | None:
         """What changed since the last snapshot or delta; None if nothing did."""

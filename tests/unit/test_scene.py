@@ -367,3 +367,133 @@ def test_validator_rejects_broken_updates(scenario: Scenario, breakage: str) -> 
             ents["uav/uav1"]["spheres"][0]["pose"]["position"]["x"] = "0"
     with pytest.raises(jsonschema.ValidationError):
         VALIDATOR.validate(update)
+
+
+def apply(view: dict[str, dict[str, Any]], update: dict[str, Any]) -> None:
+    """What Foxglove does with a SceneUpdate on one topic: deletions first, then entities."""
+    for d in update["deletions"]:
+        if d["type"] == scene.DELETE_ALL:
+            view.clear()
+        else:
+            view.pop(d["id"], None)
+    for e in update["entities"]:
+        view[e["id"]] = e
+
+
+def test_snapshot_is_the_whole_picture_led_by_an_all_deletion(
+    scenario: Scenario, log: list[tuple[float, Message]]
+) -> None:
+    b = scene.SceneBuilder(scenario)
+    feed_until(b, log, 10.0)
+    snap = b.snapshot(LOG_NS, 10.0)
+    assert_valid(snap)
+    assert snap["deletions"] == [
+        {"timestamp": scene.stamp(LOG_NS), "type": scene.DELETE_ALL, "id": ""}
+    ]
+    assert snap["entities"] == b.update(LOG_NS, 10.0)["entities"]
+    # Nothing new and nothing moved: nothing to send.
+    assert b.delta(LOG_NS + 1, 10.0) is None
+
+
+def test_a_new_plan_sends_only_that_plan(scenario: Scenario) -> None:
+    b = scene.SceneBuilder(scenario)
+    b.snapshot(LOG_NS, 0.0)
+    b.take(Plan(uav="uav2", t=1.0, mode="wbe", start=(0, 19), t_start=1.0, speed=1, waypoints=[]))
+    delta = b.delta(LOG_NS, 0.0)
+    assert delta is not None
+    assert_valid(delta)
+    # uav2 dead-reckons from its plan: it is sent too, since its label now says wbe.
+    assert sorted(e["id"] for e in delta["entities"]) == ["plan/uav2", "uav/uav2"]
+    assert b.delta(LOG_NS, 0.0) is None
+    # An older copy of the plan changes nothing.
+    b.take(
+        Plan(uav="uav2", t=0.5, mode="lawnmower", start=(0, 19), t_start=0, speed=1, waypoints=[])
+    )
+    assert b.delta(LOG_NS, 0.0) is None
+
+
+def test_movers_go_out_when_they_move_a_quarter_marker_or_turn(scenario: Scenario) -> None:
+    b = scene.SceneBuilder(scenario)
+    step = scene.MOVE_UNITS * b.unit
+
+    def pose(t: float, x: float, yaw: float = 0.0, mode: str = "lawnmower") -> list[str]:
+        b.take(Pose(uav="uav1", t=t, x=x, y=5.0, z=2.0, yaw=yaw, mode=mode))  # type: ignore[arg-type]
+        delta = b.delta(LOG_NS, t)
+        return [] if delta is None else [e["id"] for e in delta["entities"]]
+
+    b.snapshot(LOG_NS, 0.0)
+    assert pose(1.0, 5.0) == ["uav/uav1"]  # from home to (5, 5)
+    assert pose(2.0, 5.0 + 0.9 * step) == []
+    assert pose(3.0, 5.0 + 1.1 * step) == ["uav/uav1"]
+    assert pose(4.0, 5.0 + 1.1 * step, yaw=math.radians(10)) == []
+    assert pose(5.0, 5.0 + 1.1 * step, yaw=math.radians(16)) == ["uav/uav1"]
+    assert pose(6.0, 5.0 + 1.1 * step, yaw=math.radians(16), mode="wbe") == ["uav/uav1"]
+
+
+def test_a_lost_uav_loses_its_plan_and_partition_until_it_is_back(
+    scenario: Scenario, log: list[tuple[float, Message]]
+) -> None:
+    b = scene.SceneBuilder(scenario)
+    feed_until(b, log, 3.0)
+    view: dict[str, dict[str, Any]] = {}
+    apply(view, b.snapshot(LOG_NS, 3.0))
+    assert {"plan/uav4", "partition/uav4"} <= view.keys()
+    b.set_alive("uav4", False)
+    delta = b.delta(LOG_NS + 1, 3.0)
+    assert delta is not None
+    assert_valid(delta)
+    assert [(d["type"], d["id"]) for d in delta["deletions"]] == [
+        (scene.MATCHING_ID, "partition/uav4"),
+        (scene.MATCHING_ID, "plan/uav4"),
+    ]
+    apply(view, delta)
+    assert "plan/uav4" not in view and "partition/uav4" not in view
+    uav = view["uav/uav4"]
+    assert uav["texts"][0]["text"] == "uav4 lost"
+    assert uav["spheres"][0]["color"] == scene._color(scene.LOST)
+    assert uav["cylinders"] == []
+    # A snapshot while it is lost leaves them out too.
+    assert "plan/uav4" not in {e["id"] for e in b.snapshot(LOG_NS + 2, 3.0)["entities"]}
+    b.set_alive("uav4", True)
+    back = b.delta(LOG_NS + 3, 3.0)
+    assert back is not None
+    assert {"plan/uav4", "partition/uav4", "uav/uav4"} <= {e["id"] for e in back["entities"]}
+
+
+def test_applying_every_delta_shows_the_snapshot(
+    scenario: Scenario, log: list[tuple[float, Message]]
+) -> None:
+    """A viewer that applies the updates in order sees, at every tick, the same entities
+    as a snapshot taken then, with every mover within a quarter marker of where it is."""
+    b = scene.SceneBuilder(scenario)
+    truth = scene.SceneBuilder(scenario)
+    view: dict[str, dict[str, Any]] = {}
+    fed = 0
+    t, t_end = 0.0, log[-1][0] + 2.0
+    apply(view, b.snapshot(LOG_NS, t))
+    sent = snap_bytes = 0
+    while t < t_end:
+        t += 0.2
+        while fed < len(log) and log[fed][0] <= t:
+            b.take(log[fed][1])
+            truth.take(log[fed][1])
+            fed += 1
+        delta = b.delta(LOG_NS, t)
+        if delta is not None:
+            assert_valid(delta)
+            sent += len(scene.encode(delta))
+            apply(view, delta)
+        whole = {e["id"]: e for e in truth.update(LOG_NS, t)["entities"]}
+        snap_bytes += len(scene.encode(truth.update(LOG_NS, t)))
+        assert view.keys() == whole.keys()
+        for eid, e in whole.items():
+            if eid.startswith(("uav/", "survivor/")):
+                got = view[eid]["spheres"][0]["pose"]["position"]
+                want = e["spheres"][0]["pose"]["position"]
+                assert math.hypot(got["x"] - want["x"], got["y"] - want["y"]) < 0.25 * b.unit
+                assert [x["text"] for x in view[eid]["texts"]] == [x["text"] for x in e["texts"]]
+                assert view[eid]["spheres"][0]["color"] == e["spheres"][0]["color"]
+            else:
+                assert view[eid] == e
+    # Deltas carry a small part of what whole scenes every tick would.
+    assert sent < 0.2 * snap_bytes
