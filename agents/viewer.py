@@ -61,7 +61,7 @@ class Address:
         host, _, port = text.rpartition(":")
         if not port.isdigit() or not 0 <= int(port) <= 65535:
             raise ValueError(f"{text!r} is not [HOST:]PORT")
-        return cls(host or "127.0.0.1", int(port))
+        return cls(host.strip("[]") or "127.0.0.1", int(port))
 
 
 class _Joins(ServerListener):

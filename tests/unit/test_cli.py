@@ -344,3 +344,33 @@ def test_secure_over_more_sites_than_the_acl_knows_is_refused(
 ) -> None:
     assert main(["launch", PAPER_3, "--sites", "9", "--secure"]) == 2
     assert "--secure: the access control knows 8 routers" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- the live view
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["launch", PAPER_3, "--view", "localhost:http"], "--view: 'localhost:http' is not"),
+        (["launch", PAPER_3, "--view", "70000"], "--view: '70000' is not [HOST:]PORT"),
+        (["launch", PAPER_3, "--view", "8765", "--secure"], "not with --secure"),
+        (["view", "--mission", "m"], "view needs --connect"),
+        (["view", "--connect", "tcp/127.0.0.1:1"], "view needs --mission"),
+        (
+            ["view", "--connect", "tcp/127.0.0.1:1", "--mission", "m", "--port", "-1"],
+            "--view: '127.0.0.1:-1' is not [HOST:]PORT",
+        ),
+    ],
+)
+def test_bad_view_flags_exit_2(
+    argv: list[str], fragment: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(argv) == 2
+    assert fragment in capsys.readouterr().err
+
+
+def test_view_address_forms() -> None:
+    from agents.viewer import Address
+
+    assert Address.parse("8765") == Address("127.0.0.1", 8765)
+    assert Address.parse("0.0.0.0:0") == Address("0.0.0.0", 0)
+    assert Address.parse("[::1]:9000") == Address("::1", 9000)

@@ -229,3 +229,19 @@ def test_over_sites_external_agents_and_no_recorder_get_no_place() -> None:
 def test_a_plan_over_sites_with_a_cut_is_an_error() -> None:
     with pytest.raises(ValueError, match="split"):
         over_sites(team(3), cut={"uav1": Ns("10.201.0.1", "10.201.0.2")})
+
+
+def test_the_viewer_is_a_client_after_the_recorder() -> None:
+    mesh = make(team(2, 1), MeshOptions(view=True))
+    assert [p.ident for p in mesh.agents] == ["uav1", "uav2", "s1", "recorder", "viewer"]
+    view = mesh.place("viewer")
+    assert view.kind == "viewer" and view.listen == () and view.ns is None
+    assert set(view.dial) == set(mesh.router_endpoints())
+    assert placed(team(1), MeshOptions(view=True, record=False)) == ["uav1", "viewer"]
+
+
+def test_over_sites_the_viewer_runs_on_this_host_dialling_every_site() -> None:
+    mesh = over_sites(team(3, 1), view=True)
+    view = mesh.place("viewer")
+    assert view.kind == "viewer" and view.site is None
+    assert view.dial == tuple(r.listen[0] for r in mesh.routers)
