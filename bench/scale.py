@@ -243,7 +243,7 @@ def one(
     doc = json.loads(summary.read_text())
     with Path(doc["recording"]).open("rb") as f:
         rec = fmt.read(f)
-    data = [r for r in rec.records if r.schema != "foxglove.SceneUpdate"]
+    data = [r for r in rec.records if not isinstance(r.message, dict)]
     beats: dict[str, list[int]] = defaultdict(list)
     for r in data:
         if isinstance(r.message, Heartbeat):

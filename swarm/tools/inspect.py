@@ -110,7 +110,7 @@ def events(rec: Recording) -> list[dict[str, Any]]:
                     "kind": "agent_start" if m.alive else "agent_stop",
                 }
             )
-        elif m is None and r.schema != "foxglove.SceneUpdate":
+        elif m is None:
             out.append({"t": r.t, "agent": r.topic, "kind": "undecodable", "bytes": len(r.data)})
     return out
 

@@ -1,7 +1,8 @@
 """Reading a mission's MCAP recording (the writer is `agents.recording`, used by the recorder).
 
 One channel per key, `message_encoding = "json"`, and a `jsonschema` schema per
-message type named after the type. Message bytes are stored exactly as they
+message type named after the type, and the derived channels (`/scene`, `/log`, ...,
+read back as plain dicts) beside them. Message bytes are stored exactly as they
 came off the bus. `log_time` is the receive wall time and `publish_time` the
 sender's sim time, both in ns. I/O is a stream passed in, so tests use BytesIO.
 """
@@ -20,7 +21,7 @@ from mcap.records import Channel, Footer, Metadata, Schema
 from mcap.records import Message as McapMessage
 from mcap.stream_reader import StreamReader
 
-from schemas.foxglove import SCENE_SCHEMA
+from schemas.foxglove import DERIVED_TYPES, SCENE_SCHEMA
 from schemas.messages import Message
 from schemas.scenario import Scenario
 from swarm import codec
@@ -68,7 +69,8 @@ class Recording:
                 yield r
 
     def bus(self) -> Iterator[tuple[str, Message]]:
-        """(key, message) of every decoded bus message in file order (no /scene, no junk)."""
+        """(key, message) of every decoded bus message in file order (no derived channels, no
+        junk)."""
         for r in self.records:
             if r.message is not None and not isinstance(r.message, dict):
                 yield r.topic, r.message
@@ -111,8 +113,9 @@ def read(stream: IO[bytes]) -> Recording:
 
 
 def _decode(schema: str, data: bytes) -> Message | dict[str, Any] | None:
+    """A bus message; a derived channel's message (`/scene`, `/log`, ...) as a JSON dict."""
     try:
-        if schema == SCENE_SCHEMA:
+        if schema == SCENE_SCHEMA or schema in DERIVED_TYPES:
             doc = json.loads(data)
             return doc if isinstance(doc, dict) else None
         return codec.decode(data)

@@ -65,6 +65,9 @@ def test_round_trip_schemas_and_inspect(tmp_path: Path) -> None:
         "Start",
         "Liveliness",
         "foxglove.SceneUpdate",
+        "foxglove.Log",
+        "sar.SurvivorTable",
+        "sar.MissionStatus",
     ):
         assert by_type[kind] > 0, f"no {kind} recorded"
     validators = {
