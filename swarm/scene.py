@@ -64,7 +64,6 @@ LOST = (0.5, 0.5, 0.5, 1.0)
 
 _FONT_PX = 14.0
 _LINE_PX = 2.0
-_CIRCLE_SIDES = 48
 MATCHING_ID = 0
 DELETE_ALL = 1
 # A mover is sent again once it has moved this many marker units, or turned this far.
@@ -129,10 +128,10 @@ def _cylinder(x: float, y: float, z: float, d: float, h: float, c: Rgba) -> Json
 def _arrow(x: float, y: float, z: float, yaw: float, length: float, width: float, c: Rgba) -> Json:
     return {
         "pose": _pose(x, y, z, yaw),
-        "shaft_length": 0.7 * length,
-        "shaft_diameter": width,
-        "head_length": 0.3 * length,
-        "head_diameter": 2.0 * width,
+        "shaft_length": round(0.7 * length, 3),
+        "shaft_diameter": round(width, 3),
+        "head_length": round(0.3 * length, 3),
+        "head_diameter": round(2.0 * width, 3),
         "color": _color(c),
     }
 
@@ -159,13 +158,6 @@ def _text(x: float, y: float, z: float, text: str, c: Rgba = LABEL) -> Json:
         "color": _color(c),
         "text": text,
     }
-
-
-def _circle(cx: float, cy: float, r: float) -> list[tuple[float, float]]:
-    step = 2.0 * math.pi / _CIRCLE_SIDES
-    return [
-        (cx + r * math.cos(k * step), cy + r * math.sin(k * step)) for k in range(_CIRCLE_SIDES)
-    ]
 
 
 def _open_ring(polygon: Sequence[tuple[float, float]]) -> list[tuple[float, float]]:
@@ -381,14 +373,14 @@ class SceneBuilder:
             )
         ]
         for oid, (x, y), r in self.observers:
-            lines = [_line(_circle(x, y, r), 0.03, OBSERVER, LINE_LOOP)] if r > 0 else []
+            # Its view as a flat translucent disc: one primitive, not a 48-point ring.
+            view = [_cylinder(x, y, 0.03, 2.0 * r, 0.01, (*OBSERVER[:3], 0.12))] if r > 0 else []
             out.append(
                 _entity(
                     f"observer/{oid}",
                     ts,
                     "observer",
-                    cylinders=[_cylinder(x, y, 0.5 * u, 0.4 * u, u, OBSERVER)],
-                    lines=lines,
+                    cylinders=[_cylinder(x, y, 0.5 * u, 0.4 * u, u, OBSERVER), *view],
                     texts=[_text(x, y, 1.5 * u, oid, OBSERVER)],
                     metadata=[("radius", f"{r:g}")],
                 )

@@ -273,13 +273,11 @@ def test_observers_with_and_without_radius(scenario: Scenario) -> None:
     update = b.update(LOG_NS, 0.0)
     assert_valid(update)
     ents = by_id(update)
-    assert ents["observer/obs1"]["lines"] == []
     assert len(ents["observer/obs1"]["cylinders"]) == 1
-    (ring,) = ents["observer/tower"]["lines"]
-    assert ring["type"] == scene.LINE_LOOP
-    assert len(ring["points"]) >= 16
-    for q in ring["points"]:
-        assert math.hypot(q["x"] - 10.0, q["y"] - 10.0) == pytest.approx(3.0, abs=MM)
+    post, disc = ents["observer/tower"]["cylinders"]
+    assert (disc["pose"]["position"]["x"], disc["pose"]["position"]["y"]) == (10.0, 10.0)
+    assert disc["size"]["x"] == disc["size"]["y"] == pytest.approx(6.0)
+    assert disc["color"]["a"] < 0.5
 
 
 def test_area_outline(scenario: Scenario) -> None:

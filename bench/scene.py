@@ -1,0 +1,233 @@
+"""The Foxglove scene and the live view: /scene bytes per second and the viewer's CPU.
+
+For each size, one `swarm launch --view` of bench/scale.py's generated 600 m
+scenario (n UAVs, n survivors, 30 observers) at time scale 1, with a WebSocket
+client subscribed to every channel the viewer advertises for the whole run. From
+the recording: the `/scene` channel's bytes per wall second as sent (snapshots
+every 5 s, deltas between), and side by side, replayed from the same recorded
+bus messages at the same 0.2 s ticks, what the whole scene at every tick (the
+recorder's former /scene) would have cost; the recording's size and /scene's
+share of it. From /proc, once a second: the viewer's and the recorder's CPU while
+the mission runs. From the client: bytes received per second.
+
+    .venv/bin/python bench/scene.py [--sizes 5,100] [--seconds 300]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from websockets.exceptions import WebSocketException
+from websockets.sync.client import connect
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import scale  # noqa: E402
+from results_file import show, stamp, write  # noqa: E402
+
+from agents.node import free_port  # noqa: E402
+from schemas.foxglove import SCENE_TOPIC  # noqa: E402
+from schemas.messages import Start  # noqa: E402
+from swarm import scene as sc  # noqa: E402
+from swarm.derived import SCENE_PERIOD_S  # noqa: E402
+from swarm.tools import recording as fmt  # noqa: E402
+
+SUBPROTOCOL = "foxglove.sdk.v1"
+
+
+class Watcher(threading.Thread):
+    """A Foxglove WebSocket client that subscribes to every channel and counts what comes."""
+
+    def __init__(self, port: int) -> None:
+        super().__init__(daemon=True)
+        self.port = port
+        self.stop = threading.Event()
+        self.bytes: dict[str, int] = defaultdict(int)
+        self.messages = 0
+        self.first = self.last = 0.0
+
+    def run(self) -> None:
+        while not self.stop.is_set():
+            try:
+                with connect(
+                    f"ws://127.0.0.1:{self.port}", subprotocols=[SUBPROTOCOL], max_size=None
+                ) as ws:
+                    self._watch(ws)
+                return
+            except (OSError, WebSocketException):
+                self.stop.wait(0.2)  # the viewer is not up yet
+
+    def _watch(self, ws: Any) -> None:
+        topics: dict[int, str] = {}
+        while not self.stop.is_set():
+            try:
+                frame = ws.recv(timeout=0.5)
+            except TimeoutError:
+                continue
+            except WebSocketException:
+                return
+            if isinstance(frame, str):
+                doc = json.loads(frame)
+                if doc.get("op") == "advertise":
+                    new = [c for c in doc["channels"] if c["id"] not in topics]
+                    topics.update({c["id"]: c["topic"] for c in new})
+                    subs = [{"id": c["id"], "channelId": c["id"]} for c in new]
+                    ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+            elif frame[0] == 1:
+                (sub,) = struct.unpack_from("<I", frame, 1)
+                self.bytes[topics.get(sub, "?")] += len(frame) - 13
+                self.messages += 1
+                self.last = time.time()
+                self.first = self.first or self.last
+
+
+def kb(v: float | None) -> str:
+    return show(None if v is None else v / 1e3, ".1f")
+
+
+def per_s(v: float, span: float) -> int | None:
+    return round(v / span) if span > 0 else None
+
+
+def busy_cpu(sampler: scale.Sampler, kind: str, start_wall: float) -> float | None:
+    """Mean CPU % of one core of the processes of `kind` after the Start."""
+    pcts = []
+    for pid, k in sampler.kinds.items():
+        xs = [x for x in sampler.samples[pid] if x[0] >= start_wall + 2.0]
+        if k == kind and len(xs) > 1 and xs[-1][0] > xs[0][0]:
+            pcts.append(100 * (xs[-1][1] - xs[0][1]) / (xs[-1][0] - xs[0][0]))
+    return round(float(np.mean(pcts)), 2) if pcts else None
+
+
+def whole_every_tick(rec: fmt.Recording, t0_ns: int, t1_ns: int) -> int:
+    """Bytes of the whole scene every SCENE_PERIOD_S of log time from t0 to t1, fed the
+    recording's bus messages as they arrived."""
+    scenario = rec.scenario()
+    assert scenario is not None
+    starts = [r.message for r in rec.records if isinstance(r.message, Start)]
+    epoch, ts = (starts[0].epoch, starts[0].time_scale) if starts else (t0_ns / 1e9, 1.0)
+    b = sc.SceneBuilder(scenario)
+    bus = [r for r in rec.records if r.message is not None and not isinstance(r.message, dict)]
+    bus.sort(key=lambda r: r.log_ns)
+    total, k = 0, 0
+    step = int(SCENE_PERIOD_S * 1e9)
+    for tick in range(t0_ns, t1_ns + 1, step):
+        while k < len(bus) and bus[k].log_ns <= tick:
+            b.take(bus[k].message)  # type: ignore[arg-type]
+            k += 1
+        total += len(sc.encode(b.update(tick, max((tick / 1e9 - epoch) * ts, 0.0))))
+    return total
+
+
+def _is_snapshot(doc: Any) -> bool:
+    dels = doc.get("deletions", []) if isinstance(doc, dict) else []
+    return bool(dels) and dels[0]["type"] == sc.DELETE_ALL
+
+
+def one(n: int, seconds: float, seed: int, tmp: Path) -> dict[str, Any]:
+    path = tmp / f"scene_{n}.toml"
+    path.write_text(scale.scenario(n, seed))
+    mission = f"bench_scene_{n}_{os.getpid()}"
+    summary = tmp / f"scene_{n}.json"
+    port = free_port()
+    sampler = scale.Sampler(mission)
+    sampler.start()
+    watcher = Watcher(port)
+    watcher.start()
+    wall0 = time.time()
+    proc = subprocess.run(
+        [sys.executable, "-m", "swarm.cli", "launch", str(path), "--mission", mission]
+        + ["--time-scale", "1", "--timeout", repr(seconds), "--view", f"127.0.0.1:{port}"]
+        + ["--out", str(tmp / "runs"), "--summary", str(summary), "--no-report"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=seconds + 1800,
+    )
+    watcher.stop.set()
+    watcher.join(timeout=5)
+    sampler.stop.set()
+    sampler.join(timeout=10)
+    if not summary.exists():
+        why = (proc.stderr.strip().splitlines() or ["launch failed"])[-1][:300]
+        print(f"{n:>4} UAVs: FAILED: {why}", flush=True)
+        return {"uavs": n, "error": why}
+    doc = json.loads(summary.read_text())
+    rec_path = Path(doc["recording"])
+    with rec_path.open("rb") as f:
+        rec = fmt.read(f)
+    scene = [r for r in rec.records if r.topic == SCENE_TOPIC]
+    snaps = [r for r in scene if _is_snapshot(r.message)]
+    t0, t1 = scene[0].log_ns, scene[-1].log_ns
+    span = (t1 - t0) / 1e9
+    sent = sum(len(r.data) for r in scene)
+    whole = whole_every_tick(rec, t0, t1)
+    live_span = watcher.last - watcher.first
+    setup = doc.get("setup_s") or 0.0
+    snap_bytes = [len(r.data) for r in snaps]
+    message_bytes = sum(len(r.data) for r in rec.records)
+    live = sum(watcher.bytes.values())
+    row = {
+        "uavs": n,
+        "exit_code": proc.returncode,
+        "end_reason": doc["end_reason"],
+        "mission_wall_s": round(doc["wall_time"], 1),
+        "scene_span_s": round(span, 1),
+        "scene_messages": len(scene),
+        "scene_snapshots": len(snaps),
+        "scene_bytes_per_s": per_s(sent, span),
+        "snapshot_bytes_mean": round(float(np.mean(snap_bytes))) if snaps else None,
+        "delta_bytes_per_s": per_s(sent - sum(snap_bytes), span),
+        "whole_every_tick_bytes_per_s": per_s(whole, span),
+        "scene_vs_whole_every_tick": round(sent / whole, 4) if whole else None,
+        "recording_bytes": rec_path.stat().st_size,
+        "recording_mb": round(rec_path.stat().st_size / 1e6, 2),
+        "recorded_message_bytes": message_bytes,
+        "scene_share_of_message_bytes": round(sent / message_bytes, 4) if message_bytes else None,
+        "live_messages": watcher.messages,
+        "live_bytes_per_s": per_s(live, live_span),
+        "live_scene_bytes_per_s": per_s(watcher.bytes[SCENE_TOPIC], live_span),
+        "viewer_cpu_pct": busy_cpu(sampler, "viewer", wall0 + setup),
+        "recorder_cpu_pct": busy_cpu(sampler, "recorder", wall0 + setup),
+    }
+    print(
+        f"{n:>4} UAVs: /scene {kb(row['scene_bytes_per_s'])} kB/s ({len(snaps)} snapshots of "
+        f"{kb(row['snapshot_bytes_mean'])} kB), whole scene every tick "
+        f"{kb(row['whole_every_tick_bytes_per_s'])} kB/s; recording {row['recording_mb']} MB; "
+        f"live {kb(row['live_bytes_per_s'])} kB/s; viewer CPU "
+        f"{show(row['viewer_cpu_pct'], '.1f', '%')}, recorder "
+        f"{show(row['recorder_cpu_pct'], '.1f', '%')}",
+        flush=True,
+    )
+    return row
+
+
+def main(sizes: list[int], seconds: float, seed: int, out: Path, args: dict[str, Any]) -> None:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            rows.append(one(n, seconds, seed, Path(tmp)))
+    write({"benchmark": "scene", **stamp(args), "seconds": seconds, "rows": rows}, out)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--sizes", default="5,100")
+    ap.add_argument("--seconds", type=float, default=300.0, help="sim = wall seconds per size")
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "scene.json")
+    a = ap.parse_args()
+    main([int(x) for x in a.sizes.split(",")], a.seconds, a.seed, a.out, vars(a))
