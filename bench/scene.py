@@ -1,16 +1,24 @@
 """The Foxglove scene and the live view: /scene bytes per second and the viewer's CPU.
 
-For each size, one `swarm launch --view` of bench/scale.py's generated 600 m
-scenario (n UAVs, n survivors, 30 observers) at time scale 1, with a WebSocket
-client subscribed to every channel the viewer advertises for the whole run. From
-the recording: the `/scene` channel's bytes per wall second as sent (snapshots
-every 5 s, deltas between), and side by side, replayed from the same recorded
-bus messages at the same 0.2 s ticks, what the whole scene at every tick (the
-recorder's former /scene) would have cost; the recording's size and /scene's
-share of it. From /proc, once a second: the viewer's and the recorder's CPU while
-the mission runs. From the client: bytes received per second.
+Two parts, on bench/scale.py's generated 600 m scenario (n UAVs, n survivors, 30
+observers), at time scale 1 so that sim and wall seconds are the same:
 
-    .venv/bin/python bench/scene.py [--sizes 5,100] [--seconds 300]
+- In process (`--sim-sizes`): the mission runs on the in-memory engine for
+  `--seconds`, and its messages, with every UAV's 10 Hz Pose made from its plan as
+  the UAV agent makes it, go through the recorder's `Derived` at its 0.2 s ticks
+  and into a recording written by the recorder's writer. Measured: the `/scene`
+  channel's bytes per second as sent (a snapshot every 5 s, deltas between) and,
+  side by side at the same ticks, the whole scene every tick (what /scene was
+  before); the recording's size and /scene's share. This is the mission as its
+  agents would fly it, whatever the machine.
+- Launched (`--launch-sizes`): one `swarm launch --view` per size, with a
+  WebSocket client subscribed to every channel the viewer advertises for the whole
+  run. From /proc once a second: the viewer's and the recorder's CPU; from the
+  recording, /scene bytes per second and the file's size; from the client, bytes
+  received. At 100 UAVs this machine (2 cores, 233 processes) starves the UAV
+  agents (bench/results/scale.json), so those figures are of a starved mission.
+
+    .venv/bin/python bench/scene.py [--sim-sizes 5,100] [--launch-sizes 5,100] [--seconds 300]
 """
 
 from __future__ import annotations
@@ -39,11 +47,19 @@ import scale  # noqa: E402
 from results_file import show, stamp, write  # noqa: E402
 
 from agents.node import free_port  # noqa: E402
+from agents.recording import RecordingWriter  # noqa: E402
 from schemas.foxglove import SCENE_TOPIC  # noqa: E402
-from schemas.messages import Start  # noqa: E402
+from schemas.messages import Plan, Pose, Start  # noqa: E402
+from swarm import codec  # noqa: E402
 from swarm import scene as sc  # noqa: E402
-from swarm.derived import SCENE_PERIOD_S  # noqa: E402
+from swarm.derived import SCENE_PERIOD_S, Derived  # noqa: E402
+from swarm.keys import Keys  # noqa: E402
+from swarm.motion import Track, plan_track  # noqa: E402
+from swarm.scenario import parse  # noqa: E402
+from swarm.sim import mission as sim  # noqa: E402
 from swarm.tools import recording as fmt  # noqa: E402
+
+POSE_HZ = 10.0
 
 SUBPROTOCOL = "foxglove.sdk.v1"
 
@@ -132,6 +148,98 @@ def whole_every_tick(rec: fmt.Recording, t0_ns: int, t1_ns: int) -> int:
     return total
 
 
+def in_process(n: int, seconds: float, seed: int, tmp: Path) -> dict[str, Any]:
+    """The mission on the in-memory engine, its messages (and 10 Hz Poses) through the
+    recorder's Derived and writer, at time scale 1."""
+    text = scale.scenario(n, seed)
+    scenario = parse(text.encode(), f"scene_{n}")
+    keys = Keys(f"scene_{n}")
+    t_run = time.process_time()
+    log = sim.run(scenario, t_max=seconds, keep_log=True).log or []
+    t_run = time.process_time() - t_run
+    alt = {u.id: u.altitude for u in scenario.uavs}
+    derived = Derived(scenario, keys)
+    path = tmp / f"scene_{n}.mcap"
+    tracks: dict[str, tuple[Track, Plan]] = {}
+    sent = snap_bytes = snaps = whole = 0
+    cpu = 0.0
+    with path.open("wb") as stream:
+        writer = RecordingWriter(stream)
+        writer.metadata("scenario", {"toml": text, "mission": keys.mission})
+
+        def put(topic: str, schema: str, data: bytes, t: float) -> None:
+            writer.write(topic, schema, data, int(t * 1e9), int(t * 1e9))
+
+        def feed(msg: Any, t: float) -> None:
+            nonlocal cpu
+            data = codec.encode(msg)
+            put(keys.for_message(msg), type(msg).__name__, data, t)
+            c0 = time.process_time()
+            outs = derived.take(msg, int(t * 1e9))
+            cpu += time.process_time() - c0
+            for o in outs:
+                put(o.topic, o.schema, o.data, t)
+
+        k, t, next_pose = 0, 0.0, 0.0
+        while t <= seconds:
+            while k < len(log) and log[k][0] <= t:
+                msg = log[k][1]
+                if isinstance(msg, Plan):
+                    tr = plan_track(msg.start, msg.t_start, msg.waypoints, msg.speed)
+                    tracks[msg.uav] = (tr, msg)
+                feed(msg, log[k][0])
+                k += 1
+            while next_pose <= t:
+                for uav, (tr, plan) in tracks.items():
+                    x, y = tr.at(next_pose)
+                    feed(
+                        Pose(uav, next_pose, x, y, alt[uav], tr.heading(next_pose), plan.mode),
+                        next_pose,
+                    )
+                next_pose += 1.0 / POSE_HZ
+            c0 = time.process_time()
+            outs = derived.tick(t, t, int(t * 1e9))
+            cpu += time.process_time() - c0
+            for o in outs:
+                put(o.topic, o.schema, o.data, t)
+                if o.topic == SCENE_TOPIC:
+                    sent += len(o.data)
+                    if _is_snapshot(json.loads(o.data)):
+                        snaps += 1
+                        snap_bytes += len(o.data)
+            whole += len(sc.encode(derived.scene.update(int(t * 1e9), t)))
+            t = round(t + SCENE_PERIOD_S, 6)
+        writer.finish()
+        message_bytes = writer.bytes
+    size = path.stat().st_size
+    row = {
+        "uavs": n,
+        "seconds": seconds,
+        "engine_cpu_s": round(t_run, 1),
+        "messages": writer.count,
+        "scene_bytes_per_s": per_s(sent, seconds),
+        "scene_snapshots": snaps,
+        "snapshot_bytes_mean": round(snap_bytes / snaps) if snaps else None,
+        "delta_bytes_per_s": per_s(sent - snap_bytes, seconds),
+        "whole_every_tick_bytes_per_s": per_s(whole, seconds),
+        "scene_vs_whole_every_tick": round(sent / whole, 4) if whole else None,
+        "recording_bytes": size,
+        "recording_mb": round(size / 1e6, 2),
+        "recorded_message_bytes": message_bytes,
+        "scene_share_of_message_bytes": round(sent / message_bytes, 4) if message_bytes else None,
+        "derived_cpu_pct": round(100 * cpu / seconds, 2),
+    }
+    print(
+        f"{n:>4} UAVs in process, {seconds:g} s: /scene {kb(row['scene_bytes_per_s'])} kB/s "
+        f"({snaps} snapshots of {kb(row['snapshot_bytes_mean'])} kB, deltas "
+        f"{kb(row['delta_bytes_per_s'])} kB/s), whole scene every tick "
+        f"{kb(row['whole_every_tick_bytes_per_s'])} kB/s; recording {row['recording_mb']} MB "
+        f"({row['messages']} messages); deriving {row['derived_cpu_pct']} % of a core",
+        flush=True,
+    )
+    return row
+
+
 def _is_snapshot(doc: Any) -> bool:
     dels = doc.get("deletions", []) if isinstance(doc, dict) else []
     return bool(dels) and dels[0]["type"] == sc.DELETE_ALL
@@ -215,19 +323,28 @@ def one(n: int, seconds: float, seed: int, tmp: Path) -> dict[str, Any]:
     return row
 
 
-def main(sizes: list[int], seconds: float, seed: int, out: Path, args: dict[str, Any]) -> None:
-    rows = []
+def main(
+    sim_sizes: list[int],
+    launch_sizes: list[int],
+    seconds: float,
+    seed: int,
+    out: Path,
+    args: dict[str, Any],
+) -> None:
     with tempfile.TemporaryDirectory() as tmp:
-        for n in sizes:
-            rows.append(one(n, seconds, seed, Path(tmp)))
-    write({"benchmark": "scene", **stamp(args), "seconds": seconds, "rows": rows}, out)
+        sims = [in_process(n, seconds, seed, Path(tmp)) for n in sim_sizes]
+        launched = [one(n, seconds, seed, Path(tmp)) for n in launch_sizes]
+    doc = {"benchmark": "scene", **stamp(args), "seconds": seconds}
+    write({**doc, "in_process": sims, "launched": launched}, out)
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--sizes", default="5,100")
+    ap.add_argument("--sim-sizes", default="5,100", help="UAV counts run in process")
+    ap.add_argument("--launch-sizes", default="5,100", help="UAV counts launched with --view")
     ap.add_argument("--seconds", type=float, default=300.0, help="sim = wall seconds per size")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "scene.json")
     a = ap.parse_args()
-    main([int(x) for x in a.sizes.split(",")], a.seconds, a.seed, a.out, vars(a))
+    sizes = [[int(x) for x in v.split(",") if x] for v in (a.sim_sizes, a.launch_sizes)]
+    main(sizes[0], sizes[1], a.seconds, a.seed, a.out, vars(a))
