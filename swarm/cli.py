@@ -16,9 +16,13 @@ from schemas.scenario import Fault, Scenario
 from swarm.scenario import ScenarioError, parse
 
 if TYPE_CHECKING:
+    import threading
+
     from matplotlib.figure import Figure
 
+    from agents.common import AgentContext
     from agents.launcher import LaunchOptions
+    from agents.viewer import Address
     from swarm.grid import Cell, Grid
     from swarm.tools.recording import Recording
 
@@ -384,7 +388,7 @@ def _bench_search(args: argparse.Namespace) -> int:
     return 0
 
 
-def _view_address(text: str) -> Any:
+def _view_address(text: str) -> Address:
     from agents.viewer import Address
 
     try:
@@ -393,7 +397,18 @@ def _view_address(text: str) -> Any:
         raise UsageError(f"--view: {exc}") from None
 
 
-def _serve(ctx: Any, stop: Any, at: Any) -> int:
+def _port_free(at: Address) -> None:
+    """--view's address can be served on now (else a usage error before anything starts)."""
+    import socket
+
+    try:
+        with socket.create_server((at.host, at.port)):
+            pass
+    except OSError as exc:
+        raise UsageError(f"--view: cannot serve on {at.host}:{at.port}: {exc.strerror}") from None
+
+
+def _serve(ctx: AgentContext, stop: threading.Event, at: Address) -> int:
     from agents import viewer
 
     try:
@@ -416,6 +431,7 @@ def _view(args: argparse.Namespace) -> int:
     if args.scenario is None and args.mission is None:
         raise UsageError("view needs --mission NAME (or --scenario F)")
     at = _view_address(f"{args.host}:{args.port}")
+    _port_free(at)
     if args.scenario is not None:
         sc = load_scenario(args.scenario)
     else:
@@ -498,7 +514,7 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
     if args.pki is not None:
         _check_pki(args, sc, faults)
     if args.view is not None:
-        _view_address(args.view)
+        _port_free(_view_address(args.view))
         if args.secure or args.pki is not None:
             raise UsageError("--view: the live view has no certificate; not with --secure")
     return LaunchOptions(

@@ -374,3 +374,14 @@ def test_view_address_forms() -> None:
     assert Address.parse("8765") == Address("127.0.0.1", 8765)
     assert Address.parse("0.0.0.0:0") == Address("0.0.0.0", 0)
     assert Address.parse("[::1]:9000") == Address("::1", 9000)
+
+
+def test_a_view_port_in_use_is_refused_before_anything_starts(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import socket
+
+    with socket.create_server(("127.0.0.1", 0)) as busy:
+        port = busy.getsockname()[1]
+        assert main(["launch", PAPER_3, "--view", str(port)]) == 2
+        assert f"--view: cannot serve on 127.0.0.1:{port}" in capsys.readouterr().err
