@@ -2,6 +2,8 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# Where `make demo` serves the mission live (Foxglove WebSocket); `make demo VIEW=8790` if taken.
+VIEW ?= 8765
 
 .PHONY: venv test lint demo clean
 
@@ -25,9 +27,12 @@ test: lint
 demo: $(STAMP)
 	$(BIN)/swarm plan wbe --size 18x18 --cell 1 --lkp 9,9 --bearing 135 \
 		--png recordings/fig3_wbe_maps.png --json > recordings/fig3_wbe_plan.json
-	$(BIN)/swarm launch launch/paper_5uav.toml --time-scale 10 \
+	$(BIN)/swarm launch launch/paper_5uav.toml --time-scale 10 --view $(VIEW) \
 		--summary recordings/paper_5uav-summary.json
 	@echo "wrote recordings/paper_5uav-summary.json, recordings/fig3_wbe_maps.png, recordings/fig3_wbe_plan.json"
+	@echo "live view: it was served at ws://127.0.0.1:$(VIEW) while it ran (--view); watch one at 1x:"
+	@echo "  $(BIN)/swarm launch launch/paper_5uav.toml --time-scale 1 --view $(VIEW)"
+	@echo "  then Foxglove > Open connection > ws://localhost:$(VIEW), layout layouts/sar-swarm.foxglove.json"
 
 clean:
 	rm -rf $(VENV) build *.egg-info
