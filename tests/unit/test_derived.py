@@ -15,23 +15,9 @@ from schemas.messages import Alert, Detection, Event, Liveliness, Message, Plan
 from schemas.scenario import Scenario
 from swarm import derived as dv
 from swarm.keys import Keys
-from swarm.scenario import parse
-from swarm.sim import mission
 
 ROOT = Path(__file__).resolve().parents[2]
 NS = 1_800_000_000_000_000_000
-
-
-@pytest.fixture(scope="module")
-def scenario() -> Scenario:
-    return parse((ROOT / "launch/paper_5uav.toml").read_bytes(), "paper_5uav")
-
-
-@pytest.fixture(scope="module")
-def log(scenario: Scenario) -> list[tuple[float, Message]]:
-    result = mission.run(scenario, keep_log=True)
-    assert result.log
-    return result.log
 
 
 def validators() -> dict[str, Any]:

@@ -27,8 +27,6 @@ from schemas.messages import (
 from schemas.scenario import ObserverSpec, Scenario
 from swarm import scene, survivor
 from swarm.motion import plan_track
-from swarm.scenario import parse
-from swarm.sim import mission
 from swarm.survivor import track_from_state
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -39,18 +37,6 @@ VALIDATOR = VALIDATOR_CLS(SCHEMA)
 LOG_NS = 1_700_000_000_123_456_789
 # Positions go out rounded to the millimetre.
 MM = 5e-4 * math.sqrt(2.0)
-
-
-@pytest.fixture(scope="module")
-def scenario() -> Scenario:
-    return parse((ROOT / "launch/paper_5uav.toml").read_bytes(), "paper_5uav")
-
-
-@pytest.fixture(scope="module")
-def log(scenario: Scenario) -> list[tuple[float, Message]]:
-    result = mission.run(scenario, keep_log=True)
-    assert result.log
-    return result.log
 
 
 def feed_until(b: scene.SceneBuilder, log: list[tuple[float, Message]], t: float) -> None:
