@@ -21,6 +21,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import foxglove
+import zenoh
 from foxglove.websocket import Capability, ChannelView, Client, ServerListener
 
 from agents.common import (
@@ -79,13 +80,19 @@ def fetch_scenario(connect: list[str], mission: str, lease_s: float, timeout_s: 
     keys = Keys(mission)
     config = make_config([], connect, lease_s, mode="client", connect_timeout_s=timeout_s)
     deadline = time.monotonic() + timeout_s
-    with Node(config) as node:
+    why = f"no mission {mission!r} answered at {', '.join(connect)} in {timeout_s:g} s"
+    try:
+        node = Node(config)
+    except zenoh.ZError:
+        # A client's open fails once no router answered within the connect timeout.
+        raise ViewError(f"{why} (no router there)") from None
+    with node:
         while time.monotonic() < deadline:
             got = node.get(keys.scenario, timeout_s=min(1.0, timeout_s))
             if got:
                 return got[0][1]
             time.sleep(0.2)
-    raise ViewError(f"no mission {mission!r} answered at {', '.join(connect)} in {timeout_s:g} s")
+    raise ViewError(why)
 
 
 def main(ctx: AgentContext, stop: threading.Event, at: Address) -> int:
