@@ -40,6 +40,11 @@ from swarm.derived import Derived, Out, schema_bytes
 from swarm.keys import Keys
 
 LOOP_PERIOD = 0.05
+# The server calls on_subscribe before the subscription takes effect, so what a join is
+# owed goes out this long after it; the clock goes to clients this often (it shares a
+# client's control queue, and a full one disconnects the client).
+JOIN_DELAY_S = 0.1
+TIME_PERIOD_S = 0.25
 # Messages a client may fall behind by before the oldest are dropped (foxglove-sdk's knob).
 BACKLOG = 512
 DEFAULT_PORT = 8765
@@ -66,13 +71,20 @@ class Address:
 
 
 class _Joins(ServerListener):
-    """Notes the topics viewers subscribe to (called on the server's threads)."""
+    """Notes the topics viewers subscribe to, and when (called on the server's threads)."""
 
     def __init__(self) -> None:
-        self.topics: deque[str] = deque()
+        self.topics: deque[tuple[float, str]] = deque()
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
-        self.topics.append(channel.topic)
+        self.topics.append((time.monotonic(), channel.topic))
+
+    def due(self, now: float) -> set[str]:
+        """The topics subscribed to at least JOIN_DELAY_S ago, taken off the queue."""
+        out = set()
+        while self.topics and self.topics[0][0] <= now - JOIN_DELAY_S:
+            out.add(self.topics.popleft()[1])
+        return out
 
 
 def fetch_scenario(connect: list[str], mission: str, lease_s: float, timeout_s: float) -> bytes:
@@ -147,6 +159,7 @@ def main(ctx: AgentContext, stop: threading.Event, at: Address) -> int:
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         # The derived channels exist before anything is said, so a viewer sees them at once.
         put(derived.current(0.0, 0), 0)
+        next_time = 0.0
         while not stop.is_set() and not orphan_done(ctx.parent, clock, 0.0):
             t = max(clock.now(), 0.0) if clock.epoch is not None else 0.0
             now_ns = int(t * 1e9)
@@ -161,15 +174,17 @@ def main(ctx: AgentContext, stop: threading.Event, at: Address) -> int:
                 latest[key] = (type(msg).__name__, data, ns)
                 log(key, *latest[key])
                 put(derived.take(msg, now_ns), now_ns)
-            if joins.topics:
-                topics = set()
-                while joins.topics:
-                    topics.add(joins.topics.popleft())
+            wall = time.monotonic()
+            topics = joins.due(wall)
+            if topics:
                 put(derived.current(t, now_ns), now_ns)
                 for topic in topics & latest.keys():
                     log(topic, *latest[topic])
-            put(derived.tick(time.monotonic(), t, now_ns), now_ns)
-            server.broadcast_time(now_ns)
+            if not joins.topics:  # a join's snapshot comes first: the deltas wait for it
+                put(derived.tick(wall, t, now_ns), now_ns)
+            if wall >= next_time:
+                next_time = wall + TIME_PERIOD_S
+                server.broadcast_time(now_ns)
             errors.tick(t)
             stop.wait(LOOP_PERIOD)
     server.stop()

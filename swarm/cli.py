@@ -399,13 +399,15 @@ def _view_address(text: str) -> Address:
 
 def _port_free(at: Address) -> None:
     """--view's address can be served on now (else a usage error before anything starts)."""
+    import os
     import socket
 
     try:
         with socket.create_server((at.host, at.port)):
             pass
     except OSError as exc:
-        raise UsageError(f"--view: cannot serve on {at.host}:{at.port}: {exc.strerror}") from None
+        why = os.strerror(exc.errno) if exc.errno else str(exc)
+        raise UsageError(f"--view: cannot serve on {at.host}:{at.port}: {why}") from None
 
 
 def _serve(ctx: AgentContext, stop: threading.Event, at: Address) -> int:

@@ -378,9 +378,9 @@ def test_view_connect_to_no_mission_exits_1() -> None:
     assert "Traceback" not in p.stderr, p.stderr
 
 
-def test_view_on_a_taken_port_exits_1(tmp_path: Path) -> None:
-    """The WebSocket port is taken: exit 1 and say so (the scenario is given, so no mission
-    needs to answer)."""
+def test_view_on_a_taken_port_exits_2(tmp_path: Path) -> None:
+    """The WebSocket port is taken: a usage error before anything starts (the scenario is
+    given, so no mission needs to answer)."""
     import socket
 
     with socket.socket() as taken:
@@ -402,8 +402,8 @@ def test_view_on_a_taken_port_exits_1(tmp_path: Path) -> None:
             text=True,
             timeout=60,
         )
-    assert p.returncode == 1, p.stderr
-    assert f"cannot serve on 127.0.0.1:{port}" in p.stderr, p.stderr
+    assert p.returncode == 2, p.stderr
+    assert f"--view: cannot serve on 127.0.0.1:{port}: Address already in use" in p.stderr
     assert "Traceback" not in p.stderr, p.stderr
 
 
