@@ -330,6 +330,16 @@ def subscribe(
         node.subscribe(keys.pattern(kind), handler, durable=BY_KIND[kind].durable)
 
 
+EARLY_HOLD = 10_000
+"""How many messages the recorder and the viewer keep back while the epoch is unknown."""
+
+
+def held_back(clock: Clock, keys: Keys, key: str) -> bool:
+    """Whether a message on `key` must wait for the epoch: a receiver that keeps everything
+    (the recorder, the viewer) holds what overtook the Start instead of refusing it."""
+    return clock.epoch is None and key != keys.start and not keys.is_alive(key)
+
+
 def listen_all(node: Node, keys: Keys, handler: Callable[[str, bytes], None]) -> None:
     """Hand every message of the mission to `handler` once (durable topics with their
     history), and every liveliness change as an encoded Liveliness on the token's key:

@@ -15,11 +15,13 @@ from collections import deque
 from pathlib import Path
 
 from agents.common import (
+    EARLY_HOLD,
     AgentContext,
     Clock,
     ErrorReporter,
     Inbox,
     follow_start,
+    held_back,
     linger,
     listen_all,
     orphan_done,
@@ -63,9 +65,17 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
             for o in outs:
                 writer.write(o.topic, o.schema, o.data, log_ns, int(t * 1e9))
 
+        held: deque[tuple[str, bytes, int]] = deque(maxlen=EARLY_HOLD)
+
         def drain() -> None:
+            if held and clock.epoch is not None:
+                queue.extendleft(reversed(held))
+                held.clear()
             while queue:
                 key, data, log_ns = queue.popleft()
+                if held_back(clock, k, key):
+                    held.append((key, data, log_ns))
+                    continue
                 # Liveliness records are made here; everything else came off the bus.
                 msg = (
                     codec.decode_as(Liveliness, data)

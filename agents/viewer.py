@@ -25,11 +25,13 @@ import zenoh
 from foxglove.websocket import Capability, ChannelView, Client, ServerListener
 
 from agents.common import (
+    EARLY_HOLD,
     AgentContext,
     Clock,
     ErrorReporter,
     Inbox,
     follow_start,
+    held_back,
     listen_all,
     orphan_done,
 )
@@ -160,11 +162,18 @@ def main(ctx: AgentContext, stop: threading.Event, at: Address) -> int:
         # The derived channels exist before anything is said, so a viewer sees them at once.
         put(derived.current(0.0, 0), 0)
         next_time = 0.0
+        held: deque[tuple[str, bytes]] = deque(maxlen=EARLY_HOLD)
         while not stop.is_set() and not orphan_done(ctx.parent, clock, 0.0):
             t = max(clock.now(), 0.0) if clock.epoch is not None else 0.0
             now_ns = int(t * 1e9)
+            if held and clock.epoch is not None:
+                queue.extendleft(reversed(held))
+                held.clear()
             while queue:
                 key, data = queue.popleft()
+                if held_back(clock, k, key):
+                    held.append((key, data))
+                    continue
                 # Liveliness records are made by listen_all; everything else came off the bus.
                 alive = k.is_alive(key)
                 msg = codec.decode_as(Liveliness, data) if alive else inbox.accept(key, data)

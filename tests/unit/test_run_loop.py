@@ -99,3 +99,16 @@ def test_no_tick_once_the_mission_is_over(monkeypatch: pytest.MonkeyPatch) -> No
 
     run_loop(stop, clock, None, 0, tick)
     assert len(calls) == 3, calls
+
+
+def test_what_overtakes_the_start_is_held_back_until_the_epoch_is_known() -> None:
+    from swarm.keys import Keys
+
+    k = Keys("m")
+    clock = Clock(None, 1.0)
+    assert common.held_back(clock, k, k.event("launcher"))
+    # The Start itself, and the liveliness records made locally, never wait.
+    assert not common.held_back(clock, k, k.start)
+    assert not common.held_back(clock, k, k.alive("uav", "uav1"))
+    assert clock.on_start(Start(t=0.0, epoch=time.time(), time_scale=1.0))
+    assert not common.held_back(clock, k, k.event("launcher"))
