@@ -29,6 +29,8 @@ MISSION_SCHEMA = "sar.MissionStatus"
 LOG_TOPIC = "/log"
 LOG_SCHEMA = "foxglove.Log"
 
+DERIVED_TOPICS = (SCENE_TOPIC, SURVIVORS_TOPIC, MISSION_TOPIC, LOG_TOPIC)
+
 # foxglove.LogLevel
 INFO = 2
 WARNING = 3

@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 
 from agents.node import free_port
+from schemas.foxglove import DERIVED_TOPICS
 from schemas.messages import Dropped, Start
 from swarm.keys import Keys
 from swarm.tools import recording as fmt
@@ -177,6 +178,6 @@ def test_missions_sharing_a_mesh_and_ids_never_mix_under_noise(tmp_path: Path) -
             rec = fmt.read(f)
         prefix = Keys(mission).prefix + "/"
         topics = {r.topic for r in rec.records}
-        assert all(t.startswith(prefix) or t == "/scene" for t in topics), topics
+        assert all(t.startswith(prefix) or t in DERIVED_TOPICS for t in topics), topics
         starts = {r.message.epoch for r in rec.records if isinstance(r.message, Start)}
         assert len(starts) == 1, starts

@@ -48,8 +48,9 @@ UAVS = ["uav1", "uav2", "uav3", "uav4", "uav5"]
 # as "early" (seen once in eight runs here: summary dropped {'recorder': {'early': 1}}).
 NO_S4 = {'[[survivors]]\nid = "s4"\nstart = [15.0, 5.0]\nbearing_deg = 90.0\nspeed = 0.5\n\n': ""}
 # Sim s: the UAVs are all done by about t=40; the stall and its checks take about 20 s
-# wall (200 s sim) after the epoch.
-END = 300.0
+# wall (200 s sim) after the epoch on a quiet machine, and more under a full `make test`
+# (once over 30 s: the mission ended, and the viewer with it, before the checks were done).
+END = 600.0
 SETUP_S = 120.0
 AT_ONCE_S = 2.0
 DERIVED = ["/scene", "/survivors", "/mission", "/log"]
