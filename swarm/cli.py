@@ -669,6 +669,37 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _verify(args: argparse.Namespace) -> int:
+    from swarm.tools.verify import VerifyError, verify
+    from swarm.verify import BoundsError, report_lines
+
+    rec = _read_recording(args.recording)
+    if not rec.records and rec.error:
+        raise UsageError(f"{args.recording} is not a readable MCAP recording ({rec.error})")
+    overrides: dict[str, str] = {}
+    for item in args.bounds:
+        name, eq, value = item.partition("=")
+        if not eq:
+            raise UsageError(f"--bounds: expected NAME=VALUE, got {item!r}")
+        overrides[name.strip()] = value.strip()
+    scenario = load_scenario(args.scenario) if args.scenario else None
+    try:
+        verdict = verify(rec, scenario, overrides)
+    except (VerifyError, BoundsError) as exc:
+        raise UsageError(f"{args.recording}: {exc}") from None
+    if args.json:
+        doc = verdict.doc()
+        doc["recording"] = args.recording
+        doc["complete"] = rec.complete
+        print(json.dumps(doc))
+    else:
+        if not rec.complete:
+            print(f"note: {args.recording} has no summary section ({rec.error or 'cut short'})")
+        for line in report_lines(verdict):
+            print(line)
+    return 0 if verdict.ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `swarm` parser: one sub-parser per command."""
     ap = argparse.ArgumentParser(prog="swarm", description=__doc__)
@@ -681,6 +712,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_bench(sub)
     _add_inspect(sub)
     _add_report(sub)
+    _add_verify(sub)
     _add_check(sub)
     _add_pki(sub)
     return ap
@@ -889,6 +921,24 @@ def _add_report(sub: Subparsers) -> None:
     rep.add_argument("recording")
     rep.add_argument("--out", default="recordings")
     rep.set_defaults(func=_report)
+
+
+def _add_verify(sub: Subparsers) -> None:
+    """The parser of `swarm verify`."""
+    v = sub.add_parser(
+        "verify", help="check a recording against the swarm's promises (exit 0 holds, 1 broken)"
+    )
+    v.add_argument("recording")
+    v.add_argument("--json", action="store_true", help="the verdict as one JSON document")
+    v.add_argument("--scenario", help="judge by this scenario, not the one stored in the file")
+    v.add_argument(
+        "--bounds",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override one bound (sim s, metres or a fraction), e.g. alert_s=5",
+    )
+    v.set_defaults(func=_verify)
 
 
 def _add_check(sub: Subparsers) -> None:

@@ -1,0 +1,1175 @@
+"""The checker behind `swarm verify`: could this history have happened under the swarm's promises?
+
+A history is what an independent observer heard: every message with its key, its
+exact bytes and its receive time (a recording, or a `swarm.sim` run's bus log).
+The checks are pure: they take the history, the scenario and the bounds, and
+return violations, each naming the promise, the agent, the sim time and the
+messages that prove it. What happened to the network comes from the launcher's
+fault Events (kill, freeze, cut, split, their heals, respawns) and from `Leave`
+messages; everything else the checks derive themselves, from the physics (plans
+are pure functions of time) and the partition (a pure function of its members).
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from collections import Counter, defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgspec
+
+from schemas.messages import (
+    Alert,
+    Coverage,
+    Detection,
+    Dropped,
+    Event,
+    Heartbeat,
+    Leave,
+    Liveliness,
+    Message,
+    Partition,
+    Plan,
+    Pose,
+    SurvivorState,
+)
+from schemas.scenario import Scenario
+from swarm import codec
+from swarm.coverage import from_runs, swept_cells
+from swarm.grid import Cell, Grid, grid_of, uav_radius
+from swarm.keys import Keys
+from swarm.motion import Track, bounded_linear_track, first_contact, plan_track, stationary
+from swarm.outcome import Outcome
+from swarm.partition import capability_of, compute, sort_ids, version_of
+from swarm.peer import FAILOVER_GRACE_S, PeerTiming
+from swarm.scenario import timing
+from swarm.validate import Limits, Rejected, Validator
+
+PROMISES: dict[str, str] = {
+    "motion": "physically possible motion",
+    "detection": "honest detections",
+    "coverage": "honest coverage",
+    "alert": "every alert acted on",
+    "loss": "no false loss",
+    "convergence": "convergence",
+    "nothing_lost": "nothing lost",
+    "records": "clean records",
+}
+"""Every promise checked, by the name a violation carries."""
+
+SEARCHING = ("wbe", "pmap")
+FREE = ("lawnmower", "resume", "done")
+"""Modes in which a UAV takes up an alert in its cell at once (`swarm.uav`)."""
+
+
+class BoundsError(ValueError):
+    """A `--bounds` override that names no bound or holds no number."""
+
+
+class Bounds(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """How much slack each promise allows. Times are sim seconds unless named `_wall_s`."""
+
+    time_scale: float
+    # A mover may exceed its speed by this fraction, plus `position_m` per step.
+    speed_tolerance: float = 0.01
+    # Metres of slack on every position and distance (rounding, float noise).
+    position_m: float = 0.05
+    # From the moment an owner of an alert's LKP is free (and up) to its search.
+    alert_s: float
+    # From a membership change to every live UAV flying the new partition.
+    convergence_s: float
+    # After a freeze, cut or split heals: how long its losses may still be reported.
+    loss_s: float
+    # A freeze or kill takes effect a moment after the launcher announces it.
+    stop_s: float
+    # A UAV may judge a detection by a survivor state this much older than the newest.
+    truth_stale_s: float
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario, time_scale: float) -> Bounds:
+        """Bounds from the scenario's lease, membership timeout and the UAVs' periods.
+
+        Wall seconds at `time_scale`: an alert is taken up within a second of wall time
+        (delivery plus a tick); a membership change settles within a heartbeat, a
+        router's failover grace and four leases (a frozen UAV's router must expire its
+        link first); a fault stops a UAV within two pose periods of its announcement.
+        """
+        tm = timing(scenario)
+        lease = max(tm.link_lease_s, tm.membership_timeout_s)
+        peer = PeerTiming.for_scenario(scenario)
+        return cls(
+            time_scale=time_scale,
+            alert_s=1.0 * time_scale,
+            convergence_s=(peer.heartbeat_period_s + FAILOVER_GRACE_S + 4 * lease) * time_scale,
+            loss_s=(peer.heartbeat_period_s + 2 * lease) * time_scale,
+            stop_s=2 * peer.pose_period_s * time_scale,
+            truth_stale_s=2.0 * time_scale,
+        )
+
+    def override(self, changes: Mapping[str, str]) -> Bounds:
+        """These bounds with `name=value` pairs replaced; BoundsError names a bad one."""
+        known = set(self.__struct_fields__)
+        values: dict[str, float] = {}
+        for name, text in changes.items():
+            if name not in known:
+                raise BoundsError(
+                    f"--bounds: no bound {name!r} (known: {', '.join(sorted(known))})"
+                )
+            try:
+                v = float(text)
+            except ValueError:
+                raise BoundsError(f"--bounds: {name}={text!r} is not a number") from None
+            if not math.isfinite(v) or v < 0 or (name == "time_scale" and v == 0):
+                raise BoundsError(f"--bounds: {name}={text!r} must be finite and >= 0")
+            values[name] = v
+        return msgspec.structs.replace(self, **values)
+
+
+class Violation(msgspec.Struct, frozen=True):
+    """One broken promise: by whom, when (sim s), what, and the messages that show it."""
+
+    promise: str
+    agent: str
+    t: float
+    detail: str
+    evidence: list[dict[str, Any]] = []
+
+    def line(self) -> str:
+        return f"{self.promise}: {self.agent} t={self.t:.2f}: {self.detail}"
+
+
+class Verdict(msgspec.Struct):
+    """What the checker found: violations, how much each promise judged, and the bounds."""
+
+    bounds: Bounds
+    checked: dict[str, int]
+    violations: list[Violation]
+    # Cases a promise could not judge (the recording ended first, a change came sooner).
+    unjudged: dict[str, int]
+    # Payloads the agents refused on the bus, per agent (their Dropped reports).
+    refused: dict[str, int]
+    # Survivors alerted but not found, and why that breaks no promise.
+    misses: dict[str, str]
+    faults: list[str]
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations
+
+    def doc(self) -> dict[str, Any]:
+        out: dict[str, Any] = msgspec.to_builtins(self)
+        out["ok"] = self.ok
+        out["promises"] = PROMISES
+        out["violations_by_promise"] = dict(Counter(v.promise for v in self.violations))
+        return out
+
+
+@dataclass(frozen=True)
+class Seen:
+    """One message of the history as heard: its key, exact bytes and receive wall time (ns)."""
+
+    key: str
+    data: bytes
+    log_ns: int = 0
+
+
+def history_of(log: Iterable[tuple[float, Message]], keys: Keys, wall0_ns: int = 0) -> list[Seen]:
+    """A `swarm.sim` bus log as a history: each message on its key, received at its sim t."""
+    return [
+        Seen(keys.for_message(m), codec.encode(m), wall0_ns + int(round(t * 1e9))) for t, m in log
+    ]
+
+
+def _ev(msg: Message) -> dict[str, Any]:
+    out: dict[str, Any] = msgspec.to_builtins(msg)
+    return out
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A fault as the launcher announced it: what, to whom, from when until its heal."""
+
+    kind: str
+    agent: str | None
+    t0: float
+    t1: float
+    # Split: the UAVs on each side (when the launcher named them); router kill: its UAVs.
+    groups: tuple[tuple[str, ...], ...] = ()
+    event: Event | None = None
+
+    def covers(self, t: float, after: float = 0.0) -> bool:
+        return self.t0 <= t <= self.t1 + after
+
+
+def _uav_groups(detail: str, key: str) -> tuple[tuple[str, ...], ...]:
+    for tok in detail.split():
+        if tok.startswith(key + "="):
+            return tuple(
+                tuple(s for s in side.split(",") if s) for side in tok[len(key) + 1 :].split("|")
+            )
+    return ()
+
+
+def parse_faults(events: Sequence[Event], t_end: float) -> list[Fault]:
+    """The launcher's fault Events (`agents.faults.Injector` words them) as timed faults."""
+    evs = sorted((e for e in events if e.agent == "launcher"), key=lambda e: e.t)
+    out: list[Fault] = []
+    for k, e in enumerate(evs):
+        if e.kind != "fault":
+            continue
+        words = e.detail.split()
+        if not words:
+            continue
+        kind = words[0]
+        later = evs[k + 1 :]
+        if kind == "kill" and len(words) >= 2:
+            agent = words[1]
+            back = next((x.t for x in later if x.kind == "respawn" and x.detail == agent), math.inf)
+            out.append(Fault("kill", agent, e.t, back, _uav_groups(e.detail, "uavs"), e))
+        elif kind in ("freeze", "cut") and len(words) >= 2:
+            agent = words[1]
+            back = next(
+                (x.t for x in later if x.kind == "fault" and x.detail == f"resume {agent}"),
+                math.inf,
+            )
+            out.append(Fault(kind, agent, e.t, back, (), e))
+        elif kind == "split":
+            back = next(
+                (x.t for x in later if x.kind == "fault" and x.detail == "heal split"), math.inf
+            )
+            out.append(Fault("split", None, e.t, back, _uav_groups(e.detail, "uavs"), e))
+    del t_end
+    return out
+
+
+class _Life:
+    """One UAV's flight as the evidence tells it: pieces (t0, t1, track, flying, cut).
+
+    Plans are in force from their `t` until the next one. A freeze stops the UAV from
+    its last pose (plus `stop_s`) until its first plan after the resume (the hover); a
+    kill from then until its first plan after the respawn, and it is nowhere meanwhile.
+    """
+
+    def __init__(
+        self, plans: list[Plan], poses: list[Pose], faults: list[Fault], stop_s: float
+    ) -> None:
+        self.plans = plans
+        self.starts = [p.t for p in plans]
+        pieces: list[tuple[float, float, Track, bool]] = []
+        for k, p in enumerate(plans):
+            t1 = plans[k + 1].t if k + 1 < len(plans) else math.inf
+            if t1 > p.t:
+                pieces.append((p.t, t1, track_of(p), True))
+        pose_ts = [q.t for q in poses]
+        self.stops: list[tuple[float, float, bool]] = []  # (from, to, dead)
+        self.cuts: list[tuple[float, float]] = []
+        for f in faults:
+            if f.kind == "cut":
+                self.cuts.append((f.t0, f.t1))
+                continue
+            if f.kind not in ("freeze", "kill"):
+                continue
+            k0 = bisect_right(pose_ts, f.t1) - 1
+            last = pose_ts[k0] if k0 >= 0 and pose_ts[k0] >= f.t0 else f.t0
+            stop = min(max(last, f.t0) + stop_s, f.t1)
+            nxt = next((p.t for p in plans if p.t >= f.t1), math.inf)
+            self.stops.append((stop, nxt, f.kind == "kill"))
+        self.pieces = _cut_out(pieces, self.stops)
+
+    def at(self, t: float) -> tuple[float, float] | None:
+        """Where the UAV was at t (None: before its first plan, or dead)."""
+        for a, b, tr, _ in self.pieces:
+            if a <= t < b or (t == b and b == math.inf):
+                return tr.at(t)
+        return None
+
+    def flying(self, t_end: float) -> Iterable[tuple[float, float, Track]]:
+        """The pieces in which the UAV moved on its plan, clipped to t_end."""
+        for a, b, tr, moving in self.pieces:
+            b = min(b, t_end)
+            if moving and b > a:
+                yield a, b, tr
+
+    def plan_at(self, t: float) -> Plan | None:
+        k = bisect_right(self.starts, t) - 1
+        return self.plans[k] if k >= 0 else None
+
+    def stopped(self, t: float) -> bool:
+        return any(a <= t < b for a, b, _ in self.stops)
+
+    def cut(self, t: float) -> bool:
+        return any(a <= t < b for a, b in self.cuts)
+
+
+def _cut_out(
+    pieces: list[tuple[float, float, Track, bool]], stops: list[tuple[float, float, bool]]
+) -> list[tuple[float, float, Track, bool]]:
+    """Pieces with each stop [a, b) made a hold where the UAV stood (or a gap if it died)."""
+    for a, b, dead in sorted(stops):
+        if b <= a:
+            continue
+        out: list[tuple[float, float, Track, bool]] = []
+        here: tuple[float, float] | None = None
+        for p0, p1, tr, moving in pieces:
+            if p0 <= a < p1:
+                here = tr.at(a)
+            if p1 <= a or p0 >= b:
+                out.append((p0, p1, tr, moving))
+                continue
+            if p0 < a:
+                out.append((p0, a, tr, moving))
+            if p1 > b:
+                out.append((b, p1, tr, moving))
+        if not dead and here is not None:
+            out.append((a, b, stationary(here), False))
+        pieces = sorted(out, key=lambda p: p[0])
+    return pieces
+
+
+def track_of(p: Plan) -> Track:
+    """A plan's track, as the UAV flies it (`swarm.uav`)."""
+    if p.waypoints:
+        return plan_track(p.start, p.t_start, p.waypoints, p.speed)
+    return stationary(p.start)
+
+
+@dataclass
+class _Facts:
+    """The history sorted by kind, agent and sim time, plus what the checks derive once."""
+
+    scenario: Scenario
+    keys: Keys
+    bounds: Bounds
+    grid: Grid = field(init=False)
+    poses: dict[str, list[Pose]] = field(default_factory=lambda: defaultdict(list))
+    plans: dict[str, list[Plan]] = field(default_factory=lambda: defaultdict(list))
+    partitions: dict[str, list[Partition]] = field(default_factory=lambda: defaultdict(list))
+    beats: dict[str, list[Heartbeat]] = field(default_factory=lambda: defaultdict(list))
+    coverage: dict[str, list[Coverage]] = field(default_factory=lambda: defaultdict(list))
+    truth: dict[str, list[SurvivorState]] = field(default_factory=lambda: defaultdict(list))
+    detections: list[Detection] = field(default_factory=list)
+    alerts: list[Alert] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
+    leaves: dict[str, Leave] = field(default_factory=dict)
+    dropped: dict[str, Dropped] = field(default_factory=dict)
+    messages: list[Message] = field(default_factory=list)
+    t_end: float = 0.0
+    faults: list[Fault] = field(default_factory=list)
+    lives: dict[str, _Life] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.grid = grid_of(self.scenario)
+        self.specs = {u.id: u for u in self.scenario.uavs}
+        self.speeds = {v.id: v.speed for v in self.scenario.survivors}
+        self.caps = {u.id: capability_of(u) for u in self.scenario.uavs}
+        self._own: dict[tuple[tuple[str, ...], str], frozenset[Cell]] = {}
+
+    def take(self, msg: Message) -> None:
+        self.messages.append(msg)
+        t = getattr(msg, "t", 0.0)
+        if not isinstance(msg, Liveliness):
+            self.t_end = max(self.t_end, t)
+        match msg:
+            case Pose():
+                self.poses[msg.uav].append(msg)
+            case Plan():
+                self.plans[msg.uav].append(msg)
+            case Partition():
+                self.partitions[msg.uav].append(msg)
+            case Heartbeat():
+                self.beats[msg.uav].append(msg)
+            case Coverage():
+                self.coverage[msg.uav].append(msg)
+            case SurvivorState():
+                self.truth[msg.survivor].append(msg)
+            case Detection():
+                self.detections.append(msg)
+            case Alert():
+                self.alerts.append(msg)
+            case Event():
+                self.events.append(msg)
+            case Leave():
+                if msg.uav not in self.leaves or msg.t < self.leaves[msg.uav].t:
+                    self.leaves[msg.uav] = msg
+            case Dropped():
+                self.dropped[msg.agent] = msg
+            case _:
+                pass
+
+    def settle(self) -> None:
+        """Sort everything by sim time and derive the faults and each UAV's flight."""
+        for by in (self.poses, self.plans, self.partitions, self.beats, self.coverage, self.truth):
+            for k in by:
+                by[k] = _dedup(sorted(by[k], key=lambda m: m.t))
+        self.faults = parse_faults(self.events, self.t_end)
+        for uid in self.specs:
+            mine = [f for f in self.faults if f.agent == uid]
+            self.lives[uid] = _Life(
+                self.plans.get(uid, []), self.poses.get(uid, []), mine, self.bounds.stop_s
+            )
+
+    def own_cells(self, uav: str, members: Sequence[str]) -> frozenset[Cell]:
+        """The cells `uav` owns in the partition among `members` (as it computes it)."""
+        key = (tuple(sort_ids(list(members))), uav)
+        cells = self._own.get(key)
+        if cells is None:
+            homes = {m: self.specs[m].home for m in key[0] if m in self.specs}
+            if uav not in homes:
+                cells = frozenset()
+            else:
+                caps = {m: self.caps[m] for m in homes}
+                cells = compute(self.grid, homes, caps).cells_of(uav)
+            self._own[key] = cells
+        return cells
+
+    def members_at(self, uav: str, t: float) -> list[str] | None:
+        """The members of `uav`'s latest partition sent by t."""
+        parts = self.partitions.get(uav, [])
+        k = bisect_right([p.t for p in parts], t) - 1
+        return list(parts[k].members) if k >= 0 else None
+
+    def down(self, uav: str, t: float) -> bool:
+        """Killed (and not yet back), frozen or cut off at t, by the launcher's word."""
+        return any(
+            f.agent == uav and f.kind in ("kill", "freeze", "cut") and f.t0 <= t < f.t1
+            for f in self.faults
+        )
+
+    def left_by(self, uav: str, t: float) -> bool:
+        lv = self.leaves.get(uav)
+        return lv is not None and lv.t <= t
+
+    def truth_at(self, sid: str, t: float) -> list[tuple[float, float]]:
+        """Where the survivor was at t by its newest state, and by states up to
+        `truth_stale_s` older (what a UAV not yet told of a turn believed)."""
+        states = self.truth.get(sid, [])
+        k = bisect_right([s.t for s in states], t) - 1
+        if k < 0:
+            return []
+        newest = states[k].t
+        env = self.scenario.environment
+        out = []
+        while k >= 0 and states[k].t >= newest - self.bounds.truth_stale_s:
+            out.append(
+                bounded_linear_track(
+                    states[k].position, states[k].velocity, states[k].t, env.width, env.height
+                ).at(t)
+            )
+            k -= 1
+        return out
+
+
+def _dedup(msgs: list[Any]) -> list[Any]:
+    out: list[Any] = []
+    for m in msgs:
+        if not out or out[-1] != m:
+            out.append(m)
+    return out
+
+
+def check(
+    seen: Sequence[Seen], scenario: Scenario, bounds: Bounds, keys: Keys | None = None
+) -> Verdict:
+    """Check a history against every promise."""
+    keys = keys or Keys(scenario.mission or "mission")
+    facts = _Facts(scenario, keys, bounds)
+    bad_records = _records(seen, facts)
+    facts.settle()
+    checked: dict[str, int] = {}
+    unjudged: Counter[str] = Counter()
+    violations: list[Violation] = []
+    misses: dict[str, str] = {}
+    for name, fn in (
+        ("motion", _motion),
+        ("detection", _detections),
+        ("coverage", _coverage),
+        ("alert", _alerts),
+        ("loss", _losses),
+        ("convergence", _convergence),
+    ):
+        n, found, skipped = fn(facts)
+        checked[name] = n
+        violations += found
+        if skipped:
+            unjudged[name] += skipped
+    n, found, misses = _nothing_lost(facts)
+    checked["nothing_lost"] = n
+    violations += found
+    checked["records"] = len(seen)
+    violations += bad_records
+    violations.sort(key=lambda v: (v.t, v.promise, v.agent))
+    refused = {a: d.total for a, d in sorted(facts.dropped.items()) if d.total}
+    faults = [f"{f.event.detail} @ t={f.t0:.2f}" for f in facts.faults if f.event is not None]
+    return Verdict(bounds, checked, violations, dict(unjudged), refused, misses, faults)
+
+
+Result = tuple[int, list[Violation], int]
+
+
+def _records(seen: Sequence[Seen], facts: _Facts) -> list[Violation]:
+    """Decode every payload as its key's type from a sender of the roster; feed the facts."""
+    sc = facts.scenario
+    validator = Validator(
+        sc, facts.keys, Limits(stale_s=math.inf, future_s=math.inf, margin_m=math.inf)
+    )
+    bad: Counter[tuple[str, str]] = Counter()
+    first: dict[tuple[str, str], tuple[str, str]] = {}
+    for s in seen:
+        if facts.keys.is_alive(s.key):
+            try:
+                facts.take(codec.decode_as(Liveliness, s.data))
+            except codec.DecodeError as exc:
+                bad[("decode", s.key)] += 1
+                first.setdefault(("decode", s.key), (s.key, str(exc)[:80]))
+            continue
+        try:
+            msg = validator.check(s.key, s.data, math.inf)
+        except Rejected as exc:
+            if exc.reason == "replay":
+                # Out of order in the file, not a bad message: a record is stored as received.
+                msg = codec.decode(s.data)
+            else:
+                k = (exc.reason, s.key)
+                bad[k] += 1
+                first.setdefault(k, (s.key, str(exc)[:120]))
+                continue
+        facts.take(msg)
+    out = []
+    for (reason, key), n in sorted(bad.items()):
+        agent = (facts.keys.parse(key) or ("", key, ""))[1]
+        where, why = first[(reason, key)]
+        out.append(
+            Violation("records", agent, 0.0, f"{n} record(s) on {where} refused ({reason}): {why}")
+        )
+    return out
+
+
+def _motion(f: _Facts) -> Result:
+    """Consecutive poses within a UAV's speed (a respawn starts again at home); survivors
+    within theirs, and inside the area."""
+    b = f.bounds
+    out: list[Violation] = []
+    n = 0
+    env = f.scenario.environment
+    for uid, poses in f.poses.items():
+        spec = f.specs.get(uid)
+        if spec is None:
+            continue
+        vmax = spec.speed * (1 + b.speed_tolerance)
+        kills = [x for x in f.faults if x.agent == uid and x.kind == "kill"]
+        for p, q in zip(poses, poses[1:], strict=False):
+            n += 1
+            dt = q.t - p.t
+            d = math.hypot(q.x - p.x, q.y - p.y)
+            reborn = next((k for k in kills if p.t <= k.t1 <= q.t), None)
+            if reborn is not None:
+                home = math.hypot(q.x - spec.home[0], q.y - spec.home[1])
+                if home > vmax * (q.t - reborn.t1) + b.position_m:
+                    out.append(
+                        Violation(
+                            "motion",
+                            uid,
+                            q.t,
+                            f"respawned {home:.2f} m from home {spec.home}",
+                            [_ev(p), _ev(q)],
+                        )
+                    )
+                continue
+            if d > vmax * dt + b.position_m:
+                speed = d / dt if dt > 0 else math.inf
+                out.append(
+                    Violation(
+                        "motion",
+                        uid,
+                        q.t,
+                        f"moved {d:.2f} m in {dt:.3f} s "
+                        f"({speed:.2f} m/s > speed {spec.speed:g} m/s)",
+                        [_ev(p), _ev(q)],
+                    )
+                )
+        for q in poses:
+            if not _inside(q.x, q.y, env.width, env.height, b.position_m):
+                n += 1
+                out.append(
+                    Violation(
+                        "motion", uid, q.t, f"outside the area at ({q.x:.2f}, {q.y:.2f})", [_ev(q)]
+                    )
+                )
+    for sid, states in f.truth.items():
+        if sid not in f.speeds:
+            continue
+        vmax = f.speeds[sid] * (1 + b.speed_tolerance)
+        for s in states:
+            n += 1
+            v = math.hypot(*s.velocity)
+            if v > vmax + 1e-9:
+                out.append(
+                    Violation(
+                        "motion",
+                        sid,
+                        s.t,
+                        f"velocity {v:.3f} m/s > speed {f.speeds[sid]:g}",
+                        [_ev(s)],
+                    )
+                )
+            if not _inside(*s.position, env.width, env.height, b.position_m):
+                out.append(
+                    Violation(
+                        "motion", sid, s.t, f"outside the area at {_pt(s.position)}", [_ev(s)]
+                    )
+                )
+        for s0, s1 in zip(states, states[1:], strict=False):
+            n += 1
+            dt = s1.t - s0.t
+            d = math.dist(s0.position, s1.position)
+            if d > vmax * dt + b.position_m:
+                out.append(
+                    Violation(
+                        "motion",
+                        sid,
+                        s1.t,
+                        f"moved {d:.2f} m in {dt:.3f} s (speed {f.speeds[sid]:g} m/s)",
+                        [_ev(s0), _ev(s1)],
+                    )
+                )
+    return n, out, 0
+
+
+def _inside(x: float, y: float, w: float, h: float, tol: float) -> bool:
+    return -tol <= x <= w + tol and -tol <= y <= h + tol
+
+
+def _pt(p: Sequence[float] | None) -> str:
+    return "-" if p is None else f"({p[0]:.2f}, {p[1]:.2f})"
+
+
+def _detections(f: _Facts) -> Result:
+    """At t_seen the survivor was where the UAV says, and inside the UAV's footprint."""
+    b = f.bounds
+    out: list[Violation] = []
+    seen: set[tuple[str, str, float]] = set()
+    for d in f.detections:
+        if (d.uav, d.survivor, d.t_seen) in seen:
+            continue
+        seen.add((d.uav, d.survivor, d.t_seen))
+        spec = f.specs.get(d.uav)
+        if spec is None:
+            continue
+        radius = uav_radius(spec)
+        truth = f.truth_at(d.survivor, d.t_seen)
+        life = f.lives.get(d.uav)
+        me = life.at(d.t_seen) if life is not None else None
+        ev = [_ev(d)]
+        if not truth:
+            out.append(
+                Violation("detection", d.uav, d.t_seen, f"{d.survivor}: no truth of it by then", ev)
+            )
+            continue
+        off = min(math.dist(d.position, p) for p in truth)
+        if off > b.position_m:
+            out.append(
+                Violation(
+                    "detection",
+                    d.uav,
+                    d.t_seen,
+                    f"{d.survivor} reported at {_pt(d.position)}, "
+                    f"{off:.2f} m from where it was {_pt(truth[0])}",
+                    ev,
+                )
+            )
+            continue
+        if me is None:
+            out.append(
+                Violation(
+                    "detection",
+                    d.uav,
+                    d.t_seen,
+                    f"{d.survivor}: the UAV had no plan in force (dead or not started)",
+                    ev,
+                )
+            )
+            continue
+        gap = min(math.dist(me, p) for p in truth)
+        if gap > radius + b.position_m:
+            plan = life.plan_at(d.t_seen) if life is not None else None
+            out.append(
+                Violation(
+                    "detection",
+                    d.uav,
+                    d.t_seen,
+                    f"{d.survivor} was {gap:.2f} m from the UAV at {_pt(me)} "
+                    f"(footprint radius {radius:.2f} m)",
+                    ev + ([_ev(plan)] if plan is not None else []),
+                )
+            )
+    return len(seen), out, 0
+
+
+_CHUNK_S = 5.0
+
+
+def _swept(f: _Facts, uid: str) -> dict[Cell, float]:
+    """Each cell the UAV's footprint swept while it flew, with the earliest sim time it may
+    have been swept (the start of the stretch of flight that swept it)."""
+    spec = f.specs[uid]
+    radius = uav_radius(spec)
+    first: dict[Cell, float] = {}
+    for a, b, tr in f.lives[uid].flying(f.t_end + _CHUNK_S):
+        if not math.isfinite(b):
+            b = max(a, tr.t_end)
+        # The breaks of the track, in stretches of at most _CHUNK_S.
+        cuts = sorted({a, b, *tr.inside(a, b)})
+        stretch: list[float] = [cuts[0]]
+        for t in cuts[1:]:
+            while t - stretch[-1] > _CHUNK_S:
+                stretch.append(stretch[-1] + _CHUNK_S)
+            stretch.append(t)
+        for u, v in zip(stretch, stretch[1:], strict=False):
+            if v <= u:
+                continue
+            for c in swept_cells(f.grid, tr.path_between(u, v), radius):
+                if c not in first or u < first[c]:
+                    first[c] = u
+    return first
+
+
+def _coverage(f: _Facts) -> Result:
+    """Every cell a UAV claims, its footprint swept while flying (not frozen, not dead),
+    no later than it claims it."""
+    b = f.bounds
+    out: list[Violation] = []
+    n = 0
+    for uid, covs in f.coverage.items():
+        if uid not in f.specs:
+            continue
+        swept = _swept(f, uid)
+        claimed: set[Cell] = set()
+        for c in covs:
+            cells = {x for x in from_runs(c.runs) if f.grid.contains(x)} - claimed
+            claimed |= cells
+            n += len(cells)
+            never = sorted(x for x in cells if x not in swept)
+            early = sorted(x for x in cells if x in swept and swept[x] > c.t + b.stop_s)
+            if never:
+                out.append(
+                    Violation(
+                        "coverage",
+                        uid,
+                        c.t,
+                        f"claims {len(never)} cell(s) its track never swept while flying: "
+                        f"{_cells(never)}",
+                        [_ev(c)],
+                    )
+                )
+            if early:
+                out.append(
+                    Violation(
+                        "coverage",
+                        uid,
+                        c.t,
+                        f"claims {len(early)} cell(s) before it swept them "
+                        f"(from t={min(swept[x] for x in early):.2f}): {_cells(early)}",
+                        [_ev(c)],
+                    )
+                )
+    return n, out, 0
+
+
+def _cells(cells: Sequence[Cell]) -> str:
+    shown = " ".join(f"{i},{j}" for i, j in cells[:8])
+    return shown + (f" ... (+{len(cells) - 8})" if len(cells) > 8 else "")
+
+
+def _alerts(f: _Facts) -> Result:
+    """After each sighting reported, a UAV owning its LKP's cell starts a search for that
+    survivor within `alert_s` of the first moment such an owner is up and free (`FREE`);
+    if the owner is lost, the new owner does. A find, a search already on, or a fresher
+    sighting of the same survivor meanwhile also satisfies it."""
+    b = f.bounds
+    if f.scenario.strategy != "wbe":
+        return 0, [], 0
+    out: list[Violation] = []
+    skipped = 0
+    found_t: dict[str, float] = {}
+    for d in f.detections:
+        found_t[d.survivor] = min(found_t.get(d.survivor, math.inf), d.t_seen)
+    searches = sorted(
+        (p for ps in f.plans.values() for p in ps if p.mode in SEARCHING and p.target is not None),
+        key=lambda p: p.t,
+    )
+    sightings: dict[tuple[str, float], Alert] = {}
+    for a in sorted(f.alerts, key=lambda a: a.t):
+        sightings.setdefault((a.survivor, a.t_seen), a)
+    by_survivor: dict[str, list[Alert]] = defaultdict(list)
+    for a in sightings.values():
+        by_survivor[a.survivor].append(a)
+    moments = sorted(
+        {p.t for ps in f.plans.values() for p in ps}
+        | {p.t for ps in f.partitions.values() for p in ps}
+        | {t for x in f.faults for t in (x.t0, x.t1) if math.isfinite(t)}
+        | {lv.t for lv in f.leaves.values()}
+    )
+    n = 0
+    for a in sightings.values():
+        sid = a.survivor
+        n += 1
+        if found_t.get(sid, math.inf) <= a.t:
+            continue
+        if any(_searching(f, u, sid, a.t) for u in f.specs):
+            continue
+        cell = f.grid.cell_of(*a.lkp)
+        start = bisect_right(moments, a.t)
+        free: tuple[float, str] | None = None
+        for t in [a.t, *moments[start:]]:
+            owner = next((u for u in f.specs if _free_owner(f, u, cell, t)), None)
+            if owner is not None:
+                free = (t, owner)
+                break
+        if free is None:
+            skipped += 1
+            continue
+        deadline = free[0] + b.alert_s
+        if deadline > f.t_end:
+            skipped += 1
+            continue
+        if found_t.get(sid, math.inf) <= deadline:
+            continue
+        if any(p.target == sid and a.t_seen <= p.t <= deadline for p in searches):
+            continue
+        if any(x.t_seen > a.t_seen and x.t <= deadline for x in by_survivor[sid]):
+            continue
+        owner_plan = f.lives[free[1]].plan_at(free[0])
+        out.append(
+            Violation(
+                "alert",
+                free[1],
+                deadline,
+                f"alert for {sid} (LKP {_pt(a.lkp)}, cell {cell[0]},{cell[1]}, "
+                f"seen t={a.t_seen:.2f}) "
+                f"in its cell since t={free[0]:.2f}, "
+                f"free ({owner_plan.mode if owner_plan else '-'}), "
+                f"and no search for it by t={deadline:.2f}",
+                [_ev(a)] + ([_ev(owner_plan)] if owner_plan is not None else []),
+            )
+        )
+    return n, out, skipped
+
+
+def _searching(f: _Facts, uav: str, sid: str, t: float) -> bool:
+    plan = f.lives[uav].plan_at(t)
+    return plan is not None and plan.mode in SEARCHING and plan.target == sid and not f.down(uav, t)
+
+
+def _free_owner(f: _Facts, uav: str, cell: Cell, t: float) -> bool:
+    """`uav` is up at t, has not left, flies a FREE mode and owns `cell` in its partition."""
+    if f.down(uav, t) or f.left_by(uav, t):
+        return False
+    plan = f.lives[uav].plan_at(t)
+    if plan is None or plan.mode not in FREE:
+        return False
+    members = f.members_at(uav, t)
+    return members is not None and cell in f.own_cells(uav, members)
+
+
+def _losses(f: _Facts) -> Result:
+    """Every "lost=X" a UAV says is explained by a fault of X or of itself (kill, freeze,
+    cut: from its announcement until `loss_s` after it heals), a split between the two,
+    a router kill that took X's only router, or X's Leave."""
+    b = f.bounds
+    out: list[Violation] = []
+    n = 0
+    for e in sorted((e for e in f.events if e.kind == "membership"), key=lambda e: e.t):
+        lost = _field(e.detail, "lost")
+        for x in lost:
+            n += 1
+            if _explained(f, e.agent, x, e.t, b):
+                continue
+            out.append(
+                Violation("loss", e.agent, e.t, f"lost {x} with no fault to explain it", [_ev(e)])
+            )
+    return n, out, 0
+
+
+def _field(detail: str, name: str) -> list[str]:
+    for tok in detail.split():
+        if tok.startswith(name + "="):
+            return [s for s in tok[len(name) + 1 :].split(",") if s]
+    return []
+
+
+def _explained(f: _Facts, who: str, x: str, t: float, b: Bounds) -> bool:
+    lv = f.leaves.get(x)
+    if lv is not None and lv.t <= t:
+        return True
+    for flt in f.faults:
+        if (
+            flt.kind in ("kill", "freeze", "cut")
+            and flt.agent in (x, who)
+            and flt.covers(t, b.loss_s)
+        ):
+            return True
+        if (
+            flt.kind == "kill"
+            and flt.groups
+            and any(x in g for g in flt.groups)
+            and flt.covers(t, b.loss_s)
+        ):
+            return True
+        if flt.kind == "split" and flt.covers(t, b.loss_s):
+            if not flt.groups:
+                return True
+            side = {u: k for k, g in enumerate(flt.groups) for u in g}
+            if side.get(x) != side.get(who):
+                return True
+    return False
+
+
+def _changes(f: _Facts) -> list[tuple[float, str]]:
+    """Sim times at which who is up, or who can hear whom, changed (and why)."""
+    out = [(0.0, "start")]
+    for x in f.faults:
+        out.append((x.t0, f"{x.kind} {x.agent or ''}".strip()))
+        if math.isfinite(x.t1):
+            out.append((x.t1, f"end of {x.kind} {x.agent or ''}".strip()))
+    for lv in f.leaves.values():
+        out.append((lv.t, f"leave {lv.uav}"))
+    return sorted(out)
+
+
+def _groups_at(f: _Facts, t: float) -> list[tuple[str, ...]]:
+    """The UAVs up at t (not killed, frozen or cut), by who can hear whom."""
+    up = [u for u in f.specs if not f.down(u, t)]
+    for x in f.faults:
+        if x.kind == "kill" and x.groups and x.t0 <= t < x.t1:
+            up = [u for u in up if not any(u in g for g in x.groups)]
+    split = next((x for x in f.faults if x.kind == "split" and x.t0 <= t < x.t1), None)
+    if split is None or not split.groups:
+        return [tuple(up)] if up else []
+    return [tuple(u for u in up if u in g) for g in split.groups if any(u in g for u in up)]
+
+
+def _convergence(f: _Facts) -> Result:
+    """After each change, every UAV up (and not leaving) flies the partition of exactly its
+    group within `convergence_s`, and keeps it until the next change; the group's
+    partitions of that version, if all heard, own every cell between them."""
+    b = f.bounds
+    out: list[Violation] = []
+    skipped = 0
+    n = 0
+    changes = _changes(f)
+    said: dict[str, list[tuple[float, str, Message]]] = defaultdict(list)
+    for uid in f.specs:
+        said[uid] = sorted(
+            [(p.t, p.version, p) for p in f.partitions.get(uid, [])]
+            + [(h.t, h.partition_version, h) for h in f.beats.get(uid, [])],
+            key=lambda x: x[0],
+        )
+    total = f.grid.nx * f.grid.ny
+    for k, (t0, cause) in enumerate(changes):
+        t_next = changes[k + 1][0] if k + 1 < len(changes) else math.inf
+        at = t0 + b.stop_s if cause != "start" else t0
+        for group in _groups_at(f, at):
+            staying = [u for u in group if not f.left_by(u, at)]
+            if not staying:
+                continue
+            want = version_of(sort_ids(staying))
+            for u in staying:
+                if f.left_by(u, t_next) and t_next < t0 + b.convergence_s:
+                    continue
+                n += 1
+                heard = [(t, v, m) for t, v, m in said[u] if t0 <= t < t_next]
+                adopted = next((t for t, v, _ in heard if v == want), None)
+                if adopted is None or adopted > t0 + b.convergence_s:
+                    if t_next < t0 + b.convergence_s or t0 + b.convergence_s > f.t_end:
+                        skipped += 1
+                        continue
+                    last = heard[-1][2] if heard else None
+                    out.append(
+                        Violation(
+                            "convergence",
+                            u,
+                            t0 + b.convergence_s,
+                            f"after {cause} at t={t0:.2f}: not on the partition of "
+                            f"{','.join(sort_ids(staying))} "
+                            f"within {b.convergence_s:g} s"
+                            + (f" (adopted t={adopted:.2f})" if adopted is not None else "")
+                            + (f"; heard {_versions(heard)}" if heard else "; heard nothing"),
+                            [_ev(last)] if last is not None else [],
+                        )
+                    )
+                    continue
+                strayed = next(((t, v, m) for t, v, m in heard if t > adopted and v != want), None)
+                if strayed is not None:
+                    out.append(
+                        Violation(
+                            "convergence",
+                            u,
+                            strayed[0],
+                            f"after {cause} at t={t0:.2f}: agreed at t={adopted:.2f}, "
+                            f"then flew {strayed[1]} "
+                            f"before any change",
+                            [_ev(strayed[2])],
+                        )
+                    )
+            parts = {
+                u: p
+                for u in staying
+                for p in f.partitions.get(u, [])
+                if p.version == want and p.t < t_next
+            }
+            if len(parts) == len(staying) and staying:
+                cells = sum(p.cells for p in parts.values())
+                n += 1
+                if cells and cells != total:
+                    out.append(
+                        Violation(
+                            "convergence",
+                            staying[0],
+                            max(p.t for p in parts.values()),
+                            f"the partition of {','.join(sort_ids(staying))} "
+                            f"owns {cells} of {total} cells",
+                            [_ev(p) for p in parts.values()],
+                        )
+                    )
+    return n, out, skipped
+
+
+def _versions(heard: Sequence[tuple[float, str, Message]]) -> str:
+    runs: list[tuple[str, float]] = []
+    for t, v, _ in heard:
+        if not runs or runs[-1][0] != v:
+            runs.append((v, t))
+    return ", ".join(f"{v} from t={t:.2f}" for v, t in runs[:6])
+
+
+def _nothing_lost(f: _Facts) -> tuple[int, list[Violation], dict[str, str]]:
+    """Every detection is in the outcome; no survivor passed under a flying UAV's footprint
+    (not cut off, told of the survivor) without being found; each alerted survivor not
+    found gets the reason that breaks no promise."""
+    b = f.bounds
+    out: list[Violation] = []
+    outcome = Outcome(f.scenario)
+    for m in f.messages:
+        outcome.take(m)
+    n = 0
+    for d in f.detections:
+        n += 1
+        got = outcome.found.get(d.survivor)
+        if got is None or got.t_seen > d.t_seen:
+            out.append(
+                Violation(
+                    "nothing_lost",
+                    d.uav,
+                    d.t_seen,
+                    f"detection of {d.survivor} not in the outcome",
+                    [_ev(d)],
+                )
+            )
+    env = f.scenario.environment
+    misses: dict[str, str] = {}
+    alerted = {a.survivor: a for a in sorted(f.alerts, key=lambda a: -a.t_seen)}
+    for sid, states in f.truth.items():
+        if not states:
+            continue
+        t_found = outcome.found[sid].t_seen if sid in outcome.found else f.t_end
+        pieces = _survivor_pieces(states, env.width, env.height, t_found, b.position_m)
+        contact = None
+        for uid in f.specs:
+            spec = f.specs[uid]
+            r = uav_radius(spec) - b.position_m
+            life = f.lives[uid]
+            for a, z, tr in life.flying(t_found):
+                for s0, s1, st in pieces:
+                    lo, hi = max(a, s0), min(z, s1)
+                    if hi <= lo:
+                        continue
+                    tc = first_contact(tr, st, lo, hi, r)
+                    if tc is None or life.cut(tc) or tc >= t_found:
+                        continue
+                    plan = life.plan_at(tc)
+                    if plan is not None and plan.mode == "done":
+                        continue
+                    if contact is None or tc < contact[0]:
+                        contact = (tc, uid, plan)
+            n += 1
+        if contact is not None:
+            tc, uid, plan = contact
+            ev = [_ev(plan)] if plan is not None else []
+            out.append(
+                Violation(
+                    "nothing_lost",
+                    uid,
+                    tc,
+                    f"{sid} was inside its footprint at t={tc:.2f} and it reported no find"
+                    + (
+                        f" (first found t={outcome.found[sid].t_seen:.2f})"
+                        if sid in outcome.found
+                        else ""
+                    ),
+                    ev,
+                )
+            )
+        elif sid in alerted and sid not in outcome.found:
+            first = alerted[sid]
+            misses[sid] = (
+                f"alerted at t={first.t_seen:.2f}; never under a flying UAV's footprint after that "
+                f"(it left the searched cells, or the search, flight time or mission ran out first)"
+            )
+    return n, out, misses
+
+
+def _survivor_pieces(
+    states: list[SurvivorState], w: float, h: float, t_end: float, tol: float
+) -> list[tuple[float, float, Track]]:
+    """The survivor's true path as (t0, t1, track) pieces, a new one only where its state
+    stops matching the last one's dead reckoning."""
+    out: list[tuple[float, float, Track]] = []
+    start = states[0]
+    tr = bounded_linear_track(start.position, start.velocity, start.t, w, h)
+    t0 = start.t
+    for s in states[1:]:
+        if s.t >= t_end:
+            break
+        if (
+            math.dist(tr.at(s.t), s.position) > tol
+            or s.velocity != start.velocity
+            and math.dist(tr.velocity(s.t), s.velocity) > 1e-9
+        ):
+            out.append((t0, s.t, tr))
+            start, t0 = s, s.t
+            tr = bounded_linear_track(s.position, s.velocity, s.t, w, h)
+    out.append((t0, t_end, tr))
+    return out
+
+
+def report_lines(verdict: Verdict) -> list[str]:
+    """The verdict for a terminal: a line per violation, then what was judged."""
+    lines = [v.line() for v in verdict.violations]
+    bd = verdict.bounds
+    lines.append(
+        "verdict: "
+        + ("OK, every promise holds" if verdict.ok else f"{len(verdict.violations)} violation(s)")
+        + " | judged "
+        + ", ".join(f"{k} {v}" for k, v in verdict.checked.items())
+    )
+    if verdict.unjudged:
+        lines.append(
+            "  not judged (recording ended or a change came first): "
+            + ", ".join(f"{k} {v}" for k, v in verdict.unjudged.items())
+        )
+    lines.append(
+        f"  bounds: speed +{100 * bd.speed_tolerance:g}% +{bd.position_m:g} m, "
+        f"alert {bd.alert_s:g} s, convergence {bd.convergence_s:g} s, "
+        f"loss {bd.loss_s:g} s after a heal, stop {bd.stop_s:g} s "
+        f"(sim s at time scale {bd.time_scale:g})"
+    )
+    for sid, why in verdict.misses.items():
+        lines.append(f"  {sid} not found: {why}")
+    if verdict.refused:
+        lines.append(
+            "  refused on the bus: " + ", ".join(f"{a} {n}" for a, n in verdict.refused.items())
+        )
+    return lines
