@@ -27,7 +27,7 @@ test: lint
 demo: $(STAMP)
 	$(BIN)/swarm plan wbe --size 18x18 --cell 1 --lkp 9,9 --bearing 135 \
 		--png recordings/fig3_wbe_maps.png --json > recordings/fig3_wbe_plan.json
-	$(BIN)/swarm launch launch/paper_5uav.toml --time-scale 10 --view $(VIEW) \
+	$(BIN)/swarm launch launch/paper_5uav.toml --time-scale 10 --view $(VIEW) --verify \
 		--summary recordings/paper_5uav-summary.json
 	@echo "wrote recordings/paper_5uav-summary.json, recordings/fig3_wbe_maps.png, recordings/fig3_wbe_plan.json"
 	@echo "live view: it was served at ws://127.0.0.1:$(VIEW) while it ran (--view); watch one at 1x:"

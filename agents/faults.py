@@ -122,6 +122,8 @@ class Injector:
     network: Network | None = None
     # Site ids on each side while a split lasts (None: whole).
     sides: list[list[str]] | None = None
+    # The UAVs at each site, so that a split's Event names who can hear whom.
+    site_uavs: Mapping[str, list[str]] = field(default_factory=dict)
     # Agents frozen or cut right now.
     frozen: set[str] = field(default_factory=set)
     # One row per fault fired, for the summary.
@@ -163,7 +165,12 @@ class Injector:
         assert self.network is not None
         sides = [list(side) for side in f.sides]
         detail = "|".join(",".join(side) for side in sides)
-        self.announce(t, f"split {detail} {f.duration:g}")
+        uavs = "|".join(
+            ",".join(u for s in side for u in self.site_uavs.get(s, [])) for side in sides
+        )
+        self.announce(
+            t, f"split {detail} {f.duration:g}" + (f" uavs={uavs}" if self.site_uavs else "")
+        )
         self.network.split(sides)
         self.sides = sides
         self.log.append({"kind": "split", "sides": sides, "t": round(t, 3), "duration": f.duration})

@@ -277,6 +277,7 @@ class Mission:
             respawn_delay=respawn,
             schedule_respawn=self.sup.schedule_respawn,
             lines=self.tracker.lines,
+            site_uavs=self._site_uavs(),
         )
         self.noise = self._proc(self.plan.noise) if self.plan.noise is not None else None
         self.conv = Convergence(self.ts)
@@ -575,6 +576,16 @@ class Mission:
     def _take_rest(self) -> None:
         for key, msg in self.inbox.drain():
             self.tracker.take(key, msg)
+
+    def _site_uavs(self) -> dict[str, list[str]]:
+        """Site id -> the UAVs that run there (empty on one host)."""
+        layout = self.plan.options.sites
+        if layout is None:
+            return {}
+        return {
+            site: [u.id for u in self.sc.uavs if layout.of.get(u.id) == k]
+            for k, site in enumerate(self.site_ids)
+        }
 
     def _groups(self) -> list[set[str]]:
         """The UAVs that are up, by which of them can hear each other (split sides)."""

@@ -488,13 +488,48 @@ def _launch(args: argparse.Namespace) -> int:
     if result.recording is not None and not args.no_report:
         for fig in _figures(result.recording, opts.out_dir):
             print(f"figure: {fig}")
+    if args.verify:
+        if result.recording is None:
+            print("verify: no recording to check (--no-record)")
+            return result.code or 1
+        held = _verify_run(result.recording, opts.summary_path)
+        return result.code or (0 if held else 1)
     return result.code
+
+
+def _verify_run(recording: Path, summary: Path | None) -> bool:
+    """`swarm verify` on a launch's recording: the verdict under the summary, and in its JSON."""
+    from swarm.tools import recording as fmt
+    from swarm.tools.verify import VerifyError, verify
+    from swarm.verify import report_lines
+
+    with recording.open("rb") as f:
+        rec = fmt.read(f)
+    try:
+        verdict = verify(rec)
+    except VerifyError as exc:
+        print(f"verify: {recording}: {exc}")
+        return False
+    for line in report_lines(verdict):
+        print(f"verify: {line}")
+    if summary is not None and summary.exists():
+        doc = json.loads(summary.read_text())
+        full = verdict.doc()
+        doc["verify"] = {
+            "ok": verdict.ok,
+            "checked": full["checked"],
+            "violations": [v.line() for v in verdict.violations],
+        }
+        summary.write_text(json.dumps(doc, indent=2) + "\n")
+    return verdict.ok
 
 
 def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> LaunchOptions:
     """Check `swarm launch`'s flags against the scenario; the launcher's options."""
     from agents.launcher import LaunchOptions
 
+    if args.verify and args.no_record:
+        raise UsageError("--verify checks the recording: not with --no-record")
     if args.time_scale is not None and args.time_scale <= 0:
         raise UsageError("--time-scale must be positive")
     if args.noise is not None and args.noise <= 0:
@@ -845,6 +880,11 @@ def _add_launch(sub: Subparsers) -> None:
     )
     la.add_argument("--no-record", action="store_true", help="do not start the recorder")
     la.add_argument("--no-report", action="store_true", help="do not draw figures at the end")
+    la.add_argument(
+        "--verify",
+        action="store_true",
+        help="check the recording against the swarm's promises at the end (exit 1 if broken)",
+    )
     la.set_defaults(func=_launch)
 
 

@@ -742,6 +742,7 @@ def _coverage(f: _Facts) -> Result:
     b = f.bounds
     out: list[Violation] = []
     n = 0
+    unknown = 0
     for uid, covs in f.coverage.items():
         if uid not in f.specs:
             continue
@@ -752,6 +753,11 @@ def _coverage(f: _Facts) -> Result:
             claimed |= cells
             n += len(cells)
             never = sorted(x for x in cells if x not in swept)
+            # Plans made while cut off are lost but for the publisher's cache: what it may
+            # have swept then is not known, so not judged.
+            blind = [x for x in never if _in_reach_while_cut(f, uid, x, c.t)]
+            unknown += len(blind)
+            never = [x for x in never if x not in blind]
             early = sorted(x for x in cells if x in swept and swept[x] > c.t + b.stop_s)
             if never:
                 out.append(
@@ -775,7 +781,24 @@ def _coverage(f: _Facts) -> Result:
                         [_ev(c)],
                     )
                 )
-    return n, out, 0
+    return n, out, unknown
+
+
+def _in_reach_while_cut(f: _Facts, uid: str, cell: Cell, t: float) -> bool:
+    """The UAV was cut off before t, and the cell lay within a flight of the cut's length
+    from where it was when cut."""
+    life = f.lives[uid]
+    spec = f.specs[uid]
+    for a, z in life.cuts:
+        if a > t:
+            continue
+        here = life.at(a)
+        if here is None:
+            continue
+        reach = spec.speed * (min(z, t) - a + f.bounds.stop_s) + uav_radius(spec) + f.grid.cell
+        if math.dist(here, f.grid.center(cell)) <= reach:
+            return True
+    return False
 
 
 def _cells(cells: Sequence[Cell]) -> str:

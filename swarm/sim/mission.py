@@ -65,6 +65,7 @@ class _Team:
     seen: dict[tuple[str, str], bool] = field(default_factory=dict)
     respawn_at: dict[str, float] = field(default_factory=dict)
     fired: dict[int, float] = field(default_factory=dict)
+    healed: set[int] = field(default_factory=set)
 
     def status(self, uid: str, wall: float) -> tuple[str, float]:
         """("dead" | "frozen" | "cut" | "up", wall time the fault began)."""
@@ -76,12 +77,20 @@ class _Team:
                 return ("frozen" if f.kind == "freeze" else "cut"), since
         return ("dead", 0.0) if uid not in self.peers else ("up", 0.0)
 
-    def fire(self, t: float, wall: float) -> None:
-        """Start the faults due by sim time t; respawn the UAVs whose delay is over."""
+    def fire(self, t: float, wall: float) -> list[Event]:
+        """Start the faults due by sim time t; respawn the UAVs whose delay is over. Says
+        each, as the launcher's fault and respawn Events word them (`agents.faults`)."""
+        said: list[Event] = []
         for k, f in enumerate(self.faults):
+            since = self.fired.get(k)
+            ends = since is not None and f.kind in ("freeze", "cut") and k not in self.healed
+            if ends and since is not None and wall >= since + f.duration:
+                self.healed.add(k)
+                said.append(_fault(t, f"resume {f.agent}"))
             if k in self.fired or t < f.t or f.agent not in self.peers:
                 continue
             self.fired[k] = wall
+            said.append(_fault(t, f"{f.kind} {f.agent} {f.duration:g}"))
             if f.kind == "kill":
                 del self.peers[f.agent]
                 spec = next(u for u in self.scenario.uavs if u.id == f.agent)
@@ -90,7 +99,9 @@ class _Team:
         for uid, when in list(self.respawn_at.items()):
             if wall >= when:
                 del self.respawn_at[uid]
+                said.append(Event(agent="launcher", t=t, kind="respawn", detail=uid))
                 self.peers[uid] = UavPeer.for_scenario(self.scenario, uid, self.timing, 0.0, wall)
+        return said
 
     def tokens(self, wall: float) -> None:
         """Tell each running peer of the tokens it can see change."""
@@ -169,7 +180,8 @@ def run(
             for a in alerts:
                 outcome.take(a)
                 bus.publish(t_next, a)
-        team.fire(t_next, wall)
+        for e in team.fire(t_next, wall):
+            bus.publish(t_next, e)
         team.tokens(wall)
         for uid in sorted(team.peers):
             state = team.status(uid, wall)[0]
@@ -208,6 +220,10 @@ def _step(
         for m in inbox:
             peer.receive(m, wall)
     return peer.tick(wall, t)
+
+
+def _fault(t: float, detail: str) -> Event:
+    return Event(agent="launcher", t=t, kind="fault", detail=detail)
 
 
 def _record(res: SimResult, m: Message) -> None:
