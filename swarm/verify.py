@@ -154,6 +154,8 @@ class Verdict(msgspec.Struct):
     # Survivors alerted but not found, and why that breaks no promise.
     misses: dict[str, str]
     faults: list[str]
+    # The closest each promise came to its bound (speed ratio, metres, sim seconds).
+    worst: dict[str, float] = {}
 
     @property
     def ok(self) -> bool:
@@ -359,6 +361,8 @@ class _Facts:
     t_end: float = 0.0
     faults: list[Fault] = field(default_factory=list)
     lives: dict[str, _Life] = field(default_factory=dict)
+    # The closest each promise came to its bound, for the verdict's `worst`.
+    worst: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.grid = grid_of(self.scenario)
@@ -366,6 +370,10 @@ class _Facts:
         self.speeds = {v.id: v.speed for v in self.scenario.survivors}
         self.caps = {u.id: capability_of(u) for u in self.scenario.uavs}
         self._own: dict[tuple[tuple[str, ...], str], frozenset[Cell]] = {}
+
+    def note(self, measure: str, value: float) -> None:
+        if value > self.worst.get(measure, -math.inf):
+            self.worst[measure] = value
 
     def take(self, msg: Message) -> None:
         self.messages.append(msg)
@@ -503,7 +511,8 @@ def check(
     violations.sort(key=lambda v: (v.t, v.promise, v.agent))
     refused = {a: d.total for a, d in sorted(facts.dropped.items()) if d.total}
     faults = [f"{f.event.detail} @ t={f.t0:.2f}" for f in facts.faults if f.event is not None]
-    return Verdict(bounds, checked, violations, dict(unjudged), refused, misses, faults)
+    worst = {k: round(v, 4) for k, v in sorted(facts.worst.items())}
+    return Verdict(bounds, checked, violations, dict(unjudged), refused, misses, faults, worst)
 
 
 Result = tuple[int, list[Violation], int]
@@ -564,6 +573,8 @@ def _motion(f: _Facts) -> Result:
             n += 1
             dt = q.t - p.t
             d = math.hypot(q.x - p.x, q.y - p.y)
+            if dt >= 0.1:
+                f.note("uav_speed_ratio", d / (spec.speed * dt))
             reborn = next((k for k in kills if p.t <= k.t1 <= q.t), None)
             if reborn is not None:
                 home = math.hypot(q.x - spec.home[0], q.y - spec.home[1])
@@ -669,6 +680,7 @@ def _detections(f: _Facts) -> Result:
             )
             continue
         off = min(math.dist(d.position, p) for p in truth)
+        f.note("detection_position_error_m", off)
         if off > b.position_m:
             out.append(
                 Violation(
@@ -693,6 +705,7 @@ def _detections(f: _Facts) -> Result:
             )
             continue
         gap = min(math.dist(me, p) for p in truth)
+        f.note("detection_beyond_footprint_m", gap - radius)
         if gap > radius + b.position_m:
             plan = life.plan_at(d.t_seen) if life is not None else None
             out.append(
@@ -860,7 +873,11 @@ def _alerts(f: _Facts) -> Result:
             continue
         if found_t.get(sid, math.inf) <= deadline:
             continue
-        if any(p.target == sid and a.t_seen <= p.t <= deadline for p in searches):
+        acted = next(
+            (p.t for p in searches if p.target == sid and a.t_seen <= p.t <= deadline), None
+        )
+        if acted is not None:
+            f.note("alert_reaction_s", acted - free[0])
             continue
         if any(x.t_seen > a.t_seen and x.t <= deadline for x in by_survivor[sid]):
             continue
@@ -954,6 +971,8 @@ def _changes(f: _Facts) -> list[tuple[float, str]]:
     """Sim times at which who is up, or who can hear whom, changed (and why)."""
     out = [(0.0, "start")]
     for x in f.faults:
+        if x.agent is not None and x.agent not in f.specs:
+            continue
         out.append((x.t0, f"{x.kind} {x.agent or ''}".strip()))
         if math.isfinite(x.t1):
             out.append((x.t1, f"end of {x.kind} {x.agent or ''}".strip()))
@@ -1005,6 +1024,8 @@ def _convergence(f: _Facts) -> Result:
                 n += 1
                 heard = [(t, v, m) for t, v, m in said[u] if t0 <= t < t_next]
                 adopted = next((t for t, v, _ in heard if v == want), None)
+                if adopted is not None and cause != "start":
+                    f.note("convergence_s", adopted - t0)
                 if adopted is None or adopted > t0 + b.convergence_s:
                     if t_next < t0 + b.convergence_s or t0 + b.convergence_s > f.t_end:
                         skipped += 1
@@ -1191,6 +1212,10 @@ def report_lines(verdict: Verdict) -> list[str]:
     )
     for sid, why in verdict.misses.items():
         lines.append(f"  {sid} not found: {why}")
+    if verdict.worst:
+        lines.append(
+            "  closest to a bound: " + ", ".join(f"{k} {v:g}" for k, v in verdict.worst.items())
+        )
     if verdict.refused:
         lines.append(
             "  refused on the bus: " + ", ".join(f"{a} {n}" for a, n in verdict.refused.items())

@@ -45,6 +45,7 @@ from tests.integration.conftest import (  # noqa: F401  (fixture)
     pid_of,
     scenario_copy,
     swarm_cmd,
+    verified,
 )
 
 TIME_SCALE = 10.0
@@ -419,6 +420,8 @@ class Live:
         assert doc["recording"], f"no recording:\n{text}"
         with Path(doc["recording"]).open("rb") as f:
             rec = fmt.read(f)
+        # An independent check of the whole history, besides what each test asserts.
+        verified(doc["recording"])
         sc = parse(self.scenario.read_text(), self.mission)
         samples = {name: self.sampler.samples(name) for name in self.sampler.taken}
         watched = {name: pid for name, (pid, _) in self.sampler.procs.items()}

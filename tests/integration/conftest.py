@@ -66,6 +66,25 @@ def swarm_cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "swarm.cli", *args]
 
 
+def verified(recording: str | Path) -> dict[str, Any]:
+    """`swarm verify --json` on a recording (the real command): every promise holds (exit 0).
+    Returns the verdict."""
+    proc = subprocess.run(
+        swarm_cmd("verify", str(recording), "--json"),
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
+    assert proc.returncode in (0, 1), f"verify failed ({proc.returncode}): {proc.stderr}"
+    doc: dict[str, Any] = json.loads(proc.stdout)
+    lines = [
+        f"{v['promise']}: {v['agent']} t={v['t']:.2f}: {v['detail']}" for v in doc["violations"]
+    ]
+    assert proc.returncode == 0 and doc["ok"], f"{recording} breaks promises:\n" + "\n".join(lines)
+    return doc
+
+
 def run_launch(
     scenario: Path, tmp: Path, *extra: str, timeout: float = 240.0
 ) -> tuple[dict[str, Any], subprocess.CompletedProcess[str]]:
@@ -80,7 +99,10 @@ def run_launch(
         env=dict(os.environ),
     )
     assert proc.returncode == 0, f"launch failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
-    return json.loads(summary.read_text()), proc
+    doc: dict[str, Any] = json.loads(summary.read_text())
+    if doc.get("recording"):
+        verified(doc["recording"])
+    return doc, proc
 
 
 def start_launch(
