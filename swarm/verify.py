@@ -156,6 +156,7 @@ class Verdict(msgspec.Struct):
     faults: list[str]
     # The closest each promise came to its bound (speed ratio, metres, sim seconds).
     worst: dict[str, float] = {}
+    notes: list[str] = []
 
     @property
     def ok(self) -> bool:
@@ -198,7 +199,7 @@ class Fault:
     agent: str | None
     t0: float
     t1: float
-    # Split: the UAVs on each side (when the launcher named them); router kill: its UAVs.
+    # Split: the UAVs on each side (when the launcher named them).
     groups: tuple[tuple[str, ...], ...] = ()
     event: Event | None = None
 
@@ -230,7 +231,7 @@ def parse_faults(events: Sequence[Event], t_end: float) -> list[Fault]:
         if kind == "kill" and len(words) >= 2:
             agent = words[1]
             back = next((x.t for x in later if x.kind == "respawn" and x.detail == agent), math.inf)
-            out.append(Fault("kill", agent, e.t, back, _uav_groups(e.detail, "uavs"), e))
+            out.append(Fault("kill", agent, e.t, back, (), e))
         elif kind in ("freeze", "cut") and len(words) >= 2:
             agent = words[1]
             back = next(
@@ -370,6 +371,8 @@ class _Facts:
         self.speeds = {v.id: v.speed for v in self.scenario.survivors}
         self.caps = {u.id: capability_of(u) for u in self.scenario.uavs}
         self._own: dict[tuple[tuple[str, ...], str], frozenset[Cell]] = {}
+        self._part_times: dict[str, list[float]] = {}
+        self.notes: list[str] = []
 
     def note(self, measure: str, value: float) -> None:
         if value > self.worst.get(measure, -math.inf):
@@ -436,7 +439,10 @@ class _Facts:
     def members_at(self, uav: str, t: float) -> list[str] | None:
         """The members of `uav`'s latest partition sent by t."""
         parts = self.partitions.get(uav, [])
-        k = bisect_right([p.t for p in parts], t) - 1
+        times = self._part_times.get(uav)
+        if times is None:
+            times = self._part_times[uav] = [p.t for p in parts]
+        k = bisect_right(times, t) - 1
         return list(parts[k].members) if k >= 0 else None
 
     def down(self, uav: str, t: float) -> bool:
@@ -512,7 +518,9 @@ def check(
     refused = {a: d.total for a, d in sorted(facts.dropped.items()) if d.total}
     faults = [f"{f.event.detail} @ t={f.t0:.2f}" for f in facts.faults if f.event is not None]
     worst = {k: round(v, 4) for k, v in sorted(facts.worst.items())}
-    return Verdict(bounds, checked, violations, dict(unjudged), refused, misses, faults, worst)
+    return Verdict(
+        bounds, checked, violations, dict(unjudged), refused, misses, faults, worst, facts.notes
+    )
 
 
 Result = tuple[int, list[Violation], int]
@@ -826,6 +834,10 @@ def _alerts(f: _Facts) -> Result:
     sighting of the same survivor meanwhile also satisfies it."""
     b = f.bounds
     if f.scenario.strategy != "wbe":
+        f.notes.append(
+            f"alert: not judged under strategy {f.scenario.strategy!r} "
+            "(only WBE promises a search per alert)"
+        )
         return 0, [], 0
     out: list[Violation] = []
     skipped = 0
@@ -951,13 +963,6 @@ def _explained(f: _Facts, who: str, x: str, t: float, b: Bounds) -> bool:
             and flt.covers(t, b.loss_s)
         ):
             return True
-        if (
-            flt.kind == "kill"
-            and flt.groups
-            and any(x in g for g in flt.groups)
-            and flt.covers(t, b.loss_s)
-        ):
-            return True
         if flt.kind == "split" and flt.covers(t, b.loss_s):
             if not flt.groups:
                 return True
@@ -981,14 +986,14 @@ def _changes(f: _Facts) -> list[tuple[float, str]]:
     return sorted(out)
 
 
-def _groups_at(f: _Facts, t: float) -> list[tuple[str, ...]]:
-    """The UAVs up at t (not killed, frozen or cut), by who can hear whom."""
+def _groups_at(f: _Facts, t: float) -> list[tuple[str, ...]] | None:
+    """The UAVs up at t (not killed, frozen or cut), by who can hear whom; None while a
+    split lasts whose sides the launcher did not name by UAV."""
     up = [u for u in f.specs if not f.down(u, t)]
-    for x in f.faults:
-        if x.kind == "kill" and x.groups and x.t0 <= t < x.t1:
-            up = [u for u in up if not any(u in g for g in x.groups)]
     split = next((x for x in f.faults if x.kind == "split" and x.t0 <= t < x.t1), None)
-    if split is None or not split.groups:
+    if split is not None and not split.groups:
+        return None
+    if split is None:
         return [tuple(up)] if up else []
     return [tuple(u for u in up if u in g) for g in split.groups if any(u in g for u in up)]
 
@@ -1013,7 +1018,11 @@ def _convergence(f: _Facts) -> Result:
     for k, (t0, cause) in enumerate(changes):
         t_next = changes[k + 1][0] if k + 1 < len(changes) else math.inf
         at = t0 + b.stop_s if cause != "start" else t0
-        for group in _groups_at(f, at):
+        groups = _groups_at(f, at)
+        if groups is None:
+            skipped += 1
+            continue
+        for group in groups:
             staying = [u for u in group if not f.left_by(u, at)]
             if not staying:
                 continue
@@ -1216,6 +1225,8 @@ def report_lines(verdict: Verdict) -> list[str]:
         lines.append(
             "  closest to a bound: " + ", ".join(f"{k} {v:g}" for k, v in verdict.worst.items())
         )
+    for note in verdict.notes:
+        lines.append(f"  {note}")
     if verdict.refused:
         lines.append(
             "  refused on the bus: " + ", ".join(f"{a} {n}" for a, n in verdict.refused.items())
