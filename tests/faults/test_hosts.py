@@ -36,7 +36,7 @@ from agents.node import free_port
 from agents.radio import SiteNames, pids_in, remove
 from schemas.messages import Alert, Liveliness, Pose, Start, SurvivorState
 from swarm.tools import recording as fmt
-from tests.integration.conftest import ROOT, copy_scenario
+from tests.integration.conftest import ROOT, copy_scenario, verified
 
 SWARM = str(Path(sys.executable).parent / "swarm")
 TIME_SCALE = 10.0
@@ -235,6 +235,7 @@ def fly(
         code = p.wait(timeout=TIMEOUT / TIME_SCALE + 60.0)
         assert code == 0, f"{name} at B exited {code}:\n{procs.log(name)}"
     doc: dict[str, Any] = json.loads((out / "s.json").read_text())
+    verified(doc["recording"])
     with Path(doc["recording"]).open("rb") as f:
         rec = fmt.read(f)
     print(f"\n{console}")

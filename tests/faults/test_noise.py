@@ -16,7 +16,13 @@ from schemas.messages import Dropped, Start
 from swarm.keys import Keys
 from swarm.tools import recording as fmt
 from swarm.validate import sender_of
-from tests.integration.conftest import LAUNCH, copy_scenario, start_launch, wait_for_agents
+from tests.integration.conftest import (
+    LAUNCH,
+    copy_scenario,
+    start_launch,
+    verified,
+    wait_for_agents,
+)
 
 from .conftest import (
     HIDE_S4,
@@ -157,6 +163,8 @@ def test_missions_sharing_a_mesh_and_ids_never_mix_under_noise(tmp_path: Path) -
             pa.kill()
     sa = json.loads((tmp_path / "a" / "s.json").read_text())
     sb = json.loads((tmp_path / "b" / "s.json").read_text())
+    verified(sa["recording"])
+    verified(sb["recording"])
     print(f"B's noise: {sb['noise']}")
     print(f"A dropped {sa['dropped']}; B dropped (recorder) {sb['dropped'].get('recorder')}")
     for name, doc in (("A", sa), ("B", sb)):

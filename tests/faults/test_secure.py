@@ -20,7 +20,7 @@ from agents import secure
 from agents.node import free_port
 from schemas.messages import Alert
 from swarm.tools import recording as fmt
-from tests.integration.conftest import LAUNCH, ROOT, start_launch, wait_for_agents
+from tests.integration.conftest import LAUNCH, ROOT, start_launch, verified, wait_for_agents
 
 SCENARIO = LAUNCH / "paper_3uav.toml"
 FORGED = "s3"  # paper_3uav's observers report s1 and s2 only
@@ -49,6 +49,7 @@ def finish(p: subprocess.Popen[str], tmp: Path) -> dict[str, Any]:
     text, _ = p.communicate(timeout=240)
     assert p.returncode == 0, text
     doc: dict[str, Any] = json.loads((tmp / "s.json").read_text())
+    verified(doc["recording"])
     return doc
 
 

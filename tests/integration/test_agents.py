@@ -16,7 +16,7 @@ from pathlib import Path
 from agents.node import Node, free_port, make_config
 from swarm.keys import Keys
 
-from .conftest import LAUNCH, ROOT, agent_pids, start_launch, swarm_cmd, wait_for_agents
+from .conftest import LAUNCH, ROOT, agent_pids, start_launch, swarm_cmd, verified, wait_for_agents
 
 
 def test_agents_exit_cleanly_on_sigterm_within_2s() -> None:
@@ -127,6 +127,7 @@ def test_launcher_restarts_an_agent_whose_port_was_taken(tmp_path: Path) -> None
         rc = launcher.main(sc, path, opts, out=out)
     assert rc == 0, out.getvalue()
     doc = json.loads((tmp_path / "s.json").read_text())
+    verified(doc["recording"])
     assert [p["members"] for p in doc["partitions"]] == [["uav1", "uav2", "uav3"]]
     s1 = next(s for s in doc["survivors"] if s["id"] == "s1")
     assert s1["found_by"] == "uav1"

@@ -29,6 +29,7 @@ from .conftest import (
     run_launch,
     start_launch,
     swarm_cmd,
+    verified,
     wait_for_agents,
 )
 
@@ -138,6 +139,8 @@ def test_two_missions_side_by_side_do_not_mix(tmp_path: Path) -> None:
         assert p.returncode == 0, text
     sa = json.loads((tmp_path / a / "s.json").read_text())
     sb = json.loads((tmp_path / b / "s.json").read_text())
+    verified(sa["recording"])
+    verified(sb["recording"])
     # Both rosters use uav1..uav3; mixing would show foreign members or foreign finds.
     assert [p["members"] for p in sa["partitions"]] == [["uav1", "uav2", "uav3"]]
     assert [p["members"] for p in sb["partitions"]] == [["uav1", "uav2", "uav3", "uav4"]]
@@ -164,6 +167,7 @@ def test_sigint_stops_everything(tmp_path: Path, scenario_copy) -> None:  # type
     assert agent_pids(mission) == []
     doc = json.loads((tmp_path / "s.json").read_text())
     assert doc["end_reason"] == "interrupted"
+    verified(doc["recording"])
 
 
 def test_bad_scenario_exits_2(scenario_copy) -> None:  # type: ignore[no-untyped-def]

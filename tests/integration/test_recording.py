@@ -17,7 +17,7 @@ from schemas.messages import MESSAGE_TYPES, Liveliness
 from swarm import codec
 from swarm.tools import recording
 
-from .conftest import LAUNCH, ROOT, Tap, agent_pids, run_launch, start_launch, swarm_cmd
+from .conftest import LAUNCH, ROOT, Tap, agent_pids, run_launch, start_launch, swarm_cmd, verified
 from .test_launch import settled_reason
 
 
@@ -159,6 +159,8 @@ def test_sigkilled_recorder_leaves_a_readable_file(tmp_path: Path) -> None:
     assert all(s["found"] for s in doc["survivors"] if s["alerted"])
     rec = read_file(doc["recording"])
     assert not rec.complete
+    # Cut short, it is still a history to check.
+    verified(doc["recording"])
     recorded = Counter((r.topic, r.data) for r in rec.records)
     before = Counter((k, d) for k, d, w in tap.seen if w < t_kill - 1.0)
     lost = before - recorded

@@ -26,7 +26,7 @@ from swarm.derived import schema_bytes
 from swarm.keys import Keys
 from tests.foxglove_ws import FoxgloveClient, Received
 
-from .conftest import LAUNCH, ROOT, run_launch, start_launch, swarm_cmd
+from .conftest import LAUNCH, ROOT, run_launch, start_launch, swarm_cmd, verified
 
 SCENARIO = LAUNCH / "paper_5uav.toml"
 SC = load_scenario(SCENARIO)
@@ -244,6 +244,7 @@ def test_launch_view_serves_the_mission(tmp_path: Path) -> None:
     assert "live view: ws://" in text, text
     assert "viewer died" not in text, text
     watched = json.loads((tmp_path / "view" / "s.json").read_text())
+    verified(watched["recording"])
     plain, _ = run_launch(
         SCENARIO,
         tmp_path / "plain",
@@ -346,6 +347,7 @@ def test_view_connect_joins_a_running_mission(tmp_path: Path) -> None:
             stop(p)
         stop(launch)
     doc = json.loads((tmp_path / "s.json").read_text())
+    verified(doc["recording"])
     print_outcome("with swarm view --connect", doc)
     assert doc["end_reason"] == "all_idle", doc["end_reason"]
 
