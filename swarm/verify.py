@@ -871,11 +871,27 @@ def _alerts(f: _Facts) -> Result:
         cell = f.grid.cell_of(*a.lkp)
         start = bisect_right(moments, a.t)
         free: tuple[float, str] | None = None
-        for t in [a.t, *moments[start:]]:
+        ts = [a.t, *moments[start:]]
+        k = 0
+        while k < len(ts):
+            t = ts[k]
+            k += 1
             owner = next((u for u in f.specs if _free_owner(f, u, cell, t)), None)
-            if owner is not None:
-                free = (t, owner)
+            if owner is None:
+                continue
+            free = (t, owner)
+            # An owner lost before its deadline hands the alert on: look again from then.
+            lost = next(
+                (
+                    j
+                    for j in range(k, len(ts))
+                    if ts[j] <= t + b.alert_s and (f.down(owner, ts[j]) or f.left_by(owner, ts[j]))
+                ),
+                None,
+            )
+            if lost is None:
                 break
+            free, k = None, lost
         if free is None:
             skipped += 1
             continue
@@ -1132,21 +1148,22 @@ def _nothing_lost(f: _Facts) -> tuple[int, list[Violation], dict[str, str]]:
         contact = None
         for uid in f.specs:
             spec = f.specs[uid]
-            r = uav_radius(spec) - b.position_m
+            r = max(0.0, uav_radius(spec) - b.position_m)
             life = f.lives[uid]
-            for a, z, tr in life.flying(t_found):
-                for s0, s1, st in pieces:
-                    lo, hi = max(a, s0), min(z, s1)
-                    if hi <= lo:
-                        continue
-                    tc = first_contact(tr, st, lo, hi, r)
-                    if tc is None or life.cut(tc) or tc >= t_found:
-                        continue
-                    plan = life.plan_at(tc)
-                    if plan is not None and plan.mode == "done":
-                        continue
-                    if contact is None or tc < contact[0]:
-                        contact = (tc, uid, plan)
+            for a0, z0, tr in life.flying(t_found):
+                for a, z in _up(f, uid, a0, z0):
+                    for s0, s1, st in pieces:
+                        lo, hi = max(a, s0), min(z, s1)
+                        if hi <= lo:
+                            continue
+                        tc = first_contact(tr, st, lo, hi, r)
+                        if tc is None or tc >= t_found:
+                            continue
+                        plan = life.plan_at(tc)
+                        if plan is not None and plan.mode == "done":
+                            continue
+                        if contact is None or tc < contact[0]:
+                            contact = (tc, uid, plan)
             n += 1
         if contact is not None:
             tc, uid, plan = contact
@@ -1172,6 +1189,20 @@ def _nothing_lost(f: _Facts) -> tuple[int, list[Violation], dict[str, str]]:
                 f"(it left the searched cells, or the search, flight time or mission ran out first)"
             )
     return n, out, misses
+
+
+def _up(f: _Facts, uid: str, a: float, z: float) -> list[tuple[float, float]]:
+    """[a, z) less the times `uid` was down (killed, frozen, cut) by the launcher's word."""
+    spans = [(a, z)]
+    for x in f.faults:
+        if x.agent == uid and x.kind in ("kill", "freeze", "cut"):
+            spans = [
+                (lo, hi)
+                for s0, s1 in spans
+                for lo, hi in ((s0, min(s1, x.t0)), (max(s0, x.t1), s1))
+                if hi > lo
+            ]
+    return spans
 
 
 def _survivor_pieces(

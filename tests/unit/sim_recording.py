@@ -8,6 +8,7 @@ UAV's plan in force every `pose_dt` sim seconds, as `swarm.uav.pose` would.
 from __future__ import annotations
 
 import io
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,9 +37,15 @@ class SimRecording:
 
 
 def synth_poses(
-    log: list[tuple[float, Message]], altitude: dict[str, float], t_end: float, dt: float = 0.5
+    log: list[tuple[float, Message]],
+    altitude: dict[str, float],
+    t_end: float,
+    dt: float = 0.5,
+    dead: dict[str, float] | None = None,
 ) -> list[Pose]:
-    """Every `dt` s from 0 to t_end, each UAV's position on the plan in force (latest t_start)."""
+    """Every `dt` s from 0 to t_end, each UAV's position on the plan in force (latest
+    t_start); none of a UAV after its death (`dead`: UAV -> sim t), as a killed process
+    publishes none."""
     plans: dict[str, list[Plan]] = {}
     for _, m in log:
         if isinstance(m, Plan):
@@ -49,6 +56,8 @@ def synth_poses(
         tracks = [plan_track(p.start, p.t_start, p.waypoints, p.speed) for p in ps]
         for k in range(n + 1):
             t = k * dt
+            if dead is not None and t > dead.get(uid, math.inf):
+                break
             idx = max((i for i, p in enumerate(ps) if p.t_start <= t), default=0)
             x, y = tracks[idx].at(t)
             out.append(
@@ -78,7 +87,7 @@ def make(
     assert result.log is not None
     log = list(result.log)
     altitude = {u.id: u.altitude for u in scenario.uavs}
-    poses = synth_poses(log, altitude, result.t_end)
+    poses = synth_poses(log, altitude, result.t_end, dead=dict(kills or {}))
     first_version = next(m.version for _, m in log if isinstance(m, Partition))
     beats: list[tuple[float, Message]] = [
         (

@@ -1,0 +1,682 @@
+"""`swarm.verify`: each promise's check catches a bad history and names it; real runs pass.
+
+Every bad history is the clean recording of a real 5-UAV mission (the in-process sim,
+`tests.unit.sim_recording`) with a few messages replaced, added or removed, re-encoded
+on the key their sender would use.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import pytest
+
+from agents.recording import RecordingWriter
+from schemas.messages import (
+    Alert,
+    Coverage,
+    Detection,
+    Event,
+    EventKind,
+    Heartbeat,
+    Message,
+    Plan,
+    Pose,
+    SurvivorState,
+)
+from schemas.scenario import Scenario
+from swarm import codec
+from swarm.cli import main
+from swarm.keys import Keys
+from swarm.tools.verify import history
+from swarm.verify import (
+    PROMISES,
+    Bounds,
+    BoundsError,
+    Seen,
+    Verdict,
+    Violation,
+    check,
+    history_of,
+    track_of,
+)
+from tests.unit.sim_recording import EPOCH_NS, SimRecording, make
+
+TIME_SCALE = 10.0
+"""The paper mission's time scale (the recording holds no Start message)."""
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A recorded mission as the checker takes it, with each record decoded once."""
+
+    sim: SimRecording
+    seen: list[Seen]
+    msgs: list[Message]
+    scenario: Scenario
+    bounds: Bounds
+    keys: Keys
+
+    def check(self, seen: Sequence[Seen] | None = None) -> Verdict:
+        return check(self.seen if seen is None else seen, self.scenario, self.bounds, self.keys)
+
+    def edit(self, fn: Callable[[Message], Message | None]) -> list[Seen]:
+        """The history with each message replaced by `fn(msg)` (None drops it), re-encoded
+        on its sender's key when changed."""
+        out: list[Seen] = []
+        for s, msg in zip(self.seen, self.msgs, strict=True):
+            new = fn(msg)
+            if new is None:
+                continue
+            if new is msg:
+                out.append(s)
+            else:
+                out.append(Seen(self.keys.for_message(new), codec.encode(new), s.log_ns))
+        return out
+
+    def added(self, seen: Sequence[Seen], *msgs: Message) -> list[Seen]:
+        """`seen` with `msgs` received at their sim t (after anything received then)."""
+        extra = [Seen(self.keys.for_message(m), codec.encode(m), _ns(_t(m))) for m in msgs]
+        return sorted([*seen, *extra], key=lambda s: s.log_ns)
+
+    def of(self, kind: type[Any], pred: Callable[[Any], bool] = lambda _: True) -> list[Any]:
+        return [m for m in self.msgs if isinstance(m, kind) and pred(m)]
+
+    def plan_at(self, uav: str, t: float) -> Plan:
+        return [p for p in self.of(Plan, lambda p: p.uav == uav) if p.t <= t][-1]
+
+    def truth_at(self, sid: str, t: float) -> SurvivorState:
+        return [s for s in self.of(SurvivorState, lambda s: s.survivor == sid) if s.t <= t][-1]
+
+
+def _t(msg: Message) -> float:
+    t: float = getattr(msg, "t", 0.0)
+    return t
+
+
+def _ns(t: float) -> int:
+    return EPOCH_NS + int(round(t * 1e9))
+
+
+def mission_of(sim: SimRecording, drop: Callable[[Message], bool] = lambda _: False) -> Mission:
+    seen: list[Seen] = []
+    msgs: list[Message] = []
+    for s in history(sim.rec):
+        m = codec.decode(s.data)
+        if not drop(m):
+            seen.append(s)
+            msgs.append(m)
+    sc = sim.rec.scenario()
+    assert sc is not None
+    keys = Keys(sim.rec.metadata["scenario"]["mission"])
+    return Mission(sim, seen, msgs, sc, Bounds.for_scenario(sc, TIME_SCALE), keys)
+
+
+@pytest.fixture(scope="module")
+def clean() -> Mission:
+    """The paper mission, run to its end (every UAV done at t ~ 37 s)."""
+    return mission_of(make())
+
+
+KILL_T = 20.0
+
+
+@pytest.fixture(scope="module")
+def killed() -> Mission:
+    """The paper mission with uav2 killed at t=20 (the sim announces it as a launcher
+    fault)."""
+    return mission_of(make(kills={"uav2": KILL_T}))
+
+
+def of_promise(v: Verdict, promise: str) -> list[Violation]:
+    return [x for x in v.violations if x.promise == promise]
+
+
+def one(v: Verdict, promise: str) -> Violation:
+    """The one violation of `promise` (and fail showing all of them if not exactly one)."""
+    found = of_promise(v, promise)
+    assert len(found) == 1, [x.line() for x in v.violations]
+    return found[0]
+
+
+def launcher(t: float, detail: str, kind: EventKind = "fault") -> Event:
+    """A fault Event worded as `agents.faults.Injector` words it."""
+    return Event(agent="launcher", t=t, kind=kind, detail=detail)
+
+
+def continued(plan: Plan, t: float, **changes: Any) -> Plan:
+    """`plan` re-sent at t from where it has the UAV then, on the same path (a new mode or
+    target changes what the UAV does, not where it flies)."""
+    tr = track_of(plan)
+    rest = [(float(x), float(y)) for tt, (x, y) in zip(tr.times, tr.points, strict=True) if tt > t]
+    x, y = tr.at(t)
+    return msgspec.structs.replace(
+        plan, t=t, t_start=t, start=(float(x), float(y)), waypoints=rest, **changes
+    )
+
+
+# --- real runs pass ---------------------------------------------------------------------
+
+
+def test_clean_recording_passes(clean: Mission) -> None:
+    v = clean.check()
+    assert v.ok, [x.line() for x in v.violations]
+    assert set(v.checked) == set(PROMISES)
+    for name in ("motion", "detection", "coverage", "alert", "convergence", "nothing_lost"):
+        assert v.checked[name] > 0, name
+    assert v.checked["records"] == len(clean.seen)
+    assert v.faults == [] and v.misses == {}
+
+
+def test_sim_bus_log_as_history_passes(clean: Mission) -> None:
+    log = sorted(clean.sim.log + [(p.t, p) for p in clean.sim.poses], key=lambda e: e[0])
+    v = check(history_of(log, clean.keys, EPOCH_NS), clean.scenario, clean.bounds, clean.keys)
+    assert v.ok, [x.line() for x in v.violations]
+
+
+def test_kill_run_passes(killed: Mission) -> None:
+    v = killed.check()
+    assert v.faults == [f"kill uav2 0 @ t={KILL_T:.2f}"]
+    assert v.checked["loss"] == 4  # uav1, 3, 4 and 5 each lost uav2
+    assert v.ok, [x.line() for x in v.violations]
+
+
+def test_kill_just_before_a_find_passes() -> None:
+    """uav2 killed at t=22, 1.6 s before it would have found s2: the dead UAV is not to
+    blame for missing s2 (the stop_s grace after a kill is no flight to judge it by)."""
+    t_kill = 22.0
+    m = mission_of(make(kills={"uav2": t_kill}))
+    v = m.check()
+    assert v.faults == [f"kill uav2 0 @ t={t_kill:.2f}"]
+    assert v.ok, [x.line() for x in v.violations]
+
+
+# --- motion -----------------------------------------------------------------------------
+
+
+def test_teleporting_pose(clean: Mission) -> None:
+    w, h = clean.scenario.environment.width, clean.scenario.environment.height
+    bad = clean.edit(
+        lambda m: (
+            msgspec.structs.replace(m, x=w - m.x, y=h - m.y)
+            if isinstance(m, Pose) and m.uav == "uav1" and m.t == 10.0
+            else m
+        )
+    )
+    v = clean.check(bad)
+    motion = of_promise(v, "motion")
+    assert {x.agent for x in motion} == {"uav1"}
+    # Into the far corner, then back: both steps are too long.
+    assert [x.t for x in motion] == [10.0, 10.5]
+    assert "m/s > speed 1.5 m/s" in motion[0].detail
+    assert motion[0].evidence[1]["t"] == 10.0
+
+
+SURVIVOR_T = 6.0  # s4 walks east from (15, 5) at 0.5 m/s until the edge at t=10
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        ({"position": (17.5, 10.0)}, "moved 5.00 m in 1.000 s"),
+        ({"velocity": (2.0, 0.0)}, "velocity 2.000 m/s > speed 0.5"),
+        ({"position": (25.0, 5.0)}, "outside the area at (25.00, 5.00)"),
+    ],
+    ids=["jump", "too_fast", "outside"],
+)
+def test_survivor_truth_impossible(clean: Mission, change: dict[str, Any], words: str) -> None:
+    bad = clean.edit(
+        lambda m: (
+            msgspec.structs.replace(m, **change)
+            if isinstance(m, SurvivorState) and m.survivor == "s4" and m.t == SURVIVOR_T
+            else m
+        )
+    )
+    motion = of_promise(clean.check(bad), "motion")
+    assert motion and {x.agent for x in motion} == {"s4"}
+    hit = [x for x in motion if words in x.detail]
+    assert hit, [x.line() for x in motion]
+    assert hit[0].t == SURVIVOR_T
+
+
+# --- detection --------------------------------------------------------------------------
+
+
+def test_detection_away_from_survivor_and_uav(clean: Mission) -> None:
+    (d,) = clean.of(Detection, lambda d: d.survivor == "s3")
+    assert d.uav == "uav3"
+    x, y = d.position
+    bad = clean.edit(lambda m: msgspec.structs.replace(m, position=(x - 5.0, y)) if m == d else m)
+    v = clean.check(bad)
+    x_ = one(v, "detection")
+    assert (x_.agent, x_.t) == ("uav3", d.t_seen)
+    assert "5.00 m from where it was" in x_.detail
+    assert x_.evidence[0]["survivor"] == "s3"
+
+
+def test_detection_by_a_uav_far_away(clean: Mission) -> None:
+    """The survivor's true position, claimed by uav1 whose plan has it at the far side."""
+    (d,) = clean.of(Detection, lambda d: d.survivor == "s3")
+    far = track_of(clean.plan_at("uav1", d.t_seen)).at(d.t_seen)
+    assert math.dist(far, d.position) > 10.0
+    bad = clean.edit(lambda m: msgspec.structs.replace(m, uav="uav1") if m == d else m)
+    on_key = [codec.decode(s.data) for s in bad if s.key == clean.keys.detection("uav1")]
+    assert [x.survivor for x in on_key if isinstance(x, Detection)] == ["s3", "s1"]
+    v = clean.check(bad)
+    x_ = one(v, "detection")
+    assert (x_.agent, x_.t) == ("uav1", d.t_seen)
+    assert "m from the UAV" in x_.detail and "footprint radius" in x_.detail
+    assert [e["type"] for e in x_.evidence] == ["detection", "plan"]
+
+
+# --- coverage ---------------------------------------------------------------------------
+
+# uav2 mows column 0 down, then column 1 up from t ~ 7 (cell 1,16 at t=10.75, 1,17 at 11.5).
+FREEZE = (8.0, 14.0)
+SWEPT_WHILE_FROZEN = [(1, 16, 17)]
+
+
+def _freeze_history(m: Mission, with_fault: bool) -> list[Seen]:
+    """uav2 frozen over FREEZE (silent: no poses), its later claims replaced by one claim,
+    after the resume, of cells its plan would have swept only while it was frozen."""
+    t0, t1 = FREEZE
+
+    def silent(msg: Message) -> Message | None:
+        if isinstance(msg, Pose) and msg.uav == "uav2" and t0 < msg.t <= t1:
+            return None
+        if isinstance(msg, Coverage) and msg.uav == "uav2" and msg.t > t0:
+            return None
+        return msg
+
+    claim = Coverage(uav="uav2", t=t1 + 1.0, runs=SWEPT_WHILE_FROZEN)
+    faults = [launcher(t0, "freeze uav2 3"), launcher(t1, "resume uav2")] if with_fault else []
+    return m.added(m.edit(silent), claim, *faults)
+
+
+def test_coverage_claimed_during_a_freeze(clean: Mission) -> None:
+    v = clean.check(_freeze_history(clean, with_fault=True))
+    assert v.faults == [f"freeze uav2 3 @ t={FREEZE[0]:.2f}"]
+    x_ = one(v, "coverage")
+    assert (x_.agent, x_.t) == ("uav2", FREEZE[1] + 1.0)
+    assert "claims 2 cell(s) its track never swept while flying: 1,16 1,17" in x_.detail
+
+
+def test_same_claim_without_the_freeze_is_honest(clean: Mission) -> None:
+    v = clean.check(_freeze_history(clean, with_fault=False))
+    assert of_promise(v, "coverage") == [], [x.line() for x in v.violations]
+
+
+def test_coverage_of_cells_never_flown_near(clean: Mission) -> None:
+    bad = clean.added(clean.seen, Coverage(uav="uav2", t=20.0, runs=[(18, 1, 2)]))
+    x_ = one(clean.check(bad), "coverage")
+    assert (x_.agent, x_.t) == ("uav2", 20.0)
+    assert "claims 2 cell(s) its track never swept while flying: 18,1 18,2" in x_.detail
+
+
+def test_coverage_claimed_before_it_was_swept(clean: Mission) -> None:
+    """uav2 sweeps cell 3,19 at t ~ 23; a claim at t=5 is early."""
+    bad = clean.added(clean.seen, Coverage(uav="uav2", t=5.0, runs=[(3, 19, 19)]))
+    x_ = one(clean.check(bad), "coverage")
+    assert (x_.agent, x_.t) == ("uav2", 5.0)
+    assert "claims 1 cell(s) before it swept them" in x_.detail
+
+
+# --- alerts -----------------------------------------------------------------------------
+
+
+def _alert(m: Mission, sid: str, t: float) -> Alert:
+    """An observer's true report of survivor `sid` at t."""
+    s = m.truth_at(sid, t)
+    return Alert(
+        observer="obs1",
+        t=t,
+        survivor=sid,
+        lkp=s.position,
+        heading=math.atan2(s.velocity[1], s.velocity[0]),
+        speed=math.hypot(*s.velocity),
+        t_seen=t,
+    )
+
+
+def test_alert_nobody_picked_up(clean: Mission) -> None:
+    """s4 (never found) reported at t=15 in uav4's cell while uav4 mows: nobody searches."""
+    a = _alert(clean, "s4", 15.0)
+    assert clean.plan_at("uav4", 15.0).mode == "lawnmower"
+    v = clean.check(clean.added(clean.seen, a))
+    x_ = one(v, "alert")
+    assert (x_.agent, x_.t) == ("uav4", 15.0 + clean.bounds.alert_s)
+    assert "alert for s4" in x_.detail and "free (lawnmower)" in x_.detail
+    assert x_.evidence[0]["type"] == "alert"
+
+
+def test_alert_taken_up_by_its_owner(clean: Mission) -> None:
+    a = _alert(clean, "s4", 15.0)
+    search = continued(clean.plan_at("uav4", 16.0), 16.0, mode="wbe", target="s4", lkp=a.lkp)
+    v = clean.check(clean.added(clean.seen, a, search))
+    assert of_promise(v, "alert") == [], [x.line() for x in v.violations]
+
+
+def test_alert_after_its_owner_was_killed_falls_to_the_new_owner(killed: Mission) -> None:
+    """s2 (found only at t ~ 158) reported at t=22 in uav2's old cell: uav2 is dead, and the
+    cell is uav5's in the partition of the four left; uav5 flies `resume`, so it is free."""
+    a = _alert(killed, "s2", 22.0)
+    assert killed.plan_at("uav5", 22.0).mode == "resume"
+    v = killed.check(killed.added(killed.seen, a))
+    x_ = one(v, "alert")
+    assert (x_.agent, x_.t) == ("uav5", 22.0 + killed.bounds.alert_s)
+    assert "free (resume)" in x_.detail
+
+
+def test_alert_after_its_owner_was_killed_satisfied_by_the_new_owner(killed: Mission) -> None:
+    a = _alert(killed, "s2", 22.0)
+    search = continued(killed.plan_at("uav5", 23.0), 23.0, mode="wbe", target="s2", lkp=a.lkp)
+    v = killed.check(killed.added(killed.seen, a, search))
+    assert of_promise(v, "alert") == [], [x.line() for x in v.violations]
+
+
+def test_alert_owner_killed_before_acting_new_owner_has_its_own_window(killed: Mission) -> None:
+    """s2 reported at t=19 while uav2 (its owner, mowing) is up; uav2 is killed at t=20 before
+    it acts. By the promise ("if the owner is lost, the new owner does") uav5, free in the
+    new partition from t=20, has until t=20 + alert_s; it searches at t=29.5."""
+    a = _alert(killed, "s2", 19.0)
+    t_act = KILL_T + killed.bounds.alert_s - 0.5
+    search = continued(killed.plan_at("uav5", t_act), t_act, mode="wbe", target="s2", lkp=a.lkp)
+    v = killed.check(killed.added(killed.seen, a, search))
+    assert of_promise(v, "alert") == [], [x.line() for x in v.violations]
+    # And if nobody acts, the one to blame is the new owner, not the dead uav2.
+    v = killed.check(killed.added(killed.seen, a))
+    x_ = one(v, "alert")
+    assert (x_.agent, x_.t) == ("uav5", KILL_T + killed.bounds.alert_s)
+
+
+# --- loss -------------------------------------------------------------------------------
+
+LOST_UAV3 = Event(
+    agent="uav1", t=15.0, kind="membership", detail="lost=uav3 members=uav1,uav2,uav4,uav5"
+)
+
+
+def test_loss_with_no_fault(clean: Mission) -> None:
+    v = clean.check(clean.added(clean.seen, LOST_UAV3))
+    x_ = one(v, "loss")
+    assert (x_.agent, x_.t) == ("uav1", 15.0)
+    assert "lost uav3 with no fault" in x_.detail
+    assert v.checked["loss"] == 1
+
+
+def test_loss_explained_by_a_kill(clean: Mission) -> None:
+    v = clean.check(clean.added(clean.seen, launcher(14.0, "kill uav3 0"), LOST_UAV3))
+    assert of_promise(v, "loss") == []
+    assert v.checked["loss"] == 1
+
+
+def test_loss_not_explained_by_a_later_kill(clean: Mission) -> None:
+    v = clean.check(clean.added(clean.seen, launcher(16.0, "kill uav3 0"), LOST_UAV3))
+    assert one(v, "loss").agent == "uav1"
+
+
+@pytest.mark.parametrize(("late", "flagged"), [(-1.0, False), (1.0, True)])
+def test_loss_after_a_freeze_heals(clean: Mission, late: float, flagged: bool) -> None:
+    """A loss may still be reported up to loss_s after the freeze heals, not later."""
+    t = 6.0 + clean.bounds.loss_s + late
+    lost = msgspec.structs.replace(LOST_UAV3, t=t)
+    faults = [launcher(5.0, "freeze uav3 1"), launcher(6.0, "resume uav3")]
+    v = clean.check(clean.added(clean.seen, *faults, lost))
+    losses = of_promise(v, "loss")
+    assert [(x.agent, x.t) for x in losses] == ([("uav1", t)] if flagged else [])
+
+
+# --- convergence ------------------------------------------------------------------------
+
+
+def test_uav_that_never_agrees(clean: Mission) -> None:
+    other = "ffffffffffffffff"
+    bad = clean.edit(
+        lambda m: (
+            msgspec.structs.replace(m, partition_version=other)
+            if isinstance(m, Heartbeat) and m.uav == "uav4" and m.t >= 10.0
+            else m
+        )
+    )
+    first = min(h.t for h in clean.of(Heartbeat, lambda h: h.uav == "uav4" and h.t >= 10.0))
+    x_ = one(clean.check(bad), "convergence")
+    assert (x_.agent, x_.t) == ("uav4", first)
+    assert f"then flew {other}" in x_.detail
+
+
+# --- nothing lost -----------------------------------------------------------------------
+
+
+def test_survivor_under_a_footprint_never_reported(clean: Mission) -> None:
+    """uav2 finds s2 at t ~ 23.6 and flies home. Without the find (and what followed from
+    it: the return and done plans, the events) uav2 mows on right over s2."""
+    (d,) = clean.of(Detection, lambda d: d.survivor == "s2")
+    assert d.uav == "uav2"
+
+    def unfound(m: Message) -> Message | None:
+        if isinstance(m, Detection) and m.survivor == "s2":
+            return None
+        if isinstance(m, (Plan, Event)) and getattr(m, "uav", getattr(m, "agent", "")) == "uav2":
+            return None if m.t >= d.t_seen else m
+        return m
+
+    v = clean.check(clean.edit(unfound))
+    x_ = one(v, "nothing_lost")
+    assert x_.agent == "uav2"
+    assert d.t_seen - 1.0 <= x_.t <= d.t_seen + 1.0
+    assert "s2 was inside its footprint" in x_.detail and "no find" in x_.detail
+
+
+# --- records ----------------------------------------------------------------------------
+
+
+def _pose(uav: str, t: float) -> Pose:
+    return Pose(uav=uav, t=t, x=1.0, y=1.0, z=2.0, yaw=0.0, mode="lawnmower")
+
+
+@pytest.mark.parametrize(
+    ("bad", "agent", "reason"),
+    [
+        (lambda k: [Seen(k.pose("uav1"), b"{not json", _ns(9.0))] * 3, "uav1", "decode"),
+        (
+            lambda k: (
+                [
+                    Seen(
+                        k.pose("uav1"),
+                        codec.encode(
+                            Heartbeat(
+                                uav="uav1",
+                                t=9.0,
+                                mode="lawnmower",
+                                battery=1.0,
+                                home=(0.0, 0.0),
+                                partition_version="x",
+                            )
+                        ),
+                        _ns(9.0),
+                    )
+                ]
+                * 2
+            ),
+            "uav1",
+            "wrong_type",
+        ),
+        (
+            lambda k: [Seen(k.pose("uav9"), codec.encode(_pose("uav9", 9.0)), _ns(9.0))],
+            "uav9",
+            "unknown_sender",
+        ),
+        (
+            lambda k: [Seen(k.pose("uav2"), codec.encode(_pose("uav1", 9.0)), _ns(9.0))],
+            "uav2",
+            "spoofed",
+        ),
+    ],
+    ids=["decode", "wrong_type", "unknown_sender", "spoofed"],
+)
+def test_unclean_records(
+    clean: Mission, bad: Callable[[Keys], list[Seen]], agent: str, reason: str
+) -> None:
+    extra = bad(clean.keys)
+    v = clean.check([*clean.seen, *extra])
+    x_ = one(v, "records")
+    assert x_.agent == agent
+    assert f"{len(extra)} record(s) on {extra[0].key} refused ({reason})" in x_.detail
+    assert v.checked["records"] == len(clean.seen) + len(extra)
+    # A refused record is not evidence: nothing else is judged from it.
+    assert [x.promise for x in v.violations] == ["records"]
+
+
+# --- bounds -----------------------------------------------------------------------------
+
+
+def test_bounds_scale_with_time_scale(clean: Mission) -> None:
+    slow = Bounds.for_scenario(clean.scenario, 1.0)
+    assert clean.bounds.alert_s == pytest.approx(TIME_SCALE * slow.alert_s)
+    assert clean.bounds.convergence_s == pytest.approx(TIME_SCALE * slow.convergence_s)
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "words"),
+    [
+        ("nosuch", "1", "no bound 'nosuch'"),
+        ("alert_s", "soon", "alert_s='soon' is not a number"),
+        ("alert_s", "-1", "alert_s='-1' must be finite"),
+        ("loss_s", "inf", "loss_s='inf' must be finite"),
+        ("time_scale", "0", "time_scale='0' must be finite"),
+    ],
+)
+def test_bounds_override_refuses(clean: Mission, name: str, value: str, words: str) -> None:
+    with pytest.raises(BoundsError, match=words):
+        clean.bounds.override({name: value})
+
+
+def test_bounds_override_changes_only_that_bound(clean: Mission) -> None:
+    b = clean.bounds.override({"alert_s": "5"})
+    assert b.alert_s == 5.0
+    before = msgspec.structs.asdict(clean.bounds)
+    after = msgspec.structs.asdict(b)
+    assert {k for k in before if before[k] != after[k]} == {"alert_s"}
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("speed_tolerance", "1"),
+        ("position_m", "0.5"),
+        ("position_m", "2"),
+        ("alert_s", "100"),
+        ("convergence_s", "700"),
+        ("loss_s", "300"),
+        ("stop_s", "20"),
+        ("truth_stale_s", "200"),
+    ],
+)
+def test_more_slack_keeps_a_clean_run_clean(clean: Mission, name: str, value: str) -> None:
+    v = check(clean.seen, clean.scenario, clean.bounds.override({name: value}), clean.keys)
+    assert v.ok, [x.line() for x in v.violations]
+
+
+def test_bounds_override_is_judged_by(clean: Mission) -> None:
+    """A 10 m jump in 0.5 s, judged with 20 m of position slack."""
+    bad = clean.edit(
+        lambda m: (
+            msgspec.structs.replace(m, x=m.x + 10.0)
+            if isinstance(m, Pose) and m.uav == "uav1" and m.t == 10.0
+            else m
+        )
+    )
+    assert of_promise(clean.check(bad), "motion")
+    lax = clean.bounds.override({"position_m": "20"})
+    assert of_promise(check(bad, clean.scenario, lax, clean.keys), "motion") == []
+
+
+# --- the CLI ----------------------------------------------------------------------------
+
+
+def _write(path: Path, m: Mission, seen: Sequence[Seen]) -> Path:
+    """A recording file of `seen`, with the scenario metadata the recorder stores."""
+    with path.open("wb") as f:
+        writer = RecordingWriter(f)
+        writer.metadata("scenario", dict(m.sim.rec.metadata["scenario"]))
+        for s in seen:
+            msg = codec.decode(s.data)
+            writer.write(
+                s.key,
+                type(msg).__name__,
+                s.data,
+                log_ns=s.log_ns,
+                publish_ns=int(round(_t(msg) * 1e9)),
+            )
+        writer.finish()
+    return path
+
+
+def _teleport(m: Mission) -> list[Seen]:
+    return m.edit(
+        lambda x: (
+            msgspec.structs.replace(x, x=20.0 - x.x, y=20.0 - x.y)
+            if isinstance(x, Pose) and x.uav == "uav1" and x.t == 10.0
+            else x
+        )
+    )
+
+
+def test_cli_verify_clean(
+    clean: Mission, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _write(tmp_path / "clean.mcap", clean, clean.seen)
+    assert main(["verify", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "verdict: OK, every promise holds" in out
+    assert main(["verify", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["ok"] is True and doc["violations"] == []
+    assert doc["recording"] == str(path) and doc["complete"] is True
+    assert doc["checked"]["records"] == len(clean.seen)
+
+
+def test_cli_verify_bad(clean: Mission, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = _write(tmp_path / "bad.mcap", clean, _teleport(clean))
+    assert main(["verify", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "motion: uav1 t=10.00:" in out and "2 violation(s)" in out
+    assert main(["verify", str(path), "--json"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["ok"] is False
+    assert [(x["promise"], x["agent"]) for x in doc["violations"]] == [("motion", "uav1")] * 2
+    assert doc["violations_by_promise"] == {"motion": 2}
+
+
+def test_cli_verify_bounds_override(
+    clean: Mission, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _write(tmp_path / "bad.mcap", clean, _teleport(clean))
+    # Mirrored across the area: up to 28 m in 0.5 s, 38 times uav1's 1.5 m/s.
+    assert main(["verify", str(path), "--bounds", "speed_tolerance=50", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["ok"] is True and doc["bounds"]["speed_tolerance"] == 50.0
+
+
+def test_cli_verify_not_mcap(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "junk.mcap"
+    path.write_bytes(b"this is not an MCAP file\n" * 10)
+    assert main(["verify", str(path)]) == 2
+    assert "not a readable MCAP recording" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("arg", "words"), [("nosuch=1", "no bound 'nosuch'"), ("alert_s", "expected NAME=VALUE")]
+)
+def test_cli_verify_bad_bounds(
+    clean: Mission, tmp_path: Path, capsys: pytest.CaptureFixture[str], arg: str, words: str
+) -> None:
+    path = _write(tmp_path / "clean.mcap", clean, clean.seen)
+    assert main(["verify", str(path), "--bounds", arg]) == 2
+    assert words in capsys.readouterr().err
