@@ -268,10 +268,16 @@ class _Life:
                 pieces.append((p.t, t1, track_of(p), True))
         pose_ts = [q.t for q in poses]
         self.stops: list[tuple[float, float, bool]] = []  # (from, to, dead)
-        self.cuts: list[tuple[float, float]] = []
+        # While cut off or split from the recorder's side, the UAV was not heard: plans it
+        # made then may be lost (the publisher caches the last few), so its track then is
+        # not known. A cut's whole span, and any gap in its poses during a cut or split.
+        self.unheard: list[tuple[float, float]] = []
+        gaps = [(a, b) for a, b in zip(pose_ts, pose_ts[1:], strict=False) if b - a > stop_s]
         for f in faults:
-            if f.kind == "cut":
-                self.cuts.append((f.t0, f.t1))
+            if f.kind in ("cut", "split"):
+                self.unheard += [(a, b) for a, b in gaps if a < f.t1 and b > f.t0]
+                if f.kind == "cut":
+                    self.unheard.append((f.t0, f.t1))
                 continue
             if f.kind not in ("freeze", "kill"):
                 continue
@@ -303,8 +309,8 @@ class _Life:
     def stopped(self, t: float) -> bool:
         return any(a <= t < b for a, b, _ in self.stops)
 
-    def cut(self, t: float) -> bool:
-        return any(a <= t < b for a, b in self.cuts)
+    def unheard_at(self, t: float) -> bool:
+        return any(a <= t < b for a, b in self.unheard)
 
 
 def _cut_out(
@@ -417,7 +423,7 @@ class _Facts:
                 by[k] = _dedup(sorted(by[k], key=lambda m: m.t))
         self.faults = parse_faults(self.events, self.t_end)
         for uid in self.specs:
-            mine = [f for f in self.faults if f.agent == uid]
+            mine = [f for f in self.faults if f.agent == uid or f.kind == "split"]
             self.lives[uid] = _Life(
                 self.plans.get(uid, []), self.poses.get(uid, []), mine, self.bounds.stop_s
             )
@@ -669,6 +675,7 @@ def _detections(f: _Facts) -> Result:
     """At t_seen the survivor was where the UAV says, and inside the UAV's footprint."""
     b = f.bounds
     out: list[Violation] = []
+    unknown = 0
     seen: set[tuple[str, str, float]] = set()
     for d in f.detections:
         if (d.uav, d.survivor, d.t_seen) in seen:
@@ -713,6 +720,9 @@ def _detections(f: _Facts) -> Result:
             )
             continue
         gap = min(math.dist(me, p) for p in truth)
+        if gap > radius + b.position_m and _reach_unheard(f, d.uav, truth[0], d.t_seen):
+            unknown += 1
+            continue
         f.note("detection_beyond_footprint_m", gap - radius)
         if gap > radius + b.position_m:
             plan = life.plan_at(d.t_seen) if life is not None else None
@@ -726,7 +736,7 @@ def _detections(f: _Facts) -> Result:
                     ev + ([_ev(plan)] if plan is not None else []),
                 )
             )
-    return len(seen), out, 0
+    return len(seen), out, unknown
 
 
 _CHUNK_S = 5.0
@@ -774,9 +784,8 @@ def _coverage(f: _Facts) -> Result:
             claimed |= cells
             n += len(cells)
             never = sorted(x for x in cells if x not in swept)
-            # Plans made while cut off are lost but for the publisher's cache: what it may
-            # have swept then is not known, so not judged.
-            blind = [x for x in never if _in_reach_while_cut(f, uid, x, c.t)]
+            # Plans made while unheard may be lost: what it swept then is not known.
+            blind = [x for x in never if _reach_unheard(f, uid, f.grid.center(x), c.t)]
             unknown += len(blind)
             never = [x for x in never if x not in blind]
             early = sorted(x for x in cells if x in swept and swept[x] > c.t + b.stop_s)
@@ -805,19 +814,19 @@ def _coverage(f: _Facts) -> Result:
     return n, out, unknown
 
 
-def _in_reach_while_cut(f: _Facts, uid: str, cell: Cell, t: float) -> bool:
-    """The UAV was cut off before t, and the cell lay within a flight of the cut's length
-    from where it was when cut."""
+def _reach_unheard(f: _Facts, uid: str, p: tuple[float, float], t: float) -> bool:
+    """The UAV went unheard (`_Life.unheard`) before t, and p lay within its footprint's
+    reach of where it was last heard: for all the history shows, its footprint was at p."""
     life = f.lives[uid]
     spec = f.specs[uid]
-    for a, z in life.cuts:
+    for a, z in life.unheard:
         if a > t:
             continue
         here = life.at(a)
         if here is None:
             continue
         reach = spec.speed * (min(z, t) - a + f.bounds.stop_s) + uav_radius(spec) + f.grid.cell
-        if math.dist(here, f.grid.center(cell)) <= reach:
+        if math.dist(here, p) <= reach:
             return True
     return False
 
@@ -1192,16 +1201,19 @@ def _nothing_lost(f: _Facts) -> tuple[int, list[Violation], dict[str, str]]:
 
 
 def _up(f: _Facts, uid: str, a: float, z: float) -> list[tuple[float, float]]:
-    """[a, z) less the times `uid` was down (killed, frozen, cut) by the launcher's word."""
+    """[a, z) less the times `uid` was down (killed, frozen, cut) by the launcher's word,
+    or not heard (its track then is not known)."""
     spans = [(a, z)]
-    for x in f.faults:
-        if x.agent == uid and x.kind in ("kill", "freeze", "cut"):
-            spans = [
-                (lo, hi)
-                for s0, s1 in spans
-                for lo, hi in ((s0, min(s1, x.t0)), (max(s0, x.t1), s1))
-                if hi > lo
-            ]
+    down = [
+        (x.t0, x.t1) for x in f.faults if x.agent == uid and x.kind in ("kill", "freeze", "cut")
+    ]
+    for t0, t1 in down + f.lives[uid].unheard:
+        spans = [
+            (lo, hi)
+            for s0, s1 in spans
+            for lo, hi in ((s0, min(s1, t0)), (max(s0, t1), s1))
+            if hi > lo
+        ]
     return spans
 
 
@@ -1241,8 +1253,8 @@ def report_lines(verdict: Verdict) -> list[str]:
     )
     if verdict.unjudged:
         lines.append(
-            "  not judged (recording ended or a change came first): "
-            + ", ".join(f"{k} {v}" for k, v in verdict.unjudged.items())
+            "  not judged (the recording ended first, a change came before the bound, "
+            "or the UAV was unheard): " + ", ".join(f"{k} {v}" for k, v in verdict.unjudged.items())
         )
     lines.append(
         f"  bounds: speed +{100 * bd.speed_tolerance:g}% +{bd.position_m:g} m, "
