@@ -85,17 +85,20 @@ class Bounds(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tr
     loss_s: float
     # A freeze or kill takes effect a moment after the launcher announces it.
     stop_s: float
+    # A UAV hears a survivor's new state (its first, or a turn) within this.
+    hear_s: float
     # A UAV may judge a detection by a survivor state this much older than the newest.
     truth_stale_s: float
 
     @classmethod
-    def for_scenario(cls, scenario: Scenario, time_scale: float) -> Bounds:
+    def for_scenario(cls, scenario: Scenario, time_scale: float, tick_s: float = 0.0) -> Bounds:
         """Bounds from the scenario's lease, membership timeout and the UAVs' periods.
 
         Wall seconds at `time_scale`: an alert is taken up within a second of wall time
         (delivery plus a tick); a membership change settles within a heartbeat, a
         router's failover grace and four leases (a frozen UAV's router must expire its
-        link first); a fault stops a UAV within two pose periods of its announcement.
+        link first); a fault stops a UAV, and a message reaches it, within two pose
+        periods (or, in `swarm.sim`, one tick of `tick_s` sim s, when that is longer).
         """
         tm = timing(scenario)
         lease = max(tm.link_lease_s, tm.membership_timeout_s)
@@ -105,7 +108,8 @@ class Bounds(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tr
             alert_s=1.0 * time_scale,
             convergence_s=(peer.heartbeat_period_s + FAILOVER_GRACE_S + 4 * lease) * time_scale,
             loss_s=(peer.heartbeat_period_s + 2 * lease) * time_scale,
-            stop_s=2 * peer.pose_period_s * time_scale,
+            stop_s=max(2 * peer.pose_period_s * time_scale, tick_s),
+            hear_s=max(2 * peer.pose_period_s * time_scale, tick_s),
             truth_stale_s=2.0 * time_scale,
         )
 
@@ -184,6 +188,13 @@ def history_of(log: Iterable[tuple[float, Message]], keys: Keys, wall0_ns: int =
     return [
         Seen(keys.for_message(m), codec.encode(m), wall0_ns + int(round(t * 1e9))) for t, m in log
     ]
+
+
+def check_log(log: Iterable[tuple[float, Message]], scenario: Scenario, tick_s: float) -> Verdict:
+    """Check a `swarm.sim` run's bus log (`keep_log=True`), ticked every `tick_s` sim s."""
+    keys = Keys(scenario.mission or "mission")
+    bounds = Bounds.for_scenario(scenario, scenario.time_scale, tick_s)
+    return check(history_of(log, keys), scenario, bounds, keys)
 
 
 def _ev(msg: Message) -> dict[str, Any]:
@@ -1162,7 +1173,8 @@ def _nothing_lost(f: _Facts) -> tuple[int, list[Violation], dict[str, str]]:
             for a0, z0, tr in life.flying(t_found):
                 for a, z in _up(f, uid, a0, z0):
                     for s0, s1, st in pieces:
-                        lo, hi = max(a, s0), min(z, s1)
+                        # Until it has heard of this stretch, the UAV sought the last one.
+                        lo, hi = max(a, s0 + b.hear_s), min(z, s1)
                         if hi <= lo:
                             continue
                         tc = first_contact(tr, st, lo, hi, r)
@@ -1259,7 +1271,7 @@ def report_lines(verdict: Verdict) -> list[str]:
     lines.append(
         f"  bounds: speed +{100 * bd.speed_tolerance:g}% +{bd.position_m:g} m, "
         f"alert {bd.alert_s:g} s, convergence {bd.convergence_s:g} s, "
-        f"loss {bd.loss_s:g} s after a heal, stop {bd.stop_s:g} s "
+        f"loss {bd.loss_s:g} s after a heal, stop {bd.stop_s:g} s, hear {bd.hear_s:g} s "
         f"(sim s at time scale {bd.time_scale:g})"
     )
     for sid, why in verdict.misses.items():
