@@ -31,12 +31,12 @@ from schemas.messages import Coverage, Event, Heartbeat, Partition, Plan, Pose, 
 from schemas.scenario import Scenario
 from swarm.coverage import from_runs, swept_cells
 from swarm.grid import Cell, Grid, grid_of, uav_radius
-from swarm.motion import Track, plan_track, stationary
 from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute, sort_ids, version_of
 from swarm.peer import PeerTiming
 from swarm.scenario import parse, timing
 from swarm.tools import recording as fmt
+from swarm.verify import track_of
 from tests.integration.conftest import (  # noqa: F401  (fixture)
     LAUNCH,
     ROOT,
@@ -286,13 +286,6 @@ class Run:
     def process(self, name: str) -> list[tuple[float, str]]:
         """What the sampler read of watched `name`, as (sim t, value)."""
         return [(self.sim(s.wall), s.value) for s in self.samples.get(name, [])]
-
-
-def track_of(p: Plan) -> Track:
-    """A plan's track, as the UAV flies it (`swarm.uav`: plan_track, or hold at the start)."""
-    if p.waypoints:
-        return plan_track(p.start, p.t_start, p.waypoints, p.speed)
-    return stationary(p.start)
 
 
 class Live:
