@@ -800,6 +800,10 @@ def _coverage(f: _Facts) -> Result:
             unknown += len(blind)
             never = [x for x in never if x not in blind]
             early = sorted(x for x in cells if x in swept and swept[x] > c.t + b.stop_s)
+            # Swept later by the plan heard, but maybe sooner by one made while unheard.
+            blind = [x for x in early if _reach_unheard(f, uid, f.grid.center(x), c.t)]
+            unknown += len(blind)
+            early = [x for x in early if x not in blind]
             if never:
                 out.append(
                     Violation(
@@ -891,11 +895,15 @@ def _alerts(f: _Facts) -> Result:
         cell = f.grid.cell_of(*a.lkp)
         start = bisect_right(moments, a.t)
         free: tuple[float, str] | None = None
+        taken = False
         ts = [a.t, *moments[start:]]
         k = 0
         while k < len(ts):
             t = ts[k]
             k += 1
+            if t > a.t and any(_searching(f, u, sid, t) for u in f.specs):
+                taken = True  # taken up by an owner once it was done with another
+                break
             owner = next((u for u in f.specs if _free_owner(f, u, cell, t)), None)
             if owner is None:
                 continue
@@ -905,13 +913,17 @@ def _alerts(f: _Facts) -> Result:
                 (
                     j
                     for j in range(k, len(ts))
-                    if ts[j] <= t + b.alert_s and (f.down(owner, ts[j]) or f.left_by(owner, ts[j]))
+                    if ts[j] <= t + b.alert_s
+                    and not _searching(f, owner, sid, ts[j])
+                    and not _free_owner(f, owner, cell, ts[j])
                 ),
                 None,
             )
             if lost is None:
                 break
             free, k = None, lost
+        if taken:
+            continue
         if free is None:
             skipped += 1
             continue
@@ -965,7 +977,8 @@ def _free_owner(f: _Facts, uav: str, cell: Cell, t: float) -> bool:
 def _losses(f: _Facts) -> Result:
     """Every "lost=X" a UAV says is explained by a fault of X or of itself (kill, freeze,
     cut: from its announcement until `loss_s` after it heals), a split between the two,
-    a router kill that took X's only router, or X's Leave."""
+    or X's Leave. (A router kill explains none: every client lists every router and
+    fails over within `FAILOVER_GRACE_S`.)"""
     b = f.bounds
     out: list[Violation] = []
     n = 0
@@ -1072,7 +1085,11 @@ def _convergence(f: _Facts) -> Result:
                 if adopted is not None and cause != "start":
                     f.note("convergence_s", adopted - t0)
                 if adopted is None or adopted > t0 + b.convergence_s:
-                    if t_next < t0 + b.convergence_s or t0 + b.convergence_s > f.t_end:
+                    # Heard of by nobody by the deadline while unheard (split from the
+                    # recorder's side, its cached partitions not recovered): not known.
+                    deadline = t0 + b.convergence_s
+                    blind = f.lives[u].unheard_at(deadline) and all(x[0] > deadline for x in heard)
+                    if t_next < deadline or deadline > f.t_end or blind:
                         skipped += 1
                         continue
                     last = heard[-1][2] if heard else None

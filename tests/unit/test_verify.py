@@ -25,15 +25,21 @@ from schemas.messages import (
     Event,
     EventKind,
     Heartbeat,
+    Leave,
     Message,
+    Partition,
     Plan,
     Pose,
     SurvivorState,
 )
+from schemas.scenario import Fault as SimFault
 from schemas.scenario import Scenario
 from swarm import codec
 from swarm.cli import main
 from swarm.keys import Keys
+from swarm.partition import sort_ids, version_of
+from swarm.scenario import parse
+from swarm.sim.mission import SimResult, run
 from swarm.tools.verify import history
 from swarm.verify import (
     PROMISES,
@@ -43,10 +49,11 @@ from swarm.verify import (
     Verdict,
     Violation,
     check,
+    check_log,
     history_of,
     track_of,
 )
-from tests.unit.sim_recording import EPOCH_NS, SimRecording, make
+from tests.unit.sim_recording import EPOCH_NS, PAPER_5UAV, SimRecording, make
 
 TIME_SCALE = 10.0
 """The paper mission's time scale (the recording holds no Start message)."""
@@ -680,3 +687,396 @@ def test_cli_verify_bad_bounds(
     path = _write(tmp_path / "clean.mcap", clean, clean.seen)
     assert main(["verify", str(path), "--bounds", arg]) == 2
     assert words in capsys.readouterr().err
+
+
+# --- in-memory sim runs with faults -----------------------------------------------------
+
+
+def paper_scenario() -> Scenario:
+    """The paper mission, run to its timeout (not stopped when every alerted survivor is
+    found), so a fault's heal and what follows are in the history."""
+    sc = parse(PAPER_5UAV.read_bytes(), PAPER_5UAV.stem)
+    return msgspec.structs.replace(sc, stop_early=False, timeout=120.0)
+
+
+@dataclass(frozen=True)
+class SimRun:
+    """A `swarm.sim` run with faults, its bus log as the checker's history."""
+
+    result: SimResult
+    log: list[tuple[float, Message]]
+    scenario: Scenario
+    bounds: Bounds
+    keys: Keys
+
+    def check(self, log: Sequence[tuple[float, Message]] | None = None) -> Verdict:
+        return check_log(self.log if log is None else log, self.scenario, SIM_TICK_S)
+
+
+SIM_TICK_S = 0.25
+"""`swarm.sim.mission.run`'s default tick."""
+
+
+def sim_run(sc: Scenario, faults: Sequence[SimFault] = ()) -> SimRun:
+    result = run(sc, dt=SIM_TICK_S, keep_log=True, faults=faults)
+    assert result.log is not None
+    bounds = Bounds.for_scenario(sc, sc.time_scale, SIM_TICK_S)
+    return SimRun(result, list(result.log), sc, bounds, Keys(sc.mission or "mission"))
+
+
+@pytest.fixture(scope="module")
+def frozen_run() -> SimRun:
+    """uav3 frozen at t=15 for 3 wall s (30 sim s)."""
+    return sim_run(paper_scenario(), [SimFault(kind="freeze", agent="uav3", t=15.0, duration=3.0)])
+
+
+@pytest.fixture(scope="module")
+def cut_run() -> SimRun:
+    """uav4 cut off at t=10 for 3 wall s: the sim keeps what it says then off the bus."""
+    return sim_run(paper_scenario(), [SimFault(kind="cut", agent="uav4", t=10.0, duration=3.0)])
+
+
+@pytest.fixture(scope="module")
+def respawn_run() -> SimRun:
+    """uav2 killed at t=20 and respawned (after its 1 wall s delay) as a new peer."""
+    sc = paper_scenario()
+    uavs = [msgspec.structs.replace(u, respawn=True) if u.id == "uav2" else u for u in sc.uavs]
+    return sim_run(
+        msgspec.structs.replace(sc, uavs=uavs), [SimFault(kind="kill", agent="uav2", t=20.0)]
+    )
+
+
+def launcher_said(r: SimRun) -> list[tuple[float, str, str]]:
+    return [
+        (t, m.kind, m.detail) for t, m in r.log if isinstance(m, Event) and m.agent == "launcher"
+    ]
+
+
+def test_freeze_run_passes(frozen_run: SimRun) -> None:
+    assert launcher_said(frozen_run) == [
+        (15.0, "fault", "freeze uav3 3"),
+        (45.0, "fault", "resume uav3"),
+    ]
+    v = frozen_run.check()
+    assert v.ok, [x.line() for x in v.violations]
+    assert v.faults == ["freeze uav3 3 @ t=15.00"]
+    assert v.checked["loss"] == 4  # each of the others lost uav3
+    assert v.checked["convergence"] > 0 and v.checked["coverage"] > 0
+
+
+def test_cut_run_passes_with_what_was_said_while_cut_unjudged(cut_run: SimRun) -> None:
+    assert launcher_said(cut_run) == [(10.0, "fault", "cut uav4 3"), (40.0, "fault", "resume uav4")]
+    v = cut_run.check()
+    assert v.ok, [x.line() for x in v.violations]
+    assert v.faults == ["cut uav4 3 @ t=10.00"]
+    assert v.checked["loss"] == 4
+    # uav4's plans made while cut off never reached the bus: the cells it claims after the
+    # heal that only those plans swept cannot be judged either way.
+    assert v.unjudged.get("coverage", 0) > 0
+    assert not any(
+        isinstance(m, (Plan, Coverage)) and m.uav == "uav4" and 10.0 < t < 40.0
+        for t, m in cut_run.log
+    )
+
+
+def test_kill_and_respawn_run_passes(respawn_run: SimRun) -> None:
+    assert launcher_said(respawn_run) == [
+        (20.0, "fault", "kill uav2 0"),
+        (30.0, "respawn", "uav2"),
+    ]
+    v = respawn_run.check()
+    assert v.ok, [x.line() for x in v.violations]
+    assert v.faults == ["kill uav2 0 @ t=20.00"]
+    assert v.checked["loss"] == 4
+    # The respawned uav2 flies again, and is judged on it.
+    assert any(isinstance(m, Plan) and m.uav == "uav2" and m.t >= 30.0 for _, m in respawn_run.log)
+    assert v.checked["coverage"] > 0 and v.checked["convergence"] > 0
+
+
+# --- unheard windows --------------------------------------------------------------------
+
+# uav4 on the forward side of a split the recorder (on the base side) cannot hear across.
+SPLIT = (8.0, 20.0)
+SPLIT_EVENTS = (
+    launcher(SPLIT[0], "split base|forward 5 uavs=uav1,uav3,uav5|uav2,uav4"),
+    launcher(SPLIT[1], "heal split"),
+)
+# Where uav4's plan has it when it goes unheard (mowing column 18 down, near cell 18,5).
+UAV4_AT_SPLIT = (18.5, 5.5)
+
+
+def _unheard_uav4(m: Mission, *extra: Message, split: bool = True) -> list[Seen]:
+    """The clean history with uav4's poses and plans inside SPLIT not heard, plus `extra`
+    (and the split's Events, if `split`)."""
+
+    def silent(msg: Message) -> Message | None:
+        if isinstance(msg, (Pose, Plan)) and msg.uav == "uav4" and SPLIT[0] < msg.t < SPLIT[1]:
+            return None
+        return msg
+
+    return m.added(m.edit(silent), *extra, *(SPLIT_EVENTS if split else ()))
+
+
+# Claimed inside the split, of cells near the middle: never on uav4's own (heard) plan,
+# but within its reach from where it was last heard (9 m away, 7 s after).
+NEAR_CLAIM = Coverage(uav="uav4", t=15.0, runs=[(12, 12, 13)])
+# Claimed just after the split starts, of cells in the far corner (21 m away, 0.5 s on).
+FAR_CLAIM = Coverage(uav="uav4", t=SPLIT[0] + 0.5, runs=[(1, 18, 18)])
+
+
+def test_unheard_uav4_alone_passes(clean: Mission) -> None:
+    v = clean.check(_unheard_uav4(clean))
+    assert v.ok, [x.line() for x in v.violations]
+    assert v.faults == [f"split base|forward 5 uavs=uav1,uav3,uav5|uav2,uav4 @ t={SPLIT[0]:.2f}"]
+
+
+def test_coverage_within_reach_of_an_unheard_window_is_unjudged(clean: Mission) -> None:
+    assert math.dist(UAV4_AT_SPLIT, track_of(clean.plan_at("uav4", SPLIT[0])).at(SPLIT[0])) < 0.8
+    v = clean.check(_unheard_uav4(clean, NEAR_CLAIM))
+    assert of_promise(v, "coverage") == [], [x.line() for x in v.violations]
+    assert v.unjudged.get("coverage") == 2
+    assert v.ok, [x.line() for x in v.violations]
+
+
+def test_coverage_unheard_without_a_fault_is_a_violation(clean: Mission) -> None:
+    """The same gap in uav4's poses with no split to explain it: the evidence is missing
+    for no reason, so the claims are judged by the plan heard, which never swept them."""
+    v = clean.check(_unheard_uav4(clean, NEAR_CLAIM, split=False))
+    x_ = one(v, "coverage")
+    assert (x_.agent, x_.t) == ("uav4", NEAR_CLAIM.t)
+    assert "claims 2 cell(s) its track never swept while flying: 12,12 12,13" in x_.detail
+    assert "coverage" not in v.unjudged
+
+
+def test_coverage_out_of_reach_of_an_unheard_window_is_a_violation(clean: Mission) -> None:
+    v = clean.check(_unheard_uav4(clean, NEAR_CLAIM, FAR_CLAIM))
+    x_ = one(v, "coverage")
+    assert (x_.agent, x_.t) == ("uav4", FAR_CLAIM.t)
+    assert "claims 1 cell(s) its track never swept while flying: 1,18" in x_.detail
+    assert v.unjudged.get("coverage") == 2  # the near claim still is not judged
+
+
+def _detected(uav: str, sid: str, t: float, at: tuple[float, float]) -> Detection:
+    return Detection(uav=uav, t=t, survivor=sid, position=at, t_seen=t, distance=0.5)
+
+
+# s3 stands at the east edge (20, 15) from t=10, s2 at the north edge (5, 20).
+NEAR_FIND = _detected("uav4", "s3", 15.0, (20.0, 15.0))
+FAR_FIND = _detected("uav4", "s2", SPLIT[0] + 2.5, (5.0, 20.0))
+
+
+def test_detection_within_reach_of_an_unheard_window_is_unjudged(clean: Mission) -> None:
+    # uav4's heard plan has it far from s3 then: without the split that is a violation.
+    here = track_of(clean.plan_at("uav4", NEAR_FIND.t)).at(NEAR_FIND.t)
+    assert math.dist(here, NEAR_FIND.position) > 5.0
+    bare = clean.check(_unheard_uav4(clean, NEAR_FIND, split=False))
+    x_ = one(bare, "detection")
+    assert (x_.agent, x_.t) == ("uav4", NEAR_FIND.t) and "m from the UAV" in x_.detail
+    v = clean.check(_unheard_uav4(clean, NEAR_FIND))
+    assert of_promise(v, "detection") == [], [x.line() for x in v.violations]
+    assert v.unjudged.get("detection") == 1
+
+
+def test_detection_out_of_reach_of_an_unheard_window_is_a_violation(clean: Mission) -> None:
+    assert clean.truth_at("s2", FAR_FIND.t).position == pytest.approx(FAR_FIND.position)
+    v = clean.check(_unheard_uav4(clean, FAR_FIND))
+    x_ = one(v, "detection")
+    assert (x_.agent, x_.t) == ("uav4", FAR_FIND.t)
+    assert "s2 was" in x_.detail and "m from the UAV" in x_.detail
+    assert "detection" not in v.unjudged
+
+
+# --- leaving ----------------------------------------------------------------------------
+
+LEAVE_TEAM = {"uav1": (0.0, 0.0), "uav2": (0.0, 19.0), "uav3": (19.0, 19.0)}
+
+
+@pytest.fixture(scope="module")
+def left_run() -> SimRun:
+    """Three UAVs; uav2's 40 s endurance (25% reserve) sends it home early with a Leave
+    (the case of tests/integration/test_endurance.py, in process)."""
+    uavs = "".join(
+        f'[[uavs]]\nid = "{u}"\nhome = [{x}, {y}]\nspeed = 1.5\n'
+        + ("endurance = 40.0\nreserve = 0.25\n" if u == "uav2" else "")
+        for u, (x, y) in LEAVE_TEAM.items()
+    )
+    text = (
+        'mission = "leave"\ntime_scale = 10.0\ntimeout = 400.0\n'
+        f"[environment]\nwidth = 20.0\nheight = 20.0\ncell = 1.0\n{uavs}"
+    )
+    return sim_run(parse(text.encode(), "leave"))
+
+
+def _the_leave(r: SimRun) -> Leave:
+    (lv,) = [m for _, m in r.log if isinstance(m, Leave)]
+    return lv
+
+
+def test_leave_run_passes(left_run: SimRun) -> None:
+    lv = _the_leave(left_run)
+    assert lv.uav == "uav2"
+    v = left_run.check()
+    assert v.ok, [x.line() for x in v.violations]
+    assert v.faults == []
+    # The start, and the leave: uav1 and uav3 each judged on the partition of the two.
+    assert v.checked["convergence"] >= 4
+    two = version_of(["uav1", "uav3"])
+    for u in ("uav1", "uav3"):
+        assert any(
+            isinstance(m, Partition) and m.uav == u and m.version == two for _, m in left_run.log
+        )
+
+
+def test_leave_explains_a_loss(left_run: SimRun) -> None:
+    lv = _the_leave(left_run)
+    lost = Event(
+        agent="uav1", t=lv.t + 30.0, kind="membership", detail="lost=uav2 members=uav1,uav3"
+    )
+    v = left_run.check([*left_run.log, (lost.t, lost)])
+    assert of_promise(v, "loss") == [] and v.checked["loss"] == 1
+    assert v.ok, [x.line() for x in v.violations]
+    # Without the Leave, nothing explains it.
+    bare = [(t, m) for t, m in left_run.log if not isinstance(m, Leave)] + [(lost.t, lost)]
+    x_ = one(left_run.check(bare), "loss")
+    assert (x_.agent, x_.t) == ("uav1", lost.t) and "lost uav2 with no fault" in x_.detail
+
+
+def test_convergence_after_a_leave_excludes_the_leaver(left_run: SimRun) -> None:
+    """uav1 keeps the partition with uav2 in it after uav2 left: the one it must agree on
+    is uav1's and uav3's."""
+    lv = _the_leave(left_run)
+    three = version_of(["uav1", "uav2", "uav3"])
+
+    def keeps(m: Message) -> Message | None:
+        if isinstance(m, Partition) and m.uav == "uav1" and m.t >= lv.t:
+            return None
+        if isinstance(m, Heartbeat) and m.uav == "uav1" and m.t >= lv.t:
+            return msgspec.structs.replace(m, partition_version=three)
+        return m
+
+    bad = [(t, n) for t, m in left_run.log if (n := keeps(m)) is not None]
+    x_ = one(left_run.check(bad), "convergence")
+    assert (x_.agent, x_.t) == ("uav1", lv.t + left_run.bounds.convergence_s)
+    assert f"after leave uav2 at t={lv.t:.2f}: not on the partition of uav1,uav3" in x_.detail
+    assert f"heard {three} from t=" in x_.detail
+
+
+# --- splits naming sides ----------------------------------------------------------------
+
+SIDES = (("uav1", "uav3", "uav5"), ("uav2", "uav4"))
+QUICK = {"convergence_s": "3"}
+"""The clean mission ends at t ~ 37, before the real convergence bound (70 s) after any
+split in it: judged with a 3 s bound, as if the heartbeats came quick enough."""
+
+
+def test_split_uavs_on_the_whole_teams_partition_are_flagged(clean: Mission) -> None:
+    """The clean run's UAVs never change version: told of a split into SIDES, the checker
+    flags each that kept the whole team's partition, not its side's."""
+    whole = version_of(sort_ids([u for side in SIDES for u in side]))
+    assert {h.partition_version for h in clean.of(Heartbeat)} == {whole}
+    quick = clean.bounds.override(QUICK)
+    v = check(clean.added(clean.seen, *SPLIT_EVENTS), clean.scenario, quick, clean.keys)
+    conv = of_promise(v, "convergence")
+    assert {x.agent for x in conv} == {u for side in SIDES for u in side}
+    assert all(x.t == SPLIT[0] + 3.0 for x in conv)
+    for side in SIDES:
+        for x in conv:
+            if x.agent in side:
+                assert f"not on the partition of {','.join(side)} within 3 s" in x.detail
+                assert f"heard {whole} from t=" in x.detail
+    assert {x.promise for x in v.violations} == {"convergence"}
+
+
+def test_split_uavs_on_their_sides_partitions_pass(clean: Mission) -> None:
+    """Each UAV's heartbeats during the split carry its side's version; after the heal the
+    whole team's again."""
+    side_of = {u: version_of(sort_ids(list(side))) for side in SIDES for u in side}
+
+    def own_side(m: Message) -> Message:
+        if isinstance(m, Heartbeat) and SPLIT[0] < m.t < SPLIT[1]:
+            return msgspec.structs.replace(m, partition_version=side_of[m.uav])
+        return m
+
+    quick = clean.bounds.override(QUICK)
+    v = check(clean.added(clean.edit(own_side), *SPLIT_EVENTS), clean.scenario, quick, clean.keys)
+    assert v.ok, [x.line() for x in v.violations]
+    assert "convergence" not in v.unjudged
+
+
+# --- turning survivors ------------------------------------------------------------------
+
+
+TURNING = {"turn_deg": 60.0, "turn_every": 2.0}
+
+
+@pytest.fixture(scope="module")
+def turning_runs() -> dict[int, SimRun]:
+    """The paper mission with survivors turning every 2 s, at two seeds: honest runs (in
+    process, no faults)."""
+    sc = paper_scenario()
+    survivors = [msgspec.structs.replace(s, **TURNING) for s in sc.survivors]
+    sc = msgspec.structs.replace(sc, survivors=survivors, stop_early=True, timeout=300.0)
+    return {seed: sim_run(msgspec.structs.replace(sc, seed=seed)) for seed in (0, 16)}
+
+
+def test_find_a_moment_after_the_survivors_turn_is_no_miss(
+    turning_runs: dict[int, SimRun],
+) -> None:
+    """Seed 0: s1 turns at t=10; uav1 hears of it a tick later and finds s1 at t=10.25,
+    0.004 s after the first contact on its true path (`Bounds.hear_s` allows for that)."""
+    r = turning_runs[0]
+    finds = [m.t_seen for _, m in r.log if isinstance(m, Detection) and m.survivor == "s1"]
+    assert finds == [10.25]
+    v = r.check()
+    assert v.checked["nothing_lost"] > 0
+    assert v.ok, [x.line() for x in v.violations]
+
+
+# --- false positives once found in honest runs -------------------------------------------
+
+
+def test_coverage_swept_sooner_while_unheard_is_unjudged(clean: Mission) -> None:
+    """uav4's heard plan sweeps cell 16,3 at t ~ 19.4; while unheard (from t=8, 2.8 m
+    away) it may have flown a plan that swept it by t=10. The `early` claims are not
+    exempted as the `never` ones are."""
+    claim = Coverage(uav="uav4", t=10.0, runs=[(16, 3, 3)])
+    bare = clean.check(_unheard_uav4(clean, claim, split=False))
+    assert "claims 1 cell(s) before it swept them" in one(bare, "coverage").detail
+    v = clean.check(_unheard_uav4(clean, claim))
+    assert not of_promise(v, "coverage"), [x.line() for x in v.violations]
+    assert v.unjudged.get("coverage") == 1
+
+
+def test_two_alerts_at_once_in_one_owners_cell(turning_runs: dict[int, SimRun]) -> None:
+    """Seed 16: s1's and s5's alerts (t=5) both fall in uav5's cell; uav5 searches s1 from
+    t=5.25 and s5 from t=22.25, once uav1 found s1. uav5 was free only at t=5, when it
+    took up the other alert."""
+    r = turning_runs[16]
+    searches = [(m.t, m.target) for _, m in r.log if isinstance(m, Plan) and m.uav == "uav5"]
+    assert (5.25, "s1") in searches and (22.25, "s5") in searches
+    v = r.check()
+    assert v.ok, [x.line() for x in v.violations]
+
+
+def test_split_side_the_recorder_never_heard_is_unjudged(clean: Mission) -> None:
+    """A split longer than the convergence bound, the recorder on the base side: it hears
+    nothing of uav2 and uav4 until the heal (poses and heartbeats are best effort, and
+    their cached partitions need not be recovered). What they flew is not known; the base
+    side, heard on its own side's partition, is judged."""
+    side_of = {u: version_of(sort_ids(list(side))) for side in SIDES for u in side}
+    far = {"uav2", "uav4"}
+
+    def across(m: Message) -> Message | None:
+        inside = SPLIT[0] < getattr(m, "t", 0.0) < SPLIT[1]
+        if isinstance(m, (Pose, Plan, Heartbeat, Partition)) and m.uav in far and inside:
+            return None
+        if isinstance(m, Heartbeat) and inside:
+            return msgspec.structs.replace(m, partition_version=side_of[m.uav])
+        return m
+
+    quick = clean.bounds.override(QUICK)
+    v = check(clean.added(clean.edit(across), *SPLIT_EVENTS), clean.scenario, quick, clean.keys)
+    conv = of_promise(v, "convergence")
+    assert not conv, [x.line() for x in conv]
+    assert v.ok, [x.line() for x in v.violations]
+    assert v.unjudged.get("convergence") == len(far)
