@@ -87,8 +87,6 @@ class Bounds(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tr
     stop_s: float
     # A UAV hears a survivor's new state (its first, or a turn) within this.
     hear_s: float
-    # A UAV may judge a detection by a survivor state this much older than the newest.
-    truth_stale_s: float
 
     @classmethod
     def for_scenario(cls, scenario: Scenario, time_scale: float, tick_s: float = 0.0) -> Bounds:
@@ -110,7 +108,6 @@ class Bounds(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tr
             loss_s=(peer.heartbeat_period_s + 2 * lease) * time_scale,
             stop_s=max(2 * peer.pose_period_s * time_scale, tick_s),
             hear_s=max(2 * peer.pose_period_s * time_scale, tick_s),
-            truth_stale_s=2.0 * time_scale,
         )
 
     def override(self, changes: Mapping[str, str]) -> Bounds:
@@ -389,6 +386,7 @@ class _Facts:
         self.caps = {u.id: capability_of(u) for u in self.scenario.uavs}
         self._own: dict[tuple[tuple[str, ...], str], frozenset[Cell]] = {}
         self._part_times: dict[str, list[float]] = {}
+        self._truth_times: dict[str, list[float]] = {}
         self.notes: list[str] = []
 
     def note(self, measure: str, value: float) -> None:
@@ -473,24 +471,39 @@ class _Facts:
         lv = self.leaves.get(uav)
         return lv is not None and lv.t <= t
 
-    def truth_at(self, sid: str, t: float) -> list[tuple[float, float]]:
-        """Where the survivor was at t by its newest state, and by states up to
-        `truth_stale_s` older (what a UAV not yet told of a turn believed)."""
+    def truth_at(self, sid: str, t: float, uav: str | None = None) -> list[tuple[float, float]]:
+        """Where the survivor was at t by each state `uav` may have held as its newest then
+        (newest first): every state of the last `hear_s`, and of any time since the UAV
+        was deaf (frozen, cut off, unheard), and the newest before those."""
         states = self.truth.get(sid, [])
-        k = bisect_right([s.t for s in states], t) - 1
-        if k < 0:
-            return []
-        newest = states[k].t
+        times = self._truth_times.get(sid)
+        if times is None:
+            times = self._truth_times[sid] = [s.t for s in states]
+        horizon = t - self.bounds.hear_s
+        if uav is not None:
+            for a, z in self.deaf(uav):
+                if a <= t < z + self.bounds.hear_s:
+                    horizon = min(horizon, a)
+        k = bisect_right(times, t) - 1
         env = self.scenario.environment
         out = []
-        while k >= 0 and states[k].t >= newest - self.bounds.truth_stale_s:
+        while k >= 0:
+            s = states[k]
             out.append(
-                bounded_linear_track(
-                    states[k].position, states[k].velocity, states[k].t, env.width, env.height
-                ).at(t)
+                bounded_linear_track(s.position, s.velocity, s.t, env.width, env.height).at(t)
             )
+            if s.t <= horizon:
+                break
             k -= 1
         return out
+
+    def deaf(self, uav: str) -> list[tuple[float, float]]:
+        """When `uav` could hear nothing: frozen, cut off, or not heard itself."""
+        spans = [
+            (x.t0, x.t1) for x in self.faults if x.agent == uav and x.kind in ("freeze", "cut")
+        ]
+        life = self.lives.get(uav)
+        return spans + (life.unheard if life is not None else [])
 
 
 def _dedup(msgs: list[Any]) -> list[Any]:
@@ -696,7 +709,7 @@ def _detections(f: _Facts) -> Result:
         if spec is None:
             continue
         radius = uav_radius(spec)
-        truth = f.truth_at(d.survivor, d.t_seen)
+        truth = f.truth_at(d.survivor, d.t_seen, d.uav)
         life = f.lives.get(d.uav)
         me = life.at(d.t_seen) if life is not None else None
         ev = [_ev(d)]

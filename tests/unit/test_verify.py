@@ -582,7 +582,7 @@ def test_bounds_override_changes_only_that_bound(clean: Mission) -> None:
         ("convergence_s", "700"),
         ("loss_s", "300"),
         ("stop_s", "20"),
-        ("truth_stale_s", "200"),
+        ("hear_s", "200"),
     ],
 )
 def test_more_slack_keeps_a_clean_run_clean(clean: Mission, name: str, value: str) -> None:
