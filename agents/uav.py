@@ -6,6 +6,7 @@ returns; membership, coverage gossip and rejoin are the peer's decisions.
 
 from __future__ import annotations
 
+import signal
 import threading
 import time
 
@@ -92,6 +93,15 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         # fetched while its live samples arrive, and a live one that wins the race hides the
         # older ones (seen: a side's split-time coverage never recorded).
         hello = [True]
+        # A SIGCONT ends a stop (a freeze): the UAV hovered, however short it was. Only a
+        # flag is set in the handler; the next tick tells the peer.
+        continued = [False]
+
+        def on_cont(signum: int, frame: object) -> None:
+            continued[0] = True
+
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGCONT, on_cont)
 
         def tick(t: float) -> float:
             """Step the peer; the next sim time it has something to do."""
@@ -111,6 +121,9 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             linked = bool(node.routers())
             wall = time.time()
             with lock:
+                if continued[0]:
+                    continued[0] = False
+                    peer.continued()
                 peer.link(linked, wall)
                 out = peer.tick(wall, t)
                 due_wall, due = peer.next_due_wall(coalesce), peer.next_wakeup()

@@ -48,9 +48,14 @@ class Membership:
     def token(self, peer: str, alive: bool, wall: float | None = None) -> None:
         """A liveliness token of `peer` appeared (True) or vanished (False) at `wall`."""
         if peer in self.roster:
+            back = alive and self.tokens.get(peer) is False
             self.tokens[peer] = alive
             if not alive:
                 self.token_gone[peer] = float("inf") if wall is None else wall
+            elif back and wall is not None:
+                # A token back (a respawn) is as fresh as a heartbeat: the last one heard
+                # may be its former life's, older than the timeout.
+                self.heartbeat(peer, wall)
 
     def router_gone(self, wall: float) -> None:
         """A router's token vanished at `wall`: its clients are moving to another router."""

@@ -100,6 +100,7 @@ class UavPeer:
     _late: bool = False
     _next: dict[str, float] = field(default_factory=dict)
     _seq: int = 0
+    _continued: bool = False
 
     def __post_init__(self) -> None:
         self.members = Membership(
@@ -172,6 +173,11 @@ class UavPeer:
         """Whether we can reach a router at `wall`: while we cannot, we judge nobody."""
         self.members.link(up, wall)
 
+    def continued(self) -> None:
+        """Our process was stopped and has been continued (SIGCONT): however short the
+        stop, the UAV hovered through it, and the next tick says so."""
+        self._continued = True
+
     def router_gone(self, wall: float) -> None:
         """A router's token vanished at `wall`."""
         self.members.router_gone(wall)
@@ -181,7 +187,9 @@ class UavPeer:
         s = self.state
         assert s is not None, "join first"
         # Stopped since the last tick: we hovered, and must not claim to have flown on.
-        held = sm.hover(s, t) if wall - self._last_tick > self.timing.hover_gap_s else []
+        stopped = self._continued or wall - self._last_tick > self.timing.hover_gap_s
+        self._continued = False
+        held = sm.hover(s, t) if stopped else []
         alive, out = self._judge(wall, t)
         msgs = [m for m, _ in self._inbox]
         self._inbox.clear()

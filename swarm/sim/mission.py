@@ -87,6 +87,8 @@ class _Team:
             if ends and since is not None and wall >= since + f.duration:
                 self.healed.add(k)
                 said.append(_fault(t, f"resume {f.agent}"))
+                if f.kind == "freeze" and f.agent in self.peers:
+                    self.peers[f.agent].continued()  # as the process's SIGCONT tells it
             if k in self.fired or t < f.t or f.agent not in self.peers:
                 continue
             self.fired[k] = wall

@@ -155,3 +155,18 @@ def test_while_our_own_link_is_down_we_judge_nobody() -> None:
     m.token("uav2", True, 106.02)
     alive, lost, _ = m.update(106.15)
     assert alive == {"uav1", "uav2"} and lost == ["uav3"]
+
+
+def test_a_token_back_after_a_death_counts_as_fresh_not_as_its_old_beat() -> None:
+    """A respawned peer's token comes back long after its former life's last heartbeat:
+    it is alive from then on, not lost again until its first new beat."""
+    m = team()
+    m.heartbeat("uav2", 100.5)
+    m.heartbeat("uav3", 100.5)
+    m.token("uav2", False, 100.6)
+    assert m.update(100.7)[1] == ["uav2"]
+    m.heartbeat("uav3", 103.0)
+    m.token("uav2", True, 103.0)
+    assert m.update(103.0)[2] == ["uav2"]
+    m.heartbeat("uav3", 103.4)
+    assert m.update(103.5) == (None, [], [])

@@ -20,6 +20,7 @@ from swarm.peer import PeerTiming, UavPeer
 from swarm.scenario import parse
 from swarm.sim.mission import SimResult, run
 from swarm.uav import UavConfig
+from swarm.verify import check_log
 
 TEAM = ("uav1", "uav2", "uav3")
 
@@ -275,6 +276,29 @@ def test_a_frozen_uav_hovers_and_covers_nothing_while_stopped() -> None:
     flown = swept_cells(grid, was.path_between(before.t_start, 10.0), 0.83)
     ghost = (told & skipped) - flown - swept_cells(grid, np.array([after.start] * 2), 0.83)
     assert not ghost, f"uav2 claims cells it never flew over: {sorted(ghost)}"
+
+
+def test_a_short_freeze_hovers_too_and_verify_finds_nothing_claimed_while_stopped() -> None:
+    # 0.6 wall s: shorter than the tick gap that reads as a stop; the SIGCONT tells it.
+    res = sim(Fault(kind="freeze", agent="uav2", t=10.0, duration=0.6))
+    assert res.log is not None
+    hover = [e for e in res.events if e.agent == "uav2" and e.kind == "hover"]
+    assert len(hover) == 1, hover
+    assert 16.0 <= hover[0].t <= 16.5
+    sc = parse(scenario().encode(), "peer_test")
+    v = check_log(res.log, sc, 0.25)
+    assert v.ok, [x.line() for x in v.violations]
+    assert v.checked["coverage"] > 0
+
+
+def test_a_continued_peer_hovers_at_its_next_tick_however_short_the_stop() -> None:
+    q = peer()
+    assert q.join(0.0, 0.0, ["uav1"], []) is not None
+    q.tick(0.1, 1.0)
+    q.continued()
+    out = q.tick(0.2, 2.0)
+    assert [m.kind for m in out if isinstance(m, Event)] == ["hover"]
+    assert not [m for m in q.tick(0.3, 3.0) if isinstance(m, Event) and m.kind == "hover"]
 
 
 def test_a_leaving_uav_is_out_of_the_split_at_once_and_its_cells_get_searched() -> None:
