@@ -618,6 +618,8 @@ class Mission:
         for p in respawning:
             delay = self.sup.respawn_delay[p.ident]
             self.tracker.lines.append(f"t={t:7.1f}  {p.ident} died; respawn in {delay:g}s")
+            # On the record as a fault, as a kill would be: its peers will say they lost it.
+            self._event(t, "fault", f"died {p.ident} 0")
         if not died:
             return False
         dead = died[0]

@@ -211,8 +211,8 @@ class Fault:
     groups: tuple[tuple[str, ...], ...] = ()
     event: Event | None = None
 
-    def covers(self, t: float, after: float = 0.0) -> bool:
-        return self.t0 <= t <= self.t1 + after
+    def covers(self, t: float, after: float = 0.0, before: float = 0.0) -> bool:
+        return self.t0 - before <= t <= self.t1 + after
 
 
 def _uav_groups(detail: str, key: str) -> tuple[tuple[str, ...], ...]:
@@ -224,7 +224,11 @@ def _uav_groups(detail: str, key: str) -> tuple[tuple[str, ...], ...]:
     return ()
 
 
-def parse_faults(events: Sequence[Event], t_end: float) -> list[Fault]:
+NOTICE_S = 0.5
+"""Wall seconds the launcher may take to notice that an agent died by itself."""
+
+
+def parse_faults(events: Sequence[Event], time_scale: float) -> list[Fault]:
     """The launcher's fault Events (`agents.faults.Injector` words them) as timed faults."""
     evs = sorted((e for e in events if e.agent == "launcher"), key=lambda e: e.t)
     out: list[Fault] = []
@@ -236,10 +240,12 @@ def parse_faults(events: Sequence[Event], t_end: float) -> list[Fault]:
             continue
         kind = words[0]
         later = evs[k + 1 :]
-        if kind == "kill" and len(words) >= 2:
+        if kind in ("kill", "died") and len(words) >= 2:
+            # "died": a UAV that died by itself and will respawn, noticed within a tick.
             agent = words[1]
             back = next((x.t for x in later if x.kind == "respawn" and x.detail == agent), math.inf)
-            out.append(Fault("kill", agent, e.t, back, (), e))
+            t0 = e.t if kind == "kill" else max(0.0, e.t - NOTICE_S * time_scale)
+            out.append(Fault("kill", agent, t0, back, (), e))
         elif kind in ("freeze", "cut") and len(words) >= 2:
             agent = words[1]
             back = next(
@@ -252,7 +258,6 @@ def parse_faults(events: Sequence[Event], t_end: float) -> list[Fault]:
                 (x.t for x in later if x.kind == "fault" and x.detail == "heal split"), math.inf
             )
             out.append(Fault("split", None, e.t, back, _uav_groups(e.detail, "uavs"), e))
-    del t_end
     return out
 
 
@@ -430,7 +435,7 @@ class _Facts:
         for by in (self.poses, self.plans, self.partitions, self.beats, self.coverage, self.truth):
             for k in by:
                 by[k] = _dedup(sorted(by[k], key=lambda m: m.t))
-        self.faults = parse_faults(self.events, self.t_end)
+        self.faults = parse_faults(self.events, self.bounds.time_scale)
         for uid in self.specs:
             mine = [f for f in self.faults if f.agent == uid or f.kind == "split"]
             self.lives[uid] = _Life(
@@ -1022,10 +1027,10 @@ def _explained(f: _Facts, who: str, x: str, t: float, b: Bounds) -> bool:
         if (
             flt.kind in ("kill", "freeze", "cut")
             and flt.agent in (x, who)
-            and flt.covers(t, b.loss_s)
+            and flt.covers(t, b.loss_s, b.stop_s)
         ):
             return True
-        if flt.kind == "split" and flt.covers(t, b.loss_s):
+        if flt.kind == "split" and flt.covers(t, b.loss_s, b.stop_s):
             if not flt.groups:
                 return True
             side = {u: k for k, g in enumerate(flt.groups) for u in g}

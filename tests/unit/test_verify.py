@@ -424,8 +424,23 @@ def test_loss_explained_by_a_kill(clean: Mission) -> None:
 
 
 def test_loss_not_explained_by_a_later_kill(clean: Mission) -> None:
-    v = clean.check(clean.added(clean.seen, launcher(16.0, "kill uav3 0"), LOST_UAV3))
+    """A kill announced after the loss explains it only within stop_s (clocks of two hosts
+    may differ by that much), not later."""
+    t_kill = LOST_UAV3.t + clean.bounds.stop_s
+    v = clean.check(clean.added(clean.seen, launcher(t_kill - 0.1, "kill uav3 0"), LOST_UAV3))
+    assert of_promise(v, "loss") == []
+    v = clean.check(clean.added(clean.seen, launcher(t_kill + 1.0, "kill uav3 0"), LOST_UAV3))
     assert one(v, "loss").agent == "uav1"
+
+
+def test_loss_explained_by_a_death_the_launcher_noticed_a_moment_later(clean: Mission) -> None:
+    """A respawning UAV that died by itself: the launcher's "died" fault comes up to
+    NOTICE_S wall after its peers lost it."""
+    died = launcher(15.0 + 0.4 * clean.bounds.time_scale, "died uav3 0")
+    back = Event(agent="launcher", t=30.0, kind="respawn", detail="uav3")
+    v = clean.check(clean.added(clean.seen, died, back, LOST_UAV3))
+    assert of_promise(v, "loss") == [], [x.line() for x in v.violations]
+    assert [f.split(" @")[0] for f in v.faults] == ["died uav3 0"]
 
 
 @pytest.mark.parametrize(("late", "flagged"), [(-1.0, False), (1.0, True)])
