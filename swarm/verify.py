@@ -1,8 +1,8 @@
 """The checker behind `swarm verify`: could this history have happened under the swarm's promises?
 
-A history is what an independent observer heard: every message with its key, its
-exact bytes and its receive time (a recording, or a `swarm.sim` run's bus log).
-The checks are pure: they take the history, the scenario and the bounds, and
+A history (`swarm.history`) is what an independent observer heard: every message
+with its key, its exact bytes and its receive time (a recording, or a `swarm.sim`
+run's bus log). The checks are pure: they take the history, the scenario and the bounds, and
 return violations, each naming the promise, the agent, the sim time and the
 messages that prove it. What happened to the network comes from the launcher's
 fault Events (kill, freeze, cut, split, their heals, respawns) and from `Leave`
@@ -16,37 +16,25 @@ import math
 from bisect import bisect_right
 from collections import Counter, defaultdict
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import msgspec
 
 from schemas.messages import (
     Alert,
-    Coverage,
-    Detection,
-    Dropped,
-    Event,
-    Heartbeat,
-    Leave,
-    Liveliness,
     Message,
-    Partition,
-    Plan,
-    Pose,
     SurvivorState,
 )
 from schemas.scenario import Scenario
-from swarm import codec
 from swarm.coverage import from_runs, swept_cells
-from swarm.grid import Cell, Grid, grid_of, uav_radius
+from swarm.grid import Cell, uav_radius
+from swarm.history import History, Refused, Seen, history_of
 from swarm.keys import Keys
-from swarm.motion import Track, bounded_linear_track, first_contact, plan_track, stationary
+from swarm.motion import Track, bounded_linear_track, first_contact
 from swarm.outcome import Outcome
-from swarm.partition import capability_of, compute, sort_ids, version_of
+from swarm.partition import sort_ids, version_of
 from swarm.peer import FAILOVER_GRACE_S, PeerTiming
 from swarm.scenario import timing
-from swarm.validate import Limits, Rejected, Validator
 
 PROMISES: dict[str, str] = {
     "motion": "physically possible motion",
@@ -171,22 +159,6 @@ class Verdict(msgspec.Struct):
         return out
 
 
-@dataclass(frozen=True)
-class Seen:
-    """One message of the history as heard: its key, exact bytes and receive wall time (ns)."""
-
-    key: str
-    data: bytes
-    log_ns: int = 0
-
-
-def history_of(log: Iterable[tuple[float, Message]], keys: Keys, wall0_ns: int = 0) -> list[Seen]:
-    """A `swarm.sim` bus log as a history: each message on its key, received at its sim t."""
-    return [
-        Seen(keys.for_message(m), codec.encode(m), wall0_ns + int(round(t * 1e9))) for t, m in log
-    ]
-
-
 def check_log(log: Iterable[tuple[float, Message]], scenario: Scenario, tick_s: float) -> Verdict:
     """Check a `swarm.sim` run's bus log (`keep_log=True`), ticked every `tick_s` sim s."""
     keys = Keys(scenario.mission or "mission")
@@ -199,324 +171,19 @@ def _ev(msg: Message) -> dict[str, Any]:
     return out
 
 
-@dataclass(frozen=True)
-class Fault:
-    """A fault as the launcher announced it: what, to whom, from when until its heal."""
+class _Facts(History):
+    """The history, the bounds it is judged by, and what the checks noticed on the way."""
 
-    kind: str
-    agent: str | None
-    t0: float
-    t1: float
-    # Split: the UAVs on each side (when the launcher named them).
-    groups: tuple[tuple[str, ...], ...] = ()
-    event: Event | None = None
-
-    def covers(self, t: float, after: float = 0.0, before: float = 0.0) -> bool:
-        return self.t0 - before <= t <= self.t1 + after
-
-
-def _uav_groups(detail: str, key: str) -> tuple[tuple[str, ...], ...]:
-    for tok in detail.split():
-        if tok.startswith(key + "="):
-            return tuple(
-                tuple(s for s in side.split(",") if s) for side in tok[len(key) + 1 :].split("|")
-            )
-    return ()
-
-
-NOTICE_S = 0.5
-"""Wall seconds the launcher may take to notice that an agent died by itself."""
-
-
-def parse_faults(events: Sequence[Event], time_scale: float) -> list[Fault]:
-    """The launcher's fault Events (`agents.faults.Injector` words them) as timed faults."""
-    evs = sorted((e for e in events if e.agent == "launcher"), key=lambda e: e.t)
-    out: list[Fault] = []
-    for k, e in enumerate(evs):
-        if e.kind != "fault":
-            continue
-        words = e.detail.split()
-        if not words:
-            continue
-        kind = words[0]
-        later = evs[k + 1 :]
-        if kind in ("kill", "died") and len(words) >= 2:
-            # "died": a UAV that died by itself and will respawn, noticed within a tick.
-            agent = words[1]
-            back = next((x.t for x in later if x.kind == "respawn" and x.detail == agent), math.inf)
-            t0 = e.t if kind == "kill" else max(0.0, e.t - NOTICE_S * time_scale)
-            out.append(Fault("kill", agent, t0, back, (), e))
-        elif kind in ("freeze", "cut") and len(words) >= 2:
-            agent = words[1]
-            back = next(
-                (x.t for x in later if x.kind == "fault" and x.detail == f"resume {agent}"),
-                math.inf,
-            )
-            out.append(Fault(kind, agent, e.t, back, (), e))
-        elif kind == "split":
-            back = next(
-                (x.t for x in later if x.kind == "fault" and x.detail == "heal split"), math.inf
-            )
-            out.append(Fault("split", None, e.t, back, _uav_groups(e.detail, "uavs"), e))
-    return out
-
-
-class _Life:
-    """One UAV's flight as the evidence tells it: pieces (t0, t1, track, flying, cut).
-
-    Plans are in force from their `t` until the next one. A freeze stops the UAV from
-    its last pose (plus `stop_s`) until its first plan after the resume (the hover); a
-    kill from then until its first plan after the respawn, and it is nowhere meanwhile.
-    """
-
-    def __init__(
-        self, plans: list[Plan], poses: list[Pose], faults: list[Fault], stop_s: float
-    ) -> None:
-        self.plans = plans
-        self.starts = [p.t for p in plans]
-        pieces: list[tuple[float, float, Track, bool]] = []
-        for k, p in enumerate(plans):
-            t1 = plans[k + 1].t if k + 1 < len(plans) else math.inf
-            if t1 > p.t:
-                pieces.append((p.t, t1, track_of(p), True))
-        pose_ts = [q.t for q in poses]
-        self.stops: list[tuple[float, float, bool]] = []  # (from, to, dead)
-        # While cut off or split from the recorder's side, the UAV was not heard: plans it
-        # made then may be lost (the publisher caches the last few), so its track then is
-        # not known. A cut's whole span, and any gap in its poses during a cut or split.
-        self.unheard: list[tuple[float, float]] = []
-        gaps = [(a, b) for a, b in zip(pose_ts, pose_ts[1:], strict=False) if b - a > stop_s]
-        for f in faults:
-            if f.kind in ("cut", "split"):
-                self.unheard += [(a, b) for a, b in gaps if a < f.t1 and b > f.t0]
-                if f.kind == "cut":
-                    self.unheard.append((f.t0, f.t1))
-                continue
-            if f.kind not in ("freeze", "kill"):
-                continue
-            k0 = bisect_right(pose_ts, f.t1) - 1
-            last = pose_ts[k0] if k0 >= 0 and pose_ts[k0] >= f.t0 else f.t0
-            stop = min(max(last, f.t0) + stop_s, f.t1)
-            nxt = next((p.t for p in plans if p.t >= f.t1), math.inf)
-            self.stops.append((stop, nxt, f.kind == "kill"))
-        self.pieces = _cut_out(pieces, self.stops)
-
-    def at(self, t: float) -> tuple[float, float] | None:
-        """Where the UAV was at t (None: before its first plan, or dead)."""
-        for a, b, tr, _ in self.pieces:
-            if a <= t < b or (t == b and b == math.inf):
-                return tr.at(t)
-        return None
-
-    def flying(self, t_end: float) -> Iterable[tuple[float, float, Track]]:
-        """The pieces in which the UAV moved on its plan, clipped to t_end."""
-        for a, b, tr, moving in self.pieces:
-            b = min(b, t_end)
-            if moving and b > a:
-                yield a, b, tr
-
-    def plan_at(self, t: float) -> Plan | None:
-        k = bisect_right(self.starts, t) - 1
-        return self.plans[k] if k >= 0 else None
-
-    def stopped(self, t: float) -> bool:
-        return any(a <= t < b for a, b, _ in self.stops)
-
-    def unheard_at(self, t: float) -> bool:
-        return any(a <= t < b for a, b in self.unheard)
-
-
-def _cut_out(
-    pieces: list[tuple[float, float, Track, bool]], stops: list[tuple[float, float, bool]]
-) -> list[tuple[float, float, Track, bool]]:
-    """Pieces with each stop [a, b) made a hold where the UAV stood (or a gap if it died)."""
-    for a, b, dead in sorted(stops):
-        if b <= a:
-            continue
-        out: list[tuple[float, float, Track, bool]] = []
-        here: tuple[float, float] | None = None
-        for p0, p1, tr, moving in pieces:
-            if p0 <= a < p1:
-                here = tr.at(a)
-            if p1 <= a or p0 >= b:
-                out.append((p0, p1, tr, moving))
-                continue
-            if p0 < a:
-                out.append((p0, a, tr, moving))
-            if p1 > b:
-                out.append((b, p1, tr, moving))
-        if not dead and here is not None:
-            out.append((a, b, stationary(here), False))
-        pieces = sorted(out, key=lambda p: p[0])
-    return pieces
-
-
-def track_of(p: Plan) -> Track:
-    """A plan's track, as the UAV flies it (`swarm.uav`)."""
-    if p.waypoints:
-        return plan_track(p.start, p.t_start, p.waypoints, p.speed)
-    return stationary(p.start)
-
-
-@dataclass
-class _Facts:
-    """The history sorted by kind, agent and sim time, plus what the checks derive once."""
-
-    scenario: Scenario
-    keys: Keys
-    bounds: Bounds
-    grid: Grid = field(init=False)
-    poses: dict[str, list[Pose]] = field(default_factory=lambda: defaultdict(list))
-    plans: dict[str, list[Plan]] = field(default_factory=lambda: defaultdict(list))
-    partitions: dict[str, list[Partition]] = field(default_factory=lambda: defaultdict(list))
-    beats: dict[str, list[Heartbeat]] = field(default_factory=lambda: defaultdict(list))
-    coverage: dict[str, list[Coverage]] = field(default_factory=lambda: defaultdict(list))
-    truth: dict[str, list[SurvivorState]] = field(default_factory=lambda: defaultdict(list))
-    detections: list[Detection] = field(default_factory=list)
-    alerts: list[Alert] = field(default_factory=list)
-    events: list[Event] = field(default_factory=list)
-    leaves: dict[str, Leave] = field(default_factory=dict)
-    dropped: dict[str, Dropped] = field(default_factory=dict)
-    messages: list[Message] = field(default_factory=list)
-    t_end: float = 0.0
-    faults: list[Fault] = field(default_factory=list)
-    lives: dict[str, _Life] = field(default_factory=dict)
-    # The closest each promise came to its bound, for the verdict's `worst`.
-    worst: dict[str, float] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        self.grid = grid_of(self.scenario)
-        self.specs = {u.id: u for u in self.scenario.uavs}
-        self.speeds = {v.id: v.speed for v in self.scenario.survivors}
-        self.caps = {u.id: capability_of(u) for u in self.scenario.uavs}
-        self._own: dict[tuple[tuple[str, ...], str], frozenset[Cell]] = {}
-        self._part_times: dict[str, list[float]] = {}
-        self._truth_times: dict[str, list[float]] = {}
+    def __init__(self, scenario: Scenario, keys: Keys, bounds: Bounds) -> None:
+        super().__init__(scenario, keys, bounds.time_scale, bounds.stop_s, bounds.hear_s)
+        self.bounds = bounds
+        # The closest each promise came to its bound, for the verdict's `worst`.
+        self.worst: dict[str, float] = {}
         self.notes: list[str] = []
 
     def note(self, measure: str, value: float) -> None:
         if value > self.worst.get(measure, -math.inf):
             self.worst[measure] = value
-
-    def take(self, msg: Message) -> None:
-        self.messages.append(msg)
-        t = getattr(msg, "t", 0.0)
-        if not isinstance(msg, Liveliness):
-            self.t_end = max(self.t_end, t)
-        match msg:
-            case Pose():
-                self.poses[msg.uav].append(msg)
-            case Plan():
-                self.plans[msg.uav].append(msg)
-            case Partition():
-                self.partitions[msg.uav].append(msg)
-            case Heartbeat():
-                self.beats[msg.uav].append(msg)
-            case Coverage():
-                self.coverage[msg.uav].append(msg)
-            case SurvivorState():
-                self.truth[msg.survivor].append(msg)
-            case Detection():
-                self.detections.append(msg)
-            case Alert():
-                self.alerts.append(msg)
-            case Event():
-                self.events.append(msg)
-            case Leave():
-                if msg.uav not in self.leaves or msg.t < self.leaves[msg.uav].t:
-                    self.leaves[msg.uav] = msg
-            case Dropped():
-                self.dropped[msg.agent] = msg
-            case _:
-                pass
-
-    def settle(self) -> None:
-        """Sort everything by sim time and derive the faults and each UAV's flight."""
-        for by in (self.poses, self.plans, self.partitions, self.beats, self.coverage, self.truth):
-            for k in by:
-                by[k] = _dedup(sorted(by[k], key=lambda m: m.t))
-        self.faults = parse_faults(self.events, self.bounds.time_scale)
-        for uid in self.specs:
-            mine = [f for f in self.faults if f.agent == uid or f.kind == "split"]
-            self.lives[uid] = _Life(
-                self.plans.get(uid, []), self.poses.get(uid, []), mine, self.bounds.stop_s
-            )
-
-    def own_cells(self, uav: str, members: Sequence[str]) -> frozenset[Cell]:
-        """The cells `uav` owns in the partition among `members` (as it computes it)."""
-        key = (tuple(sort_ids(list(members))), uav)
-        cells = self._own.get(key)
-        if cells is None:
-            homes = {m: self.specs[m].home for m in key[0] if m in self.specs}
-            if uav not in homes:
-                cells = frozenset()
-            else:
-                caps = {m: self.caps[m] for m in homes}
-                cells = compute(self.grid, homes, caps).cells_of(uav)
-            self._own[key] = cells
-        return cells
-
-    def members_at(self, uav: str, t: float) -> list[str] | None:
-        """The members of `uav`'s latest partition sent by t."""
-        parts = self.partitions.get(uav, [])
-        times = self._part_times.get(uav)
-        if times is None:
-            times = self._part_times[uav] = [p.t for p in parts]
-        k = bisect_right(times, t) - 1
-        return list(parts[k].members) if k >= 0 else None
-
-    def down(self, uav: str, t: float) -> bool:
-        """Killed (and not yet back), frozen or cut off at t, by the launcher's word."""
-        return any(
-            f.agent == uav and f.kind in ("kill", "freeze", "cut") and f.t0 <= t < f.t1
-            for f in self.faults
-        )
-
-    def left_by(self, uav: str, t: float) -> bool:
-        lv = self.leaves.get(uav)
-        return lv is not None and lv.t <= t
-
-    def truth_at(self, sid: str, t: float, uav: str | None = None) -> list[tuple[float, float]]:
-        """Where the survivor was at t by each state `uav` may have held as its newest then
-        (newest first): every state of the last `hear_s`, and of any time since the UAV
-        was deaf (frozen, cut off, unheard), and the newest before those."""
-        states = self.truth.get(sid, [])
-        times = self._truth_times.get(sid)
-        if times is None:
-            times = self._truth_times[sid] = [s.t for s in states]
-        horizon = t - self.bounds.hear_s
-        if uav is not None:
-            for a, z in self.deaf(uav):
-                if a <= t < z + self.bounds.hear_s:
-                    horizon = min(horizon, a)
-        k = bisect_right(times, t) - 1
-        env = self.scenario.environment
-        out = []
-        while k >= 0:
-            s = states[k]
-            out.append(
-                bounded_linear_track(s.position, s.velocity, s.t, env.width, env.height).at(t)
-            )
-            if s.t <= horizon:
-                break
-            k -= 1
-        return out
-
-    def deaf(self, uav: str) -> list[tuple[float, float]]:
-        """When `uav` could hear nothing: frozen, cut off, or not heard itself."""
-        spans = [
-            (x.t0, x.t1) for x in self.faults if x.agent == uav and x.kind in ("freeze", "cut")
-        ]
-        life = self.lives.get(uav)
-        return spans + (life.unheard if life is not None else [])
-
-
-def _dedup(msgs: list[Any]) -> list[Any]:
-    out: list[Any] = []
-    for m in msgs:
-        if not out or out[-1] != m:
-            out.append(m)
-    return out
 
 
 def check(
@@ -525,7 +192,7 @@ def check(
     """Check a history against every promise."""
     keys = keys or Keys(scenario.mission or "mission")
     facts = _Facts(scenario, keys, bounds)
-    bad_records = _records(seen, facts)
+    bad_records = _records(facts.read(seen), facts)
     facts.settle()
     checked: dict[str, int] = {}
     unjudged: Counter[str] = Counter()
@@ -561,40 +228,19 @@ def check(
 Result = tuple[int, list[Violation], int]
 
 
-def _records(seen: Sequence[Seen], facts: _Facts) -> list[Violation]:
-    """Decode every payload as its key's type from a sender of the roster; feed the facts."""
-    sc = facts.scenario
-    validator = Validator(
-        sc, facts.keys, Limits(stale_s=math.inf, future_s=math.inf, margin_m=math.inf)
-    )
-    bad: Counter[tuple[str, str]] = Counter()
-    first: dict[tuple[str, str], tuple[str, str]] = {}
-    for s in seen:
-        if facts.keys.is_alive(s.key):
-            try:
-                facts.take(codec.decode_as(Liveliness, s.data))
-            except codec.DecodeError as exc:
-                bad[("decode", s.key)] += 1
-                first.setdefault(("decode", s.key), (s.key, str(exc)[:80]))
-            continue
-        try:
-            msg = validator.check(s.key, s.data, math.inf)
-        except Rejected as exc:
-            if exc.reason == "replay":
-                # Out of order in the file, not a bad message: a record is stored as received.
-                msg = codec.decode(s.data)
-            else:
-                k = (exc.reason, s.key)
-                bad[k] += 1
-                first.setdefault(k, (s.key, str(exc)[:120]))
-                continue
-        facts.take(msg)
+def _records(refused: Sequence[Refused], facts: _Facts) -> list[Violation]:
+    """A violation per key and reason of the records that did not decode as their key's
+    type from a sender of the roster."""
     out = []
-    for (reason, key), n in sorted(bad.items()):
-        agent = (facts.keys.parse(key) or ("", key, ""))[1]
-        where, why = first[(reason, key)]
+    for r in refused:
+        agent = (facts.keys.parse(r.key) or ("", r.key, ""))[1]
         out.append(
-            Violation("records", agent, 0.0, f"{n} record(s) on {where} refused ({reason}): {why}")
+            Violation(
+                "records",
+                agent,
+                0.0,
+                f"{r.count} record(s) on {r.key} refused ({r.reason}): {r.why}",
+            )
         )
     return out
 
@@ -848,7 +494,7 @@ def _coverage(f: _Facts) -> Result:
 
 
 def _reach_unheard(f: _Facts, uid: str, p: tuple[float, float], t: float) -> bool:
-    """The UAV went unheard (`_Life.unheard`) before t, and p lay within its footprint's
+    """The UAV went unheard (`Flight.unheard`) before t, and p lay within its footprint's
     reach of where it was last heard: for all the history shows, its footprint was at p."""
     life = f.lives[uid]
     spec = f.specs[uid]

@@ -119,7 +119,9 @@ class _Team:
                     state in ("frozen", "cut") and wall >= began + self.lease
                 )
                 blind = mine == "cut" and wall >= since + self.lease
-                up = not (gone or blind)
+                # A cut UAV cannot bring back a token it has lost (to a freeze before).
+                held = state != "cut" or self.seen.get((o, u.id), True)
+                up = not (gone or blind) and held
                 if self.seen.get((o, u.id), True) != up:
                     self.seen[(o, u.id)] = up
                     peer.token(u.id, up, wall)

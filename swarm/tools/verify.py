@@ -11,9 +11,10 @@ from collections.abc import Mapping
 
 from schemas.messages import Start
 from schemas.scenario import Scenario
+from swarm.history import Seen
 from swarm.keys import Keys
 from swarm.tools.recording import Recording
-from swarm.verify import Bounds, Seen, Verdict, check
+from swarm.verify import Bounds, Verdict, check
 
 
 class VerifyError(ValueError):

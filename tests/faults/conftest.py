@@ -31,12 +31,12 @@ from schemas.messages import Coverage, Event, Heartbeat, Partition, Plan, Pose, 
 from schemas.scenario import Scenario
 from swarm.coverage import from_runs, swept_cells
 from swarm.grid import Cell, Grid, grid_of, uav_radius
+from swarm.history import track_of
 from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute, sort_ids, version_of
 from swarm.peer import PeerTiming
 from swarm.scenario import parse, timing
 from swarm.tools import recording as fmt
-from swarm.verify import track_of
 from tests.integration.conftest import (  # noqa: F401  (fixture)
     LAUNCH,
     ROOT,

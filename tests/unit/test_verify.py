@@ -36,6 +36,7 @@ from schemas.scenario import Fault as SimFault
 from schemas.scenario import Scenario
 from swarm import codec
 from swarm.cli import main
+from swarm.history import Seen, history_of, track_of
 from swarm.keys import Keys
 from swarm.partition import sort_ids, version_of
 from swarm.scenario import parse
@@ -45,13 +46,10 @@ from swarm.verify import (
     PROMISES,
     Bounds,
     BoundsError,
-    Seen,
     Verdict,
     Violation,
     check,
     check_log,
-    history_of,
-    track_of,
 )
 from tests.unit.sim_recording import EPOCH_NS, PAPER_5UAV, SimRecording, make
 
