@@ -9,6 +9,7 @@ as over a network. A killed UAV's liveliness token goes at once.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -19,6 +20,7 @@ from schemas.scenario import Fault, Scenario
 from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
+from swarm.keys import BY_TYPE
 from swarm.outcome import Outcome
 from swarm.peer import HOVER_GAP_S, PeerTiming, UavPeer
 from swarm.scenario import timing
@@ -66,6 +68,21 @@ class _Team:
     respawn_at: dict[str, float] = field(default_factory=dict)
     fired: dict[int, float] = field(default_factory=dict)
     healed: set[int] = field(default_factory=set)
+    # What a cut UAV published on durable keys, as its publishers' caches keep it (the
+    # last `cache` per kind); subscribers recover it when the cut heals.
+    cached: dict[str, dict[type, deque[Message]]] = field(default_factory=dict)
+
+    def hold(self, uid: str, m: Message) -> None:
+        """A cut UAV's message: kept if its key is durable, as zenoh-ext would."""
+        row = BY_TYPE.get(type(m))
+        if row is not None and row.cache > 0:
+            by = self.cached.setdefault(uid, {})
+            by.setdefault(type(m), deque(maxlen=row.cache)).append(m)
+
+    def recovered(self, uid: str) -> list[Message]:
+        """What the peers' subscribers fetch from a healed UAV's caches, oldest first."""
+        by = self.cached.pop(uid, {})
+        return sorted((m for q in by.values() for m in q), key=lambda m: getattr(m, "t", 0.0))
 
     def status(self, uid: str, wall: float) -> tuple[str, float]:
         """("dead" | "frozen" | "cut" | "up", wall time the fault began)."""
@@ -77,16 +94,18 @@ class _Team:
                 return ("frozen" if f.kind == "freeze" else "cut"), since
         return ("dead", 0.0) if uid not in self.peers else ("up", 0.0)
 
-    def fire(self, t: float, wall: float) -> list[Event]:
+    def fire(self, t: float, wall: float) -> list[Message]:
         """Start the faults due by sim time t; respawn the UAVs whose delay is over. Says
         each, as the launcher's fault and respawn Events word them (`agents.faults`)."""
-        said: list[Event] = []
+        said: list[Message] = []
         for k, f in enumerate(self.faults):
             since = self.fired.get(k)
             ends = since is not None and f.kind in ("freeze", "cut") and k not in self.healed
             if ends and since is not None and wall >= since + f.duration:
                 self.healed.add(k)
                 said.append(_fault(t, f"resume {f.agent}"))
+                if f.kind == "cut" and f.agent is not None:
+                    said += self.recovered(f.agent)
                 if f.kind == "freeze" and f.agent in self.peers:
                     self.peers[f.agent].continued()  # as the process's SIGCONT tells it
             if k in self.fired or t < f.t or f.agent not in self.peers:
@@ -193,6 +212,8 @@ def run(
                 _record(res, m)  # a cut UAV's own log still has it
                 if state != "cut":
                     bus.publish(t_next, m)
+                else:
+                    team.hold(uid, m)
         t = res.t_end = t_next
         reason = outcome.end_reason(t, t_max, team.peers)
         if reason is not None:

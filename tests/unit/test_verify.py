@@ -782,14 +782,17 @@ def test_cut_run_passes_with_what_was_said_while_cut_unjudged(cut_run: SimRun) -
     v = cut_run.check()
     assert v.ok, [x.line() for x in v.violations]
     assert v.faults == ["cut uav4 3 @ t=10.00"]
-    assert v.checked["loss"] == 4
-    # uav4's plans made while cut off never reached the bus: the cells it claims after the
-    # heal that only those plans swept cannot be judged either way.
-    assert v.unjudged.get("coverage", 0) > 0
-    assert not any(
-        isinstance(m, (Plan, Coverage)) and m.uav == "uav4" and 10.0 < t < 40.0
-        for t, m in cut_run.log
-    )
+    # The four lost uav4, and uav4 lost the four (its Events, recovered after the heal).
+    assert v.checked["loss"] == 8
+    # What uav4 said while cut off reached the bus at the heal, as zenoh-ext's caches give
+    # it (the last two plans, the last 16 coverage reports): here that was all of it, so
+    # every claim could be judged.
+    late = [
+        m for t, m in cut_run.log if t == 40.0 and isinstance(m, (Plan, Coverage)) and m.t < 40.0
+    ]
+    assert late and all(m.uav == "uav4" and m.t > 10.0 for m in late)
+    assert sum(isinstance(m, Plan) for m in late) == 2
+    assert v.unjudged.get("coverage", 0) == 0
 
 
 def test_kill_and_respawn_run_passes(respawn_run: SimRun) -> None:

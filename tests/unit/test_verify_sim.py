@@ -7,9 +7,12 @@ survivor one tick after it appears and finds it then, not at t=0 (`tick_s`).
 
 from __future__ import annotations
 
+import os
+import random
+
 import msgspec
 
-from schemas.scenario import Fault
+from schemas.scenario import Fault, Scenario
 from swarm.scenario import parse
 from swarm.sim.mission import run
 from swarm.verify import check_log
@@ -40,3 +43,57 @@ def test_a_20_uav_sim_mission_with_kills_keeps_every_promise() -> None:
     assert [f.split(" @")[0] for f in v.faults] == ["kill uav2 0", "kill uav5 0", "kill uav7 0"]
     # Every other UAV said it lost each of the three, and each loss was explained.
     assert v.checked["loss"] == 19 + 18 + 17
+
+
+PAPER_5UAV = ROOT / "launch" / "paper_5uav.toml"
+FUZZ_SEED = int(os.environ.get("SAR_FUZZ_SEED", "20261217"))
+FUZZ_RUNS = 24
+
+
+def fuzzed(seed: int) -> tuple[Scenario, list[Fault]]:
+    """The paper's 5-UAV mission with turning survivors, some respawning UAVs, either
+    after-find rule, and up to three kills, freezes (0.5 to 4 s wall) or cuts at random."""
+    rng = random.Random(seed)
+    base = parse(PAPER_5UAV.read_text(), "paper_5uav")
+    survivors = [
+        msgspec.structs.replace(
+            v, turn_deg=rng.choice([0.0, 30.0, 60.0]), turn_every=rng.choice([2.0, 5.0])
+        )
+        for v in base.survivors
+    ]
+    uavs = [
+        msgspec.structs.replace(
+            u, respawn=rng.random() < 0.5, after_find=rng.choice(["resume", "return"])
+        )
+        for u in base.uavs
+    ]
+    sc = msgspec.structs.replace(
+        base, survivors=survivors, uavs=uavs, seed=seed, stop_early=False, timeout=150.0
+    )
+    faults = []
+    for _ in range(rng.randint(0, 3)):
+        kind = rng.choice(["kill", "freeze", "cut"])
+        faults.append(
+            Fault(
+                kind=kind,  # type: ignore[arg-type]
+                agent=rng.choice(base.uavs).id,
+                t=round(rng.uniform(2.0, 100.0), 2),
+                duration=0.0 if kind == "kill" else round(rng.uniform(0.5, 4.0), 2),
+            )
+        )
+    return sc, faults
+
+
+def test_random_faults_keep_every_promise() -> None:
+    """Every fuzzed mission keeps every promise (set SAR_FUZZ_SEED to try other draws)."""
+    print(f"SAR_FUZZ_SEED={FUZZ_SEED}")
+    broken = []
+    for k in range(FUZZ_RUNS):
+        sc, faults = fuzzed(FUZZ_SEED + k)
+        res = run(sc, dt=TICK_S, keep_log=True, faults=faults)
+        assert res.log is not None
+        v = check_log(res.log, sc, TICK_S)
+        if not v.ok:
+            what = [(f.kind, f.agent, f.t, f.duration) for f in faults]
+            broken.append(f"seed {FUZZ_SEED + k} {what}: {[x.line() for x in v.violations][:3]}")
+    assert not broken, "\n".join(broken)
