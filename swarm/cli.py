@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeAlias
 
 from schemas.scenario import Fault, Scenario
-from swarm.scenario import ScenarioError, parse
+from swarm.scenario import ScenarioError, fault_overlap, parse
 
 if TYPE_CHECKING:
     import threading
@@ -541,6 +541,9 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
     sites = args.sites if args.sites is not None else len(sc.sites)
     injected = _launch_faults(args, ids | {"recorder", *_routers(sites)}, path)
     faults = [*injected, *sc.faults]
+    overlap = fault_overlap(faults, args.time_scale or sc.time_scale)
+    if overlap is not None:
+        raise UsageError(overlap)
     _check_sites(args, sc, faults)
     if any(f.kind == "cut" for f in faults):
         from agents import netns

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import msgspec
@@ -140,6 +140,24 @@ def timing(s: Scenario) -> Timing:
         link_lease_s=s.link_lease_s or member,
         stale_window_s=s.stale_window_s or max(3.0 * member, 5.0),
     )
+
+
+def fault_overlap(faults: Sequence[Fault], time_scale: float) -> str | None:
+    """Why two freezes or cuts of one agent overlap at this time scale (their durations
+    are wall seconds), or None. One process cannot be stopped twice, or unplugged while
+    stopped, with a meaning: the first heal would end both."""
+    spans = sorted(
+        (f.agent, f.t, f.t + f.duration * time_scale, f.kind)
+        for f in faults
+        if f.kind in ("freeze", "cut") and f.agent is not None
+    )
+    for (a, t0, t1, k0), (b, u0, _, k1) in zip(spans, spans[1:], strict=False):
+        if a == b and u0 < t1:
+            return (
+                f"{k1} {b}@{u0:g} starts before {k0} {a}@{t0:g} ends (t={t1:g} at time "
+                f"scale {time_scale:g}): one freeze or cut of an agent at a time"
+            )
+    return None
 
 
 def validate(s: Scenario) -> None:

@@ -23,7 +23,7 @@ from swarm import uav as uav_sm
 from swarm.keys import BY_TYPE
 from swarm.outcome import Outcome
 from swarm.peer import HOVER_GAP_S, PeerTiming, UavPeer
-from swarm.scenario import timing
+from swarm.scenario import fault_overlap, timing
 from swarm.sim.bus import Bus
 
 
@@ -171,6 +171,9 @@ def run(
     scale = scenario.time_scale
     peer_timing = sim_timing(scenario)
     extra = [Fault(kind="kill", agent=u, t=tk) for u, tk in (kills or {}).items()]
+    overlap = fault_overlap([*scenario.faults, *faults], scale)
+    if overlap is not None:
+        raise ValueError(overlap)
     team = _Team(
         scenario,
         {u.id: UavPeer.for_scenario(scenario, u.id, peer_timing, 0.0, 0.0) for u in scenario.uavs},

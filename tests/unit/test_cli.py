@@ -385,3 +385,22 @@ def test_a_view_port_in_use_is_refused_before_anything_starts(
         port = busy.getsockname()[1]
         assert main(["launch", PAPER_3, "--view", str(port)]) == 2
         assert f"--view: cannot serve on 127.0.0.1:{port}" in capsys.readouterr().err
+
+
+@pytest.mark.usefixtures("not_root")
+def test_two_freezes_of_one_agent_that_overlap_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    # At time scale 10 the first freeze (3 wall s) lasts until t=40.
+    flags = ["--time-scale", "10", "--freeze", "uav1@10+3", "--freeze", "uav1@20+3"]
+    assert main(["launch", PAPER_3, "--no-record", *flags]) == 2
+    err = capsys.readouterr().err
+    assert "freeze uav1@20 starts before freeze uav1@10 ends (t=40" in err, err
+    # Once the first is over, or on another agent, they are fine.
+    for later in (["--freeze", "uav1@41+3"], ["--freeze", "uav2@20+3"]):
+        with pytest.raises(AssertionError, match="got past its usage checks"):
+            main(["launch", PAPER_3, "--no-record", *flags[:4], *later])
+
+
+@pytest.mark.usefixtures("not_root")
+def test_verify_without_a_recording_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["launch", PAPER_3, "--no-record", "--verify"]) == 2
+    assert "--verify checks the recording: not with --no-record" in capsys.readouterr().err

@@ -13,7 +13,7 @@ import random
 import msgspec
 
 from schemas.scenario import Fault, Scenario
-from swarm.scenario import parse
+from swarm.scenario import fault_overlap, parse
 from swarm.sim.mission import run
 from swarm.verify import check_log
 from tests.unit.conftest import ROOT
@@ -52,7 +52,8 @@ FUZZ_RUNS = 24
 
 def fuzzed(seed: int) -> tuple[Scenario, list[Fault]]:
     """The paper's 5-UAV mission with turning survivors, some respawning UAVs, either
-    after-find rule, and up to three kills, freezes (0.5 to 4 s wall) or cuts at random."""
+    after-find rule, and up to three kills, freezes (0.5 to 4 s wall) or cuts at random
+    (no two freezes or cuts of one UAV at once)."""
     rng = random.Random(seed)
     base = parse(PAPER_5UAV.read_text(), "paper_5uav")
     survivors = [
@@ -70,17 +71,18 @@ def fuzzed(seed: int) -> tuple[Scenario, list[Fault]]:
     sc = msgspec.structs.replace(
         base, survivors=survivors, uavs=uavs, seed=seed, stop_early=False, timeout=150.0
     )
-    faults = []
+    faults: list[Fault] = []
     for _ in range(rng.randint(0, 3)):
         kind = rng.choice(["kill", "freeze", "cut"])
-        faults.append(
-            Fault(
-                kind=kind,  # type: ignore[arg-type]
-                agent=rng.choice(base.uavs).id,
-                t=round(rng.uniform(2.0, 100.0), 2),
-                duration=0.0 if kind == "kill" else round(rng.uniform(0.5, 4.0), 2),
-            )
+        fault = Fault(
+            kind=kind,  # type: ignore[arg-type]
+            agent=rng.choice(base.uavs).id,
+            t=round(rng.uniform(2.0, 100.0), 2),
+            duration=0.0 if kind == "kill" else round(rng.uniform(0.5, 4.0), 2),
         )
+        # One freeze or cut of an agent at a time (the launcher refuses overlaps).
+        if fault_overlap([*faults, fault], sc.time_scale) is None:
+            faults.append(fault)
     return sc, faults
 
 
