@@ -58,7 +58,7 @@ class BoundsError(ValueError):
 
 
 class Bounds(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-    """How much slack each promise allows. Times are sim seconds unless named `_wall_s`."""
+    """How much slack each promise allows. Times are sim seconds, lengths metres."""
 
     time_scale: float
     # A mover may exceed its speed by this fraction, plus `position_m` per step.
@@ -885,12 +885,35 @@ def _nothing_lost(f: _Facts) -> tuple[int, list[Violation], dict[str, str]]:
                 )
             )
         elif sid in alerted and sid not in outcome.found:
-            first = alerted[sid]
-            misses[sid] = (
-                f"alerted at t={first.t_seen:.2f}; never under a flying UAV's footprint after that "
-                f"(it left the searched cells, or the search, flight time or mission ran out first)"
-            )
+            misses[sid] = _why_missed(f, alerted[sid], pieces[-1][2].at(f.t_end))
     return n, out, misses
+
+
+def _why_missed(f: _Facts, alert: Alert, last: tuple[float, float]) -> str:
+    """Why an alerted survivor never under a footprint breaks no promise: the search or
+    the flight time ran out, or it walked where the search had been."""
+    head = f"alerted at t={alert.t_seen:.2f}, never under a flying UAV's footprint since"
+    left = sorted(f.leaves.values(), key=lambda lv: lv.t)
+    searching = [
+        u
+        for u, life in f.lives.items()
+        if (p := life.plan_at(f.t_end)) is not None and p.mode != "done" and not f.down(u, f.t_end)
+    ]
+    if searching:
+        return (
+            f"{head}: the history ends (t={f.t_end:.2f}) while {','.join(searching)} still searched"
+        )
+    if left:
+        who = ", ".join(f"{lv.uav} at t={lv.t:.2f}" for lv in left)
+        return f"{head}: flight time ran out ({who} left on a low battery)"
+    cell = f.grid.cell_of(*last)
+    when = [c.t for covs in f.coverage.values() for c in covs if cell in from_runs(c.runs)]
+    where = f"last at {_pt(last)}, cell {cell[0]},{cell[1]}"
+    if when:
+        return (
+            f"{head}: it walked out of the searched cells ({where}, covered at t={min(when):.2f})"
+        )
+    return f"{head}: every UAV was done and its cell was never covered ({where})"
 
 
 def _up(f: _Facts, uid: str, a: float, z: float) -> list[tuple[float, float]]:

@@ -1096,3 +1096,15 @@ def test_split_side_the_recorder_never_heard_is_unjudged(clean: Mission) -> None
     assert not conv, [x.line() for x in conv]
     assert v.ok, [x.line() for x in v.violations]
     assert v.unjudged.get("convergence") == len(far)
+
+
+# --- why an alerted survivor was not found ----------------------------------------------
+
+
+def test_a_history_cut_short_says_the_search_was_still_on(clean: Mission) -> None:
+    """The recording stops at t=6: s1, alerted at t=5, is not found and nobody was over it;
+    that breaks no promise, and the verdict says why."""
+    v = clean.check(clean.edit(lambda m: m if getattr(m, "t", 0.0) <= 6.0 else None))
+    assert v.ok, [x.line() for x in v.violations]
+    assert "s1" in v.misses
+    assert "the history ends (t=6.00) while" in v.misses["s1"], v.misses
