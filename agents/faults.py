@@ -210,7 +210,8 @@ class Injector:
 
     def _heal(self, f: Fault, p: Handle, t: float) -> str:
         assert f.agent is not None
-        self.announce(t, f"resume {f.agent}")
+        # The kind too: a freeze and a cut of one agent may both be on.
+        self.announce(t, f"resume {f.agent} {f.kind}")
         if f.kind == "freeze":
             p.thaw()
         else:

@@ -116,10 +116,9 @@ def parse_faults(events: Sequence[Event], time_scale: float) -> list[Fault]:
             out.append(Fault("kill", agent, t0, back, (), e))
         elif kind in ("freeze", "cut") and len(words) >= 2:
             agent = words[1]
-            back = next(
-                (x.t for x in later if x.kind == "fault" and x.detail == f"resume {agent}"),
-                math.inf,
-            )
+            # "resume ID KIND"; older recordings say "resume ID" for either.
+            heals = (f"resume {agent} {kind}", f"resume {agent}")
+            back = next((x.t for x in later if x.kind == "fault" and x.detail in heals), math.inf)
             out.append(Fault(kind, agent, e.t, back, (), e))
         elif kind == "split":
             back = next(
@@ -386,7 +385,8 @@ class History:
         if uav is not None:
             for a, z in self.deaf(uav):
                 if a <= t < z + self.hear_s:
-                    horizon = min(horizon, a)
+                    # Deaf from a: the newest state it heard came a hear_s before.
+                    horizon = min(horizon, a - self.hear_s)
         k = bisect_right(times, t) - 1
         env = self.scenario.environment
         out = []

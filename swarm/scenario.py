@@ -142,6 +142,10 @@ def timing(s: Scenario) -> Timing:
     )
 
 
+FAULT_GAP_S = 1.0
+"""Wall seconds between the end of one freeze or cut of an agent and its next."""
+
+
 def fault_overlap(faults: Sequence[Fault], time_scale: float) -> str | None:
     """Why two freezes or cuts of one agent overlap at this time scale (their durations
     are wall seconds), or None. One process cannot be stopped twice, or unplugged while
@@ -151,11 +155,14 @@ def fault_overlap(faults: Sequence[Fault], time_scale: float) -> str | None:
         for f in faults
         if f.kind in ("freeze", "cut") and f.agent is not None
     )
+    # Faults fire and heal on the launcher's tick: keep them a wall second apart.
+    gap = FAULT_GAP_S * time_scale
     for (a, t0, t1, k0), (b, u0, _, k1) in zip(spans, spans[1:], strict=False):
-        if a == b and u0 < t1:
+        if a == b and u0 < t1 + gap:
             return (
                 f"{k1} {b}@{u0:g} starts before {k0} {a}@{t0:g} ends (t={t1:g} at time "
-                f"scale {time_scale:g}): one freeze or cut of an agent at a time"
+                f"scale {time_scale:g}) and {FAULT_GAP_S:g} s wall more: one freeze or cut "
+                "of an agent at a time"
             )
     return None
 

@@ -103,7 +103,7 @@ class _Team:
             ends = since is not None and f.kind in ("freeze", "cut") and k not in self.healed
             if ends and since is not None and wall >= since + f.duration:
                 self.healed.add(k)
-                said.append(_fault(t, f"resume {f.agent}"))
+                said.append(_fault(t, f"resume {f.agent} {f.kind}"))
                 if f.kind == "cut" and f.agent is not None:
                     said += self.recovered(f.agent)
                 if f.kind == "freeze" and f.agent in self.peers:

@@ -394,8 +394,11 @@ def test_two_freezes_of_one_agent_that_overlap_exit_2(capsys: pytest.CaptureFixt
     assert main(["launch", PAPER_3, "--no-record", *flags]) == 2
     err = capsys.readouterr().err
     assert "freeze uav1@20 starts before freeze uav1@10 ends (t=40" in err, err
+    # Within a wall second of its end is too soon (faults fire on the launcher's tick).
+    assert main(["launch", PAPER_3, "--no-record", *flags[:4], "--freeze", "uav1@45+3"]) == 2
+    assert "and 1 s wall more" in capsys.readouterr().err
     # Once the first is over, or on another agent, they are fine.
-    for later in (["--freeze", "uav1@41+3"], ["--freeze", "uav2@20+3"]):
+    for later in (["--freeze", "uav1@51+3"], ["--freeze", "uav2@20+3"]):
         with pytest.raises(AssertionError, match="got past its usage checks"):
             main(["launch", PAPER_3, "--no-record", *flags[:4], *later])
 

@@ -84,7 +84,12 @@ def test_a_freeze_heals_after_its_wall_duration() -> None:
     assert rig.inj.frozen == {"uav1"}
     assert rig.inj.step(60.0, 102.9) == []
     assert rig.inj.step(60.0, 103.0) == ["resume uav1"]
-    assert rig.calls == ["event freeze uav1 3", "freeze uav1", "event resume uav1", "thaw uav1"]
+    assert rig.calls == [
+        "event freeze uav1 3",
+        "freeze uav1",
+        "event resume uav1 freeze",
+        "thaw uav1",
+    ]
     assert rig.inj.frozen == set()
     assert rig.lines == [
         "t=    5.0  launcher injects freeze uav1 for 3s",
@@ -102,7 +107,7 @@ def test_a_cut_unplugs_and_plugs_back() -> None:
     assert rig.calls == [
         "event cut uav3 2",
         "plug uav3 False",
-        "event resume uav3",
+        "event resume uav3 cut",
         "plug uav3 True",
     ]
     assert rig.inj.frozen == set()

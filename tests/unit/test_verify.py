@@ -768,7 +768,7 @@ def launcher_said(r: SimRun) -> list[tuple[float, str, str]]:
 def test_freeze_run_passes(frozen_run: SimRun) -> None:
     assert launcher_said(frozen_run) == [
         (15.0, "fault", "freeze uav3 3"),
-        (45.0, "fault", "resume uav3"),
+        (45.0, "fault", "resume uav3 freeze"),
     ]
     v = frozen_run.check()
     assert v.ok, [x.line() for x in v.violations]
@@ -778,7 +778,10 @@ def test_freeze_run_passes(frozen_run: SimRun) -> None:
 
 
 def test_cut_run_passes_with_what_was_said_while_cut_unjudged(cut_run: SimRun) -> None:
-    assert launcher_said(cut_run) == [(10.0, "fault", "cut uav4 3"), (40.0, "fault", "resume uav4")]
+    assert launcher_said(cut_run) == [
+        (10.0, "fault", "cut uav4 3"),
+        (40.0, "fault", "resume uav4 cut"),
+    ]
     v = cut_run.check()
     assert v.ok, [x.line() for x in v.violations]
     assert v.faults == ["cut uav4 3 @ t=10.00"]
