@@ -71,6 +71,8 @@ class _Team:
     # What a cut UAV published on durable keys, as its publishers' caches keep it (the
     # last `cache` per kind); subscribers recover it when the cut heals.
     cached: dict[str, dict[type, deque[Message]]] = field(default_factory=dict)
+    # What a frozen or cut UAV missed on durable keys, per kind and sender.
+    missed: dict[str, dict[tuple[type, str], deque[Message]]] = field(default_factory=dict)
 
     def hold(self, uid: str, m: Message) -> None:
         """A cut UAV's message: kept if its key is durable, as zenoh-ext would."""
@@ -83,6 +85,24 @@ class _Team:
         """What the peers' subscribers fetch from a healed UAV's caches, oldest first."""
         by = self.cached.pop(uid, {})
         return sorted((m for q in by.values() for m in q), key=lambda m: getattr(m, "t", 0.0))
+
+    def miss(self, uid: str, msgs: list[Message]) -> None:
+        """What a frozen or cut UAV does not hear; its subscribers recover the durable part
+        (each publisher's last `cache` per kind) once it hears again."""
+        by = self.missed.setdefault(uid, {})
+        for m in msgs:
+            row = BY_TYPE.get(type(m))
+            if row is not None and row.cache > 0:
+                sender = getattr(m, row.sender or "", "")
+                by.setdefault((type(m), sender), deque(maxlen=row.cache)).append(m)
+
+    def inbox_of(self, uid: str, inbox: list[Message]) -> list[Message]:
+        """What a UAV that hears hears now: what it missed first, if it was deaf."""
+        by = self.missed.pop(uid, None)
+        if not by:
+            return inbox
+        back = sorted((m for q in by.values() for m in q), key=lambda m: getattr(m, "t", 0.0))
+        return back + inbox
 
     def status(self, uid: str, wall: float) -> tuple[str, float]:
         """("dead" | "frozen" | "cut" | "up", wall time the fault began)."""
@@ -211,7 +231,12 @@ def run(
         team.tokens(wall)
         for uid in sorted(team.peers):
             state = team.status(uid, wall)[0]
-            for m in _step(team, uid, state, wall, t_next, inbox):
+            if state in ("frozen", "cut"):
+                team.miss(uid, inbox)
+                heard = inbox
+            else:
+                heard = team.inbox_of(uid, inbox)
+            for m in _step(team, uid, state, wall, t_next, heard):
                 _record(res, m)  # a cut UAV's own log still has it
                 if state != "cut":
                     bus.publish(t_next, m)
