@@ -730,7 +730,8 @@ def _convergence(f: _Facts) -> Result:
     total = f.grid.nx * f.grid.ny
     for k, (t0, cause) in enumerate(changes):
         t_next = changes[k + 1][0] if k + 1 < len(changes) else math.inf
-        at = t0 + b.stop_s if cause != "start" else t0
+        # Who is up once the fault took effect, but before the next change does.
+        at = t0 + min(b.stop_s, (t_next - t0) / 2) if cause != "start" else t0
         groups = _groups_at(f, at)
         if groups is None:
             skipped += 1
