@@ -1111,3 +1111,19 @@ def test_a_history_cut_short_says_the_search_was_still_on(clean: Mission) -> Non
     assert v.ok, [x.line() for x in v.violations]
     assert "s1" in v.misses
     assert "the history ends (t=6.00) while" in v.misses["s1"], v.misses
+
+
+def test_cli_verify_without_a_scenario_exits_2_unless_given_one(
+    clean: Mission, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "bare.mcap"
+    with path.open("wb") as f:
+        writer = RecordingWriter(f)
+        for s in clean.seen:
+            msg = codec.decode(s.data)
+            writer.write(s.key, type(msg).__name__, s.data, s.log_ns, int(_t(msg) * 1e9))
+        writer.finish()
+    assert main(["verify", str(path)]) == 2
+    assert "holds no scenario metadata (give --scenario F)" in capsys.readouterr().err
+    # Judged by the file given, whose mission id (its stem) names the keys recorded.
+    assert main(["verify", str(path), "--scenario", str(PAPER_5UAV)]) == 0, capsys.readouterr()
