@@ -418,10 +418,13 @@ _CHUNK_S = 5.0
 
 
 def _swept(f: _Facts, uid: str) -> dict[Cell, float]:
-    """Each cell the UAV's footprint swept while it flew, with the earliest sim time it may
-    have been swept (the start of the stretch of flight that swept it)."""
+    """Each cell the UAV's footprint (`position_m` wider) swept while it flew, with the
+    earliest sim time it may have been swept (the start of the stretch of flight that
+    swept it). Each stretch reaches back as far as it takes to fly a cell's diagonal and
+    the footprint's diameter, so that no cell falls between two stretches."""
     spec = f.specs[uid]
-    radius = uav_radius(spec)
+    radius = uav_radius(spec) + f.bounds.position_m
+    back = (2 * radius + f.grid.cell * math.sqrt(2.0)) / spec.speed
     first: dict[Cell, float] = {}
     for a, b, tr in f.lives[uid].flying(f.t_end + _CHUNK_S):
         if not math.isfinite(b):
@@ -436,6 +439,7 @@ def _swept(f: _Facts, uid: str) -> dict[Cell, float]:
         for u, v in zip(stretch, stretch[1:], strict=False):
             if v <= u:
                 continue
+            u = max(a, u - back)
             for c in swept_cells(f.grid, tr.path_between(u, v), radius):
                 if c not in first or u < first[c]:
                     first[c] = u
