@@ -596,9 +596,6 @@ def _alerts(f: _Facts) -> Result:
             skipped += 1
             continue
         deadline = free[0] + b.alert_s
-        if deadline > f.t_end:
-            skipped += 1
-            continue
         if found_t.get(sid, math.inf) <= deadline:
             continue
         acted = next(
@@ -608,6 +605,9 @@ def _alerts(f: _Facts) -> Result:
             f.note("alert_reaction_s", acted - free[0])
             continue
         if any(x.t_seen > a.t_seen and x.t <= deadline for x in by_survivor[sid]):
+            continue
+        if deadline > f.t_end:  # nothing yet, but the history ends before the bound
+            skipped += 1
             continue
         owner_plan = f.lives[free[1]].plan_at(free[0])
         out.append(
