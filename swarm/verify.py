@@ -127,7 +127,19 @@ class Violation(msgspec.Struct, frozen=True):
     evidence: list[dict[str, Any]] = []
 
     def line(self) -> str:
-        return f"{self.promise}: {self.agent} t={self.t:.2f}: {self.detail}"
+        """The violation on one line, its evidence named by kind, sender and sim time."""
+        shown = ", ".join(_named(e) for e in self.evidence)
+        tail = f" [evidence: {shown}]" if shown else ""
+        return f"{self.promise}: {self.agent} t={self.t:.2f}: {self.detail}{tail}"
+
+
+def _named(doc: dict[str, Any]) -> str:
+    """`pose uav1 t=10.50` for a message as builtins."""
+    who = next((doc[k] for k in ("uav", "agent", "observer", "survivor") if k in doc), "")
+    t = doc.get("t")
+    return " ".join(str(x) for x in (doc.get("type", "?"), who) if x) + (
+        f" t={t:.2f}" if isinstance(t, float | int) else ""
+    )
 
 
 class Verdict(msgspec.Struct):
