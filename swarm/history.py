@@ -129,7 +129,7 @@ def parse_faults(events: Sequence[Event], time_scale: float) -> list[Fault]:
 
 
 class Flight:
-    """One UAV's flight as the evidence tells it: pieces (t0, t1, track, flying, cut).
+    """One UAV's flight as the evidence tells it: pieces (t0, t1, track, moving).
 
     Plans are in force from their `t` until the next one. A freeze stops the UAV from
     its last pose (plus `stop_s`) until its first plan after the resume (the hover); a
@@ -185,9 +185,6 @@ class Flight:
     def plan_at(self, t: float) -> Plan | None:
         k = bisect_right(self.starts, t) - 1
         return self.plans[k] if k >= 0 else None
-
-    def stopped(self, t: float) -> bool:
-        return any(a <= t < b for a, b, _ in self.stops)
 
     def unheard_at(self, t: float) -> bool:
         return any(a <= t < b for a, b in self.unheard)
