@@ -499,15 +499,12 @@ def _launch(args: argparse.Namespace) -> int:
 
 def _verify_run(recording: Path, summary: Path | None) -> bool:
     """`swarm verify` on a launch's recording: the verdict under the summary, and in its JSON."""
-    from swarm.tools import recording as fmt
     from swarm.tools.verify import VerifyError, verify
     from swarm.verify import report_lines
 
-    with recording.open("rb") as f:
-        rec = fmt.read(f)
     try:
-        verdict = verify(rec)
-    except VerifyError as exc:
+        verdict = verify(_read_recording(str(recording)))
+    except (UsageError, VerifyError) as exc:
         print(f"verify: {recording}: {exc}")
         return False
     for line in report_lines(verdict):

@@ -49,6 +49,28 @@ class SimResult:
         return float(covered.mean())
 
 
+class _Durable:
+    """Durable-key messages held for one side of a broken link, as zenoh-ext keeps them:
+    each publisher's last `cache` per kind, fetched oldest first when the link is back."""
+
+    def __init__(self) -> None:
+        self._by: dict[str, dict[tuple[type, str], deque[Message]]] = {}
+
+    def keep(self, uid: str, msgs: list[Message]) -> None:
+        """Keep the durable part of msgs for uid."""
+        by = self._by.setdefault(uid, {})
+        for m in msgs:
+            row = BY_TYPE.get(type(m))
+            if row is not None and row.cache > 0:
+                sender = getattr(m, row.sender or "", "")
+                by.setdefault((type(m), sender), deque(maxlen=row.cache)).append(m)
+
+    def take(self, uid: str) -> list[Message]:
+        """What is held for uid, oldest first; it is held no longer."""
+        by = self._by.pop(uid, {})
+        return sorted((m for q in by.values() for m in q), key=lambda m: getattr(m, "t", 0.0))
+
+
 @dataclass
 class _Team:
     """The UAV peers and the faults they suffer, on virtual wall time.
@@ -68,41 +90,26 @@ class _Team:
     respawn_at: dict[str, float] = field(default_factory=dict)
     fired: dict[int, float] = field(default_factory=dict)
     healed: set[int] = field(default_factory=set)
-    # What a cut UAV published on durable keys, as its publishers' caches keep it (the
-    # last `cache` per kind); subscribers recover it when the cut heals.
-    cached: dict[str, dict[type, deque[Message]]] = field(default_factory=dict)
-    # What a frozen or cut UAV missed on durable keys, per kind and sender.
-    missed: dict[str, dict[tuple[type, str], deque[Message]]] = field(default_factory=dict)
+    # What a cut UAV published on durable keys; its peers recover it when the cut heals.
+    cached: _Durable = field(default_factory=lambda: _Durable())
+    # What a frozen or cut UAV missed on durable keys; it recovers that once it hears.
+    missed: _Durable = field(default_factory=lambda: _Durable())
 
     def hold(self, uid: str, m: Message) -> None:
-        """A cut UAV's message: kept if its key is durable, as zenoh-ext would."""
-        row = BY_TYPE.get(type(m))
-        if row is not None and row.cache > 0:
-            by = self.cached.setdefault(uid, {})
-            by.setdefault(type(m), deque(maxlen=row.cache)).append(m)
+        """A cut UAV's message: kept if its key is durable, as its publisher's cache would."""
+        self.cached.keep(uid, [m])
 
     def recovered(self, uid: str) -> list[Message]:
         """What the peers' subscribers fetch from a healed UAV's caches, oldest first."""
-        by = self.cached.pop(uid, {})
-        return sorted((m for q in by.values() for m in q), key=lambda m: getattr(m, "t", 0.0))
+        return self.cached.take(uid)
 
     def miss(self, uid: str, msgs: list[Message]) -> None:
-        """What a frozen or cut UAV does not hear; its subscribers recover the durable part
-        (each publisher's last `cache` per kind) once it hears again."""
-        by = self.missed.setdefault(uid, {})
-        for m in msgs:
-            row = BY_TYPE.get(type(m))
-            if row is not None and row.cache > 0:
-                sender = getattr(m, row.sender or "", "")
-                by.setdefault((type(m), sender), deque(maxlen=row.cache)).append(m)
+        """What a frozen or cut UAV does not hear; its subscribers recover the durable part."""
+        self.missed.keep(uid, msgs)
 
     def inbox_of(self, uid: str, inbox: list[Message]) -> list[Message]:
         """What a UAV that hears hears now: what it missed first, if it was deaf."""
-        by = self.missed.pop(uid, None)
-        if not by:
-            return inbox
-        back = sorted((m for q in by.values() for m in q), key=lambda m: getattr(m, "t", 0.0))
-        return back + inbox
+        return self.missed.take(uid) + inbox
 
     def status(self, uid: str, wall: float) -> tuple[str, float]:
         """("dead" | "frozen" | "cut" | "up", wall time the fault began)."""

@@ -407,3 +407,13 @@ def test_two_freezes_of_one_agent_that_overlap_exit_2(capsys: pytest.CaptureFixt
 def test_verify_without_a_recording_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["launch", PAPER_3, "--no-record", "--verify"]) == 2
     assert "--verify checks the recording: not with --no-record" in capsys.readouterr().err
+
+
+def test_launch_verdict_on_a_missing_recording_is_a_broken_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from swarm.cli import _verify_run
+
+    gone = tmp_path / "never-written.mcap"
+    assert _verify_run(gone, None) is False
+    assert f"verify: {gone}: cannot read {gone}" in capsys.readouterr().out
