@@ -233,8 +233,12 @@ class Clock:
         return False
 
     def now(self) -> float:
+        return self.at(time.time())
+
+    def at(self, wall: float) -> float:
+        """Sim time at a wall time (s since the Unix epoch)."""
         assert self.epoch is not None
-        return (time.time() - self.epoch) * self.time_scale
+        return (wall - self.epoch) * self.time_scale
 
     def now_or_none(self) -> float | None:
         """Sim time, or None before the epoch is known (receivers then skip time checks)."""

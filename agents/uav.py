@@ -120,6 +120,8 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 peer.receive(msg, received)
             linked = bool(node.routers())
             wall = time.time()
+            # Sim time after the drain: nothing heard was stamped later than what we say.
+            t = max(t, clock.at(wall))
             with lock:
                 if continued[0]:
                     continued[0] = False

@@ -112,3 +112,10 @@ def test_what_overtakes_the_start_is_held_back_until_the_epoch_is_known() -> Non
     assert not common.held_back(clock, k, k.alive("uav", "uav1"))
     assert clock.on_start(Start(t=0.0, epoch=time.time(), time_scale=1.0))
     assert not common.held_back(clock, k, k.event("launcher"))
+
+
+def test_clock_at_maps_wall_to_sim_time() -> None:
+    clock = Clock(1000.0, 10.0)
+    assert clock.at(1000.0) == 0.0
+    assert clock.at(1002.5) == 25.0
+    assert clock.at(999.0) == -10.0
