@@ -108,8 +108,10 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             if not peer.joined:
                 # Not under the lock: our own queryable answers this query too.
                 holders, known = ask_team(node, k, ctx.ident, inbox)
+                wall = time.time()
+                t = max(t, clock.at(wall))  # the query takes a while
                 with lock:
-                    out = peer.join(time.time(), t, holders, known)
+                    out = peer.join(wall, t, holders, known)
                 if out is None:  # a late joiner waits for a peer's state: ask again
                     return t + JOIN_RETRY_S * clock.time_scale
                 publish(node, k, out)

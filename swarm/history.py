@@ -11,7 +11,7 @@ members). `swarm.verify` judges the promises on it. Pure: no clock, no I/O.
 from __future__ import annotations
 
 import math
-from bisect import bisect_right
+from bisect import bisect_left, bisect_right
 from collections import Counter, defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -167,6 +167,15 @@ class Flight:
             nxt = next((p.t for p in plans if p.t >= f.t1), math.inf)
             self.stops.append((stop, nxt, f.kind == "kill"))
         self.pieces = _cut_out(pieces, self.stops)
+        # A (re)joining UAV flies from its first plan but hears nothing until its first
+        # tick, which its first pose marks: (plan, first pose after it).
+        lives = [plans[0].t] if plans else []
+        lives += [t for _, t, dead in self.stops if dead and math.isfinite(t)]
+        self.joining = [
+            (p, pose_ts[k] if k < len(pose_ts) else math.inf)
+            for p in lives
+            for k in [bisect_left(pose_ts, p)]
+        ]
 
     def at(self, t: float) -> tuple[float, float] | None:
         """Where the UAV was at t (None: before its first plan, or dead)."""

@@ -936,15 +936,17 @@ def _why_missed(f: _Facts, alert: Alert, last: tuple[float, float]) -> str:
 def _up(f: _Facts, uid: str, a: float, z: float) -> list[tuple[float, float]]:
     """[a, z) less the times `uid` was down (killed, frozen, cut) by the launcher's word,
     from its last tick before (up to `hear_s` earlier) until it has heard the survivors
-    again (`hear_s` after), or not heard (its track then is not known)."""
+    again (`hear_s` after), or not heard (its track then is not known), or (re)joining
+    and not yet listening (until its first tick)."""
     spans = [(a, z)]
     lag = f.bounds.hear_s
+    life = f.lives[uid]
     down = [
         (x.t0 - lag, x.t1 + lag)
         for x in f.faults
         if x.agent == uid and x.kind in ("kill", "freeze", "cut")
     ]
-    for t0, t1 in down + [(u, v + lag) for u, v in f.lives[uid].unheard]:
+    for t0, t1 in down + [(u, v + lag) for u, v in life.unheard] + life.joining:
         spans = [
             (lo, hi)
             for s0, s1 in spans

@@ -1127,3 +1127,43 @@ def test_cli_verify_without_a_scenario_exits_2_unless_given_one(
     assert "holds no scenario metadata (give --scenario F)" in capsys.readouterr().err
     # Judged by the file given, whose mission id (its stem) names the keys recorded.
     assert main(["verify", str(path), "--scenario", str(PAPER_5UAV)]) == 0, capsys.readouterr()
+
+
+# --- joining ----------------------------------------------------------------------------
+
+
+def _late_first_tick(m: Mission, tick: float, find: float) -> tuple[list[Seen], float]:
+    """uav2 joins at the moment it found s2 (its first plan then, from where it was), has
+    its first tick (pose) `tick` s later and reports s2 `find` s after the join."""
+    (d,) = m.of(Detection, lambda d: d.survivor == "s2")
+    t_join = d.t_seen
+    joined = continued(m.plan_at("uav2", t_join - 1e-6), t_join)
+    q = t_join + tick
+    x, y = track_of(joined).at(q)
+    pose = Pose(uav="uav2", t=q, x=x, y=y, z=2.0, yaw=0.0, mode="lawnmower")
+    t_find = t_join + find
+    s2 = m.truth_at("s2", t_find)
+    dt = t_find - s2.t
+    at = (s2.position[0] + s2.velocity[0] * dt, s2.position[1] + s2.velocity[1] * dt)
+
+    def dropped(msg: Message) -> bool:
+        mine = getattr(msg, "uav", getattr(msg, "agent", "")) == "uav2"
+        return (mine and _t(msg) < t_join + 1.0) or msg == d
+
+    kept = m.edit(lambda msg: None if dropped(msg) else msg)
+    return m.added(kept, joined, pose, _detected("uav2", "s2", t_find, at)), t_join
+
+
+def test_a_find_at_a_joiners_first_tick_is_no_miss(clean: Mission) -> None:
+    """A UAV hears nothing until its first tick (a loaded machine's join takes a while):
+    a survivor under it from its first plan, reported at its first pose, was not missed."""
+    seen, _ = _late_first_tick(clean, tick=0.4, find=0.4)
+    v = clean.check(seen)
+    assert of_promise(v, "nothing_lost") == [], [x.line() for x in v.violations]
+
+
+def test_a_find_well_after_a_joiners_first_tick_is_a_miss(clean: Mission) -> None:
+    seen, t_join = _late_first_tick(clean, tick=0.1, find=0.4)
+    x_ = one(clean.check(seen), "nothing_lost")
+    assert x_.agent == "uav2" and t_join + 0.1 <= x_.t < t_join + 0.4
+    assert "s2 was inside its footprint" in x_.detail
