@@ -150,12 +150,18 @@ class Flight:
         self.stops: list[tuple[float, float, bool]] = []  # (from, to, dead)
         # While cut off or split from the recorder's side, the UAV was not heard: plans it
         # made then may be lost (the publisher caches the last few), so its track then is
-        # not known. A cut's whole span, and any gap in its poses during a cut or split.
+        # not known. A cut's whole span, and any gap in its poses during a cut or split,
+        # including one before its first pose (split before it joined) or after its last.
         self.unheard: list[tuple[float, float]] = []
-        gaps = [(a, b) for a, b in zip(pose_ts, pose_ts[1:], strict=False) if b - a > stop_s]
+        edges = [0.0, *pose_ts, math.inf]
+        gaps = [(a, b) for a, b in zip(edges, edges[1:], strict=False) if b - a > stop_s]
         for f in faults:
             if f.kind in ("cut", "split"):
-                self.unheard += [(a, b) for a, b in gaps if a < f.t1 and b > f.t0]
+                self.unheard += [
+                    (max(a, f.t0 - stop_s) if a == 0.0 else a, b)
+                    for a, b in gaps
+                    if a < f.t1 and b > f.t0
+                ]
                 if f.kind == "cut":
                     self.unheard.append((f.t0, f.t1))
                 continue

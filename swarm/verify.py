@@ -395,6 +395,9 @@ def _detections(f: _Facts) -> Result:
                 )
             )
             continue
+        if me is None and _reach_unheard(f, d.uav, truth[0], d.t_seen):
+            unknown += 1
+            continue
         if me is None:
             out.append(
                 Violation(
@@ -511,13 +514,16 @@ def _coverage(f: _Facts) -> Result:
 
 def _reach_unheard(f: _Facts, uid: str, p: tuple[float, float], t: float) -> bool:
     """The UAV went unheard (`Flight.unheard`) before t, and p lay within its footprint's
-    reach of where it was last heard: for all the history shows, its footprint was at p."""
+    reach of where it was last heard (or of home, if never heard before): for all the
+    history shows, its footprint was at p."""
     life = f.lives[uid]
     spec = f.specs[uid]
     for a, z in life.unheard:
         if a > t:
             continue
         here = life.at(a)
+        if here is None and life.plan_at(a) is None:
+            here = spec.home
         if here is None:
             continue
         reach = spec.speed * (min(z, t) - a + f.bounds.stop_s) + uav_radius(spec) + f.grid.cell

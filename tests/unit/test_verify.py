@@ -1167,3 +1167,34 @@ def test_a_find_well_after_a_joiners_first_tick_is_a_miss(clean: Mission) -> Non
     x_ = one(clean.check(seen), "nothing_lost")
     assert x_.agent == "uav2" and t_join + 0.1 <= x_.t < t_join + 0.4
     assert "s2 was inside its footprint" in x_.detail
+
+
+def _uav4_first_heard_after_the_split(m: Mission, *extra: Message, split: bool) -> list[Seen]:
+    """uav4 split from the recorder before its first pose or plan: nothing of it is heard
+    until the heal (a slow join on a loaded machine lets a split come first)."""
+
+    def silent(msg: Message) -> Message | None:
+        if getattr(msg, "uav", getattr(msg, "agent", "")) != "uav4":
+            return msg
+        if _t(msg) < SPLIT[0] or (isinstance(msg, (Pose, Plan)) and msg.t < SPLIT[1]):
+            return None
+        return msg
+
+    return m.added(m.edit(silent), *extra, *(SPLIT_EVENTS if split else ()))
+
+
+def test_a_uav_split_off_before_it_was_first_heard_is_unjudged_meanwhile(
+    clean: Mission,
+) -> None:
+    bare = clean.check(_uav4_first_heard_after_the_split(clean, NEAR_FIND, split=False))
+    x_ = one(bare, "detection")
+    assert x_.agent == "uav4" and "no plan in force" in x_.detail
+    v = clean.check(_uav4_first_heard_after_the_split(clean, NEAR_FIND, NEAR_CLAIM, split=True))
+    assert of_promise(v, "detection") == [], [x.line() for x in v.violations]
+    assert of_promise(v, "coverage") == [], [x.line() for x in v.violations]
+    assert v.unjudged.get("detection") == 1
+    assert v.unjudged.get("coverage", 0) >= 1
+    # Before the split it was heard by nobody for no reason: a claim then is still judged.
+    early = Coverage(uav="uav4", t=SPLIT[0] - 3.0, runs=[(19, 0, 0)])
+    x_ = one(clean.check(_uav4_first_heard_after_the_split(clean, early, split=True)), "coverage")
+    assert (x_.agent, x_.t) == ("uav4", early.t)
