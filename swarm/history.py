@@ -153,12 +153,12 @@ class Flight:
         # not known. A cut's whole span, and any gap in its poses during a cut or split,
         # including one before its first pose (split before it joined) or after its last.
         self.unheard: list[tuple[float, float]] = []
-        edges = [0.0, *pose_ts, math.inf]
+        edges = [-math.inf, *pose_ts, math.inf]
         gaps = [(a, b) for a, b in zip(edges, edges[1:], strict=False) if b - a > stop_s]
         for f in faults:
             if f.kind in ("cut", "split"):
                 self.unheard += [
-                    (max(a, f.t0 - stop_s) if a == 0.0 else a, b)
+                    (a if math.isfinite(a) else f.t0 - stop_s, b)
                     for a, b in gaps
                     if a < f.t1 and b > f.t0
                 ]
