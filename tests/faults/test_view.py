@@ -62,7 +62,8 @@ T_FLOOD_S = 25.0
 # 0.37 (s1 14.10..14.47), 0.03 (s2 23.586..23.615), 0.41 (s3 6.28..6.69) and 0.29 (s5
 # 6.88..7.17); coverage 0.3..0.305 (two cells); wall time 32.7..33.6 s. Eighteen runs with
 # a stalled or vanished client spread about as wide: s1 14.11..14.67, s2 23.586..23.611,
-# s3 6.26..6.72, s5 6.90..7.35, coverage 0.295..0.305. 0.75 s is 1.8 times the largest
+# s3 6.26..6.72, s5 6.90..7.35, coverage 0.295..0.305 (0.29 for a baseline at e9adea3,
+# whose UAVs start their plans after the team query). 0.75 s is 1.8 times the largest
 # spread without a viewer (a pose period is 1 sim s here).
 T_FOUND_TOL_S = 0.75
 COVERAGE_TOL = 0.01
@@ -155,7 +156,9 @@ def assert_unslowed(run: Run, base: Run) -> None:
     for x, y in zip(d["survivors"], b["survivors"], strict=True):
         if x["found"]:
             assert abs(x["t_found"] - y["t_found"]) <= T_FOUND_TOL_S, (x, y)
-    assert abs(d["coverage"] - b["coverage"]) <= COVERAGE_TOL, (d["coverage"], b["coverage"])
+    # The summary rounds coverage: 0.3 - 0.29 is a hair over 0.01 in floating point.
+    gap = abs(d["coverage"] - b["coverage"])
+    assert gap <= COVERAGE_TOL + 1e-9, (d["coverage"], b["coverage"])
     assert all(u["alive"] for u in d["uavs"]), d["uavs"]
     assert d["partition_changes"] and all(p["members"] == UAVS for p in d["partition_changes"]), d[
         "partition_changes"
