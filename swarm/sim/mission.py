@@ -91,9 +91,9 @@ class _Team:
     fired: dict[int, float] = field(default_factory=dict)
     healed: set[int] = field(default_factory=set)
     # What a cut UAV published on durable keys; its peers recover it when the cut heals.
-    cached: _Durable = field(default_factory=lambda: _Durable())
+    cached: _Durable = field(default_factory=_Durable)
     # What a frozen or cut UAV missed on durable keys; it recovers that once it hears.
-    missed: _Durable = field(default_factory=lambda: _Durable())
+    missed: _Durable = field(default_factory=_Durable)
 
     def hold(self, uid: str, m: Message) -> None:
         """A cut UAV's message: kept if its key is durable, as its publisher's cache would."""
