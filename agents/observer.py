@@ -44,7 +44,9 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
 
         def tick(t: float) -> float:
             for _, msg in inbox.drain():
-                if isinstance(msg, SurvivorState):
+                old = tracks.get(msg.survivor) if isinstance(msg, SurvivorState) else None
+                # A cached state may come after a newer one: keep the newest.
+                if isinstance(msg, SurvivorState) and (old is None or msg.t >= old.times[0]):
                     tracks[msg.survivor] = track_from_state(msg, env.width, env.height)
             _, alerts = sm.step(state, tracks, t)
             publish(node, k, alerts)

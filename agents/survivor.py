@@ -1,7 +1,9 @@
-"""`swarm agent survivor`: one survivor as a process; publishes its truth on change and at 1 Hz.
+"""`swarm agent survivor`: one survivor as a process; publishes its truth on change only.
 
-It wakes only to publish: when its velocity changes (it turns or reaches the boundary)
-and once per sim second or wall second, whichever comes first. Its path is
+Its track is a pure function of its last state (straight, stopping at the edge), so
+it wakes only when that changes: at t = 0, when it turns and when it reaches the
+boundary. The truth topic is durable: a late joiner or a healed link gets the last
+state from the publisher's cache, not from a periodic repeat. Its path is
 `swarm.survivor.tracks`' for the scenario, the one the in-process engines build.
 """
 
@@ -13,8 +15,6 @@ import threading
 from agents.common import AgentContext, Clock, Inbox, follow_start, run_loop
 from swarm import codec
 from swarm import survivor as sm
-
-TRUTH_PERIOD = 1.0
 
 
 def main(ctx: AgentContext, stop: threading.Event) -> int:
@@ -30,16 +30,15 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         # lengthen it) or the scenario's. A later horizon keeps the path before it.
         horizon = max(ctx.scenario.timeout, clock.t_end if math.isfinite(clock.t_end) else 0.0)
         path = sm.tracks(ctx.scenario, horizon)[ctx.ident]
-        # 1 Hz wall, but at least once per sim second, so a lost message costs little.
-        period = min(1.0, TRUTH_PERIOD * clock.time_scale)
-        last = {"t": -1e9, "t_pub": -1e9}
+        key = k.truth(ctx.ident)
+        cache = k.cache_of(key)
+        last = [-math.inf]
 
         def tick(t: float) -> float:
-            if t - last["t_pub"] >= period or sm.changed_between(path, last["t"], t):
-                last["t_pub"] = t
-                node.publish(k.truth(ctx.ident), codec.encode(sm.state_at(ctx.ident, path, t)))
-            last["t"] = t
-            return min(last["t_pub"] + period, path.next_break(t))
+            if last[0] == -math.inf or sm.changed_between(path, last[0], t):
+                node.publish(key, codec.encode(sm.state_at(ctx.ident, path, t)), cache=cache)
+            last[0] = t
+            return path.next_break(t)
 
         run_loop(stop, clock, ctx.rate, ctx.parent, tick)
     return 0

@@ -103,18 +103,28 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         if threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGCONT, on_cont)
 
+        def join(t: float) -> bool:
+            """Ask the team and join (publishing the first plan); False: ask again later."""
+            # Not under the lock: our own queryable answers this query too.
+            holders, known = ask_team(node, k, ctx.ident, inbox)
+            wall = time.time()
+            t = max(t, clock.at(wall))  # the query takes a while
+            with lock:
+                out = peer.join(wall, t, holders, known)
+            if out is not None:
+                publish(node, k, out)
+            return out is not None
+
+        # Born before the epoch: join now, so that the plan is out and flown from t = 0
+        # (a query in the first tick would hold the start off by its round trip).
+        if clock.wall_until(0.0) > 0:
+            join(0.0)
+
         def tick(t: float) -> float:
             """Step the peer; the next sim time it has something to do."""
-            if not peer.joined:
-                # Not under the lock: our own queryable answers this query too.
-                holders, known = ask_team(node, k, ctx.ident, inbox)
-                wall = time.time()
-                t = max(t, clock.at(wall))  # the query takes a while
-                with lock:
-                    out = peer.join(wall, t, holders, known)
-                if out is None:  # a late joiner waits for a peer's state: ask again
-                    return t + JOIN_RETRY_S * clock.time_scale
-                publish(node, k, out)
+            if not peer.joined and not join(t):
+                # A late joiner waits for a peer's state: ask again.
+                return t + JOIN_RETRY_S * clock.time_scale
             if hello:
                 hello.clear()
                 publish(node, k, [Coverage(uav=ctx.ident, t=t, runs=[])])

@@ -94,7 +94,8 @@ TOPICS: tuple[Topic, ...] = (
     Topic("coverage", "uav/*/coverage", Coverage, "uav", "uav", cache=16),
     Topic("detection", "uav/*/detection", Detection, "uav", "uav", cache=64),
     Topic("leave", "uav/*/leave", Leave, "uav", "uav", cache=4),
-    Topic("truth", "survivor/*/truth", SurvivorState, "survivor", "survivor"),
+    # On change only (a turn, the edge): the cache's last state is what a late joiner needs.
+    Topic("truth", "survivor/*/truth", SurvivorState, "survivor", "survivor", cache=1),
     # One alert per survivor per interval: enough for every survivor an observer can see.
     Topic("alert", "observer/*/alert", Alert, "observer", "observer", cache=64),
     Topic("event", "event/*", Event, "agent", "agent", cache=32),

@@ -95,7 +95,7 @@ class Noise:
         checked (a durable topic's history is old by nature, see `swarm.keys.TOPICS`)."""
         r = self.rng
         u, v, o = r.choice(self.uavs), r.choice(self.survivors), r.choice(self.observers)
-        pick = r.randrange(8) if durable else r.choice((0, 1, 5))
+        pick = r.randrange(8) if durable else r.choice((0, 1))
         msg: Message
         if pick == 0:
             msg = Pose(uav=u, t=t, x=p[0], y=p[1], z=5.0, yaw=0.5, mode="lawnmower")

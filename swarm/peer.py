@@ -70,6 +70,8 @@ class PeerTiming:
         tell deaths, and heartbeats only carry state and partition version: 1 Hz
         is enough for that, and 100 UAVs then cost 100 msg/s, not 500. A vanished
         token gets a moment to come back through another router if a router died.
+        Coverage is never resent on a clock: the advanced publisher's cache serves a
+        healed link, and a peer that comes back gets everything again (`_judge`).
         """
         del scenario  # the lease that decides lives in the link settings
         return cls(
@@ -77,6 +79,7 @@ class PeerTiming:
             token_grace_s=TOKEN_GRACE_S,
             failover_grace_s=FAILOVER_GRACE_S,
             heartbeat_period_s=1.0,
+            coverage_resend_s=math.inf,
             hover_gap_s=HOVER_GAP_S,
         )
 

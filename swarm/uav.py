@@ -796,7 +796,12 @@ def _absorb(s: UavState, msg: Message) -> None:
     """Take in what a message tells; decisions come after."""
     match msg:
         case SurvivorState():
-            s.survivors[msg.survivor] = track_from_state(msg, s.cfg.grid.width, s.cfg.grid.height)
+            # A state from a cache or a peer may come after a newer one: keep the newest.
+            held = s.survivors.get(msg.survivor)
+            if held is None or msg.t >= held.times[0]:
+                s.survivors[msg.survivor] = track_from_state(
+                    msg, s.cfg.grid.width, s.cfg.grid.height
+                )
         case Alert():
             old = s.alerts.get(msg.survivor)
             if old is None or msg.t_seen > old.t_seen:
@@ -1181,8 +1186,15 @@ def mission_state(s: UavState, t: float) -> MissionState:
         t=t,
         alerts=list(s.alerts.values()),
         detections=list(s.found.values()),
+        # Each survivor's newest state as heard, not dead-reckoned to t: a receiver that
+        # hears a newer one keeps that.
         survivors=[
-            SurvivorState(survivor=sid, t=t, position=path.at(t), velocity=path.velocity(t))
+            SurvivorState(
+                survivor=sid,
+                t=path.times[0],
+                position=path.points[0],
+                velocity=path.velocity(path.times[0]),
+            )
             for sid, path in s.survivors.items()
         ],
         covered=to_runs(s.covered()),
