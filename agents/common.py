@@ -23,7 +23,7 @@ from agents.node import Mode, Node, make_config
 from schemas.messages import Dropped, Event, Liveliness, Message, MissionState, Start
 from schemas.scenario import Scenario
 from swarm import codec
-from swarm.keys import BY_KIND, TOPICS, Keys
+from swarm.keys import BY_KIND, TOPICS, Box, Keys
 from swarm.scenario import parse, timing
 from swarm.validate import Limits, Rejected, Validator
 
@@ -91,7 +91,7 @@ class AgentContext:
         mission = args.mission or sc.mission or "mission"
         return cls(
             scenario=sc,
-            keys=Keys(mission),
+            keys=Keys.for_area(mission, sc.environment.width, sc.environment.height),
             ident=args.id,
             kind=args.kind,
             listen=list(args.listen),
@@ -359,6 +359,33 @@ def listen_all(node: Node, keys: Keys, handler: Callable[[str, bytes], None]) ->
     node.subscribe(keys.all, on_best_effort)
     subscribe(node, keys, [t.kind for t in TOPICS if t.durable], handler)
     node.watch_liveliness(keys.all_alive, on_alive)
+
+
+class RegionWatch:
+    """Durable subscriptions to the survivors' truth in a rectangle of regions, moved
+    when what the owner watches moves: new regions first, then old ones dropped."""
+
+    def __init__(self, node: Node, keys: Keys, handler: Callable[[str, bytes], None]) -> None:
+        self.node, self.keys, self.handler = node, keys, handler
+        self.subs: dict[str, Any] = {}
+        self.box: Box | None = None
+
+    def follow(self, box: Box) -> bool:
+        """Watch the regions `box` touches; True if that changed what is watched."""
+        if box == self.box:
+            return False
+        self.box = box
+        want = self.keys.regions(box)
+        if set(want) == set(self.subs):
+            return False
+        for region in want:
+            if region not in self.subs:
+                self.subs[region] = self.node.subscribe(
+                    self.keys.truth_in(region), self.handler, durable=True
+                )
+        for region in [r for r in self.subs if r not in want]:
+            self.node.unsubscribe(self.subs.pop(region))
+        return True
 
 
 def ask_team(

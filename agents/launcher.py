@@ -230,7 +230,8 @@ class Mission:
         self.name = scenario.mission or scenario_path.stem
         self.ts = opts.time_scale or scenario.time_scale
         self.t_max = opts.timeout or scenario.timeout
-        self.keys = Keys(self.name)
+        env = scenario.environment
+        self.keys = Keys.for_area(self.name, env.width, env.height)
         stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
         self.log_dir = opts.out_dir / "logs" / f"{self.name}-{stamp}"
         self.log_dir.mkdir(parents=True, exist_ok=True)

@@ -313,6 +313,24 @@ class Node:
                     self._publishers[key] = pub
         pub.put(payload)
 
+    def declare(self, key: str, *, cache: int = 0) -> None:
+        """Declare the publisher of ``key`` now, before its first :meth:`publish`: its
+        subscribers (and, cached, its late-publisher watchers) know it beforehand."""
+        self._check_open()
+        with self._lock:
+            self._check_open()
+            if key not in self._publishers:
+                self._publishers[key] = self._declare_publisher(key, cache)
+
+    def unsubscribe(self, sub: Any) -> None:
+        """Undeclare one subscriber made by :meth:`subscribe` (a no-op if closed or gone)."""
+        with self._lock:
+            if self._closed or sub not in self._entities:
+                return
+            self._entities.remove(sub)
+        with contextlib.suppress(Exception):
+            sub.undeclare()
+
     def _declare_publisher(self, key: str, cache: int) -> Any:
         if cache <= 0:
             return self._session.declare_publisher(key)

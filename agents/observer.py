@@ -14,6 +14,7 @@ from agents.common import (
     Clock,
     ErrorReporter,
     Inbox,
+    RegionWatch,
     follow_start,
     publish,
     run_loop,
@@ -34,7 +35,12 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     inbox.wake_on = (SurvivorState,)
     with ctx.open() as node:
         follow_start(node, k, clock, inbox)
-        node.subscribe(k.pattern("truth"), inbox.push)
+        # Only the survivors it can see (the regions of its view) or must report (by id).
+        if spec.radius > 0:
+            (x, y), r = spec.position, spec.radius
+            RegionWatch(node, k, inbox.push).follow((x - r, y - r, x + r, y + r))
+        for sid in sorted({a.survivor for a in spec.alerts}):
+            node.subscribe(k.truth_of(sid), inbox.push, durable=True)
         node.liveliness_token(k.alive("observer", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         if not clock.wait_ready(stop):

@@ -2,7 +2,8 @@
 
 Its track is a pure function of its last state (straight, stopping at the edge), so
 it wakes only when that changes: at t = 0, when it turns and when it reaches the
-boundary. The truth topic is durable: a late joiner or a healed link gets the last
+boundary; and when it walks into a new truth region (`swarm.keys.Keys.region_of`), whose
+watchers then hear of it. The truth topic is durable: a late joiner or a healed link gets the last
 state from the publisher's cache, not from a periodic repeat. Its path is
 `swarm.survivor.tracks`' for the scenario, the one the in-process engines build.
 """
@@ -11,10 +12,14 @@ from __future__ import annotations
 
 import math
 import threading
+from bisect import bisect_right
 
 from agents.common import AgentContext, Clock, Inbox, follow_start, run_loop
 from swarm import codec
 from swarm import survivor as sm
+from swarm.keys import BY_KIND
+
+CROSS_NUDGE_S = 1e-3
 
 
 def main(ctx: AgentContext, stop: threading.Event) -> int:
@@ -23,6 +28,12 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     clock = Clock(ctx.epoch, ctx.time_scale)
     with ctx.open() as node:
         follow_start(node, k, clock, Inbox.for_mission(ctx, clock))
+        # Publishers of the regions it will walk through, declared before our token: the
+        # watchers know them before the mission starts, and no first sample waits for one.
+        planned = sm.tracks(ctx.scenario)[ctx.ident]
+        for t_at in [0.0, *(t + CROSS_NUDGE_S for t in sm.region_crossings(planned, k.region_m))]:
+            region = k.region_of(*planned.at(t_at))
+            node.declare(k.truth(ctx.ident, region), cache=BY_KIND["truth"].cache)
         node.liveliness_token(k.alive("survivor", ctx.ident))
         if not clock.wait_ready(stop):
             return 0 if stop.is_set() else 1
@@ -30,15 +41,23 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         # lengthen it) or the scenario's. A later horizon keeps the path before it.
         horizon = max(ctx.scenario.timeout, clock.t_end if math.isfinite(clock.t_end) else 0.0)
         path = sm.tracks(ctx.scenario, horizon)[ctx.ident]
-        key = k.truth(ctx.ident)
-        cache = k.cache_of(key)
-        last = [-math.inf]
+        # A new region is news too: its watchers hear of us once we are in it.
+        crossings = sm.region_crossings(path, k.region_m)
+        cache = BY_KIND["truth"].cache
+        last: dict[str, float | str] = {"t": -math.inf, "region": ""}
 
         def tick(t: float) -> float:
-            if last[0] == -math.inf or sm.changed_between(path, last[0], t):
-                node.publish(key, codec.encode(sm.state_at(ctx.ident, path, t)), cache=cache)
-            last[0] = t
-            return path.next_break(t)
+            state = sm.state_at(ctx.ident, path, t)
+            region = k.region_of(*state.position)
+            t_last = float(last["t"])
+            if region != last["region"] or sm.changed_between(path, t_last, t) or t_last < 0:
+                node.publish(k.truth(ctx.ident, region), codec.encode(state), cache=cache)
+                last["region"] = region
+            last["t"] = t
+            # Just past the crossing, so that the state is inside the region it names.
+            ahead = bisect_right(crossings, t)
+            cross = crossings[ahead] + CROSS_NUDGE_S if ahead < len(crossings) else math.inf
+            return min(path.next_break(t), cross)
 
         run_loop(stop, clock, ctx.rate, ctx.parent, tick)
     return 0

@@ -16,6 +16,7 @@ from agents.common import (
     Clock,
     ErrorReporter,
     Inbox,
+    RegionWatch,
     ask_team,
     follow_start,
     publish,
@@ -42,7 +43,8 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         follow_start(node, k, clock, inbox)
         # No heartbeats: behind routers, tokens tell deaths (see PeerTiming.for_scenario), and
         # 100 UAVs hearing each other's beats would cost 10,000 deliveries a second.
-        kinds = ("truth", "alert", "detection", "coverage", "leave")
+        # Truth comes by region: of the regions this UAV's cell and plan reach (`watch`).
+        kinds = ("alert", "detection", "coverage", "leave")
         # pmap applies the peers' flights to its clouds: no two search the same mass.
         subscribe(node, k, (*kinds, "plan") if sc.strategy == "pmap" else kinds, inbox.push)
         # Watch the team from the start: when the Start comes we know it already (a
@@ -103,6 +105,16 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         if threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGCONT, on_cont)
 
+        regions = RegionWatch(node, k, inbox.push)
+
+        def watch() -> None:
+            """Follow the regions of survivors' truth that the UAV must hear now."""
+            with lock:
+                box = peer.watched()
+            if box is not None and regions.follow(box):
+                with lock:
+                    peer.hears_only(k.regions_box(box))
+
         def join(t: float) -> bool:
             """Ask the team and join (publishing the first plan); False: ask again later."""
             # Not under the lock: our own queryable answers this query too.
@@ -113,6 +125,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 out = peer.join(wall, t, holders, known)
             if out is not None:
                 publish(node, k, out)
+                watch()
             return out is not None
 
         # Born before the epoch: join now, so that the plan is out and flown from t = 0
@@ -142,6 +155,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 out = peer.tick(wall, t)
                 due_wall, due = peer.next_due_wall(coalesce), peer.next_wakeup()
             publish(node, k, out)
+            watch()
             errors.tick(t)
             return min(due, t + (due_wall - wall) * clock.time_scale)
 

@@ -446,7 +446,7 @@ def _view(args: argparse.Namespace) -> int:
     mission = args.mission or sc.mission or Path(args.scenario).stem
     ctx = AgentContext(
         scenario=sc,
-        keys=Keys(mission),
+        keys=Keys.for_area(mission, sc.environment.width, sc.environment.height),
         ident=args.id,
         kind="viewer",
         listen=[],

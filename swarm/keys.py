@@ -11,6 +11,7 @@ if it carries positions or names other agents.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Literal
@@ -33,6 +34,11 @@ from schemas.messages import (
 )
 
 ROOT = "sar"
+# Survivors' truth carries a square region of the area in its key (`.../truth/<i>_<j>`), so
+# that the routers hand each receiver only the regions it looks at: regions of at least
+# REGION_MIN_M, REGIONS_ACROSS of them across the area's longer side.
+REGION_MIN_M = 100.0
+REGIONS_ACROSS = 6
 ALIVE = "@alive"
 """Liveliness tokens live at `@alive/<kind>/<id>`: keys, but not messages."""
 
@@ -56,6 +62,8 @@ class Topic:
     # Mission state that must not be lost: each publisher keeps its last `cache` samples
     # for late joiners and healed links (zenoh-ext advanced pub/sub); 0: best effort.
     cache: int = 0
+    # The key ends in one more chunk, the region of the message's position (see `Keys`).
+    regional: bool = False
 
     @property
     def durable(self) -> bool:
@@ -94,8 +102,9 @@ TOPICS: tuple[Topic, ...] = (
     Topic("coverage", "uav/*/coverage", Coverage, "uav", "uav", cache=16),
     Topic("detection", "uav/*/detection", Detection, "uav", "uav", cache=64),
     Topic("leave", "uav/*/leave", Leave, "uav", "uav", cache=4),
-    # On change only (a turn, the edge): the cache's last state is what a late joiner needs.
-    Topic("truth", "survivor/*/truth", SurvivorState, "survivor", "survivor", cache=1),
+    # On change only (a turn, the edge, a new region): the cache's last state is what a late
+    # joiner needs. Keyed by region too: a receiver subscribes to the regions it watches.
+    Topic("truth", "survivor/*/truth", SurvivorState, "survivor", "survivor", 1, True),
     # One alert per survivor per interval: enough for every survivor an observer can see.
     Topic("alert", "observer/*/alert", Alert, "observer", "observer", cache=64),
     Topic("event", "event/*", Event, "agent", "agent", cache=32),
@@ -134,6 +143,16 @@ BY_TYPE: dict[type, Topic] = {t.message: t for t in _TOPICS}
 _BY_PATTERN: dict[str, Topic] = {t.pattern: t for t in _TOPICS}
 _FIXED: dict[str, Topic] = {t.pattern: t for t in _TOPICS if t.ident_at is None}
 _IDENT_AT: tuple[int, ...] = tuple(sorted({t.ident_at for t in _TOPICS if t.ident_at is not None}))
+_REGIONAL: frozenset[str] = frozenset(t.pattern for t in _TOPICS if t.regional)
+
+
+def region_side(width: float, height: float) -> float:
+    """The side of a truth region for an area (m): one region holds a small area whole."""
+    return max(REGION_MIN_M, max(width, height) / REGIONS_ACROSS)
+
+
+Box = tuple[float, float, float, float]
+"""(x0, y0, x1, y1), metres."""
 
 
 def topic_of(msg: Message) -> Topic | None:
@@ -152,9 +171,19 @@ def sender_of(msg: Message) -> str | None:
 
 @dataclass(frozen=True)
 class Keys:
-    """Key expressions of one mission; two missions never share a key."""
+    """Key expressions of one mission; two missions never share a key.
+
+    `region_m` is the side of the squares that regional keys (truth) name; every process
+    of a mission must use the same (`region_side` of its area). The default, inf, puts
+    the whole plane in one region, `0_0`.
+    """
 
     mission: str
+    region_m: float = math.inf
+
+    @classmethod
+    def for_area(cls, mission: str, width: float, height: float) -> Keys:
+        return cls(mission, region_side(width, height))
 
     @cached_property
     def prefix(self) -> str:
@@ -174,13 +203,61 @@ class Keys:
         """Every liveliness token of the mission, of any kind and depth."""
         return f"{self.prefix}/{ALIVE}/**"
 
-    def key(self, kind: str, ident: str | None = None) -> str:
-        """The key of topic `kind` for sender `ident` (no ident for sender-less topics)."""
-        return self._head + BY_KIND[kind].relative(ident)
+    def key(self, kind: str, ident: str | None = None, region: str | None = None) -> str:
+        """The key of topic `kind` for sender `ident` (no ident for sender-less topics);
+        a regional topic's key needs its `region`."""
+        row = BY_KIND[kind]
+        key = self._head + row.relative(ident)
+        if row.regional:
+            if region is None:
+                raise ValueError(f"topic {kind} needs a region")
+            return f"{key}/{region}"
+        return key
 
     def pattern(self, kind: str) -> str:
-        """The subscription covering topic `kind` from every sender."""
-        return self._head + BY_KIND[kind].pattern
+        """The subscription covering topic `kind` from every sender (and every region)."""
+        row = BY_KIND[kind]
+        return self._head + row.pattern + ("/*" if row.regional else "")
+
+    # -- regions -------------------------------------------------------------
+    def _index(self, v: float) -> int:
+        return 0 if math.isinf(self.region_m) else math.floor(v / self.region_m)
+
+    def region_of(self, x: float, y: float) -> str:
+        """The region chunk of a position."""
+        return f"{self._index(x)}_{self._index(y)}"
+
+    def region_box(self, region: str) -> Box | None:
+        """The square a region chunk names (None: not a region of ours)."""
+        try:
+            i, j = (int(v) for v in region.split("_"))
+        except ValueError:
+            return None
+        if math.isinf(self.region_m):
+            return (-math.inf, -math.inf, math.inf, math.inf) if (i, j) == (0, 0) else None
+        m = self.region_m
+        return (i * m, j * m, (i + 1) * m, (j + 1) * m)
+
+    def regions(self, box: Box) -> list[str]:
+        """Every region a box touches, row by row: a rectangle of regions."""
+        i0, j0, i1, j1 = (self._index(v) for v in box)
+        return [f"{i}_{j}" for j in range(j0, j1 + 1) for i in range(i0, i1 + 1)]
+
+    def regions_box(self, box: Box) -> Box:
+        """The square union of `regions(box)`: everything a watcher of those regions hears."""
+        if math.isinf(self.region_m):
+            return (-math.inf, -math.inf, math.inf, math.inf)
+        m = self.region_m
+        i0, j0, i1, j1 = (self._index(v) for v in box)
+        return (i0 * m, j0 * m, (i1 + 1) * m, (j1 + 1) * m)
+
+    def truth_in(self, region: str) -> str:
+        """The subscription to every survivor's truth in one region."""
+        return f"{self.pattern('truth')[:-1]}{region}"
+
+    def truth_of(self, survivor: str) -> str:
+        """The subscription to one survivor's truth, in every region."""
+        return self.key("truth", survivor, "*")
 
     def cache_of(self, key: str) -> int:
         """How many samples the publisher of `key` caches (0: a best-effort key)."""
@@ -192,8 +269,10 @@ class Keys:
         return [self.pattern(k) for k in kinds]
 
     def sent_by(self, role: Role, ident: str) -> list[str]:
-        """Every key a sender `ident` of `role` publishes on: its role's rows and `agent` rows."""
-        return [self.key(t.kind, ident) for t in TOPICS if t.role in (role, "agent")]
+        """Every key (a regional one: every region's) a sender `ident` of `role` publishes
+        on: its role's rows and `agent` rows."""
+        rows = [t for t in TOPICS if t.role in (role, "agent")]
+        return [self.key(t.kind, ident, "*" if t.regional else None) for t in rows]
 
     def lookup(self, key: str) -> tuple[Topic, str | None] | None:
         """(row, sender id) of a mission message key; None if foreign or not in the table."""
@@ -209,17 +288,33 @@ class Keys:
             if at < len(chunks):
                 ident, chunks[at] = chunks[at], "*"
                 row = _BY_PATTERN.get("/".join(chunks))
-                if row is not None:
+                if row is not None:  # a regional row's key without a region: a legacy key
                     return row, ident
+                if len(chunks) > at + 2:  # a regional key: its row and one chunk more
+                    row = _BY_PATTERN.get("/".join(chunks[:-1]))
+                    if row is not None and row.regional and chunks[-1]:
+                        return row, ident
                 chunks[at] = ident
         return None
+
+    def region_in(self, key: str) -> str | None:
+        """The region chunk of a regional key (None for other keys)."""
+        found = self.lookup(key)
+        if found is None or not found[0].regional:
+            return None
+        if key.count("/") != self._head.count("/") + found[0].pattern.count("/") + 1:
+            return None
+        return key.rsplit("/", 1)[-1]
 
     def for_message(self, msg: Message) -> str:
         """The key a message is published on, from its type and sender."""
         row = BY_TYPE.get(type(msg))
         if row is None:
             raise TypeError(f"no key for {type(msg).__name__}")
-        return self._head + row.relative(sender_of(msg))
+        key = self._head + row.relative(sender_of(msg))
+        if row.regional and isinstance(msg, SurvivorState):
+            return f"{key}/{self.region_of(*msg.position)}"
+        return key
 
     def uav(self, uav: str, topic: str) -> str:
         """A UAV key for any topic name, also ones not in the table (for tests of junk)."""
@@ -243,8 +338,8 @@ class Keys:
     def detection(self, uav: str) -> str:
         return self.key("detection", uav)
 
-    def truth(self, survivor: str) -> str:
-        return self.key("truth", survivor)
+    def truth(self, survivor: str, region: str = "0_0") -> str:
+        return self.key("truth", survivor, region)
 
     def alert(self, observer: str) -> str:
         return self.key("alert", observer)

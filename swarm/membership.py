@@ -40,14 +40,21 @@ class Membership:
     link_up: bool = True
     link_up_at: float = -1e300
     routers_gone: list[float] = field(default_factory=list)
+    # Judged by tokens alone, the alive set changes only with a token, a router or our
+    # link, or while a vanished token's grace runs: `update` skips the roster otherwise
+    # (100 UAVs ticking at 10 Hz would each walk it 1,000 times a second).
+    _dirty: bool = True
+    _pending: bool = True
 
     def __post_init__(self) -> None:
+        self._everyone = self.roster | {self.me}
         if not self.current:
-            self.current = self.roster | {self.me}
+            self.current = self._everyone
 
     def token(self, peer: str, alive: bool, wall: float | None = None) -> None:
         """A liveliness token of `peer` appeared (True) or vanished (False) at `wall`."""
         if peer in self.roster:
+            self._dirty = True
             back = alive and self.tokens.get(peer) is False
             self.tokens[peer] = alive
             if not alive:
@@ -60,11 +67,14 @@ class Membership:
     def router_gone(self, wall: float) -> None:
         """A router's token vanished at `wall`: its clients are moving to another router."""
         self.routers_gone = [w for w in self.routers_gone if wall - w < 60.0] + [wall]
+        self._dirty = True
 
     def link(self, up: bool, wall: float) -> None:
         """Our own link to the routers went down (False) or came back (True) at `wall`."""
         if up and not self.link_up:
             self.link_up_at = wall
+        if up != self.link_up:
+            self._dirty = True
         self.link_up = up
 
     def heartbeat(self, peer: str, wall: float) -> None:
@@ -115,11 +125,16 @@ class Membership:
         self.tokens_ignored_until = wall + 2 * self.timeout
 
     def alive(self, wall: float) -> frozenset[str]:
-        return frozenset(p for p in self.roster | {self.me} if self.is_alive(p, wall))
+        return frozenset(p for p in self._everyone if self.is_alive(p, wall))
 
     def update(self, wall: float) -> tuple[frozenset[str] | None, list[str], list[str]]:
         """(new alive set or None if unchanged, peers lost, peers back) as of `wall`."""
+        if self.timeout is None and not self._dirty and not self._pending:
+            return None, [], []
         now = self.alive(wall)
+        self._dirty = False
+        # Still counted while its token's grace runs: judge again at every update.
+        self._pending = any(self.tokens.get(p) is False for p in now if p != self.me)
         if now == self.current:
             return None, [], []
         lost = sorted(self.current - now)

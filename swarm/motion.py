@@ -211,7 +211,9 @@ def bounded_linear_track(
         elif v < 0:
             t_hit = min(t_hit, -p / v)
     here = (float(x), float(y))
-    if not math.isfinite(t_hit) or t_hit <= 0:
+    # A leg too short for float arithmetic to place its end (seen: 3e-322 s from a start
+    # 5e-324 m off the edge) is no leg: it is at the boundary already.
+    if not math.isfinite(t_hit) or t_hit <= 1e-9:
         return Track((float(t0),), (here,))
     end = (min(max(x + vx * t_hit, 0.0), width), min(max(y + vy * t_hit, 0.0), height))
     return Track((float(t0), t0 + t_hit), (here, end))

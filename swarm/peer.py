@@ -17,10 +17,20 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from schemas.messages import Coverage, Event, Heartbeat, Message, MissionState, Plan
+from schemas.messages import (
+    Coverage,
+    Event,
+    Heartbeat,
+    Message,
+    MissionState,
+    Plan,
+    SurvivorState,
+)
 from schemas.scenario import Scenario
 from swarm import uav as sm
 from swarm.coverage import mask_runs
+from swarm.interest import forget_outside, watched_box
+from swarm.keys import Box
 from swarm.membership import Membership, describe
 
 # Wall seconds to wait, after a token vanished, to hear whether a router's went too.
@@ -104,6 +114,8 @@ class UavPeer:
     _next: dict[str, float] = field(default_factory=dict)
     _seq: int = 0
     _continued: bool = False
+    _watched: tuple[object, object, Box] | None = None
+    _heard: Box | None = None
 
     def __post_init__(self) -> None:
         self.members = Membership(
@@ -166,6 +178,10 @@ class UavPeer:
 
     def receive(self, msg: Message, wall: float) -> None:
         """A checked message off the bus, with its receive wall time."""
+        if isinstance(msg, SurvivorState) and self._heard is not None:
+            x0, y0, x1, y1 = self._heard
+            if not (x0 <= msg.position[0] <= x1 and y0 <= msg.position[1] <= y1):
+                return
         self._inbox.append((msg, wall))
 
     def token(self, peer: str, up: bool, wall: float) -> None:
@@ -292,6 +308,24 @@ class UavPeer:
     def mission_state(self) -> MissionState | None:
         """What this UAV knows, for a (re)starting peer; None before it has joined."""
         return None if self.state is None else sm.mission_state(self.state, self.state.t)
+
+    def watched(self) -> Box | None:
+        """The box of survivors' truth this UAV must hear (None before it has joined); it
+        changes only with the own cells and the plan."""
+        s = self.state
+        if s is None:
+            return None
+        w = self._watched
+        if w is None or w[0] is not s.own or w[1] is not s.track:
+            self._watched = w = (s.own, s.track, watched_box(s))
+        return w[2]
+
+    def hears_only(self, box: Box) -> None:
+        """From now on the bus brings truth from `box` alone: forget survivors outside it,
+        and take no state from outside it (one from a region just left, say)."""
+        self._heard = box
+        if self.state is not None:
+            forget_outside(self.state, box)
 
     def next_wakeup(self) -> float:
         """The next sim time at which the state machine changes by itself (inf: never)."""

@@ -99,6 +99,23 @@ def changed_between(path: Track, t0: float, t1: float) -> bool:
     return path.next_break(t0) <= t1
 
 
+def region_crossings(path: Track, side: float) -> list[float]:
+    """When the survivor crosses a line of the truth regions' grid (`side` m apart; none
+    for an infinite side), in order: it then says its state in the new region."""
+    if not math.isfinite(side):
+        return []
+    out: list[float] = []
+    ts, ps = path.times, path.points
+    for k in range(len(ts) - 1):
+        ta, tb, pa, pb = ts[k], ts[k + 1], ps[k], ps[k + 1]
+        for a, b in ((pa[0], pb[0]), (pa[1], pb[1])):
+            if a == b:
+                continue
+            lo, hi = sorted((math.floor(a / side), math.floor(b / side)))
+            out += [ta + (n * side - a) / (b - a) * (tb - ta) for n in range(lo + 1, hi + 1)]
+    return sorted(out)
+
+
 # A survivor with every default: what a Monte-Carlo draw starts from when none is listed.
 _DEFAULT = SurvivorSpec(id="s1", start=(0.0, 0.0), bearing_deg=0.0, speed=0.0)
 

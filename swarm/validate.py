@@ -140,6 +140,8 @@ class Validator:
         if bad is not None:
             raise Rejected("non_finite", bad)
         self._check_content(msg)
+        if isinstance(msg, SurvivorState):
+            self._check_region(key, msg)
         if not isinstance(msg, Start):
             t = msg.t
             if t_now is None:
@@ -206,6 +208,21 @@ class Validator:
                 self._runs(msg.covered)
             case _:
                 pass
+
+    def _check_region(self, key: str, msg: SurvivorState) -> None:
+        """A truth travels in the region of its position: receivers watch regions."""
+        keys = self.keys
+        if math.isinf(keys.region_m):
+            return  # keys that do not know the mission's regions (a reader of old files)
+        region = keys.region_in(key)
+        if region is None:
+            raise Rejected("key", f"no region in {key[:80]}")
+        box = keys.region_box(region)
+        if box is None:
+            raise Rejected("key", f"region {region[:20]} in {key[:80]}")
+        m, (x, y) = self.limits.margin_m, msg.position
+        if not (box[0] - m <= x <= box[2] + m and box[1] - m <= y <= box[3] + m):
+            raise Rejected("out_of_area", f"({x:.1f}, {y:.1f}) outside region {region}")
 
     def _point(self, p: tuple[float, float]) -> None:
         x0, y0, x1, y1 = self.box

@@ -50,4 +50,5 @@ def verify(
     bounds = Bounds.for_scenario(sc, time_scale_of(rec, sc))
     if overrides:
         bounds = bounds.override(overrides)
-    return check(seen, sc, bounds, Keys(mission))
+    env = sc.environment
+    return check(seen, sc, bounds, Keys.for_area(mission, env.width, env.height))

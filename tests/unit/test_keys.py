@@ -9,7 +9,7 @@ import msgspec
 import pytest
 import zenoh
 
-from schemas.messages import MESSAGE_TYPES, Liveliness, Message
+from schemas.messages import MESSAGE_TYPES, Liveliness, Message, SurvivorState
 from swarm import codec
 from swarm.keys import BY_KIND, TOPICS, Keys, Topic, sender_of, topic_of
 from swarm.scenario import parse
@@ -18,6 +18,11 @@ from swarm.validate import Rejected, Validator
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = parse((ROOT / "launch" / "paper_3uav.toml").read_bytes(), "paper_3uav")
 KEYS = Keys("m")
+
+
+def key_of(keys: Keys, kind: str, ident: str | None) -> str:
+    """A topic's key in a mission of one region."""
+    return keys.key(kind, ident, "0_0" if BY_KIND[kind].regional else None)
 # One roster id per role, for sender fields and for any other id field of that name.
 IDS = {
     "uav": SCENARIO.uavs[0].id,
@@ -35,7 +40,7 @@ WIRE = {
     "coverage": "sar/m/uav/u1/coverage",
     "detection": "sar/m/uav/u1/detection",
     "leave": "sar/m/uav/u1/leave",
-    "truth": "sar/m/survivor/u1/truth",
+    "truth": "sar/m/survivor/u1/truth/0_0",
     "alert": "sar/m/observer/u1/alert",
     "event": "sar/m/event/u1",
     "dropped": "sar/m/dropped/u1",
@@ -85,7 +90,7 @@ def sender_id(row: Topic) -> str | None:
 def test_every_row_round_trips(row: Topic) -> None:
     msg = sample(row, sender_id(row) or "")
     key = KEYS.for_message(msg)
-    assert key == KEYS.key(row.kind, sender_of(msg))
+    assert key == key_of(KEYS, row.kind, sender_of(msg))
     assert KEYS.lookup(key) == (row, sender_id(row))
     assert topic_of(msg) is row
     assert sender_of(msg) == sender_id(row)
@@ -103,7 +108,7 @@ def test_the_validator_takes_every_row_without_naming_it(row: Topic) -> None:
 
 
 def test_the_wire_is_unchanged() -> None:
-    assert {t.kind: KEYS.key(t.kind, None if t.role is None else "u1") for t in TOPICS} == WIRE
+    assert {t.kind: key_of(KEYS, t.kind, None if t.role is None else "u1") for t in TOPICS} == WIRE
     assert [KEYS.pose("u1"), KEYS.heartbeat("u1"), KEYS.plan("u1"), KEYS.partition("u1")] == [
         WIRE[k] for k in ("pose", "heartbeat", "plan", "partition")
     ]
@@ -124,7 +129,8 @@ def test_the_wire_is_unchanged() -> None:
 
 def test_parse_keeps_its_shape() -> None:
     assert KEYS.parse("sar/m/uav/u1/pose") == ("uav", "u1", "pose")
-    assert KEYS.parse("sar/m/survivor/s1/truth") == ("survivor", "s1", "truth")
+    assert KEYS.parse("sar/m/survivor/s1/truth/0_0") == ("survivor", "s1", "truth")
+    assert KEYS.parse("sar/m/survivor/s1/truth") == ("survivor", "s1", "truth")  # legacy
     assert KEYS.parse("sar/m/observer/o1/alert") == ("observer", "o1", "alert")
     assert KEYS.parse("sar/m/event/launcher") == ("event", "launcher", "event")
     assert KEYS.parse("sar/m/dropped/u1") == ("dropped", "u1", "dropped")
@@ -139,11 +145,11 @@ def test_patterns_match_their_keys_and_no_others(row: Topic) -> None:
     pattern = zenoh.KeyExpr(KEYS.pattern(row.kind))
     for other in TOPICS:
         for ident in ("u1", "uav-2_x"):
-            key = KEYS.key(other.kind, None if other.role is None else ident)
+            key = key_of(KEYS, other.kind, None if other.role is None else ident)
             assert pattern.intersects(zenoh.KeyExpr(key)) == (other is row), (row.kind, key)
-    assert zenoh.KeyExpr(KEYS.all).intersects(zenoh.KeyExpr(KEYS.key(row.kind, "u1")))
-    assert not zenoh.KeyExpr(KEYS.all_alive).intersects(zenoh.KeyExpr(KEYS.key(row.kind, "u1")))
-    assert not pattern.intersects(zenoh.KeyExpr(Keys("m2").key(row.kind, "u1")))
+    assert zenoh.KeyExpr(KEYS.all).intersects(zenoh.KeyExpr(key_of(KEYS, row.kind, "u1")))
+    assert not zenoh.KeyExpr(KEYS.all_alive).intersects(zenoh.KeyExpr(key_of(KEYS, row.kind, "u1")))
+    assert not pattern.intersects(zenoh.KeyExpr(key_of(Keys("m2"), row.kind, "u1")))
 
 
 @pytest.mark.parametrize(
@@ -211,3 +217,39 @@ def test_keys_a_sender_publishes_on() -> None:
         (t.kind, "u1") for t in TOPICS if t.role in ("uav", "agent")
     ]
     assert len(found) == 10
+
+
+def test_truth_travels_in_the_region_of_its_position() -> None:
+    keys = Keys.for_area("m", 600.0, 600.0)
+    assert keys.region_m == 100.0 and Keys.for_area("m", 20.0, 20.0).region_m == 100.0
+    msg = SurvivorState(survivor="s1", t=1.0, position=(250.0, 99.9), velocity=(0.0, 1.0))
+    key = keys.for_message(msg)
+    assert key == "sar/m/survivor/s1/truth/2_0"
+    assert keys.lookup(key) == (BY_KIND["truth"], "s1") and keys.region_in(key) == "2_0"
+    assert keys.region_in(keys.pose("u1")) is None
+    assert keys.regions((150.0, 50.0, 310.0, 120.0)) == ["1_0", "2_0", "3_0", "1_1", "2_1", "3_1"]
+    assert keys.regions_box((150.0, 50.0, 310.0, 120.0)) == (100.0, 0.0, 400.0, 200.0)
+    assert keys.region_box("2_0") == (200.0, 0.0, 300.0, 100.0) and keys.region_box("x") is None
+    sub = zenoh.KeyExpr(keys.truth_in("2_0"))
+    assert sub.intersects(zenoh.KeyExpr(key))
+    assert not sub.intersects(zenoh.KeyExpr(keys.truth("s1", "2_1")))
+    assert zenoh.KeyExpr(keys.truth_of("s1")).intersects(zenoh.KeyExpr(key))
+    assert not zenoh.KeyExpr(keys.truth_of("s2")).intersects(zenoh.KeyExpr(key))
+    assert zenoh.KeyExpr(keys.pattern("truth")).intersects(zenoh.KeyExpr(key))
+
+
+def test_a_truth_on_another_regions_key_is_refused() -> None:
+    sc = parse(
+        b'[environment]\nwidth = 600.0\nheight = 600.0\n[[uavs]]\nid = "u1"\nhome = [1.0, 1.0]\n'
+        b'speed = 1.0\naltitude = 5.0\n[[survivors]]\nid = "s1"\nstart = [5.0, 5.0]\n'
+        b'bearing_deg = 0.0\nspeed = 1.0\n',
+        "m",
+    )
+    keys = Keys.for_area("m", 600.0, 600.0)
+    v = Validator(sc, keys)
+    msg = SurvivorState(survivor="s1", t=1.0, position=(250.0, 50.0), velocity=(0.0, 1.0))
+    assert v.check(keys.for_message(msg), codec.encode(msg), 1.0) == msg
+    with pytest.raises(Rejected, match="out_of_area"):
+        v.check(keys.truth("s1", "0_0"), codec.encode(msg), 1.0)
+    with pytest.raises(Rejected, match="key"):
+        v.check(keys.truth("s1", "a_b"), codec.encode(msg), 1.0)

@@ -332,3 +332,15 @@ def test_a_trial_learns_nothing_of_its_draw_from_the_model(name: str) -> None:
         speeds.add(sc.survivors[0].speed)
         assert sm.model_of(sc) == want
     assert speeds == {0.6, 2.0}
+
+
+def test_a_survivor_says_its_state_on_each_region_line_it_crosses() -> None:
+    from swarm.motion import Track
+    from swarm.survivor import region_crossings
+
+    path = Track((0.0, 100.0), ((150.0, 50.0), (350.0, 250.0)))  # 2 m/s east, 2 m/s north
+    # x = 200 at t = 25, y = 100 at t = 25 too, x = 300 and y = 200 at t = 75.
+    assert region_crossings(path, 100.0) == [25.0, 25.0, 75.0, 75.0]
+    back = Track((0.0, 10.0), ((100.0, 5.0), (80.0, 5.0)))  # west from a line: at once
+    assert region_crossings(back, 100.0) == [0.0]
+    assert region_crossings(path, float("inf")) == []

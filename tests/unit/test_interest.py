@@ -1,0 +1,82 @@
+"""What a UAV watches of the survivors' truth: its box, and forgetting what lies outside."""
+
+from __future__ import annotations
+
+from schemas.messages import SurvivorState
+from swarm.interest import watched_box
+from swarm.keys import Keys
+from swarm.peer import PeerTiming, UavPeer
+from swarm.scenario import parse
+
+SCENARIO = b"""
+time_scale = 1.0
+timeout = 600.0
+[environment]
+width = 600.0
+height = 600.0
+cell = 18.0
+"""
+TEAM = {
+    "uav1": (150.0, 150.0),
+    "uav2": (450.0, 150.0),
+    "uav3": (150.0, 450.0),
+    "uav4": (450.0, 450.0),
+}
+SCENARIO += b"".join(
+    f'[[uavs]]\nid = "{u}"\nhome = [{x}, {y}]\nspeed = 2.0\nfootprint_m = 18.0\n'.encode()
+    for u, (x, y) in TEAM.items()
+)
+
+
+def joined() -> UavPeer:
+    sc = parse(SCENARIO, "interest")
+    peer = UavPeer.for_scenario(sc, "uav1", PeerTiming.for_scenario(sc), 0.0, -1.0)
+    peer.join(0.0, 0.0, list(TEAM), [])
+    return peer
+
+
+def state(sid: str, x: float, y: float, t: float = 1.0) -> SurvivorState:
+    return SurvivorState(survivor=sid, t=t, position=(x, y), velocity=(0.5, 0.0))
+
+
+def test_the_box_holds_the_own_cells_and_the_whole_plan_with_a_footprint_to_spare() -> None:
+    peer = joined()
+    s = peer.state
+    assert s is not None
+    x0, y0, x1, y1 = watched_box(s)
+    pad = s.cfg.radius + s.cfg.grid.cell
+    for i, j in s.own:
+        assert x0 + pad <= i * 18.0 and (i + 1) * 18.0 <= x1 - pad
+        assert y0 + pad <= j * 18.0 and (j + 1) * 18.0 <= y1 - pad
+    for x, y in s.track.points:
+        assert x0 + pad <= x <= x1 - pad and y0 + pad <= y <= y1 - pad
+    # A quadrant each: far from the others' homes.
+    for x, y in list(TEAM.values())[1:]:
+        assert not (x0 <= x <= x1 and y0 <= y <= y1)
+    assert peer.watched() is peer.watched()  # the same until the cell or plan changes
+
+
+def test_a_uav_forgets_and_refuses_survivors_outside_what_it_hears() -> None:
+    peer = joined()
+    for msg in (state("s1", 50.0, 50.0), state("s2", 590.0, 590.0)):
+        peer.receive(msg, 0.5)
+    peer.tick(0.6, 1.0)
+    s = peer.state
+    assert s is not None and set(s.survivors) == {"s1", "s2"}
+    box = watched_box(s)
+    heard = Keys.for_area("interest", 600.0, 600.0).regions_box(box)
+    peer.hears_only(heard)
+    assert set(s.survivors) == {"s1"}
+    peer.receive(state("s2", 590.0, 590.0, 2.0), 0.7)  # from a region just left
+    peer.receive(state("s3", 60.0, 40.0, 2.0), 0.7)
+    peer.tick(0.8, 2.0)
+    assert set(s.survivors) == {"s1", "s3"}
+
+
+def test_an_older_state_does_not_replace_a_newer_one() -> None:
+    peer = joined()
+    peer.receive(state("s1", 50.0, 50.0, 5.0), 0.5)
+    peer.receive(state("s1", 40.0, 50.0, 3.0), 0.5)  # a cache's, after the live one
+    peer.tick(0.6, 6.0)
+    s = peer.state
+    assert s is not None and s.survivors["s1"].points[0] == (50.0, 50.0)
