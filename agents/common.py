@@ -23,7 +23,7 @@ from agents.node import Mode, Node, make_config
 from schemas.messages import Dropped, Event, Liveliness, Message, MissionState, Start
 from schemas.scenario import Scenario
 from swarm import codec
-from swarm.keys import BY_KIND, TOPICS, Box, Keys
+from swarm.keys import BY_KIND, TOPICS, Keys, Role
 from swarm.scenario import parse, timing
 from swarm.validate import Limits, Rejected, Validator
 
@@ -325,6 +325,16 @@ def publish(node: Node, keys: Keys, msgs: Iterable[Message], log: TextIO = sys.s
         node.publish(key, codec.encode(m), cache=keys.cache_of(key))
 
 
+def declare_publishers(node: Node, keys: Keys, role: Role, ident: str) -> None:
+    """Declare every publisher of a sender now (call it before the liveliness token): its
+    subscribers and late-publisher watchers know them before the Start, so the first
+    alert or plan does not wait for a declaration."""
+    for key in keys.sent_by(role, ident):
+        # A regional topic's publishers come with their regions; `state` is a queryable.
+        if "*" not in key and key != keys.state(ident):
+            node.declare(key, cache=keys.cache_of(key))
+
+
 def subscribe(
     node: Node, keys: Keys, kinds: Iterable[str], handler: Callable[[str, bytes], None]
 ) -> None:
@@ -359,33 +369,6 @@ def listen_all(node: Node, keys: Keys, handler: Callable[[str, bytes], None]) ->
     node.subscribe(keys.all, on_best_effort)
     subscribe(node, keys, [t.kind for t in TOPICS if t.durable], handler)
     node.watch_liveliness(keys.all_alive, on_alive)
-
-
-class RegionWatch:
-    """Durable subscriptions to the survivors' truth in a rectangle of regions, moved
-    when what the owner watches moves: new regions first, then old ones dropped."""
-
-    def __init__(self, node: Node, keys: Keys, handler: Callable[[str, bytes], None]) -> None:
-        self.node, self.keys, self.handler = node, keys, handler
-        self.subs: dict[str, Any] = {}
-        self.box: Box | None = None
-
-    def follow(self, box: Box) -> bool:
-        """Watch the regions `box` touches; True if that changed what is watched."""
-        if box == self.box:
-            return False
-        self.box = box
-        want = self.keys.regions(box)
-        if set(want) == set(self.subs):
-            return False
-        for region in want:
-            if region not in self.subs:
-                self.subs[region] = self.node.subscribe(
-                    self.keys.truth_in(region), self.handler, durable=True
-                )
-        for region in [r for r in self.subs if r not in want]:
-            self.node.unsubscribe(self.subs.pop(region))
-        return True
 
 
 def ask_team(

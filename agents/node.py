@@ -515,6 +515,32 @@ class Node:
                 log.debug("get %s: error reply %r", key_expr, err and err.payload.to_bytes())
         return out
 
+    def get_async(
+        self, key_expr: str, on_reply: Callable[[str, bytes], None], timeout_s: float = 1.0
+    ) -> None:
+        """Query all matching queryables without waiting: ``on_reply(key, payload)`` for
+        each OK reply, on a zenoh thread (errors counted as for callbacks)."""
+        self._check_open()
+        where = f"get:{key_expr}"
+
+        def _cb(reply: zenoh.Reply) -> None:
+            if self._closed:
+                return
+            try:
+                sample = reply.ok
+                if sample is not None:
+                    on_reply(str(sample.key_expr), sample.payload.to_bytes())
+            except Exception as exc:
+                self._report(where, exc, None)
+
+        self._session.get(
+            key_expr,
+            _cb,
+            timeout=timeout_s,
+            consolidation=zenoh.ConsolidationMode.NONE,
+            target=zenoh.QueryTarget.ALL,
+        )
+
     # -- shutdown --------------------------------------------------------
     def close(self, timeout_s: float = 2.0) -> bool:
         """Undeclare everything, then close the session, bounded by ``timeout_s``.

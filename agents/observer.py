@@ -14,15 +14,17 @@ from agents.common import (
     Clock,
     ErrorReporter,
     Inbox,
-    RegionWatch,
+    declare_publishers,
     follow_start,
     publish,
     run_loop,
 )
+from agents.interest import watch_regions
 from schemas.messages import SurvivorState
 from swarm import observer as sm
 from swarm.motion import Track
 from swarm.survivor import track_from_state
+from swarm.survivor import tracks as survivor_tracks
 
 
 def main(ctx: AgentContext, stop: threading.Event) -> int:
@@ -36,11 +38,18 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
     with ctx.open() as node:
         follow_start(node, k, clock, inbox)
         # Only the survivors it can see (the regions of its view) or must report (by id).
-        if spec.radius > 0:
-            (x, y), r = spec.position, spec.radius
-            RegionWatch(node, k, inbox.push).follow((x - r, y - r, x + r, y + r))
+        (x, y), r = spec.position, spec.radius
+        view = k.regions((x - r, y - r, x + r, y + r)) if r > 0 else []
+        if r > 0:
+            watch_regions(node, k, (x - r, y - r, x + r, y + r), inbox.push)
         for sid in sorted({a.survivor for a in spec.alerts}):
             node.subscribe(k.truth_of(sid), inbox.push, durable=True)
+        declare_publishers(node, k, "observer", ctx.ident)
+        # Alerts go out in their LKP's region: declare where they will be, before the Start.
+        paths = survivor_tracks(ctx.scenario)
+        lkps = [paths[a.survivor].at(a.t) for a in spec.alerts if a.survivor in paths]
+        for region in dict.fromkeys([*view, *(k.region_of(*p) for p in lkps)]):
+            node.declare(k.alert(ctx.ident, region), cache=k.cache_of(k.alert(ctx.ident)))
         node.liveliness_token(k.alive("observer", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         if not clock.wait_ready(stop):

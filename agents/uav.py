@@ -16,13 +16,14 @@ from agents.common import (
     Clock,
     ErrorReporter,
     Inbox,
-    RegionWatch,
     ask_team,
+    declare_publishers,
     follow_start,
     publish,
     run_loop,
     subscribe,
 )
+from agents.interest import UavInterest
 from schemas.messages import Alert, Coverage, Detection, Leave
 from swarm import codec
 from swarm.peer import PeerTiming, UavPeer
@@ -43,10 +44,10 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         follow_start(node, k, clock, inbox)
         # No heartbeats: behind routers, tokens tell deaths (see PeerTiming.for_scenario), and
         # 100 UAVs hearing each other's beats would cost 10,000 deliveries a second.
-        # Truth comes by region: of the regions this UAV's cell and plan reach (`watch`).
-        kinds = ("alert", "detection", "coverage", "leave")
-        # pmap applies the peers' flights to its clouds: no two search the same mass.
-        subscribe(node, k, (*kinds, "plan") if sc.strategy == "pmap" else kinds, inbox.push)
+        # Truth, alerts and coverage follow what the UAV watches (agents/interest.py); pmap
+        # applies every alert and the peers' flights to its clouds: no two search one mass.
+        kinds = ("detection", "leave", *(("alert", "plan") if sc.strategy == "pmap" else ()))
+        subscribe(node, k, kinds, inbox.push)
         # Watch the team from the start: when the Start comes we know it already (a
         # query at the Start, with 100 UAVs on 2 cores, can come back short).
         peer: UavPeer | None = None
@@ -62,6 +63,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             inbox.wake.set()
 
         node.watch_liveliness(k.alive_all("uav"), on_token)  # current tokens come too
+        declare_publishers(node, k, "uav", ctx.ident)
         node.liveliness_token(k.alive("uav", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         if not clock.wait_ready(stop) or clock.epoch is None:
@@ -105,15 +107,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         if threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGCONT, on_cont)
 
-        regions = RegionWatch(node, k, inbox.push)
-
-        def watch() -> None:
-            """Follow the regions of survivors' truth that the UAV must hear now."""
-            with lock:
-                box = peer.watched()
-            if box is not None and regions.follow(box):
-                with lock:
-                    peer.hears_only(k.regions_box(box))
+        interest = UavInterest(node, k, peer, lock, inbox.push)
 
         def join(t: float) -> bool:
             """Ask the team and join (publishing the first plan); False: ask again later."""
@@ -125,7 +119,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 out = peer.join(wall, t, holders, known)
             if out is not None:
                 publish(node, k, out)
-                watch()
+                interest.update()
             return out is not None
 
         # Born before the epoch: join now, so that the plan is out and flown from t = 0
@@ -155,7 +149,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 out = peer.tick(wall, t)
                 due_wall, due = peer.next_due_wall(coalesce), peer.next_wakeup()
             publish(node, k, out)
-            watch()
+            interest.update()
             errors.tick(t)
             return min(due, t + (due_wall - wall) * clock.time_scale)
 

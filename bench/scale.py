@@ -1,4 +1,4 @@
-"""Scale: 5, 10, 20, 50 and 100 UAVs, as many survivors and 30 observers, at time scale 1.
+"""Scale: 5, 10, 20, 50, 100 and 150 UAVs, as many survivors and 30 observers, at time scale 1.
 
 Each size is one `swarm launch` (two routers, every agent a client, one process
 each) of a generated 600 m x 600 m scenario. While it runs, /proc is sampled for
@@ -9,11 +9,17 @@ every token. From the recording: bus messages per second, heartbeats missed
 against the 1 Hz schedule (a stalled UAV; heartbeats no longer tell deaths),
 false losses (`bench/losses.py`: a UAV a peer's membership Event lost while
 the recording shows it alive, no fault aimed at it; "no data" if the
-recording could not show one) and alert-to-replan latency (an alert's arrival
-at the recorder to the first plan for its LKP). A figure nothing measured is
-null in the JSON and "no data" in the table.
+recording could not show one), alert-to-replan latency (an alert's arrival
+at the recorder to the first plan for its LKP) and alert reaction (the alert's
+sender-stamped sim time to its first WBE plan's, in wall ms), the slowest UAV's
+pose rate at the recorder, and for the routers and the recorder, whose load grows
+with the swarm by design, CPU per 1,000 messages a second. A run counts as not
+saturated when every UAV's poses reach the recorder at 9.5 Hz or more and no
+heartbeat is missed; the per-agent CPU ratio between the largest and the
+smallest such run is the "flat in N" figure. A figure nothing measured is null
+in the JSON and "no data" in the table.
 
-    .venv/bin/python bench/scale.py [--sizes 5,10,20,50,100] [--seconds 60] [--big-seconds 300]
+    .venv/bin/python bench/scale.py [--sizes 5,10,20,50,100,150] [--seconds 60] [--big-seconds 300]
 """
 
 from __future__ import annotations
@@ -38,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 import losses  # noqa: E402
 from results_file import show, stamp, write  # noqa: E402
 
-from schemas.messages import Alert, Heartbeat, Plan  # noqa: E402
+from schemas.messages import Alert, Heartbeat, Plan, Pose  # noqa: E402
 from swarm.tools import recording as fmt  # noqa: E402
 
 TIME_SCALE = 1.0
@@ -49,10 +55,11 @@ WARM_S = 3.0
 LINK_LEASE_S = 3.0
 
 
-def scenario(n: int, seed: int, observers: int = 30) -> str:
+def scenario(n: int, seed: int, observers: int = 30, stop_early: bool = True) -> str:
     """A 600 m square with n UAVs on a grid, n walking survivors (one starting in each UAV's
     cell) and `observers` observers, the first n of which each report one survivor once
-    (launch/scale_20uav.toml is n=20)."""
+    (launch/scale_20uav.toml is n=20, scale_50uav.toml n=50). `stop_early=False` runs it
+    to its timeout, every size for as long."""
     rng = np.random.default_rng([seed, n])
     side = int(np.ceil(np.sqrt(n)))
     lines = [
@@ -61,6 +68,7 @@ def scenario(n: int, seed: int, observers: int = 30) -> str:
         f"time_scale = {TIME_SCALE}",
         "timeout = 100000.0",
         f"seed = {seed}",
+        *([] if stop_early else ["stop_early = false"]),
         # 230 processes on 2 cores: a client can miss a 1 s lease for want of CPU alone.
         f"link_lease_s = {LINK_LEASE_S}",
         "",
@@ -207,6 +215,36 @@ def replan_latency(records: list[fmt.Record]) -> list[float]:
     return out
 
 
+def reaction_ms(records: list[fmt.Record]) -> list[float]:
+    """Wall ms from each survivor's first alert (its sender's sim time) to the first WBE
+    plan for its LKP (the owner's sim time): both stamped by their senders."""
+    first: dict[str, Alert] = {}
+    for r in records:
+        if isinstance(r.message, Alert) and r.message.survivor not in first:
+            first[r.message.survivor] = r.message
+    plans = [r.message for r in records if isinstance(r.message, Plan) and r.message.mode == "wbe"]
+    out = []
+    for a in first.values():
+        ts = [p.t for p in plans if p.lkp == a.lkp and p.t >= a.t - 1e-6]
+        if ts:
+            out.append(1000.0 * (min(ts) - a.t) / TIME_SCALE)
+    return out
+
+
+def pose_hz(records: list[fmt.Record]) -> float | None:
+    """The slowest UAV's pose rate at the recorder, Hz, over its whole flight."""
+    ns: dict[str, list[int]] = defaultdict(list)
+    for r in records:
+        if isinstance(r.message, Pose):
+            ns[r.message.uav].append(r.log_ns)
+    rates = [(len(v) - 1) / ((v[-1] - v[0]) / 1e9) for v in ns.values() if len(v) > 2]
+    return round(min(rates), 2) if rates else None
+
+
+def _pct(xs: list[float], q: float) -> float | None:
+    return round(float(np.percentile(xs, q)), 1) if xs else None
+
+
 def one(
     n: int,
     seconds: float,
@@ -216,7 +254,8 @@ def one(
     launch_args: tuple[str, ...] = (),
 ) -> dict[str, Any]:
     path = tmp / f"scale_{n}.toml"
-    path.write_text(scenario(n, seed, observers))
+    # Every size flies for as long: the finds do not end it.
+    path.write_text(scenario(n, seed, observers, stop_early=False))
     mission = f"bench_scale_{n}_{os.getpid()}"
     summary = tmp / f"scale_{n}.json"
     agents = 2 * n + observers + 1 + 2  # the recorder and two routers too
@@ -262,8 +301,16 @@ def one(
             missed = (missed or 0) + int(np.maximum(np.round(gaps * HEARTBEAT_HZ) - 1, 0).sum())
     expected = sum(len(v) for v in beats.values()) + (missed or 0)
     lat = replan_latency(data)
+    react = reaction_ms(data)
     alerted = [s for s in doc["survivors"] if s["alerted"]]
     setup = doc.get("setup_s")
+    per_kind = sampler.summary(wall0 + (setup or 0.0))
+    rate = len(data) / span if span else None
+    for kind in ("router", "recorder"):
+        v = per_kind.get(kind)
+        if v is not None and rate and v["busy_cpu_pct_total"] is not None:
+            # % of a core per 1,000 bus messages a second (all routers together).
+            v["cpu_pct_per_kmsg_s"] = round(1000.0 * v["busy_cpu_pct_total"] / rate, 2)
     row = {
         "uavs": n,
         "agents": agents,
@@ -281,10 +328,14 @@ def one(
         "replans": len(lat),
         "replan_p50_ms": round(1000 * float(np.percentile(lat, 50)), 1) if lat else None,
         "replan_p99_ms": round(1000 * float(np.percentile(lat, 99)), 1) if lat else None,
+        "reaction_p50_ms": _pct(react, 50),
+        "reaction_p99_ms": _pct(react, 99),
+        "reaction_max_ms": round(max(react), 1) if react else None,
+        "slowest_pose_hz": pose_hz(data),
         "alerted": len(alerted),
         "alerted_found": sum(1 for s in alerted if s["found"]),
         "dropped": sum(c.get("total", 0) for c in (doc.get("dropped") or {}).values()),
-        "per_kind": sampler.summary(wall0 + (setup or 0.0)),
+        "per_kind": per_kind,
         "end_reason": doc["end_reason"],
     }
     print(
@@ -321,6 +372,7 @@ def main(
             rows.append(one(n, secs, seed, Path(tmp), observers, launch_args))
     doc = {
         "benchmark": "scale",
+        "flat": flatness(rows),
         **stamp(args),
         "time_scale": TIME_SCALE,
         "seed": seed,
@@ -355,13 +407,61 @@ def main(
             f"{show(r['replan_p50_ms'], '.0f'):>9}{show(r['replan_p99_ms'], '.0f'):>9}"
             f"{str(r['alerted_found']) + '/' + str(r['alerted']):>7}" + cells
         )
+    print(
+        f"\n{'UAVs':>5}{'pose Hz':>9}{'react p50':>11}{'p99':>7}{'max ms':>8}"
+        f"{'router %/kmsg':>15}{'rec %/kmsg':>12}{'router MB max':>15}"
+    )
+    for r in rows:
+        if "error" in r:
+            continue
+        pk = r["per_kind"]
+        print(
+            f"{r['uavs']:>5}{show(r['slowest_pose_hz'], '.2f'):>9}"
+            f"{show(r['reaction_p50_ms'], '.1f'):>11}{show(r['reaction_p99_ms'], '.1f'):>7}"
+            f"{show(r['reaction_max_ms'], '.1f'):>8}"
+            f"{show(pk.get('router', {}).get('cpu_pct_per_kmsg_s'), '.2f'):>15}"
+            f"{show(pk.get('recorder', {}).get('cpu_pct_per_kmsg_s'), '.2f'):>12}"
+            f"{show(pk.get('router', {}).get('rss_mb_max'), '.0f'):>15}"
+        )
+    flat = doc["flat"]
+    print(f"\nbusy CPU per agent against {flat['base']} UAVs (unsaturated runs only):")
+    for kind, by_n in flat["ratios"].items():
+        print(f"  {kind:>9}: " + ", ".join(f"{n} UAVs {v:.2f}x" for n, v in by_n.items()))
     write(doc, out)
     return doc
 
 
+def saturated(row: dict[str, Any]) -> bool:
+    """Whether a run was starved: a UAV's poses came slower than 9.5 Hz, or a heartbeat
+    was missed (or nothing could show either)."""
+    hz, missed = row.get("slowest_pose_hz"), row.get("missed_heartbeats")
+    return hz is None or hz < 9.5 or missed is None or missed > 0
+
+
+def flatness(rows: list[dict[str, Any]], base: int = 10) -> dict[str, Any]:
+    """Each agent kind's busy CPU at every unsaturated size, as a multiple of its CPU at
+    `base` UAVs (the smallest size if `base` did not run)."""
+    ok = [r for r in rows if "error" not in r and not saturated(r)]
+    sizes = [r["uavs"] for r in ok]
+    if not ok:
+        return {"base": base, "unsaturated": [], "ratios": {}}
+    ref = next((r for r in ok if r["uavs"] == base), ok[0])
+    ratios: dict[str, dict[int, float]] = {}
+    for kind in ("uav", "survivor", "observer"):
+        b = ref["per_kind"].get(kind, {}).get("busy_cpu_pct_mean")
+        if not b:
+            continue
+        ratios[kind] = {
+            r["uavs"]: round(r["per_kind"][kind]["busy_cpu_pct_mean"] / b, 2)
+            for r in ok
+            if r["per_kind"].get(kind, {}).get("busy_cpu_pct_mean") is not None
+        }
+    return {"base": ref["uavs"], "unsaturated": sizes, "ratios": ratios}
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--sizes", default="5,10,20,50,100")
+    ap.add_argument("--sizes", default="5,10,20,50,100,150")
     ap.add_argument("--seconds", type=float, default=60.0, help="wall seconds per size")
     ap.add_argument("--big-seconds", type=float, default=300.0, help="wall seconds at 100+ UAVs")
     ap.add_argument("--seed", type=int, default=7)

@@ -106,7 +106,8 @@ TOPICS: tuple[Topic, ...] = (
     # joiner needs. Keyed by region too: a receiver subscribes to the regions it watches.
     Topic("truth", "survivor/*/truth", SurvivorState, "survivor", "survivor", 1, True),
     # One alert per survivor per interval: enough for every survivor an observer can see.
-    Topic("alert", "observer/*/alert", Alert, "observer", "observer", cache=64),
+    # Keyed by the region of its LKP: the UAVs that own it hear it.
+    Topic("alert", "observer/*/alert", Alert, "observer", "observer", 64, True),
     Topic("event", "event/*", Event, "agent", "agent", cache=32),
     Topic("dropped", "dropped/*", Dropped, "agent", "agent"),
     # A queryable: a UAV serves the mission state it knows here.
@@ -144,6 +145,15 @@ _BY_PATTERN: dict[str, Topic] = {t.pattern: t for t in _TOPICS}
 _FIXED: dict[str, Topic] = {t.pattern: t for t in _TOPICS if t.ident_at is None}
 _IDENT_AT: tuple[int, ...] = tuple(sorted({t.ident_at for t in _TOPICS if t.ident_at is not None}))
 _REGIONAL: frozenset[str] = frozenset(t.pattern for t in _TOPICS if t.regional)
+
+
+def place_of(msg: Message) -> tuple[float, float] | None:
+    """The position whose region a regional message's key names (None: not regional)."""
+    if isinstance(msg, SurvivorState):
+        return msg.position
+    if isinstance(msg, Alert):
+        return msg.lkp
+    return None
 
 
 def region_side(width: float, height: float) -> float:
@@ -251,9 +261,13 @@ class Keys:
         i0, j0, i1, j1 = (self._index(v) for v in box)
         return (i0 * m, j0 * m, (i1 + 1) * m, (j1 + 1) * m)
 
+    def in_region(self, kind: str, region: str) -> str:
+        """The subscription to a regional topic from every sender, in one region."""
+        return f"{self.pattern(kind)[:-1]}{region}"
+
     def truth_in(self, region: str) -> str:
         """The subscription to every survivor's truth in one region."""
-        return f"{self.pattern('truth')[:-1]}{region}"
+        return self.in_region("truth", region)
 
     def truth_of(self, survivor: str) -> str:
         """The subscription to one survivor's truth, in every region."""
@@ -312,9 +326,8 @@ class Keys:
         if row is None:
             raise TypeError(f"no key for {type(msg).__name__}")
         key = self._head + row.relative(sender_of(msg))
-        if row.regional and isinstance(msg, SurvivorState):
-            return f"{key}/{self.region_of(*msg.position)}"
-        return key
+        where = place_of(msg)
+        return key if where is None else f"{key}/{self.region_of(*where)}"
 
     def uav(self, uav: str, topic: str) -> str:
         """A UAV key for any topic name, also ones not in the table (for tests of junk)."""
@@ -341,8 +354,8 @@ class Keys:
     def truth(self, survivor: str, region: str = "0_0") -> str:
         return self.key("truth", survivor, region)
 
-    def alert(self, observer: str) -> str:
-        return self.key("alert", observer)
+    def alert(self, observer: str, region: str = "0_0") -> str:
+        return self.key("alert", observer, region)
 
     def event(self, agent: str) -> str:
         return self.key("event", agent)

@@ -250,6 +250,24 @@ class Partition:
         ii, jj = np.nonzero(self.owner == k)
         return frozenset(zip(ii.tolist(), jj.tolist(), strict=True))
 
+    def neighbours(self, uav: str) -> frozenset[str]:
+        """The members whose cells touch this member's (sides or corners): who may hand it
+        cells when a member goes, and whose sweeps may cross its edge."""
+        if uav not in self.members:
+            return frozenset()
+        mine = self.owner == self.members.index(uav)
+        near = mine.copy()
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                shifted = np.zeros_like(mine)
+                xs = slice(max(dx, 0), mine.shape[0] + min(dx, 0))
+                ys = slice(max(dy, 0), mine.shape[1] + min(dy, 0))
+                xd = slice(max(-dx, 0), mine.shape[0] + min(-dx, 0))
+                yd = slice(max(-dy, 0), mine.shape[1] + min(-dy, 0))
+                shifted[xs, ys] = mine[xd, yd]
+                near |= shifted
+        return frozenset(self.members[k] for k in np.unique(self.owner[near & ~mine]).tolist())
+
     def owner_of(self, c: Cell) -> str:
         return self.members[int(self.owner[c])]
 

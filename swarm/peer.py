@@ -14,6 +14,7 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
+import msgspec
 import numpy as np
 from numpy.typing import NDArray
 
@@ -116,6 +117,8 @@ class UavPeer:
     _continued: bool = False
     _watched: tuple[object, object, Box] | None = None
     _heard: Box | None = None
+    _neighbours: tuple[object, frozenset[str]] | None = None
+    _ask: bool = False
 
     def __post_init__(self) -> None:
         self.members = Membership(
@@ -178,11 +181,19 @@ class UavPeer:
 
     def receive(self, msg: Message, wall: float) -> None:
         """A checked message off the bus, with its receive wall time."""
-        if isinstance(msg, SurvivorState) and self._heard is not None:
-            x0, y0, x1, y1 = self._heard
-            if not (x0 <= msg.position[0] <= x1 and y0 <= msg.position[1] <= y1):
+        if self._heard is not None:
+            if isinstance(msg, SurvivorState) and not self._hears(msg):
                 return
+            if isinstance(msg, MissionState):
+                msg = msgspec.structs.replace(
+                    msg, survivors=[v for v in msg.survivors if self._hears(v)]
+                )
         self._inbox.append((msg, wall))
+
+    def _hears(self, msg: SurvivorState) -> bool:
+        assert self._heard is not None
+        x0, y0, x1, y1 = self._heard
+        return x0 <= msg.position[0] <= x1 and y0 <= msg.position[1] <= y1
 
     def token(self, peer: str, up: bool, wall: float) -> None:
         """A peer's liveliness token appeared or vanished at `wall`."""
@@ -238,6 +249,7 @@ class UavPeer:
             self._resend()
         if alive is None:
             return None, []
+        self._ask = True
         detail = f"{describe(lost, back)} members={','.join(sorted(alive))}"
         return alive, [Event(agent=self.cfg.id, t=t, kind="membership", detail=detail)]
 
@@ -319,6 +331,24 @@ class UavPeer:
         if w is None or w[0] is not s.own or w[1] is not s.track:
             self._watched = w = (s.own, s.track, watched_box(s))
         return w[2]
+
+    def coverage_from(self) -> frozenset[str] | None:
+        """Whose Coverage this UAV must hear as it comes: its partition's neighbours, who
+        hand it cells when one of them goes (None: everyone's; pmap's clouds span the
+        area). The rest of the team's it asks for when the team changes (`ask_due`)."""
+        s = self.state
+        if s is None or s.cfg.strategy == "pmap":
+            return None
+        n = self._neighbours
+        if n is None or n[0] is not s.partition:
+            self._neighbours = n = (s.partition, s.partition.neighbours(s.cfg.id))
+        return n[1]
+
+    def ask_due(self) -> bool:
+        """Whether the team changed since last asked, and the peers' mission state (coverage
+        beyond the neighbours above) is wanted; once per change."""
+        due, self._ask = self._ask, False
+        return due
 
     def hears_only(self, box: Box) -> None:
         """From now on the bus brings truth from `box` alone: forget survivors outside it,

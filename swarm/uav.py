@@ -827,6 +827,12 @@ def _absorb(s: UavState, msg: Message) -> None:
                 if s.cfg.grid.contains(c) and not math.isfinite(s.covered_at[c])
             }
             _mark_covered(s, cells, msg.t)
+        case MissionState() if msg.uav != s.cfg.id:
+            # A peer's answer to our query after a change of the team: what it knows.
+            known: list[Message] = [*msg.alerts, *msg.detections, *msg.survivors, *msg.left]
+            for m in known:
+                _absorb(s, m)
+            _absorb(s, Coverage(uav=msg.uav, t=msg.t, runs=msg.covered))
         case _:
             pass
 

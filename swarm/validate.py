@@ -31,7 +31,7 @@ from schemas.messages import (
 from schemas.scenario import Scenario
 from swarm import codec
 from swarm.grid import grid_of
-from swarm.keys import BY_TYPE, Keys, Role
+from swarm.keys import BY_TYPE, Keys, Role, place_of
 from swarm.keys import sender_of as sender_of
 from swarm.scenario import timing
 
@@ -140,8 +140,9 @@ class Validator:
         if bad is not None:
             raise Rejected("non_finite", bad)
         self._check_content(msg)
-        if isinstance(msg, SurvivorState):
-            self._check_region(key, msg)
+        where = place_of(msg)
+        if where is not None:
+            self._check_region(key, where)
         if not isinstance(msg, Start):
             t = msg.t
             if t_now is None:
@@ -209,8 +210,9 @@ class Validator:
             case _:
                 pass
 
-    def _check_region(self, key: str, msg: SurvivorState) -> None:
-        """A truth travels in the region of its position: receivers watch regions."""
+    def _check_region(self, key: str, where: tuple[float, float]) -> None:
+        """A truth (an alert) travels in the region of its position (LKP): receivers watch
+        regions."""
         keys = self.keys
         if math.isinf(keys.region_m):
             return  # keys that do not know the mission's regions (a reader of old files)
@@ -220,7 +222,7 @@ class Validator:
         box = keys.region_box(region)
         if box is None:
             raise Rejected("key", f"region {region[:20]} in {key[:80]}")
-        m, (x, y) = self.limits.margin_m, msg.position
+        m, (x, y) = self.limits.margin_m, where
         if not (box[0] - m <= x <= box[2] + m and box[1] - m <= y <= box[3] + m):
             raise Rejected("out_of_area", f"({x:.1f}, {y:.1f}) outside region {region}")
 

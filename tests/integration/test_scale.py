@@ -1,4 +1,5 @@
-"""A team of 20 UAVs, 20 survivors and 30 observers, each its own process, on two routers.
+"""Teams of 20 and 50 UAVs, as many survivors and 30 observers, each its own process, on
+two routers.
 
 Judged by the recording: no UAV ever declares a peer lost (nothing is killed, so
 any loss is false), the UAVs all agree on the one partition, and every alerted
@@ -17,16 +18,15 @@ from swarm.tools.inspect import outcome
 from .conftest import LAUNCH, run_launch
 
 
-def test_20_uavs_20_survivors_30_observers_without_a_false_loss(tmp_path: Path) -> None:
-    mission = f"scale20_{os.getpid()}"
+def _mission(n: int, tmp_path: Path, time_scale: float) -> None:
+    mission = f"scale{n}_{os.getpid()}"
     doc, proc = run_launch(
-        LAUNCH / "scale_20uav.toml",
+        LAUNCH / f"scale_{n}uav.toml",
         tmp_path,
         "--mission",
         mission,
-        # At time scale 1 all 74 processes run for a while (the finds take about 45 s).
         "--time-scale",
-        "1",
+        repr(time_scale),
         "--timeout",
         "300",
         "--no-report",
@@ -41,12 +41,21 @@ def test_20_uavs_20_survivors_30_observers_without_a_false_loss(tmp_path: Path) 
     alerted = [s for s in rows if s.alerted]
     missing = [s.id for s in alerted if not s.found]
     print(
-        f"\n[20 UAVs] up in {doc['setup_s']}s wall; end {doc['end_reason']} at t={doc['sim_time']}"
-        f"; {len(rec.records)} messages; false losses {len(lost)}; partition versions "
-        f"{len(versions)}; found {len(alerted) - len(missing)}/{len(alerted)} alerted "
+        f"\n[{n} UAVs] up in {doc['setup_s']}s wall; end {doc['end_reason']} at "
+        f"t={doc['sim_time']}; {len(rec.records)} messages; false losses {len(lost)}; partition "
+        f"versions {len(versions)}; found {len(alerted) - len(missing)}/{len(alerted)} alerted "
         f"(last find t={max((s.t_found or 0.0) for s in alerted):.1f})"
     )
     assert not lost, lost[:5]
     assert len(versions) == 1, versions
-    assert len(alerted) == 20
+    assert len(alerted) == n
     assert not missing, f"alerted but not found: {missing}"
+
+
+def test_20_uavs_20_survivors_30_observers_without_a_false_loss(tmp_path: Path) -> None:
+    # At time scale 1 all 74 processes run for a while (the finds take about 45 s).
+    _mission(20, tmp_path, 1.0)
+
+
+def test_50_uavs_50_survivors_30_observers_without_a_false_loss(tmp_path: Path) -> None:
+    _mission(50, tmp_path, 2.0)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from schemas.messages import SurvivorState
+from schemas.messages import MissionState, SurvivorState
 from swarm.interest import watched_box
 from swarm.keys import Keys
 from swarm.peer import PeerTiming, UavPeer
@@ -80,3 +80,37 @@ def test_an_older_state_does_not_replace_a_newer_one() -> None:
     peer.tick(0.6, 6.0)
     s = peer.state
     assert s is not None and s.survivors["s1"].points[0] == (50.0, 50.0)
+
+
+def test_a_uav_follows_its_neighbours_coverage_and_asks_the_team_when_it_changes() -> None:
+    peer = joined()
+    assert peer.coverage_from() == {"uav2", "uav3", "uav4"}  # quadrants: corners touch
+    assert not peer.ask_due()
+    peer.token("uav4", False, 1.0)
+    peer.tick(1.5, 1.5)
+    assert peer.ask_due() and not peer.ask_due()  # once per change
+
+
+def test_a_peers_mission_state_brings_its_coverage_and_what_it_heard() -> None:
+    peer = joined()
+    s = peer.state
+    assert s is not None
+    peer.hears_only((0.0, 0.0, 300.0, 300.0))
+    far = MissionState(
+        uav="uav4",
+        t=2.0,
+        covered=[(30, 30, 31)],
+        survivors=[state("s1", 50.0, 50.0), state("s2", 590.0, 590.0)],
+    )
+    peer.receive(far, 1.9)
+    peer.tick(2.0, 2.0)
+    assert s.covered_at[30, 30] == 2.0 and s.covered_at[30, 31] == 2.0
+    assert set(s.survivors) == {"s1"}
+
+
+def test_neighbours_are_the_members_whose_cells_touch() -> None:
+    sc = parse(SCENARIO, "interest")
+    peer = UavPeer.for_scenario(sc, "uav1", PeerTiming.for_scenario(sc), 0.0, -1.0)
+    peer.join(0.0, 0.0, ["uav1", "uav2", "uav3"], [])  # uav4 never came up
+    assert peer.state is not None and set(peer.state.partition.members) == {"uav1", "uav2", "uav3"}
+    assert peer.coverage_from() == {"uav2", "uav3"}

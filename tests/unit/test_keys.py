@@ -41,7 +41,7 @@ WIRE = {
     "detection": "sar/m/uav/u1/detection",
     "leave": "sar/m/uav/u1/leave",
     "truth": "sar/m/survivor/u1/truth/0_0",
-    "alert": "sar/m/observer/u1/alert",
+    "alert": "sar/m/observer/u1/alert/0_0",
     "event": "sar/m/event/u1",
     "dropped": "sar/m/dropped/u1",
     "state": "sar/m/state/u1",
@@ -123,7 +123,7 @@ def test_the_wire_is_unchanged() -> None:
     assert KEYS.alive("uav", "u1") == "sar/m/@alive/uav/u1"
     assert KEYS.alive_all("uav") == "sar/m/@alive/uav/*"
     assert KEYS.alive_all() == "sar/m/@alive/*/*"
-    assert KEYS.pattern("alert") == "sar/m/observer/*/alert"
+    assert KEYS.pattern("alert") == "sar/m/observer/*/alert/*"
     assert KEYS.patterns("event", "dropped") == ["sar/m/event/*", "sar/m/dropped/*"]
 
 
@@ -207,7 +207,7 @@ def test_an_ambiguous_row_is_refused_at_import() -> None:
 
 def test_keys_a_sender_publishes_on() -> None:
     assert KEYS.sent_by("observer", "o1") == [
-        "sar/m/observer/o1/alert",
+        "sar/m/observer/o1/alert/*",
         "sar/m/event/o1",
         "sar/m/dropped/o1",
     ]
