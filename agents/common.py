@@ -372,14 +372,15 @@ def listen_all(node: Node, keys: Keys, handler: Callable[[str, bytes], None]) ->
 
 
 def ask_team(
-    node: Node, keys: Keys, ident: str, inbox: Inbox, timeout_s: float = 1.0
+    node: Node, keys: Keys, ident: str, inbox: Inbox, timeout_s: float = 1.0, states: bool = True
 ) -> tuple[list[str], list[MissionState]]:
-    """Who holds a UAV token now, and what the other UAVs know of the mission (checked)."""
+    """Who holds a UAV token now, and (with `states`) what the other UAVs know of the
+    mission (checked)."""
     holders = node.alive(keys.alive_all("uav"), timeout_s=timeout_s)
-    got = node.get(keys.pattern("state"), timeout_s=timeout_s)
+    got = node.get(keys.pattern("state"), timeout_s=timeout_s) if states else []
     msgs = [inbox.accept(key, data) for key, data in got if key != keys.state(ident)]
-    states = [m for m in msgs if isinstance(m, MissionState)]
-    return [h.rsplit("/", 1)[-1] for h in holders], states
+    known = [m for m in msgs if isinstance(m, MissionState)]
+    return [h.rsplit("/", 1)[-1] for h in holders], known
 
 
 def run_loop(

@@ -74,9 +74,9 @@ class UavInterest:
             regions = k.regions(box)
             # Alerts by their LKP's region: pmap's clouds take every alert (see agents/uav.py).
             kinds = ("truth",) if peers is None else ("truth", "alert")
-            if self.truth.follow(k.in_region(kind, r) for kind in kinds for r in regions):
-                with self.lock:
-                    self.peer.hears_only(k.regions_box(box))
+            self.truth.follow(k.in_region(kind, r) for kind in kinds for r in regions)
+            with self.lock:
+                self.peer.hears_only(k.regions_box(box))
         if box is not None and peers is not self._peers:
             self._peers = peers
             self.coverage.follow(

@@ -65,6 +65,10 @@ NICENESS = {
 }
 ROUTER_PROBE_S = 2.0
 START_EVERY_S = 0.2
+# The epoch comes this long after the first Start (wall s): 0.3 s plus 8 ms per agent
+# (measured: 134 agents on 2 cores took 0.7 s to turn the Start into first plans).
+START_LEAD_S = 0.3
+START_LEAD_PER_AGENT_S = 0.008
 TICK_S = 0.1
 
 
@@ -522,7 +526,9 @@ class Mission:
 
     def _loop(self) -> None:
         """Hand out the clock and follow the mission until it ends or we are stopped."""
-        epoch = time.time() + 0.3
+        # Every agent gets ready between the Start and the epoch (a UAV joins and plans, a
+        # survivor says where it starts): on 2 cores that takes a few ms per agent.
+        epoch = time.time() + START_LEAD_S + START_LEAD_PER_AGENT_S * len(self._ids())
         self.setup_s = time.monotonic() - self.wall0
         start = Start(t=0.0, epoch=epoch, time_scale=self.ts, t_end=self.t_max)
         self.started.on_start(start)

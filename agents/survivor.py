@@ -1,7 +1,8 @@
 """`swarm agent survivor`: one survivor as a process; publishes its truth on change only.
 
 Its track is a pure function of its last state (straight, stopping at the edge), so
-it wakes only when that changes: at t = 0, when it turns and when it reaches the
+it wakes only when that changes: at t = 0 (said as soon as the Start is known, before
+the epoch), when it turns and when it reaches the
 boundary; and when it walks into a new truth region (`swarm.keys.Keys.region_of`), whose
 watchers then hear of it. The truth topic is durable: a late joiner or a healed link gets the last
 state from the publisher's cache, not from a periodic repeat. Its path is
@@ -40,7 +41,9 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         # Turns up to the mission's end: the Start's (`swarm launch --timeout` may
         # lengthen it) or the scenario's. A later horizon keeps the path before it.
         horizon = max(ctx.scenario.timeout, clock.t_end if math.isfinite(clock.t_end) else 0.0)
-        path = sm.tracks(ctx.scenario, horizon)[ctx.ident]
+        if horizon > ctx.scenario.timeout:
+            planned = sm.tracks(ctx.scenario, horizon)[ctx.ident]
+        path = planned
         # A new region is news too: its watchers hear of us once we are in it.
         crossings = sm.region_crossings(path, k.region_m)
         cache = BY_KIND["truth"].cache
@@ -59,5 +62,9 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             cross = crossings[ahead] + CROSS_NUDGE_S if ahead < len(crossings) else math.inf
             return min(path.next_break(t), cross)
 
+        # Where it starts is known before the epoch: say it now, so that every UAV tracks
+        # it from t = 0 however busy the machine is when 200 processes wake at the epoch.
+        if clock.wall_until(0.0) > 0:
+            tick(0.0)
         run_loop(stop, clock, ctx.rate, ctx.parent, tick)
     return 0

@@ -63,6 +63,11 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             inbox.wake.set()
 
         node.watch_liveliness(k.alive_all("uav"), on_token)  # current tokens come too
+        # What it watches of the team's first partition, subscribed before the token: the
+        # Start waits for every token, so every router knows these subscribers by then and
+        # no first truth or alert is filtered out at its source.
+        interest = UavInterest(node, k, UavPeer.provisional(sc, ctx.ident), lock, inbox.push)
+        interest.update()
         declare_publishers(node, k, "uav", ctx.ident)
         node.liveliness_token(k.alive("uav", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
@@ -78,6 +83,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             peer = UavPeer.for_scenario(sc, ctx.ident, timing, clock.epoch, born)
             for change in early:
                 peer.token(*change)
+            interest.peer = peer
 
         def serve_state(key: str, payload: bytes | None) -> bytes | None:
             with lock:
@@ -107,12 +113,11 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         if threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGCONT, on_cont)
 
-        interest = UavInterest(node, k, peer, lock, inbox.push)
-
         def join(t: float) -> bool:
             """Ask the team and join (publishing the first plan); False: ask again later."""
-            # Not under the lock: our own queryable answers this query too.
-            holders, known = ask_team(node, k, ctx.ident, inbox)
+            # Not under the lock: our own queryable answers this query too. Before the epoch
+            # nobody knows anything yet: only who is up.
+            holders, known = ask_team(node, k, ctx.ident, inbox, states=t > 0.0)
             wall = time.time()
             t = max(t, clock.at(wall))  # the query takes a while
             with lock:

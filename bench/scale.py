@@ -241,6 +241,33 @@ def pose_hz(records: list[fmt.Record]) -> float | None:
     return round(min(rates), 2) if rates else None
 
 
+def repartition_ms(n: int, seed: int, losses_: int = 5) -> dict[str, float | int]:
+    """In process, one UAV of the n-UAV scenario: the wall ms of the tick that takes in a
+    peer's loss (the one re-partition it makes: new cells, new plan), `losses_` times."""
+    from swarm.peer import PeerTiming, UavPeer
+    from swarm.scenario import parse
+
+    sc = parse(scenario(n, seed).encode(), f"scale_{n}")
+    peer = UavPeer.for_scenario(sc, "uav1", PeerTiming.for_scenario(sc), 0.0, -1.0)
+    team = [u.id for u in sc.uavs]
+    peer.join(0.0, 0.0, team, [])
+    wall, out = 0.0, []
+    for uid in team[1 : 1 + losses_]:
+        wall += 1.0
+        peer.tick(wall, wall)
+        peer.token(uid, False, wall)
+        wall += 0.5
+        t0 = time.perf_counter()
+        peer.tick(wall, wall)
+        out.append(1000.0 * (time.perf_counter() - t0))
+    return {
+        "uavs": n,
+        "losses": len(out),
+        "median_ms": round(float(np.median(out)), 2),
+        "max_ms": round(max(out), 2),
+    }
+
+
 def _pct(xs: list[float], q: float) -> float | None:
     return round(float(np.percentile(xs, q)), 1) if xs else None
 
@@ -370,9 +397,11 @@ def main(
         for n in sizes:
             secs = big_seconds if n >= 100 else seconds
             rows.append(one(n, secs, seed, Path(tmp), observers, launch_args))
+    costs = [repartition_ms(n, seed) for n in sizes]
     doc = {
         "benchmark": "scale",
         "flat": flatness(rows),
+        "repartition": costs,
         **stamp(args),
         "time_scale": TIME_SCALE,
         "seed": seed,
@@ -423,6 +452,9 @@ def main(
             f"{show(pk.get('recorder', {}).get('cpu_pct_per_kmsg_s'), '.2f'):>12}"
             f"{show(pk.get('router', {}).get('rss_mb_max'), '.0f'):>15}"
         )
+    print("\nre-partition, one per membership change (in process, one UAV):")
+    for c in costs:
+        print(f"  {c['uavs']:>4} UAVs: median {c['median_ms']} ms, max {c['max_ms']} ms")
     flat = doc["flat"]
     print(f"\nbusy CPU per agent against {flat['base']} UAVs (unsaturated runs only):")
     for kind, by_n in flat["ratios"].items():

@@ -273,10 +273,20 @@ class Keys:
         """The subscription to one survivor's truth, in every region."""
         return self.key("truth", survivor, "*")
 
+    @cached_property
+    def _caches(self) -> dict[str, int]:
+        return {}
+
     def cache_of(self, key: str) -> int:
-        """How many samples the publisher of `key` caches (0: a best-effort key)."""
-        found = self.lookup(key)
-        return 0 if found is None else found[0].cache
+        """How many samples the publisher of `key` caches (0: a best-effort key); remembered
+        per key, for it is asked for every message sent."""
+        known = self._caches.get(key)
+        if known is None:
+            found = self.lookup(key)
+            known = 0 if found is None else found[0].cache
+            if len(self._caches) < 100_000:  # keys of junk must not grow it without end
+                self._caches[key] = known
+        return known
 
     def patterns(self, *kinds: str) -> list[str]:
         """Subscriptions for several topics, in the order given."""

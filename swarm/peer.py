@@ -142,6 +142,14 @@ class UavPeer:
         cfg = sm.UavConfig.from_scenario(scenario, uid)
         return cls(cfg, roster, timing, epoch_wall, wall0)
 
+    @classmethod
+    def provisional(cls, scenario: Scenario, uid: str) -> UavPeer:
+        """The peer as it would start with the whole team up, before any clock is known:
+        what it will watch, for subscribing before the mission begins."""
+        peer = cls.for_scenario(scenario, uid, PeerTiming.for_scenario(scenario), 0.0, 0.0)
+        peer.join(0.0, 0.0, sorted(peer.roster), [])
+        return peer
+
     @property
     def joined(self) -> bool:
         return self.state is not None
