@@ -124,6 +124,11 @@ class Membership:
                 self.last_beat[peer] = wall
         self.tokens_ignored_until = wall + 2 * self.timeout
 
+    @property
+    def settled(self) -> bool:
+        """Judged by tokens alone, with nothing that could change the alive set."""
+        return self.timeout is None and not self._dirty and not self._pending
+
     def alive(self, wall: float) -> frozenset[str]:
         return frozenset(p for p in self._everyone if self.is_alive(p, wall))
 

@@ -71,6 +71,8 @@ class PeerTiming:
     hover_gap_s: float = math.inf
     # False: no Coverage at all, not even before "done" (an engine that reads none of it).
     say_coverage: bool = True
+    # A tick with nothing to decide only says the pose (see `UavPeer._only_pose`).
+    pose_only_ticks: bool = False
 
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> PeerTiming:
@@ -92,6 +94,7 @@ class PeerTiming:
             heartbeat_period_s=1.0,
             coverage_resend_s=math.inf,
             hover_gap_s=HOVER_GAP_S,
+            pose_only_ticks=True,
         )
 
 
@@ -119,6 +122,8 @@ class UavPeer:
     _heard: Box | None = None
     _neighbours: tuple[object, frozenset[str]] | None = None
     _ask: bool = False
+    _wake: tuple[tuple[object, ...], float] | None = None
+    _steps: int = 0
 
     def __post_init__(self) -> None:
         self.members = Membership(
@@ -227,10 +232,15 @@ class UavPeer:
         # Stopped since the last tick: we hovered, and must not claim to have flown on.
         stopped = self._continued or wall - self._last_tick > self.timing.hover_gap_s
         self._continued = False
+        if not stopped and self._only_pose(wall, t):
+            self._last_tick = wall
+            due = self._due("pose", wall, self.timing.pose_period_s, 0.99)
+            return [sm.pose(s, t)] if due else []
         held = sm.hover(s, t) if stopped else []
         alive, out = self._judge(wall, t)
         msgs = [m for m, _ in self._inbox]
         self._inbox.clear()
+        self._steps += 1
         s, stepped = sm.step(s, sm.Inputs(messages=msgs, alive=alive), t)
         # The state machine's own per-step Coverage is for its direct users: a peer batches.
         said = [m for m in (*held, *stepped) if not isinstance(m, Coverage)]
@@ -238,6 +248,24 @@ class UavPeer:
             # Whoever hears "done" may judge the mission by coverage at once: send it first.
             out += self.flush(t)
         return out + said + self._periodic(wall, t)
+
+    def _only_pose(self, wall: float, t: float) -> bool:
+        """Whether this tick can only say where we are: nothing heard, nobody to judge,
+        nothing of the state machine's own before t (`next_wakeup`), and no heartbeat or
+        coverage due. The next full step flies from the last one with every event at its
+        time, so skipping the steps between changes nothing but how finely the flight is
+        cut into swept pieces (coarser: a cell's time is its piece's end)."""
+        s = self.state
+        n = self._next
+        return (
+            self.timing.pose_only_ticks
+            and s is not None
+            and not self._inbox
+            and not self._tokens
+            and self.members.settled
+            and wall < min(n["beat"], n["cov"], n["resend"])
+            and t < self.next_wakeup()
+        )
 
     def _judge(self, wall: float, t: float) -> tuple[frozenset[str] | None, list[Message]]:
         """Update membership from heartbeats and tokens: the new alive set (None: same)."""
@@ -366,5 +394,12 @@ class UavPeer:
             forget_outside(self.state, box)
 
     def next_wakeup(self) -> float:
-        """The next sim time at which the state machine changes by itself (inf: never)."""
-        return math.inf if self.state is None else sm.next_wakeup(self.state)
+        """The next sim time at which the state machine changes by itself (inf: never);
+        the same until it steps or hears something (pose-only ticks change nothing)."""
+        s = self.state
+        if s is None:
+            return math.inf
+        key = (s.t, s.track, s.mode, len(s.found), len(s.survivors), self._steps)
+        if self._wake is None or self._wake[0] != key:
+            self._wake = (key, sm.next_wakeup(s))
+        return self._wake[1]
