@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from agents.node import Node
 from swarm.keys import Box, Keys
-from swarm.peer import UavPeer
+
+if TYPE_CHECKING:  # an observer imports this module too, and needs none of the UAV's
+    from swarm.peer import UavPeer
 
 # How long the peers have to answer a team-state query, wall s; the answers come in
 # through the inbox, so nothing waits for them.
