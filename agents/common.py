@@ -129,6 +129,10 @@ class AgentContext:
         return Node(config)
 
 
+# Messages an inbox keeps back while its epoch is unknown (more are counted as `early`).
+EARLY_KEEP = 10_000
+
+
 @dataclass
 class Inbox:
     """Collects checked messages from zenoh callbacks; bad payloads are counted per reason.
@@ -146,6 +150,10 @@ class Inbox:
     check_lock: threading.Lock = field(default_factory=threading.Lock)
     wake: threading.Event = field(default_factory=threading.Event)
     wake_on: tuple[type, ...] = ()
+    # What came before our Start did (a survivor says where it starts before the epoch):
+    # checked once the clock is known, not refused.
+    early: deque[tuple[str, bytes]] = field(default_factory=deque)
+    hold_early: bool = False
 
     @classmethod
     def for_mission(cls, ctx: AgentContext, clock: Clock | None = None) -> Inbox:
@@ -154,12 +162,18 @@ class Inbox:
         now: Callable[[], float | None] = (
             (lambda: None) if clock is None else (lambda: clock.now_or_none())
         )
-        return cls(Validator(ctx.scenario, ctx.keys, limits), now)
+        return cls(Validator(ctx.scenario, ctx.keys, limits), now, hold_early=clock is not None)
 
     def retime(self, time_scale: float) -> None:
-        """The mission's time scale is known (from Start): size the time windows for it."""
+        """The mission's time scale is known (from Start): size the time windows for it,
+        and take in what came before it."""
         v = self.validator
         v.limits = Limits.for_scenario(v.scenario, time_scale)
+        with self.lock:
+            held = list(self.early)
+            self.early.clear()
+        for key, payload in held:
+            self.push(key, payload)
 
     def accept(self, key: str, payload: bytes) -> Message | None:
         """The checked message, or None after counting why it was dropped."""
@@ -173,6 +187,14 @@ class Inbox:
         return None
 
     def push(self, key: str, payload: bytes) -> None:
+        if self.hold_early and self.now() is None:
+            with self.lock:
+                if self.now() is None:  # again under the lock: `retime` drains under it
+                    if len(self.early) < EARLY_KEEP:
+                        self.early.append((key, payload))
+                    else:
+                        self.errors["early"] += 1
+                    return
         msg = self.accept(key, payload)
         if msg is not None:
             self.items.append((key, msg, time.time()))

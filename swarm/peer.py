@@ -94,7 +94,7 @@ class PeerTiming:
             heartbeat_period_s=1.0,
             coverage_resend_s=math.inf,
             hover_gap_s=HOVER_GAP_S,
-            pose_only_ticks=True,
+            pose_only_ticks=False,
         )
 
 
