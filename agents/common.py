@@ -247,11 +247,16 @@ class Clock:
             self.t_end = msg.t_end
         return True
 
-    def wait_ready(self, stop: threading.Event, timeout: float = 120.0) -> bool:
+    def wait_ready(self, stop: threading.Event, parent: int = 0, timeout: float = 120.0) -> bool:
+        """Wait for the epoch. An agent a launcher started waits as long as the launcher
+        lives (its set-up deadline grows with the team: 150 UAVs take over 120 s); one
+        started by hand, `timeout` wall seconds."""
         deadline = time.monotonic() + timeout
-        while not stop.is_set() and time.monotonic() < deadline:
+        while not stop.is_set():
             if self._ready.wait(0.05):
                 return True
+            if parent_gone(parent) or (parent <= 0 and time.monotonic() >= deadline):
+                return False
         return False
 
     def now(self) -> float:

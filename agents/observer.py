@@ -52,7 +52,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             node.declare(k.alert(ctx.ident, region), cache=k.cache_of(k.alert(ctx.ident)))
         node.liveliness_token(k.alive("observer", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
-        if not clock.wait_ready(stop):
+        if not clock.wait_ready(stop, ctx.parent):
             return 0 if stop.is_set() else 1
         state = sm.init(spec, env.width, env.height, seed=ctx.scenario.seed + index)
         tracks: dict[str, Track] = {}

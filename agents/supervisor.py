@@ -31,6 +31,15 @@ class LaunchError(Exception):
     """Set-up failed (exit 1)."""
 
 
+def agent_env() -> dict[str, str]:
+    """The environment an agent starts with: ours, with numpy's OpenBLAS on one thread
+    (unless set already). Agents do no linear algebra worth a thread pool, and starting one
+    costs 0.13 s of CPU per process: 30 s of the 2 cores when 230 agents start at once."""
+    env = dict(os.environ)
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    return env
+
+
 @dataclass
 class AgentProc:
     """One agent process: its command, log, and whether its exit is expected."""
@@ -60,6 +69,7 @@ class AgentProc:
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
             start_new_session=True,
+            env=agent_env(),
         )
         self.pids.append(self.proc.pid)
 

@@ -36,7 +36,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             region = k.region_of(*planned.at(t_at))
             node.declare(k.truth(ctx.ident, region), cache=BY_KIND["truth"].cache)
         node.liveliness_token(k.alive("survivor", ctx.ident))
-        if not clock.wait_ready(stop):
+        if not clock.wait_ready(stop, ctx.parent):
             return 0 if stop.is_set() else 1
         # Turns up to the mission's end: the Start's (`swarm launch --timeout` may
         # lengthen it) or the scenario's. A later horizon keeps the path before it.

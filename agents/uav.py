@@ -71,7 +71,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         declare_publishers(node, k, "uav", ctx.ident)
         node.liveliness_token(k.alive("uav", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
-        if not clock.wait_ready(stop) or clock.epoch is None:
+        if not clock.wait_ready(stop, ctx.parent) or clock.epoch is None:
             return 0 if stop.is_set() else 1
         # Outputs due within one tick gap of each other go out in one tick; else the loop's
         # gap would hold the later one off by the gap, again and again.

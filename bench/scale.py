@@ -11,7 +11,8 @@ false losses (`bench/losses.py`: a UAV a peer's membership Event lost while
 the recording shows it alive, no fault aimed at it; "no data" if the
 recording could not show one), alert-to-replan latency (an alert's arrival
 at the recorder to the first plan for its LKP) and alert reaction (the alert's
-sender-stamped sim time to its first WBE plan's, in wall ms), the slowest UAV's
+sender-stamped sim time to its first WBE plan's, in wall ms, for alerts whose owner
+was free; those it queued behind another search are counted apart), the slowest UAV's
 pose rate at the recorder, and for the routers and the recorder, whose load grows
 with the swarm by design, CPU per 1,000 messages a second. A run counts as not
 saturated when every UAV's poses reach the recorder at 9.5 Hz or more and no
@@ -215,20 +216,28 @@ def replan_latency(records: list[fmt.Record]) -> list[float]:
     return out
 
 
-def reaction_ms(records: list[fmt.Record]) -> list[float]:
+def reaction_ms(records: list[fmt.Record]) -> tuple[list[float], list[float]]:
     """Wall ms from each survivor's first alert (its sender's sim time) to the first WBE
-    plan for its LKP (the owner's sim time): both stamped by their senders."""
+    plan for its LKP (the owner's sim time): both stamped by their senders. Split in two:
+    alerts whose owner was free to act (not in WBE for another survivor at the alert),
+    and alerts it queued behind the target it was already searching for (WBE takes one
+    alert at a time: their wait is the other search, not a reaction)."""
     first: dict[str, Alert] = {}
     for r in records:
         if isinstance(r.message, Alert) and r.message.survivor not in first:
             first[r.message.survivor] = r.message
-    plans = [r.message for r in records if isinstance(r.message, Plan) and r.message.mode == "wbe"]
-    out = []
+    plans = [r.message for r in records if isinstance(r.message, Plan)]
+    free: list[float] = []
+    queued: list[float] = []
     for a in first.values():
-        ts = [p.t for p in plans if p.lkp == a.lkp and p.t >= a.t - 1e-6]
-        if ts:
-            out.append(1000.0 * (min(ts) - a.t) / TIME_SCALE)
-    return out
+        wbe = [p for p in plans if p.mode == "wbe" and p.lkp == a.lkp and p.t >= a.t - 1e-6]
+        if not wbe:
+            continue
+        answer = min(wbe, key=lambda p: p.t)
+        before = [p for p in plans if p.uav == answer.uav and p.t < a.t - 1e-6]
+        busy = bool(before) and before[-1].mode == "wbe" and before[-1].lkp != a.lkp
+        (queued if busy else free).append(1000.0 * (answer.t - a.t) / TIME_SCALE)
+    return free, queued
 
 
 def pose_hz(records: list[fmt.Record]) -> float | None:
@@ -328,7 +337,7 @@ def one(
             missed = (missed or 0) + int(np.maximum(np.round(gaps * HEARTBEAT_HZ) - 1, 0).sum())
     expected = sum(len(v) for v in beats.values()) + (missed or 0)
     lat = replan_latency(data)
-    react = reaction_ms(data)
+    react, queued = reaction_ms(data)
     alerted = [s for s in doc["survivors"] if s["alerted"]]
     setup = doc.get("setup_s")
     per_kind = sampler.summary(wall0 + (setup or 0.0))
@@ -358,6 +367,9 @@ def one(
         "reaction_p50_ms": _pct(react, 50),
         "reaction_p99_ms": _pct(react, 99),
         "reaction_max_ms": round(max(react), 1) if react else None,
+        "reactions": len(react),
+        "queued_alerts": len(queued),
+        "queued_p50_ms": _pct(queued, 50),
         "slowest_pose_hz": pose_hz(data),
         "alerted": len(alerted),
         "alerted_found": sum(1 for s in alerted if s["found"]),
@@ -437,7 +449,7 @@ def main(
             f"{str(r['alerted_found']) + '/' + str(r['alerted']):>7}" + cells
         )
     print(
-        f"\n{'UAVs':>5}{'pose Hz':>9}{'react p50':>11}{'p99':>7}{'max ms':>8}"
+        f"\n{'UAVs':>5}{'pose Hz':>9}{'react p50':>11}{'p99':>7}{'max ms':>8}{'queued':>8}"
         f"{'router %/kmsg':>15}{'rec %/kmsg':>12}{'router MB max':>15}"
     )
     for r in rows:
@@ -447,7 +459,7 @@ def main(
         print(
             f"{r['uavs']:>5}{show(r['slowest_pose_hz'], '.2f'):>9}"
             f"{show(r['reaction_p50_ms'], '.1f'):>11}{show(r['reaction_p99_ms'], '.1f'):>7}"
-            f"{show(r['reaction_max_ms'], '.1f'):>8}"
+            f"{show(r['reaction_max_ms'], '.1f'):>8}{r.get('queued_alerts', 0):>8}"
             f"{show(pk.get('router', {}).get('cpu_pct_per_kmsg_s'), '.2f'):>15}"
             f"{show(pk.get('recorder', {}).get('cpu_pct_per_kmsg_s'), '.2f'):>12}"
             f"{show(pk.get('router', {}).get('rss_mb_max'), '.0f'):>15}"

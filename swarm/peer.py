@@ -94,7 +94,7 @@ class PeerTiming:
             heartbeat_period_s=1.0,
             coverage_resend_s=math.inf,
             hover_gap_s=HOVER_GAP_S,
-            pose_only_ticks=False,
+            pose_only_ticks=True,
         )
 
 
@@ -124,6 +124,8 @@ class UavPeer:
     _ask: bool = False
     _wake: tuple[tuple[object, ...], float] | None = None
     _steps: int = 0
+    # The sim time of the last tick (pose-only ones included): what we last said we flew to.
+    _posed_t: float = -math.inf
 
     def __post_init__(self) -> None:
         self.members = Membership(
@@ -234,9 +236,17 @@ class UavPeer:
         self._continued = False
         if not stopped and self._only_pose(wall, t):
             self._last_tick = wall
+            self._posed_t = t
             due = self._due("pose", wall, self.timing.pose_period_s, 0.99)
             return [sm.pose(s, t)] if due else []
-        held = sm.hover(s, t) if stopped else []
+        held: list[Message] = []
+        if stopped:
+            # Pose-only ticks flew us on to where we last said we were: the stop began
+            # there, not at the last full step.
+            if self._posed_t > s.t:
+                s, held = sm.step(s, sm.Inputs(), self._posed_t)
+            held += sm.hover(s, t)
+        self._posed_t = t
         alive, out = self._judge(wall, t)
         msgs = [m for m, _ in self._inbox]
         self._inbox.clear()

@@ -431,9 +431,7 @@ def _pmap_clouds(s: UavState, t: float) -> bool:
     for sid, a in s.alerts.items():
         c = s.clouds.get(sid)
         fuse = s.cfg.pmap_params.fuse_s
-        if sid in s.found or (
-            c is not None and c.alert is not None and a.t_seen < c.heard + fuse
-        ):
+        if sid in s.found or (c is not None and c.alert is not None and a.t_seen < c.heard + fuse):
             continue
         if c is not None and c.alert is not None:
             seen = c.alert

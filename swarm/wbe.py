@@ -188,5 +188,3 @@ def _mask(grid: Grid, cells: Iterable[Cell] | None) -> NDArray[np.bool_]:
     arr = _cell_array(cells)
     allowed[arr[:, 0], arr[:, 1]] = True
     return allowed
-
-

@@ -23,6 +23,8 @@ KEYS = Keys("m")
 def key_of(keys: Keys, kind: str, ident: str | None) -> str:
     """A topic's key in a mission of one region."""
     return keys.key(kind, ident, "0_0" if BY_KIND[kind].regional else None)
+
+
 # One roster id per role, for sender fields and for any other id field of that name.
 IDS = {
     "uav": SCENARIO.uavs[0].id,
@@ -242,7 +244,7 @@ def test_a_truth_on_another_regions_key_is_refused() -> None:
     sc = parse(
         b'[environment]\nwidth = 600.0\nheight = 600.0\n[[uavs]]\nid = "u1"\nhome = [1.0, 1.0]\n'
         b'speed = 1.0\naltitude = 5.0\n[[survivors]]\nid = "s1"\nstart = [5.0, 5.0]\n'
-        b'bearing_deg = 0.0\nspeed = 1.0\n',
+        b"bearing_deg = 0.0\nspeed = 1.0\n",
         "m",
     )
     keys = Keys.for_area("m", 600.0, 600.0)

@@ -301,6 +301,25 @@ def test_a_continued_peer_hovers_at_its_next_tick_however_short_the_stop() -> No
     assert not [m for m in q.tick(0.3, 3.0) if isinstance(m, Event) and m.kind == "hover"]
 
 
+def test_pose_only_ticks_say_the_flight_and_a_stop_after_them_hovers_where_they_said() -> None:
+    timing = PeerTiming(membership_timeout_s=None, heartbeat_period_s=10.0, pose_only_ticks=True)
+    q = peer(timing=timing)
+    assert q.join(0.0, 0.0, ["uav1"], []) is not None
+    q.tick(0.0, 0.0)  # the first tick is a full one: the heartbeat and coverage are due
+    steps = q._steps
+    poses = [m for w in range(1, 6) for m in q.tick(0.1 * w, 1.0 * w) if isinstance(m, Pose)]
+    assert q._steps == steps, "ticks with nothing to decide step the state machine"
+    assert [p.t for p in poses] == [1.0, 2.0, 3.0, 4.0, 5.0]
+    assert len({(p.x, p.y) for p in poses}) == 5, "pose-only ticks must still fly"
+    q.continued()
+    out = q.tick(0.6, 6.0)
+    hover = [m for m in out if isinstance(m, Event) and m.kind == "hover"]
+    assert len(hover) == 1, out
+    # Held where the last pose said (t = 5), not where the last full step was (t = 0).
+    assert f"({poses[-1].x:.2f}, {poses[-1].y:.2f})" in hover[0].detail, (hover, poses[-1])
+    assert "held 1.0s" in hover[0].detail, hover
+
+
 def test_a_leaving_uav_is_out_of_the_split_at_once_and_its_cells_get_searched() -> None:
     text = scenario().replace('id = "uav2"', 'id = "uav2"\nendurance = 60.0\nreserve = 0.2', 1)
     res = run(parse(text.encode(), "leave_test"), keep_log=True)
