@@ -33,6 +33,9 @@ REPORT_PERIOD = 1.0
 LINGER_S = 3.0
 # The longest an agent sleeps between ticks: how soon it notices that its parent is gone.
 MAX_SLEEP_S = 1.0
+# How often an agent waiting for the Start looks at its stop flag and its launcher, wall
+# s: 233 agents polling at 20 Hz through a 100-UAV set-up took a third of a core.
+READY_POLL_S = 0.25
 # Ticks per wall second that due times alone may ask for (--rate's default).
 MAX_RATE = 50.0
 
@@ -253,7 +256,7 @@ class Clock:
         started by hand, `timeout` wall seconds."""
         deadline = time.monotonic() + timeout
         while not stop.is_set():
-            if self._ready.wait(0.05):
+            if self._ready.wait(READY_POLL_S):
                 return True
             if parent_gone(parent) or (parent <= 0 and time.monotonic() >= deadline):
                 return False
