@@ -1,8 +1,8 @@
-"""The README's "same mission on real hosts" recipe, with network namespaces as the hosts.
+"""docs/transport.md's "same mission on real hosts" recipe, with namespaces as the hosts.
 
 `python -m agents.radio` makes two namespaces joined by TUN interfaces on one /24: host
 A and host B, each with an address of its own and a loopback of its own, so that the
-only way between them is the radio. The test then runs the README's commands as they
+only way between them is the radio. The test then runs that page's commands as they
 stand, each with `ip netns exec <host>` in front: on B a router (router3) and B's agents
 (uav2, s2, obs1) on it; on A `swarm launch` with `--connect` to B's router and
 `--external` for B's agents (A's two routers, A's agents and the recorder). Once plain,
@@ -44,7 +44,7 @@ TIME_SCALE = 10.0
 # about t = 110; the margin is for a busy machine, where a lease may run out and the
 # team re-partition and search on.
 TIMEOUT = 240.0
-# Host B's agents, by kind, as in the README.
+# Host B's agents, by kind, as in docs/transport.md.
 AT_B = {"uav2": "uav", "s2": "survivor", "obs1": "observer"}
 B_ROUTER = "router3"
 READY_S = 30.0
@@ -163,7 +163,7 @@ def procs(hosts: Hosts, tmp_path: Path) -> Iterator[Procs]:
 
 
 def host_b(scenario: Path, port: int, secure: Path | None) -> dict[str, list[str]]:
-    """The README's host-B commands: a router, then B's agents on it."""
+    """docs/transport.md's host-B commands: a router, then B's agents on it."""
     proto = "tls" if secure else "tcp"
     tls = ["--tls", str(secure)] if secure else []
     s = str(scenario)
@@ -178,7 +178,7 @@ def host_b(scenario: Path, port: int, secure: Path | None) -> dict[str, list[str
 
 
 def host_a(scenario: Path, b_ip: str, port: int, secure: Path | None) -> list[str]:
-    """The README's host-A command (the launcher), plus where this test wants its output."""
+    """docs/transport.md's host-A command (the launcher), plus where this test wants its output."""
     proto = "tls" if secure else "tcp"
     cmd = [SWARM, "launch", str(scenario), *(["--pki", str(secure)] if secure else [])]
     cmd += ["--connect", f"{proto}/{b_ip}:{port}"]

@@ -1,7 +1,7 @@
 """Regression guards on the benchmarks' claims, at toy sizes, in `make test`.
 
 Each runs a bench script (or `swarm bench search`) small and checks what the
-README's Performance section claims at full size: every fault re-partitions, no
+docs/performance.md claims at full size: every fault re-partitions, no
 false loss, WBE finds sooner than the lawnmower. They judge outcomes and sim
 times only, never wall-clock speed, and each is seeded: the seed is printed (and
 named in every failure); BENCH_GUARD_SEED=N reruns them with another seed.

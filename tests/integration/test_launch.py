@@ -180,7 +180,7 @@ def test_bad_scenario_exits_2(scenario_copy) -> None:  # type: ignore[no-untyped
 
 
 def test_external_agent_joins_through_the_first_router(tmp_path: Path) -> None:
-    """The README's multi-host recipe on loopback: obs1 is started by hand, not by launch,
+    """docs/transport.md's multi-host recipe on loopback: obs1 is started by hand, not by launch,
     and dials the first router's extra listener."""
     mission = f"ext_{os.getpid()}"
     ep = f"tcp/127.0.0.1:{free_port()}"

@@ -1,0 +1,181 @@
+"""Write the generated parts of docs/performance.md from bench/results/*.json.
+
+Each generated block sits between `<!-- generated: NAME -->` and `<!-- end: NAME -->`
+and is rewritten whole, so a benchmark rerun followed by this script keeps the page
+true to its files; text outside the blocks is left as it is. Blocks so far: `scale`
+(bench/scale.py).
+
+    .venv/bin/python bench/performance_page.py [--check]
+
+`--check` writes nothing and exits 1 if the page differs from what the files give.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGE = ROOT / "docs" / "performance.md"
+RESULTS = ROOT / "bench" / "results"
+NO_DATA = "no data"
+
+
+def num(x: float | int | None, fmt: str = "", unit: str = "") -> str:
+    """A figure as the page prints it; "no data" where nothing was measured."""
+    return NO_DATA if x is None else f"{x:{fmt}}{unit}"
+
+
+def _kind(row: dict[str, Any], kind: str) -> dict[str, Any]:
+    return dict(row.get("per_kind", {}).get(kind) or {})
+
+
+def _row(r: dict[str, Any]) -> list[str]:
+    """One size's cells of the scale table."""
+    u, s, o = _kind(r, "uav"), _kind(r, "survivor"), _kind(r, "observer")
+    ro, rec = _kind(r, "router"), _kind(r, "recorder")
+    react = " / ".join(num(r.get(f"reaction_{q}_ms"), ".1f") for q in ("p50", "p99", "max"))
+    uav_cpu = " / ".join(num(u.get(f"{w}_cpu_pct_mean"), ".2f") for w in ("idle", "busy"))
+    routers = [
+        num(ro.get("busy_cpu_pct_total"), ".1f", " %"),
+        num(ro.get("rss_mb_max"), ".0f", " MB"),
+        num(ro.get("cpu_pct_per_kmsg_s"), ".1f", " %"),
+    ]
+    recorder = [
+        num(rec.get("busy_cpu_pct_total"), ".1f", " %"),
+        num(rec.get("cpu_pct_per_kmsg_s"), ".1f", " %"),
+    ]
+    return [
+        str(r["uavs"]),
+        str(r["agents"]),
+        num(r.get("all_up_s"), ".1f"),
+        num(r.get("messages_per_s"), ".0f"),
+        num(r.get("missed_pct"), ".2f", " %"),
+        num(r.get("slowest_pose_hz"), ".2f", " Hz"),
+        num(r.get("false_losses")),
+        react,
+        num(r.get("queued_alerts")),
+        f"{r.get('alerted_found')}/{r.get('alerted')}",
+        f"{uav_cpu} %, {num(u.get('rss_mb_mean'), '.0f')} MB",
+        num(s.get("busy_cpu_pct_mean"), ".2f", " %"),
+        num(o.get("busy_cpu_pct_mean"), ".2f", " %"),
+        ", ".join(routers),
+        ", ".join(recorder),
+    ]
+
+
+HEADER = [
+    "UAVs",
+    "agents",
+    "all up, s",
+    "msg/s recorded",
+    "heartbeats missed",
+    "slowest UAV's poses",
+    "false losses",
+    "reaction p50 / p99 / max, ms (owner free)",
+    "alerts queued",
+    "alerted found",
+    "UAV idle / busy CPU, RSS",
+    "survivor busy",
+    "observer busy",
+    "routers busy, max RSS, CPU per 1,000 msg/s",
+    "recorder busy, CPU per 1,000 msg/s",
+]
+
+
+def _table(header: list[str], rows: list[list[str]], align: str) -> list[str]:
+    """A Markdown table; `align` has one letter per column: l(eft) or r(ight)."""
+    rule = "|" + "|".join("---:" if a == "r" else "---" for a in align) + "|"
+    return ["| " + " | ".join(header) + " |", rule] + ["| " + " | ".join(r) + " |" for r in rows]
+
+
+def scale(doc: dict[str, Any]) -> str:
+    """The scale table, the flatness ratios and re-partition cost, from scale.json."""
+    commit = str(doc.get("commit") or "")[:7] or NO_DATA
+    args = doc.get("args", {})
+    dirty = ", dirty" if doc.get("dirty") else ""
+    lines = [
+        f"From `bench/results/scale.json` (commit {commit}{dirty}, {doc.get('when', NO_DATA)[:10]};"
+        f" sizes {args.get('sizes')}, {num(args.get('seconds'), 'g')} s per size and"
+        f" {num(args.get('big_seconds'), 'g')} s from 100 UAVs on, seed {args.get('seed')},"
+        f" {args.get('observers')} observers, time scale {num(doc.get('time_scale'), 'g')},"
+        f" link lease {num(doc.get('link_lease_s'), 'g')} s).",
+        "",
+    ]
+    rows = []
+    for r in doc["rows"]:
+        if "error" in r:
+            why = "failed: " + r["error"].split(" (see ")[0]
+            rows.append([str(r["uavs"]), str(r["agents"]), why] + [""] * (len(HEADER) - 3))
+        else:
+            rows.append(_row(r))
+    lines += _table(HEADER, rows, "rrrrrrrlrrlllll")
+    flat = doc.get("flat", {})
+    sizes = list(flat.get("unsaturated", []))
+    lines += [
+        "",
+        f"Busy CPU per agent against {flat.get('base')} UAVs, in the runs that were not saturated"
+        f" (every UAV's poses at 9.5 Hz or more, no heartbeat missed:"
+        f" {', '.join(str(n) for n in sizes) or 'none'} UAVs):",
+        "",
+    ]
+    ratios = [
+        [kind] + [num(by_n.get(str(n)), ".2f", "x") for n in sizes]
+        for kind, by_n in flat.get("ratios", {}).items()
+    ]
+    lines += _table(["kind"] + [f"{n} UAVs" for n in sizes], ratios, "l" + "r" * len(sizes))
+    lines += [
+        "",
+        "Re-partition, once per membership change (in process, one UAV, over its losses):",
+        "",
+    ]
+    costs = [
+        [str(c["uavs"]), str(c["losses"]), num(c["median_ms"]), num(c["max_ms"])]
+        for c in doc.get("repartition", [])
+    ]
+    lines += _table(["UAVs", "losses", "median ms", "max ms"], costs, "rrrr")
+    return "\n".join(lines)
+
+
+BLOCKS: dict[str, tuple[str, Callable[[dict[str, Any]], str]]] = {
+    "scale": ("scale.json", scale),
+}
+
+
+def render(page: str) -> str:
+    """The page with every generated block rewritten from its results file."""
+    for name, (file, make) in BLOCKS.items():
+        doc = json.loads((RESULTS / file).read_text())
+        pattern = re.compile(
+            rf"(<!-- generated: {name} -->\n)(?:.*?\n)?(<!-- end: {name} -->)", re.DOTALL
+        )
+        if not pattern.search(page):
+            raise SystemExit(f"{PAGE}: no generated block {name!r}")
+        body = make(doc)
+        page = pattern.sub(lambda m, body=body: m.group(1) + body + "\n" + m.group(2), page)
+    return page
+
+
+def main(check: bool = False) -> int:
+    old = PAGE.read_text()
+    new = render(old)
+    if check:
+        if new != old:
+            stale = f"{PAGE.relative_to(ROOT)} is stale: run bench/performance_page.py"
+            print(stale, file=sys.stderr)
+            return 1
+        return 0
+    PAGE.write_text(new)
+    print(f"wrote {PAGE.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true", help="exit 1 if the page is stale")
+    sys.exit(main(ap.parse_args().check))
