@@ -5,7 +5,7 @@ STAMP := $(VENV)/.installed
 # Where `make demo` serves the mission live (Foxglove WebSocket); `make demo VIEW=8790` if taken.
 VIEW ?= 8765
 
-.PHONY: venv test lint demo clean
+.PHONY: venv test test-fast lint demo clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -21,8 +21,13 @@ lint: $(STAMP)
 	$(BIN)/ruff check swarm schemas agents tests bench
 	$(BIN)/mypy
 
+# Everything: unit, integration (real processes), faults and the bench guards (~25 min).
 test: lint
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q --durations=25
+
+# Lint and the unit tier only (the pure core, in process): a few minutes.
+test-fast: lint
+	$(BIN)/pytest -q -m unit
 
 demo: $(STAMP)
 	$(BIN)/swarm plan wbe --size 18x18 --cell 1 --lkp 9,9 --bearing 135 \

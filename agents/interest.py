@@ -2,8 +2,8 @@
 
 The pure core says what it must hear (`UavPeer.watched`, `coverage_from`, `ask_due`);
 this declares and undeclares the matching Zenoh subscribers, so that the routers
-filter the traffic before any Python runs, and asks the team for its mission state
-when the team changes (the coverage of UAVs we do not follow).
+filter the traffic before any Python runs, and asks the team for its coverage of our
+cells when they grow (that of UAVs we do not follow).
 """
 
 from __future__ import annotations
@@ -12,11 +12,15 @@ import threading
 from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING, Any
 
+import msgspec
+
 from agents.node import Node
 from swarm.keys import Box, Keys
 
 if TYPE_CHECKING:  # an observer imports this module too, and needs none of the UAV's
     from swarm.peer import UavPeer
+
+CellBox = tuple[int, int, int, int]
 
 # How long the peers have to answer a team-state query, wall s; the answers come in
 # through the inbox, so nothing waits for them.
@@ -85,4 +89,24 @@ class UavInterest:
                 [k.pattern("coverage")] if peers is None else [k.coverage(p) for p in sorted(peers)]
             )
         if ask and peers is not None:
-            self.node.get_async(k.pattern("state"), self.handler, ASK_TIMEOUT_S)
+            with self.lock:
+                box = self.peer.ask_box()
+            if box is not None:
+                query = encode_box(box)
+                self.node.get_async(k.pattern("state"), self.handler, ASK_TIMEOUT_S, query)
+
+
+def encode_box(box: CellBox) -> bytes:
+    """A team-state query's payload: the cells whose coverage it asks for."""
+    return msgspec.json.encode(box)
+
+
+def decode_box(payload: bytes | None) -> CellBox | None:
+    """The cells a team-state query asks about; None: everything (a (re)starting UAV's
+    query has no payload, and one we cannot read gets the whole state too)."""
+    if not payload:
+        return None
+    try:
+        return msgspec.json.decode(payload, type=tuple[int, int, int, int])
+    except msgspec.ValidationError:
+        return None

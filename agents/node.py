@@ -516,7 +516,11 @@ class Node:
         return out
 
     def get_async(
-        self, key_expr: str, on_reply: Callable[[str, bytes], None], timeout_s: float = 1.0
+        self,
+        key_expr: str,
+        on_reply: Callable[[str, bytes], None],
+        timeout_s: float = 1.0,
+        payload: bytes | None = None,
     ) -> None:
         """Query all matching queryables without waiting: ``on_reply(key, payload)`` for
         each OK reply, on a zenoh thread (errors counted as for callbacks)."""
@@ -536,6 +540,7 @@ class Node:
         self._session.get(
             key_expr,
             _cb,
+            payload=payload,
             timeout=timeout_s,
             consolidation=zenoh.ConsolidationMode.NONE,
             target=zenoh.QueryTarget.ALL,

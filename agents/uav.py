@@ -23,7 +23,7 @@ from agents.common import (
     run_loop,
     subscribe,
 )
-from agents.interest import UavInterest
+from agents.interest import UavInterest, decode_box
 from schemas.messages import Alert, Coverage, Detection, Leave
 from swarm import codec
 from swarm.peer import PeerTiming, UavPeer
@@ -86,8 +86,9 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
             interest.peer = peer
 
         def serve_state(key: str, payload: bytes | None) -> bytes | None:
+            box = decode_box(payload)
             with lock:
-                state = peer.mission_state()
+                state = peer.mission_state(box)
             return None if state is None else codec.encode(state)
 
         def on_router(key: str, up: bool) -> None:

@@ -251,7 +251,10 @@ class UavPeer:
         msgs = [m for m, _ in self._inbox]
         self._inbox.clear()
         self._steps += 1
+        own = s.own
         s, stepped = sm.step(s, sm.Inputs(messages=msgs, alive=alive), t)
+        if s.own is not own and not s.own <= own:
+            self._ask = True
         # The state machine's own per-step Coverage is for its direct users: a peer batches.
         said = [m for m in (*held, *stepped) if not isinstance(m, Coverage)]
         if self.timing.say_coverage and any(isinstance(m, Plan) and m.mode == "done" for m in said):
@@ -295,7 +298,6 @@ class UavPeer:
             self._resend()
         if alive is None:
             return None, []
-        self._ask = True
         detail = f"{describe(lost, back)} members={','.join(sorted(alive))}"
         return alive, [Event(agent=self.cfg.id, t=t, kind="membership", detail=detail)]
 
@@ -363,9 +365,19 @@ class UavPeer:
         self._sent |= pending
         return [Coverage(uav=self.cfg.id, t=t, runs=mask_runs(pending))]
 
-    def mission_state(self) -> MissionState | None:
-        """What this UAV knows, for a (re)starting peer; None before it has joined."""
-        return None if self.state is None else sm.mission_state(self.state, self.state.t)
+    def mission_state(self, box: sm.CellBox | None = None) -> MissionState | None:
+        """What this UAV knows, for a (re)starting peer (with `box`, only the coverage in
+        it, for a peer whose cells grew); None before it has joined."""
+        return None if self.state is None else sm.mission_state(self.state, self.state.t, box)
+
+    def ask_box(self) -> sm.CellBox | None:
+        """The cells (i0, j0, i1, j1) around our own whose coverage we ask the team for."""
+        s = self.state
+        if s is None or not s.own:
+            return None
+        ii = [c[0] for c in s.own]
+        jj = [c[1] for c in s.own]
+        return min(ii), min(jj), max(ii), max(jj)
 
     def watched(self) -> Box | None:
         """The box of survivors' truth this UAV must hear (None before it has joined); it
@@ -391,8 +403,8 @@ class UavPeer:
         return n[1]
 
     def ask_due(self) -> bool:
-        """Whether the team changed since last asked, and the peers' mission state (coverage
-        beyond the neighbours above) is wanted; once per change."""
+        """Whether our cells grew since last asked, and the team's coverage of them (beyond
+        the neighbours' above, which we follow) is wanted (`ask_box`); once per change."""
         due, self._ask = self._ask, False
         return due
 

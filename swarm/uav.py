@@ -50,7 +50,7 @@ from schemas.messages import (
 )
 from schemas.scenario import Scenario
 from swarm import lawnmower, pmap, wbe
-from swarm.coverage import from_runs, swept_cells, swept_paths, to_runs
+from swarm.coverage import from_runs, mask_runs, swept_cells, swept_paths, to_runs
 from swarm.grid import Cell, Grid, cell_mask, grid_of, uav_radius
 from swarm.motion import Track, first_contact, plan_track, stationary
 from swarm.partition import Capability, capability_of
@@ -1183,8 +1183,21 @@ def heartbeat(s: UavState, t: float, seq: int = 0) -> Heartbeat:
     )
 
 
-def mission_state(s: UavState, t: float) -> MissionState:
-    """Everything this UAV knows that a restarting peer needs, for the state queryable."""
+CellBox = tuple[int, int, int, int]
+
+
+def mission_state(s: UavState, t: float, box: CellBox | None = None) -> MissionState:
+    """Everything this UAV knows that a restarting peer needs, for the state queryable.
+
+    With `box` (cells i0, j0, i1, j1, inclusive) only what it knows covered in there: a
+    peer whose cells grew asks that of the team (its topics bring it the rest), and 100
+    UAVs each answering 100 peers with everything they know is 200 MB a team change."""
+    if box is not None:
+        i0, j0, i1, j1 = box
+        known = np.isfinite(s.covered_at)
+        inside = np.zeros_like(known)
+        inside[max(i0, 0) : i1 + 1, max(j0, 0) : j1 + 1] = True
+        return MissionState(uav=s.cfg.id, t=t, covered=mask_runs(known & inside))
     return MissionState(
         uav=s.cfg.id,
         t=t,

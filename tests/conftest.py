@@ -3,8 +3,28 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
+
+# Each test's tier, by the folder it lives in: `make test-fast` runs `-m unit`.
+TIERS = {"unit": "unit", "integration": "integration", "faults": "faults"}
+# The benchmarks' regression guards run bench scripts at toy sizes: a tier of their own.
+BENCH_FILES = {"test_bench_guards.py"}
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark every test with its tier (unit, integration, faults or bench)."""
+    here = Path(__file__).resolve().parent
+    for item in items:
+        path = Path(str(item.fspath)).resolve()
+        if path.name in BENCH_FILES:
+            item.add_marker(pytest.mark.bench)
+            continue
+        parts = path.relative_to(here).parts if path.is_relative_to(here) else ()
+        tier = TIERS.get(parts[0]) if parts else None
+        if tier is not None:
+            item.add_marker(getattr(pytest.mark, tier))
 
 
 @pytest.fixture(scope="module")

@@ -82,13 +82,45 @@ def test_an_older_state_does_not_replace_a_newer_one() -> None:
     assert s is not None and s.survivors["s1"].points[0] == (50.0, 50.0)
 
 
-def test_a_uav_follows_its_neighbours_coverage_and_asks_the_team_when_it_changes() -> None:
+def test_a_uav_follows_its_neighbours_coverage_and_asks_the_team_when_its_cells_grow() -> None:
     peer = joined()
     assert peer.coverage_from() == {"uav2", "uav3", "uav4"}  # quadrants: corners touch
     assert not peer.ask_due()
+    s = peer.state
+    assert s is not None
+    before = s.own
+    # uav4, across the diagonal: its quadrant goes to uav2 and uav3, ours stays.
     peer.token("uav4", False, 1.0)
     peer.tick(1.5, 1.5)
-    assert peer.ask_due() and not peer.ask_due()  # once per change
+    assert s.own == before and set(s.partition.members) == {"uav1", "uav2", "uav3"}
+    assert not peer.ask_due()
+    # uav2, beside us: we take part of its quadrant, and ask the team about our cells once.
+    peer.token("uav2", False, 2.0)
+    peer.tick(2.5, 2.5)
+    assert s.own > before
+    assert peer.ask_due() and not peer.ask_due()
+    i0, j0, i1, j1 = box = peer.ask_box() or (0, 0, 0, 0)
+    assert all(i0 <= i <= i1 and j0 <= j <= j1 for i, j in s.own), box
+    # Both come back: our cells shrink again, and nothing is asked.
+    peer.token("uav2", True, 3.0)
+    peer.token("uav4", True, 3.0)
+    peer.tick(3.5, 3.5)
+    assert s.own == before
+    assert not peer.ask_due()
+
+
+def test_an_answer_to_a_peer_whose_cells_grew_holds_only_its_cells_coverage() -> None:
+    peer = joined()
+    s = peer.state
+    assert s is not None
+    peer.receive(MissionState(uav="uav4", t=1.0, covered=[(2, 3, 5), (30, 30, 31)]), 0.9)
+    peer.tick(1.0, 1.0)
+    full = peer.mission_state()
+    part = peer.mission_state((0, 0, 10, 10))
+    assert full is not None and part is not None
+    assert (30, 30, 31) in full.covered and (2, 3, 5) in full.covered
+    assert part.covered == [(2, 3, 5)]
+    assert part.alerts == [] and part.survivors == [] and part.detections == []
 
 
 def test_a_peers_mission_state_brings_its_coverage_and_what_it_heard() -> None:
