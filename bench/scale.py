@@ -476,10 +476,20 @@ def main(
 
 
 def saturated(row: dict[str, Any]) -> bool:
-    """Whether a run was starved: a UAV's poses came slower than 9.5 Hz, or a heartbeat
-    was missed (or nothing could show either)."""
+    """Whether a run was starved: a UAV's poses came slower than 9.5 Hz, a heartbeat was
+    missed, a loss was false (or nothing could show these), or the recorder heard less
+    than 95 % of the heartbeats the UAVs owed it (a collapsed run can leave too few
+    heartbeats to show a gap)."""
     hz, missed = row.get("slowest_pose_hz"), row.get("missed_heartbeats")
-    return hz is None or hz < 9.5 or missed is None or missed > 0
+    owed = row["uavs"] * HEARTBEAT_HZ * (row.get("uavs_heard_until") or 0.0)
+    return (
+        hz is None
+        or hz < 9.5
+        or missed is None
+        or missed > 0
+        or row.get("false_losses") != 0
+        or row.get("heartbeats", 0) < 0.95 * owed
+    )
 
 
 def flatness(rows: list[dict[str, Any]], base: int = 10) -> dict[str, Any]:
