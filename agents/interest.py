@@ -19,8 +19,7 @@ from swarm.keys import Box, Keys
 
 if TYPE_CHECKING:  # an observer imports this module too, and needs none of the UAV's
     from swarm.peer import UavPeer
-
-CellBox = tuple[int, int, int, int]
+    from swarm.uav import CellBox
 
 # How long the peers have to answer a team-state query, wall s; the answers come in
 # through the inbox, so nothing waits for them.

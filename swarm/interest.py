@@ -12,7 +12,7 @@ watched is forgotten, for it may have turned unheard.
 from __future__ import annotations
 
 from swarm.keys import Box
-from swarm.uav import UavState
+from swarm.uav import CellBox, UavState
 
 
 def watched_box(s: UavState) -> Box:
@@ -28,6 +28,15 @@ def watched_box(s: UavState) -> Box:
         ys += [min(jj) * cell, (max(jj) + 1) * cell]
     pad = s.cfg.radius + cell
     return (min(xs) - pad, min(ys) - pad, max(xs) + pad, max(ys) + pad)
+
+
+def own_box(s: UavState) -> CellBox | None:
+    """The cells (i0, j0, i1, j1, inclusive) around the UAV's own: what it asks the team's
+    coverage of when they grew (None: it owns none)."""
+    if not s.own:
+        return None
+    ii, jj = zip(*s.own, strict=True)
+    return min(ii), min(jj), max(ii), max(jj)
 
 
 def forget_outside(s: UavState, box: Box) -> None:

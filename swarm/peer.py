@@ -30,7 +30,7 @@ from schemas.messages import (
 from schemas.scenario import Scenario
 from swarm import uav as sm
 from swarm.coverage import mask_runs
-from swarm.interest import forget_outside, watched_box
+from swarm.interest import forget_outside, own_box, watched_box
 from swarm.keys import Box
 from swarm.membership import Membership, describe
 
@@ -371,13 +371,8 @@ class UavPeer:
         return None if self.state is None else sm.mission_state(self.state, self.state.t, box)
 
     def ask_box(self) -> sm.CellBox | None:
-        """The cells (i0, j0, i1, j1) around our own whose coverage we ask the team for."""
-        s = self.state
-        if s is None or not s.own:
-            return None
-        ii = [c[0] for c in s.own]
-        jj = [c[1] for c in s.own]
-        return min(ii), min(jj), max(ii), max(jj)
+        """The cells around our own whose coverage we ask the team for (`own_box`)."""
+        return None if self.state is None else own_box(self.state)
 
     def watched(self) -> Box | None:
         """The box of survivors' truth this UAV must hear (None before it has joined); it

@@ -1190,8 +1190,8 @@ def mission_state(s: UavState, t: float, box: CellBox | None = None) -> MissionS
     """Everything this UAV knows that a restarting peer needs, for the state queryable.
 
     With `box` (cells i0, j0, i1, j1, inclusive) only what it knows covered in there: a
-    peer whose cells grew asks that of the team (its topics bring it the rest), and 100
-    UAVs each answering 100 peers with everything they know is 200 MB a team change."""
+    peer whose cells grew asks that of the team (its topics bring it the rest), and at
+    100 UAVs everything each knows, to each peer, swamped the routers at every change."""
     if box is not None:
         i0, j0, i1, j1 = box
         known = np.isfinite(s.covered_at)
