@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from agents.node import Mode, Node, make_config
+from agents.node import ChannelClosed, ChannelSubscription, Mode, Node, make_config
 from schemas.messages import Dropped, Event, Liveliness, Message, MissionState, Start
 from schemas.scenario import Scenario
 from swarm import codec
@@ -384,21 +384,58 @@ def held_back(clock: Clock, keys: Keys, key: str) -> bool:
     return clock.epoch is None and key != keys.start and not keys.is_alive(key)
 
 
-def listen_all(node: Node, keys: Keys, handler: Callable[[str, bytes], None]) -> None:
-    """Hand every message of the mission to `handler` once (durable topics with their
-    history), and every liveliness change as an encoded Liveliness on the token's key:
-    what the recorder and the live view see."""
+TAP_CAPACITY = 100_000
+"""Samples each of a tap's zenoh channels holds before its link has to wait."""
 
-    def on_best_effort(key: str, payload: bytes) -> None:
-        if not keys.cache_of(key):  # durable topics come through their own subscribers
-            handler(key, payload)
 
-    def on_alive(key: str, alive: bool) -> None:
-        handler(key, codec.encode(Liveliness(t=time.time(), key=key, alive=alive)))
+class Tap:
+    """Every message of the mission, as `(key, bytes, receive time ns)` in `queue`
+    (durable topics with their history, each once), and every liveliness change as an
+    encoded Liveliness on the token's key: what the recorder and the live view see.
 
-    node.subscribe(keys.all, on_best_effort)
-    subscribe(node, keys, [t.kind for t in TOPICS if t.durable], handler)
-    node.watch_liveliness(keys.all_alive, on_alive)
+    Zenoh's threads put samples into zenoh's own FIFO channels, and a thread of ours per
+    channel moves them to `queue` in batches. With a Python callback instead, zenoh's
+    receive thread waits for the GIL on every sample; a receiver that is busy or
+    descheduled then stops reading its link, its router's queue to it fills, and the
+    router stalls the senders of whatever it cannot drop (seen at 100 UAVs: the
+    recorder heard 75 messages a second, and the routers let healthy clients' leases
+    run out).
+    """
+
+    def __init__(self, node: Node, keys: Keys, capacity: int = TAP_CAPACITY) -> None:
+        self.queue: deque[tuple[str, bytes, int]] = deque()
+        self._keys = keys
+        data = [node.subscribe_channel(keys.all, capacity)] + [
+            node.subscribe_channel(keys.pattern(t.kind), capacity, durable=True)
+            for t in TOPICS
+            if t.durable
+        ]
+        for i, sub in enumerate(data):
+            self._pump(sub, self._best_effort if i == 0 else None)
+        self._pump(node.watch_liveliness_channel(keys.all_alive, capacity), self._presence)
+
+    def _best_effort(self, item: tuple[str, bytes]) -> tuple[str, bytes] | None:
+        # Durable topics come through their own subscribers, with their history.
+        return None if self._keys.cache_of(item[0]) else item
+
+    @staticmethod
+    def _presence(item: tuple[str, bool]) -> tuple[str, bytes]:
+        key, alive = item
+        return key, codec.encode(Liveliness(t=time.time(), key=key, alive=alive))
+
+    def _pump(self, sub: ChannelSubscription[Any], keep: Callable[[Any], Any] | None) -> None:
+        def run() -> None:
+            while True:
+                try:
+                    first = sub.recv()
+                except ChannelClosed:
+                    return
+                ns = time.time_ns()
+                items = [first, *sub.drain(1000)]
+                kept = items if keep is None else [k for k in map(keep, items) if k is not None]
+                self.queue.extend((key, data, ns) for key, data in kept)
+
+        threading.Thread(target=run, name="tap", daemon=True).start()
 
 
 def ask_team(

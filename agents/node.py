@@ -20,7 +20,7 @@ import socket
 import threading
 from collections.abc import Callable
 from types import FrameType, TracebackType
-from typing import Any, Literal
+from typing import Any, Generic, Literal, TypeVar
 
 import zenoh
 import zenoh.ext
@@ -28,6 +28,8 @@ import zenoh.ext
 __all__ = [
     "ErrorHook",
     "Node",
+    "ChannelClosed",
+    "ChannelSubscription",
     "RingSubscription",
     "free_port",
     "install_stop_handlers",
@@ -47,6 +49,7 @@ MISS_HEARTBEAT_S = 0.5
 
 
 Mode = Literal["peer", "client", "router"]
+_T = TypeVar("_T")
 
 
 def make_config(
@@ -167,26 +170,38 @@ def _is_wild(key_expr: str) -> bool:
     return "*" in key_expr
 
 
-class RingSubscription:
-    """Subscriber backed by a :class:`zenoh.handlers.RingChannel`.
+class ChannelSubscription(Generic[_T]):
+    """A subscriber whose samples wait in a zenoh channel (FIFO or drop-oldest ring).
 
-    Keeps the newest ``capacity`` samples (older ones are dropped); drain it
-    from your own loop without blocking.
+    No Python runs on zenoh's threads: they hand a sample over without the GIL, so a
+    busy or descheduled receiver never stalls its link (a Python callback waits for the
+    GIL on zenoh's receive thread, and a link that is not read backs up into the router).
+    Drain it from your own loop without blocking, or block in :meth:`recv` on a thread
+    of your own; :meth:`undeclare` wakes that thread with :class:`ChannelClosed`.
     """
 
-    def __init__(self, sub: zenoh.Subscriber[zenoh.Handler[zenoh.Sample]]) -> None:
+    def __init__(self, sub: Any, convert: Callable[[zenoh.Sample], _T]) -> None:
         self._sub = sub
+        # Receiving goes through the handler, so that `undeclare` (on the subscriber)
+        # can run while a thread waits in `recv`.
+        self._handler = sub.handler
+        self._convert = convert
 
-    def try_recv(self) -> tuple[str, bytes] | None:
+    def try_recv(self) -> _T | None:
         """Pop the oldest buffered sample, or ``None`` if empty."""
-        sample = self._sub.try_recv()
-        if sample is None:
-            return None
-        return str(sample.key_expr), sample.payload.to_bytes()
+        sample = self._handler.try_recv()
+        return None if sample is None else self._convert(sample)
 
-    def drain(self, max_items: int | None = None) -> list[tuple[str, bytes]]:
+    def recv(self) -> _T:
+        """Wait for the next sample (the GIL released); ChannelClosed once undeclared."""
+        try:
+            return self._convert(self._handler.recv())
+        except zenoh.ZError as exc:
+            raise ChannelClosed(str(exc)) from exc
+
+    def drain(self, max_items: int | None = None) -> list[_T]:
         """Pop every buffered sample (at most ``max_items``) without blocking."""
-        out: list[tuple[str, bytes]] = []
+        out: list[_T] = []
         while max_items is None or len(out) < max_items:
             item = self.try_recv()
             if item is None:
@@ -198,6 +213,21 @@ class RingSubscription:
         """Undeclare the underlying subscriber (idempotent)."""
         with contextlib.suppress(zenoh.ZError):
             _untyped(self._sub).undeclare()
+
+
+class ChannelClosed(Exception):
+    """The channel's subscriber was undeclared (or its session closed)."""
+
+
+def _data(sample: zenoh.Sample) -> tuple[str, bytes]:
+    return str(sample.key_expr), sample.payload.to_bytes()
+
+
+def _presence(sample: zenoh.Sample) -> tuple[str, bool]:
+    return str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT
+
+
+RingSubscription = ChannelSubscription[tuple[str, bytes]]
 
 
 class Node:
@@ -374,28 +404,38 @@ class Node:
             except Exception as exc:
                 self._report(where, exc, on_error)
 
-        if durable:
-            sub: Any = zenoh.ext.declare_advanced_subscriber(
-                self._session,
-                key_expr,
-                _cb,
-                history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
-                recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
-            )
-        else:
-            sub = self._session.declare_subscriber(key_expr, _cb)
+        sub = self._declare_subscriber(key_expr, _cb, durable)
         self._track(sub)
         return sub
 
+    def _declare_subscriber(self, key_expr: str, handler: Any, durable: bool) -> Any:
+        if durable:
+            return zenoh.ext.declare_advanced_subscriber(
+                self._session,
+                key_expr,
+                handler,
+                history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+                recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
+            )
+        return self._session.declare_subscriber(key_expr, handler)
+
     def subscribe_ring(self, key_expr: str, capacity: int) -> RingSubscription:
         """Subscribe into a drop-oldest ring buffer of ``capacity`` samples."""
+        return self.subscribe_channel(key_expr, capacity, ring=True)
+
+    def subscribe_channel(
+        self, key_expr: str, capacity: int, *, ring: bool = False, durable: bool = False
+    ) -> ChannelSubscription[tuple[str, bytes]]:
+        """Subscribe into a channel of ``capacity`` samples: FIFO (a full one makes the
+        link wait) or, with ``ring``, drop-oldest; ``durable`` as in :meth:`subscribe`."""
         self._check_open()
         if capacity < 1:
             raise ValueError("capacity must be >= 1")
-        sub = self._session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(capacity))
-        ring = RingSubscription(sub)
-        self._track(ring)
-        return ring
+        kind = zenoh.handlers.RingChannel if ring else zenoh.handlers.FifoChannel
+        declared = self._declare_subscriber(key_expr, kind(capacity), durable)
+        sub = ChannelSubscription(declared, _data)
+        self._track(sub)
+        return sub
 
     # -- liveliness ------------------------------------------------------
     def liveliness_token(self, key: str) -> zenoh.LivelinessToken:
@@ -432,6 +472,20 @@ class Node:
         sub = self._session.liveliness().declare_subscriber(key_expr, _cb, history=history)
         self._track(sub)
         return sub
+
+    def watch_liveliness_channel(
+        self, key_expr: str, capacity: int
+    ) -> ChannelSubscription[tuple[str, bool]]:
+        """Tokens matching ``key_expr`` (those that exist, then every change) as
+        ``(key, alive)`` in a FIFO channel of ``capacity``: :meth:`watch_liveliness`
+        without Python on zenoh's threads."""
+        self._check_open()
+        sub = self._session.liveliness().declare_subscriber(
+            key_expr, zenoh.handlers.FifoChannel(capacity), history=True
+        )
+        watch = ChannelSubscription(sub, _presence)
+        self._track(watch)
+        return watch
 
     def alive(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
         """One-shot query of the liveliness tokens currently matching ``key_expr``."""

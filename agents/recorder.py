@@ -1,8 +1,8 @@
 """`swarm agent recorder`: write every message of a mission to MCAP, plus the derived channels.
 
-Callbacks only queue (key, bytes, receive time); the main loop writes. The file
-is flushed twice a second, so a SIGKILLed recorder loses at most the last half
-second; a clean stop writes the summary and index.
+A `Tap` queues (key, bytes, receive time) off zenoh's channels; the main loop
+writes. The file is flushed twice a second, so a SIGKILLed recorder loses at most
+the last half second; a clean stop writes the summary and index.
 """
 
 from __future__ import annotations
@@ -20,10 +20,10 @@ from agents.common import (
     Clock,
     ErrorReporter,
     Inbox,
+    Tap,
     follow_start,
     held_back,
     linger,
-    listen_all,
     orphan_done,
 )
 from agents.recording import RecordingWriter
@@ -38,7 +38,6 @@ LOOP_PERIOD = 0.05
 def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str) -> int:
     """Record until stopped; returns 0 after writing the summary."""
     k = ctx.keys
-    queue: deque[tuple[str, bytes, int]] = deque()
     clock = Clock(ctx.epoch, ctx.time_scale)
     inbox = Inbox.for_mission(ctx, clock)
     derived = Derived(ctx.scenario, k)
@@ -50,11 +49,8 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
         )
         writer.flush()
 
-        def on_sample(key: str, payload: bytes) -> None:
-            queue.append((key, payload, time.time_ns()))
-
         follow_start(node, k, clock, inbox)
-        listen_all(node, k, on_sample)
+        queue = Tap(node, k).queue
         node.liveliness_token(k.alive("recorder", ctx.ident))
         # `swarm view --mission M` learns the scenario here (or from the launcher).
         node.queryable(k.scenario, lambda key, payload: scenario_text.encode())

@@ -6,7 +6,7 @@ that type's JSON Schema) and the derived channels of `swarm.derived`. Log times
 are sim time in ns (a raw message at its sender's `t`, like the recording's
 publish_time), and the server broadcasts the sim clock. A viewer that subscribes
 gets the whole scene, the survivor table and the latest message of each raw key
-at once. Zenoh callbacks and the server's listener only queue; the loop here
+at once. A `Tap` (zenoh's channels) and the server's listener only queue; the loop here
 encodes and logs. foxglove-sdk keeps a bounded backlog per client and drops its
 oldest messages, so a slow or vanished viewer holds up neither this loop nor,
 since the viewer only listens, the mission.
@@ -30,9 +30,9 @@ from agents.common import (
     Clock,
     ErrorReporter,
     Inbox,
+    Tap,
     follow_start,
     held_back,
-    listen_all,
     orphan_done,
 )
 from agents.node import Node, make_config
@@ -112,7 +112,6 @@ def fetch_scenario(connect: list[str], mission: str, lease_s: float, timeout_s: 
 def main(ctx: AgentContext, stop: threading.Event, at: Address) -> int:
     """Serve the mission until stopped (or, started by a launcher, until it ends)."""
     k = ctx.keys
-    queue: deque[tuple[str, bytes]] = deque()
     clock = Clock(ctx.epoch, ctx.time_scale)
     inbox = Inbox.for_mission(ctx, clock)
     derived = Derived(ctx.scenario, k)
@@ -156,13 +155,13 @@ def main(ctx: AgentContext, stop: threading.Event, at: Address) -> int:
     with ctx.open() as node:
         follow_start(node, k, clock, inbox)
 
-        listen_all(node, k, lambda key, payload: queue.append((key, payload)))
+        queue = Tap(node, k).queue
         node.liveliness_token(k.alive("viewer", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         # The derived channels exist before anything is said, so a viewer sees them at once.
         put(derived.current(0.0, 0), 0)
         next_time = 0.0
-        held: deque[tuple[str, bytes]] = deque(maxlen=EARLY_HOLD)
+        held: deque[tuple[str, bytes, int]] = deque(maxlen=EARLY_HOLD)
         while not stop.is_set() and not orphan_done(ctx.parent, clock, 0.0):
             t = max(clock.now(), 0.0) if clock.epoch is not None else 0.0
             now_ns = int(t * 1e9)
@@ -170,11 +169,11 @@ def main(ctx: AgentContext, stop: threading.Event, at: Address) -> int:
                 queue.extendleft(reversed(held))
                 held.clear()
             while queue:
-                key, data = queue.popleft()
+                key, data, received = queue.popleft()
                 if held_back(clock, k, key):
-                    held.append((key, data))
+                    held.append((key, data, received))
                     continue
-                # Liveliness records are made by listen_all; everything else came off the bus.
+                # Liveliness records are made by the tap; everything else came off the bus.
                 alive = k.is_alive(key)
                 msg = codec.decode_as(Liveliness, data) if alive else inbox.accept(key, data)
                 if msg is None:

@@ -326,3 +326,71 @@ def test_in_process_api_and_error_counting() -> None:
         while ("t/alive/n1", False) not in seen and time.monotonic() < deadline:
             time.sleep(0.05)
         assert ("t/alive/n1", False) in seen
+
+
+def test_fifo_channel_and_tap_keep_every_message_in_order_without_callbacks() -> None:
+    """A FIFO channel loses nothing and keeps order; `recv` blocks with the GIL released
+    and ends with ChannelClosed once undeclared. The tap hands over best-effort and
+    durable messages once each, and liveliness changes as encoded Liveliness."""
+    from agents.common import Tap
+    from agents.node import ChannelClosed
+    from schemas.messages import Event, Liveliness, Pose
+    from swarm import codec
+    from swarm.keys import Keys
+
+    pa, pb = free_port(), free_port()
+    k = Keys("tapm")
+    with (
+        Node(make_config([f"tcp/127.0.0.1:{pa}"], [])) as n1,
+        Node(make_config([f"tcp/127.0.0.1:{pb}"], [f"tcp/127.0.0.1:{pa}"])) as n2,
+    ):
+        fifo = n1.subscribe_channel("t/f/**", capacity=1000)
+        tap = Tap(n1, k)
+        deadline = time.monotonic() + WAIT
+        while not fifo.drain() and time.monotonic() < deadline:  # wait for the route
+            n2.publish("t/f/probe", b"")
+            time.sleep(0.05)
+        for i in range(500):
+            n2.publish("t/f/x", str(i).encode())
+        got: list[bytes] = []
+        deadline = time.monotonic() + WAIT
+        while len(got) < 500 and time.monotonic() < deadline:
+            got += [p for key, p in fifo.drain() if key == "t/f/x"]
+            time.sleep(0.01)
+        assert got == [str(i).encode() for i in range(500)]
+
+        pose = Pose(uav="uav1", t=1.0, x=1.0, y=2.0, z=3.0, yaw=0.0, mode="lawnmower")
+        event = Event(agent="uav1", t=1.0, kind="mode", detail="d")
+        n2.liveliness_token(k.alive("uav", "uav1"))
+        n2.publish(k.for_message(event), codec.encode(event), cache=k.cache_of(k.event("uav1")))
+        deadline = time.monotonic() + WAIT
+        seen: list[tuple[str, bytes, int]] = []
+        while time.monotonic() < deadline:
+            n2.publish(k.for_message(pose), codec.encode(pose))
+            while tap.queue:
+                seen.append(tap.queue.popleft())
+            keys = {key for key, _, _ in seen}
+            if {k.for_message(pose), k.event("uav1"), k.alive("uav", "uav1")} <= keys:
+                break
+            time.sleep(0.05)
+        keys = [key for key, _, _ in seen]
+        assert keys.count(k.event("uav1")) == 1  # durable: through its own subscriber only
+        assert k.for_message(pose) in keys
+        alive = [codec.decode_as(Liveliness, d) for key, d, _ in seen if k.is_alive(key)]
+        assert alive and alive[0] is not None and alive[0].alive
+        assert all(ns > 0 for _, _, ns in seen)
+
+        waiter: list[BaseException] = []
+
+        def wait_in_recv() -> None:
+            try:
+                fifo.recv()
+            except ChannelClosed as exc:
+                waiter.append(exc)
+
+        th = threading.Thread(target=wait_in_recv)
+        th.start()
+        time.sleep(0.1)
+        fifo.undeclare()
+        th.join(WAIT)
+        assert not th.is_alive() and waiter
