@@ -68,10 +68,16 @@ class UavInterest:
         self.truth, self.coverage = Watch(node, handler), Watch(node, handler)
         self._box: Box | None = None
         self._peers: frozenset[str] | None | bool = False  # False: not yet followed
+        self._seen: tuple[UavPeer, int] | None = None
 
     def update(self) -> None:
         """Follow what the peer watches now; ask the team after it changed."""
         k = self.keys
+        # Nothing it watches changes but with a full step (a pose-only tick is most ticks).
+        seen = (self.peer, self.peer.steps)
+        if self._seen is not None and seen[0] is self._seen[0] and seen[1] == self._seen[1]:
+            return
+        self._seen = seen
         with self.lock:
             box, peers, ask = self.peer.watched(), self.peer.coverage_from(), self.peer.ask_due()
         if box is not None and box is not self._box:

@@ -143,7 +143,6 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 publish(node, k, [Coverage(uav=ctx.ident, t=t, runs=[])])
             for _, msg, received in inbox.drain_stamped():
                 peer.receive(msg, received)
-            linked = bool(node.routers())
             wall = time.time()
             # Sim time after the drain: nothing heard was stamped later than what we say.
             t = max(t, clock.at(wall))
@@ -151,7 +150,8 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 if continued[0]:
                     continued[0] = False
                     peer.continued()
-                peer.link(linked, wall)
+                if not peer.quiet(wall, t):  # a pose-only tick judges nobody
+                    peer.link(bool(node.routers()), wall)
                 out = peer.tick(wall, t)
                 due_wall, due = peer.next_due_wall(coalesce), peer.next_wakeup()
             publish(node, k, out)

@@ -187,6 +187,7 @@ class UavPeer:
         # Lazy: the state machine's own Coverage is dropped below, `flush` reads `mine`.
         self.state, out = sm.init(self.cfg, t, alive=self.members.current, prior=states, lazy=True)
         self._sent = np.zeros(self.state.mine.shape, dtype=bool)
+        self._steps += 1
         self._last_tick = wall
         if self._late:
             who = ",".join(sorted(self.members.current))
@@ -232,9 +233,10 @@ class UavPeer:
         s = self.state
         assert s is not None, "join first"
         # Stopped since the last tick: we hovered, and must not claim to have flown on.
+        quiet = self.quiet(wall, t)
         stopped = self._continued or wall - self._last_tick > self.timing.hover_gap_s
         self._continued = False
-        if not stopped and self._only_pose(wall, t):
+        if quiet:
             self._last_tick = wall
             self._posed_t = t
             due = self._due("pose", wall, self.timing.pose_period_s, 0.99)
@@ -261,6 +263,18 @@ class UavPeer:
             # Whoever hears "done" may judge the mission by coverage at once: send it first.
             out += self.flush(t)
         return out + said + self._periodic(wall, t)
+
+    @property
+    def steps(self) -> int:
+        """How many full steps the state machine has taken: what it watches, owns and
+        plans changes only with one."""
+        return self._steps
+
+    def quiet(self, wall: float, t: float) -> bool:
+        """Whether a tick at `wall` would only say where we are: it judges nobody, so it
+        needs no link state, and changes nothing the shell follows."""
+        stopped = self._continued or wall - self._last_tick > self.timing.hover_gap_s
+        return not stopped and self._only_pose(wall, t)
 
     def _only_pose(self, wall: float, t: float) -> bool:
         """Whether this tick can only say where we are: nothing heard, nobody to judge,

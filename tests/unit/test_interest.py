@@ -146,3 +146,21 @@ def test_neighbours_are_the_members_whose_cells_touch() -> None:
     peer.join(0.0, 0.0, ["uav1", "uav2", "uav3"], [])  # uav4 never came up
     assert peer.state is not None and set(peer.state.partition.members) == {"uav1", "uav2", "uav3"}
     assert peer.coverage_from() == {"uav2", "uav3"}
+
+
+def test_a_pose_only_tick_is_quiet_and_steps_nothing_the_shell_follows() -> None:
+    """Most ticks only say where we are: they judge nobody (no link state wanted) and
+    leave the step count, by which the shell's subscriptions know nothing changed."""
+    peer = joined()
+    steps = peer.steps
+    assert steps >= 1  # joining is a step: what it watches is new
+    peer.tick(1.0, 0.0)  # the first tick judges and says the heartbeat
+    steps = peer.steps
+    assert peer.quiet(1.1, 0.1)
+    peer.tick(1.1, 0.1)
+    assert peer.steps == steps
+    peer.receive(state("s1", 100.0, 100.0, t=0.15), 1.15)
+    assert not peer.quiet(1.2, 0.2)  # something heard: a full step
+    peer.tick(1.2, 0.2)
+    assert peer.steps == steps + 1
+    assert not peer.quiet(1.2 + 2 * peer.timing.hover_gap_s, 0.3)  # a stall: it hovered
