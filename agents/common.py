@@ -386,6 +386,12 @@ def held_back(clock: Clock, keys: Keys, key: str) -> bool:
 
 TAP_CAPACITY = 100_000
 """Samples each of a tap's zenoh channels holds before its link has to wait."""
+BATCH = 100
+"""Samples a tap's thread moves at once, each stamped as it is taken."""
+
+
+def _stamped(item: tuple[str, Any]) -> tuple[str, Any, int]:
+    return (*item, time.time_ns())
 
 
 class Tap:
@@ -404,38 +410,60 @@ class Tap:
 
     def __init__(self, node: Node, keys: Keys, capacity: int = TAP_CAPACITY) -> None:
         self.queue: deque[tuple[str, bytes, int]] = deque()
-        self._keys = keys
-        data = [node.subscribe_channel(keys.all, capacity)] + [
-            node.subscribe_channel(keys.pattern(t.kind), capacity, durable=True)
-            for t in TOPICS
-            if t.durable
+        self._node, self._keys = node, keys
+        self._pumps: list[tuple[ChannelSubscription[Any], Callable[[Any], Any] | None]] = [
+            (node.subscribe_channel(keys.all, capacity), self._best_effort),
+            *(
+                (node.subscribe_channel(keys.pattern(t.kind), capacity, durable=True), None)
+                for t in TOPICS
+                if t.durable
+            ),
+            (node.watch_liveliness_channel(keys.all_alive, capacity), self._presence),
         ]
-        for i, sub in enumerate(data):
-            self._pump(sub, self._best_effort if i == 0 else None)
-        self._pump(node.watch_liveliness_channel(keys.all_alive, capacity), self._presence)
+        self._threads = [self._pump(sub, keep) for sub, keep in self._pumps]
 
-    def _best_effort(self, item: tuple[str, bytes]) -> tuple[str, bytes] | None:
+    def close(self, timeout_s: float = 0.5) -> None:
+        """Stop listening, and queue what the channels still hold (call before the last
+        drain: nothing heard is left behind)."""
+        for sub, _ in self._pumps:
+            sub.undeclare()
+        deadline = time.monotonic() + timeout_s
+        for th in self._threads:
+            th.join(max(0.0, deadline - time.monotonic()))
+        for sub, keep in self._pumps:  # what a pump still waiting on its channel left
+            self._take([_stamped(item) for item in sub.drain()], keep)
+
+    def _best_effort(self, item: tuple[str, bytes, int]) -> tuple[str, bytes, int] | None:
         # Durable topics come through their own subscribers, with their history.
         return None if self._keys.cache_of(item[0]) else item
 
     @staticmethod
-    def _presence(item: tuple[str, bool]) -> tuple[str, bytes]:
-        key, alive = item
-        return key, codec.encode(Liveliness(t=time.time(), key=key, alive=alive))
+    def _presence(item: tuple[str, bool, int]) -> tuple[str, bytes, int]:
+        key, alive, ns = item
+        return key, codec.encode(Liveliness(t=ns / 1e9, key=key, alive=alive)), ns
 
-    def _pump(self, sub: ChannelSubscription[Any], keep: Callable[[Any], Any] | None) -> None:
+    def _take(self, items: list[Any], keep: Callable[[Any], Any] | None) -> None:
+        kept = items if keep is None else [k for k in map(keep, items) if k is not None]
+        self.queue.extend(kept)
+
+    def _pump(
+        self, sub: ChannelSubscription[Any], keep: Callable[[Any], Any] | None
+    ) -> threading.Thread:
         def run() -> None:
             while True:
                 try:
-                    first = sub.recv()
+                    items = [_stamped(sub.recv())]
+                    while len(items) < BATCH and (item := sub.try_recv()) is not None:
+                        items.append(_stamped(item))
+                    self._take(items, keep)
                 except ChannelClosed:
                     return
-                ns = time.time_ns()
-                items = [first, *sub.drain(1000)]
-                kept = items if keep is None else [k for k in map(keep, items) if k is not None]
-                self.queue.extend((key, data, ns) for key, data in kept)
+                except Exception as exc:  # a dead pump would let its channel fill for good
+                    self._node.report("tap", exc)
 
-        threading.Thread(target=run, name="tap", daemon=True).start()
+        th = threading.Thread(target=run, name="tap", daemon=True)
+        th.start()
+        return th
 
 
 def ask_team(

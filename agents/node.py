@@ -174,10 +174,11 @@ class ChannelSubscription(Generic[_T]):
     """A subscriber whose samples wait in a zenoh channel (FIFO or drop-oldest ring).
 
     No Python runs on zenoh's threads: they hand a sample over without the GIL, so a
-    busy or descheduled receiver never stalls its link (a Python callback waits for the
-    GIL on zenoh's receive thread, and a link that is not read backs up into the router).
-    Drain it from your own loop without blocking, or block in :meth:`recv` on a thread
-    of your own; :meth:`undeclare` wakes that thread with :class:`ChannelClosed`.
+    busy or descheduled receiver does not stall its link until a FIFO channel is full
+    (a Python callback waits for the GIL on zenoh's receive thread, and a link that is
+    not read backs up into the router). Drain it from your own loop without blocking,
+    or block in :meth:`recv` on a thread of your own; :meth:`undeclare` (for a durable
+    subscriber, the session's close) wakes that thread with :class:`ChannelClosed`.
     """
 
     def __init__(self, sub: Any, convert: Callable[[zenoh.Sample], _T]) -> None:
@@ -188,8 +189,11 @@ class ChannelSubscription(Generic[_T]):
         self._convert = convert
 
     def try_recv(self) -> _T | None:
-        """Pop the oldest buffered sample, or ``None`` if empty."""
-        sample = self._handler.try_recv()
+        """Pop the oldest buffered sample, or ``None`` if empty (or closed and empty)."""
+        try:
+            sample = self._handler.try_recv()
+        except zenoh.ZError:
+            return None
         return None if sample is None else self._convert(sample)
 
     def recv(self) -> _T:
@@ -298,7 +302,9 @@ class Node:
         return [str(z) for z in self._session.info.routers_zid()]
 
     # -- internals -------------------------------------------------------
-    def _report(self, where: str, exc: BaseException, hook: ErrorHook | None) -> None:
+    def report(self, where: str, exc: BaseException, hook: ErrorHook | None = None) -> None:
+        """Count and log an error raised by code run for this node (a callback, a thread
+        of the caller's), and hand it to the hooks."""
         with self._lock:
             self._errors += 1
         log.error("callback %s raised %r", where, exc, exc_info=exc)
@@ -402,7 +408,7 @@ class Node:
             try:
                 handler(str(sample.key_expr), sample.payload.to_bytes())
             except Exception as exc:
-                self._report(where, exc, on_error)
+                self.report(where, exc, on_error)
 
         sub = self._declare_subscriber(key_expr, _cb, durable)
         self._track(sub)
@@ -467,7 +473,7 @@ class Node:
             try:
                 on_change(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
             except Exception as exc:
-                self._report(where, exc, on_error)
+                self.report(where, exc, on_error)
 
         sub = self._session.liveliness().declare_subscriber(key_expr, _cb, history=history)
         self._track(sub)
@@ -529,7 +535,7 @@ class Node:
                     if result is not None:
                         query.reply(qkey if key_is_wild else key, result)
                 except Exception as exc:
-                    self._report(where, exc, on_error)
+                    self.report(where, exc, on_error)
                     with contextlib.suppress(Exception):
                         query.reply_err(repr(exc))
 
@@ -589,7 +595,7 @@ class Node:
                 if sample is not None:
                     on_reply(str(sample.key_expr), sample.payload.to_bytes())
             except Exception as exc:
-                self._report(where, exc, None)
+                self.report(where, exc, None)
 
         self._session.get(
             key_expr,

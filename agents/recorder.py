@@ -50,7 +50,8 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
         writer.flush()
 
         follow_start(node, k, clock, inbox)
-        queue = Tap(node, k).queue
+        tap = Tap(node, k)
+        queue = tap.queue
         node.liveliness_token(k.alive("recorder", ctx.ident))
         # `swarm view --mission M` learns the scenario here (or from the launcher).
         node.queryable(k.scenario, lambda key, payload: scenario_text.encode())
@@ -101,6 +102,7 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
                 writer.flush()
             errors.tick(t)
             stop.wait(LOOP_PERIOD)
+        tap.close()
         drain()
         writer.finish()
     usage = resource.getrusage(resource.RUSAGE_SELF)

@@ -150,8 +150,15 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
                 if continued[0]:
                     continued[0] = False
                     peer.continued()
-                if not peer.quiet(wall, t):  # a pose-only tick judges nobody
-                    peer.link(bool(node.routers()), wall)
+                quiet = peer.quiet(wall, t)
+            # A pose-only tick judges nobody: no link state is wanted. Zenoh is asked
+            # outside the lock, which its callbacks take.
+            linked = None if quiet else bool(node.routers())
+            with lock:
+                if linked is None and not peer.quiet(wall, t):  # a token came meanwhile
+                    linked = bool(node.routers())
+                if linked is not None:
+                    peer.link(linked, wall)
                 out = peer.tick(wall, t)
                 due_wall, due = peer.next_due_wall(coalesce), peer.next_wakeup()
             publish(node, k, out)

@@ -266,8 +266,8 @@ class UavPeer:
 
     @property
     def steps(self) -> int:
-        """How many full steps the state machine has taken: what it watches, owns and
-        plans changes only with one."""
+        """How many full steps the state machine has taken, joining included: what it
+        watches, owns and plans changes only with one."""
         return self._steps
 
     def quiet(self, wall: float, t: float) -> bool:

@@ -30,7 +30,8 @@ def time_scale_of(rec: Recording, scenario: Scenario) -> float:
 
 
 def history(rec: Recording) -> list[Seen]:
-    """Every record of a bus key (liveliness included), in file order, as heard."""
+    """Every record of a bus key (liveliness included), in file order: as the recorder
+    heard them on each of its subscriptions (the order across them is not kept)."""
     return [Seen(r.topic, r.data, r.log_ns) for r in rec.records if not r.topic.startswith("/")]
 
 

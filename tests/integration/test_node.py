@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import pytest
 
 from agents.node import Node, free_port, make_config
@@ -379,6 +380,29 @@ def test_fifo_channel_and_tap_keep_every_message_in_order_without_callbacks() ->
         alive = [codec.decode_as(Liveliness, d) for key, d, _ in seen if k.is_alive(key)]
         assert alive and alive[0] is not None and alive[0].alive
         assert all(ns > 0 for _, _, ns in seen)
+
+        # A pump that meets an error counts it and goes on.
+        class Boom:
+            def cache_of(self, key: str) -> int:
+                if key.endswith("/boom"):
+                    raise ValueError("boom")
+                return k.cache_of(key)
+
+        tap._keys = Boom()  # type: ignore[assignment]
+        errors = n1.errors
+        n2.publish(k.all.replace("**", "boom"), b"x")
+        late = msgspec.structs.replace(pose, t=2.0)
+        deadline = time.monotonic() + WAIT
+        while time.monotonic() < deadline:
+            n2.publish(k.for_message(late), codec.encode(late))
+            if any(d == codec.encode(late) for _, d, _ in list(tap.queue)):
+                break
+            time.sleep(0.05)
+        assert n1.errors > errors
+        assert any(d == codec.encode(late) for _, d, _ in list(tap.queue))
+        started = time.monotonic()
+        tap.close()
+        assert time.monotonic() - started < 2.0
 
         waiter: list[BaseException] = []
 
