@@ -99,16 +99,27 @@ def capability_of(spec: UavSpec) -> Capability:
 
 
 def voronoi_cells(width: float, height: float, generators: list[Point]) -> list[Polygon]:
-    """Voronoi cells of `generators` clipped to [0, width] x [0, height], in generator order."""
+    """Voronoi cells of `generators` clipped to [0, width] x [0, height], in generator order.
+
+    GEOS builds them, unless the generators are degenerate for it: many on one circle, as
+    homes on a regular grid with some missing are. It then returns invalid polygons or
+    fails outright (seen: "unable to assign free hole to a shell" as a 150-UAV team
+    re-partitioned), and the cells are the unweighted power cells instead, which are the
+    same diagram cut by half-planes."""
     env = box(0.0, 0.0, width, height)
     if len(generators) == 1:
         return [env]
-    regions = shapely.voronoi_polygons(MultiPoint(generators), extend_to=env, ordered=True)
-    cells: list[Polygon] = []
-    for poly in regions.geoms:
-        clipped = poly.intersection(env)
-        cells.append(clipped if isinstance(clipped, Polygon) else Polygon())
-    return cells
+    try:
+        regions = shapely.voronoi_polygons(MultiPoint(generators), extend_to=env, ordered=True)
+        if all(poly.is_valid for poly in regions.geoms):
+            cells: list[Polygon] = []
+            for poly in regions.geoms:
+                clipped = poly.intersection(env)
+                cells.append(clipped if isinstance(clipped, Polygon) else Polygon())
+            return cells
+    except shapely.errors.GEOSException:
+        pass
+    return power_cells(width, height, generators, [0.0] * len(generators), nearest_first=True)
 
 
 def _clip(poly: list[Point], a: Point, b: float) -> list[Point]:
@@ -128,14 +139,26 @@ def _clip(poly: list[Point], a: Point, b: float) -> list[Point]:
 
 
 def power_cells(
-    width: float, height: float, generators: list[Point], weights: list[float]
+    width: float,
+    height: float,
+    generators: list[Point],
+    weights: list[float],
+    *,
+    nearest_first: bool = False,
 ) -> list[Polygon]:
     """Power cells {x : |x-g_i|^2 - w_i <= |x-g_j|^2 - w_j for all j} clipped to the area.
 
     Each is the area box cut by the half-planes of its power bisectors (convex), its
     vertices then welded to the other cells' (`_weld`) so that neighbours share their edges
-    bit for bit; a cell that vanishes is an empty Polygon."""
-    rings = [_power_ring(width, height, generators, weights, i) for i in range(len(generators))]
+    bit for bit; a cell that vanishes is an empty Polygon. With `nearest_first` (equal
+    weights only: a Voronoi diagram) each cell is cut by the nearest generators first,
+    and no further once the next is twice as far as any of its vertices."""
+    if nearest_first:
+        assert len(set(weights)) <= 1, "nearest_first is for equal weights"
+        cut = _voronoi_ring
+    else:
+        cut = _power_ring
+    rings = [cut(width, height, generators, weights, i) for i in range(len(generators))]
     welded = _weld(rings, width, height)
     cells: list[Polygon] = []
     for raw, ring in zip(rings, welded, strict=True):
@@ -159,6 +182,31 @@ def _power_ring(
         a = (2.0 * (gj[0] - gi[0]), 2.0 * (gj[1] - gi[1]))
         b = gj[0] ** 2 + gj[1] ** 2 - gi[0] ** 2 - gi[1] ** 2 - wj + wi
         poly = _clip(poly, a, b)
+    return poly
+
+
+def _voronoi_ring(
+    width: float, height: float, generators: list[Point], weights: list[float], i: int
+) -> list[Point]:
+    """`_power_ring` for equal weights, cut nearest first: a generator at distance d cuts
+    nothing within d / 2 of generator i, so once d is at least twice the cell's farthest
+    vertex, no farther one cuts it either."""
+    g = np.asarray(generators, dtype=float)
+    gi = generators[i]
+    dist = np.hypot(g[:, 0] - gi[0], g[:, 1] - gi[1])
+    poly: list[Point] = [(0.0, 0.0), (width, 0.0), (width, height), (0.0, height)]
+    for j in np.argsort(dist, kind="stable").tolist():
+        if j == i:
+            continue
+        reach = max(math.hypot(p[0] - gi[0], p[1] - gi[1]) for p in poly)
+        if dist[j] >= 2.0 * reach:
+            break
+        gj = generators[j]
+        a = (2.0 * (gj[0] - gi[0]), 2.0 * (gj[1] - gi[1]))
+        b = gj[0] ** 2 + gj[1] ** 2 - gi[0] ** 2 - gi[1] ** 2
+        poly = _clip(poly, a, b)
+        if not poly:
+            break
     return poly
 
 

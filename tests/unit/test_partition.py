@@ -102,6 +102,27 @@ def test_voronoi_cell_points_are_nearest_their_generator(case):
         assert np.all(d[:, k] <= d.min(axis=1) + 1e-6 * max(w, h))
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5, 6, 7])
+def test_voronoi_cells_of_a_grid_of_homes_with_some_missing_tile_the_area(seed: int) -> None:
+    """Homes on a regular grid, a few of them gone (a big team after losses): many
+    generators on one circle, where GEOS's Voronoi gives invalid polygons or fails."""
+    print(f"seed {seed}")
+    rng = np.random.default_rng(seed)
+    w = h = 600.0
+    grid = [(23.1 + 46.15 * i, 23.1 + 46.15 * j) for j in range(13) for i in range(12)]
+    gens = [p for p in grid if rng.random() < 0.95]
+    cells = voronoi_cells(w, h, gens)
+    assert len(cells) == len(gens)
+    assert all(c.is_valid and c.area > 0 for c in cells)
+    assert sum(c.area for c in cells) == pytest.approx(w * h, rel=1e-9)
+    assert shapely.union_all(cells).area == pytest.approx(w * h, rel=1e-9)
+    g = np.array(gens)
+    for k, poly in enumerate(cells):
+        verts = np.asarray(poly.exterior.coords)
+        d = np.hypot(verts[:, None, 0] - g[None, :, 0], verts[:, None, 1] - g[None, :, 1])
+        assert np.all(d[:, k] <= d.min(axis=1) + 1e-6 * w)
+
+
 def test_single_generator_owns_the_whole_rectangle():
     (cell,) = voronoi_cells(30.0, 7.0, [(3.0, 4.0)])
     assert cell.area == pytest.approx(210.0)
