@@ -4,7 +4,8 @@
 arguments (every option as parsed, defaults included) the figures were measured.
 `commit` is the HEAD the code ran at; `dirty` says whether the code a benchmark
 runs (swarm, agents, schemas, bench, launch, pyproject.toml; not bench/results)
-differed from it, and `dirty_files` which. Where nothing was measured a figure is
+differed from it, and `dirty_files` which. Paths in the repository are written
+relative to it. Where nothing was measured a figure is
 null, and tables print it as "no data": `write` turns NaN and infinities into null
 too, so that no file holds a number nobody measured (or JSON cannot read).
 """
@@ -16,6 +17,7 @@ import json
 import math
 import os
 import platform
+import re
 import subprocess
 import sys
 from collections.abc import Mapping
@@ -54,9 +56,16 @@ def commit() -> dict[str, Any]:
     return {"commit": head, "dirty": bool(files), "dirty_files": files}
 
 
+def relative(text: str) -> str:
+    """`text` with every path inside the repository written relative to its root, so
+    that a result does not record the machine's folders."""
+    inside = re.escape(str(ROOT)) + r"(/|(?![\w.-]))"
+    return re.sub(inside, lambda m: "" if m.group(1) else ".", text)
+
+
 def _plain(v: Any) -> Any:
-    if isinstance(v, Path):
-        return str(v)
+    if isinstance(v, Path | str):
+        return relative(str(v))
     if isinstance(v, list | tuple):
         return [_plain(x) for x in v]
     if isinstance(v, Mapping):
@@ -70,7 +79,7 @@ def stamp(args: argparse.Namespace | Mapping[str, Any] | None = None) -> dict[st
     return {
         "when": datetime.now(UTC).isoformat(timespec="seconds"),
         **commit(),
-        "argv": sys.argv[1:],
+        "argv": [relative(a) for a in sys.argv[1:]],
         "args": _plain(parsed),
         "machine": {
             "cpus": os.cpu_count(),

@@ -121,6 +121,17 @@ def test_stamp_records_parsed_args_and_the_real_head(tmp_path: Path) -> None:
     assert all(not f.startswith("bench/results/") for f in doc["dirty_files"])
 
 
+def test_stamp_writes_paths_in_the_repository_relative_to_it(monkeypatch: Any) -> None:
+    out = ROOT / "bench" / "results" / "x.json"
+    monkeypatch.setattr(sys, "argv", ["bench/x.py", "--out", str(out), f"--at={ROOT}"])
+    doc = results_file.stamp({"out": out, "scenario": str(ROOT / "launch" / "a.toml")})
+    assert doc["args"] == {"out": "bench/results/x.json", "scenario": "launch/a.toml"}
+    assert doc["argv"] == ["--out", "bench/results/x.json", "--at=."]
+    # Outside the repository, or a folder that merely starts with its name: as given.
+    assert results_file.relative("/elsewhere/x.json") == "/elsewhere/x.json"
+    assert results_file.relative(f"{ROOT}-copy/x") == f"{ROOT}-copy/x"
+
+
 def test_write_turns_nan_and_infinity_into_null(tmp_path: Path, capsys: Any) -> None:
     out = tmp_path / "r.json"
     results_file.write(
