@@ -1,9 +1,9 @@
 """The shell side of interest management: subscriptions that follow what an agent watches.
 
-The pure core says what it must hear (`UavPeer.watched`, `coverage_from`, `ask_due`);
-this declares and undeclares the matching Zenoh subscribers, so that the routers
-filter the traffic before any Python runs, and asks the team for its coverage of our
-cells when they grow (that of UAVs we do not follow).
+The pure core says what it must hear (`swarm.interest.Hearing`: `watched`,
+`coverage_from`, `ask_due`); this declares and undeclares the matching Zenoh
+subscribers, so that the routers filter the traffic before any Python runs, and asks
+the team for its coverage of our cells when they grow (that of UAVs we do not follow).
 """
 
 from __future__ import annotations
@@ -68,18 +68,19 @@ class UavInterest:
         self.truth, self.coverage = Watch(node, handler), Watch(node, handler)
         self._box: Box | None = None
         self._peers: frozenset[str] | None | bool = False  # False: not yet followed
-        self._seen: tuple[UavPeer, int] | None = None
+        self._seen_peer: UavPeer | None = None
+        self._seen_steps = -1
 
     def update(self) -> None:
         """Follow what the peer watches now; ask the team after it changed."""
         k = self.keys
         # Nothing it watches changes but with a full step (a pose-only tick is most ticks).
-        seen = (self.peer, self.peer.steps)
-        if self._seen is not None and seen[0] is self._seen[0] and seen[1] == self._seen[1]:
+        if self.peer is self._seen_peer and self.peer.steps == self._seen_steps:
             return
-        self._seen = seen
+        self._seen_peer, self._seen_steps = self.peer, self.peer.steps
         with self.lock:
-            box, peers, ask = self.peer.watched(), self.peer.coverage_from(), self.peer.ask_due()
+            hearing = self.peer.hearing
+            box, peers, ask = hearing.watched(), hearing.coverage_from(), hearing.ask_due()
         if box is not None and box is not self._box:
             self._box = box
             regions = k.regions(box)
@@ -87,7 +88,7 @@ class UavInterest:
             kinds = ("truth",) if peers is None else ("truth", "alert")
             self.truth.follow(k.in_region(kind, r) for kind in kinds for r in regions)
             with self.lock:
-                self.peer.hears_only(k.regions_box(box))
+                self.peer.hearing.hears_only(k.regions_box(box))
         if box is not None and peers is not self._peers:
             self._peers = peers
             self.coverage.follow(
@@ -95,7 +96,7 @@ class UavInterest:
             )
         if ask and peers is not None:
             with self.lock:
-                box = self.peer.ask_box()
+                box = self.peer.hearing.ask_box()
             if box is not None:
                 query = encode_box(box)
                 self.node.get_async(k.pattern("state"), self.handler, ASK_TIMEOUT_S, query)

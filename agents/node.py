@@ -475,9 +475,12 @@ class Node:
             except Exception as exc:
                 self.report(where, exc, on_error)
 
-        sub = self._session.liveliness().declare_subscriber(key_expr, _cb, history=history)
+        sub = self._declare_liveliness(key_expr, _cb, history)
         self._track(sub)
         return sub
+
+    def _declare_liveliness(self, key_expr: str, handler: Any, history: bool) -> Any:
+        return self._session.liveliness().declare_subscriber(key_expr, handler, history=history)
 
     def watch_liveliness_channel(
         self, key_expr: str, capacity: int
@@ -486,9 +489,7 @@ class Node:
         ``(key, alive)`` in a FIFO channel of ``capacity``: :meth:`watch_liveliness`
         without Python on zenoh's threads."""
         self._check_open()
-        sub = self._session.liveliness().declare_subscriber(
-            key_expr, zenoh.handlers.FifoChannel(capacity), history=True
-        )
+        sub = self._declare_liveliness(key_expr, zenoh.handlers.FifoChannel(capacity), True)
         watch = ChannelSubscription(sub, _presence)
         self._track(watch)
         return watch

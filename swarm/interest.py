@@ -11,6 +11,12 @@ watched is forgotten, for it may have turned unheard.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import msgspec
+
+from schemas.messages import Message, MissionState, SurvivorState
 from swarm.keys import Box
 from swarm.uav import CellBox, UavState
 
@@ -49,3 +55,80 @@ def forget_outside(s: UavState, box: Box) -> None:
     ]
     for sid in gone:
         del s.survivors[sid]
+
+
+@dataclass
+class Hearing:
+    """What one UAV peer watches and hears (its interest), from its state as it is now.
+
+    Kept with what each answer was worked out from, so that the shell can ask every
+    tick: the truth box (from the own cells and the plan), the neighbours whose coverage
+    it follows (from the partition), the box the bus brings truth from, and whether the
+    own cells grew since the team was last asked.
+    """
+
+    state: Callable[[], UavState | None]
+    heard: Box | None = None
+    grew: bool = False
+    _watched: tuple[object, object, Box] | None = None
+    _neighbours: tuple[object, frozenset[str]] | None = None
+
+    def watched(self) -> Box | None:
+        """The box of survivors' truth this UAV must hear (`watched_box`; None before it
+        has joined), the same object until the own cells or the plan change."""
+        s = self.state()
+        if s is None:
+            return None
+        w = self._watched
+        if w is None or w[0] is not s.own or w[1] is not s.track:
+            self._watched = w = (s.own, s.track, watched_box(s))
+        return w[2]
+
+    def coverage_from(self) -> frozenset[str] | None:
+        """Whose Coverage this UAV must hear as it comes: its partition's neighbours, who
+        hand it cells when one of them goes (None: everyone's; pmap's clouds span the
+        area). The rest of the team's it asks for when its cells grow (`ask_due`)."""
+        s = self.state()
+        if s is None or s.cfg.strategy == "pmap":
+            return None
+        n = self._neighbours
+        if n is None or n[0] is not s.partition:
+            self._neighbours = n = (s.partition, s.partition.neighbours(s.cfg.id))
+        return n[1]
+
+    def ask_due(self) -> bool:
+        """Whether our cells grew since last asked, and the team's coverage of them (beyond
+        the neighbours', which we follow) is wanted (`ask_box`); once per change."""
+        due, self.grew = self.grew, False
+        return due
+
+    def ask_box(self) -> CellBox | None:
+        """The cells around our own whose coverage we ask the team for (`own_box`)."""
+        s = self.state()
+        return None if s is None else own_box(s)
+
+    def hears_only(self, box: Box) -> None:
+        """From now on the bus brings truth from `box` alone: forget survivors outside it,
+        and take no state from outside it (one from a region just left, say)."""
+        self.heard = box
+        s = self.state()
+        if s is not None:
+            forget_outside(s, box)
+
+    def hears(self, msg: Message) -> Message | None:
+        """`msg` as far as it is heard: a survivor's state outside the heard box is not,
+        and a peer's mission state keeps only the survivors inside it."""
+        if self.heard is None:
+            return msg
+        if isinstance(msg, SurvivorState):
+            return msg if self._inside(msg) else None
+        if isinstance(msg, MissionState):
+            return msgspec.structs.replace(
+                msg, survivors=[v for v in msg.survivors if self._inside(v)]
+            )
+        return msg
+
+    def _inside(self, msg: SurvivorState) -> bool:
+        assert self.heard is not None
+        x0, y0, x1, y1 = self.heard
+        return x0 <= msg.position[0] <= x1 and y0 <= msg.position[1] <= y1

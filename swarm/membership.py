@@ -45,6 +45,8 @@ class Membership:
     # (100 UAVs ticking at 10 Hz would each walk it 1,000 times a second).
     _dirty: bool = True
     _pending: bool = True
+    # Token changes heard on zenoh's threads, taken in at the next judgement.
+    queued: list[tuple[str, bool, float]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self._everyone = self.roster | {self.me}
@@ -63,6 +65,28 @@ class Membership:
                 # A token back (a respawn) is as fresh as a heartbeat: the last one heard
                 # may be its former life's, older than the timeout.
                 self.heartbeat(peer, wall)
+
+    def queue(self, peer: str, alive: bool, wall: float) -> None:
+        """A token change to take in at the next `take_queued` (or `judge`)."""
+        self.queued.append((peer, alive, wall))
+
+    def take_queued(self) -> None:
+        """Take in every queued token change, in order."""
+        for peer, alive, wall in self.queued:
+            self.token(peer, alive, wall)
+        self.queued.clear()
+
+    def judge(
+        self, wall: float, last: float, beats: Iterable[tuple[str, float]]
+    ) -> tuple[frozenset[str] | None, list[str], list[str]]:
+        """`update` at `wall` with the heartbeats `(uav, received)` and queued tokens since
+        our last judgement at `last` (a gap over the timeout: we slept, see `woke`)."""
+        if self.timeout is not None and wall - last > self.timeout:
+            self.woke(wall)
+        for peer, received in beats:
+            self.heartbeat(peer, received)
+        self.take_queued()
+        return self.update(wall)
 
     def router_gone(self, wall: float) -> None:
         """A router's token vanished at `wall`: its clients are moving to another router."""

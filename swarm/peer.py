@@ -14,7 +14,6 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
-import msgspec
 import numpy as np
 from numpy.typing import NDArray
 
@@ -25,13 +24,12 @@ from schemas.messages import (
     Message,
     MissionState,
     Plan,
-    SurvivorState,
 )
 from schemas.scenario import Scenario
 from swarm import uav as sm
+from swarm.cadence import Cadence
 from swarm.coverage import mask_runs
-from swarm.interest import forget_outside, own_box, watched_box
-from swarm.keys import Box
+from swarm.interest import Hearing
 from swarm.membership import Membership, describe
 
 # Wall seconds to wait, after a token vanished, to hear whether a router's went too.
@@ -74,6 +72,26 @@ class PeerTiming:
     # A tick with nothing to decide only says the pose (see `UavPeer._only_pose`).
     pose_only_ticks: bool = False
 
+    def membership(self, me: str, roster: frozenset[str], wall0: float) -> Membership:
+        """UAV `me`'s view of the team, judged by these timings from `wall0` on."""
+        return Membership(
+            me,
+            roster,
+            self.membership_timeout_s,
+            wall0,
+            token_grace=self.token_grace_s,
+            failover_grace=self.failover_grace_s,
+        )
+
+    def periods(self) -> dict[str, float]:
+        """The wall period of each periodic output (`swarm.cadence`)."""
+        return {
+            "pose": self.pose_period_s,
+            "beat": self.heartbeat_period_s,
+            "cov": self.coverage_period_s,
+            "resend": self.coverage_resend_s,
+        }
+
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> PeerTiming:
         """A process's timing, behind the mission's routers.
@@ -110,35 +128,24 @@ class UavPeer:
     state: sm.UavState | None = None
     members: Membership = field(init=False)
     _inbox: list[tuple[Message, float]] = field(default_factory=list)
-    _tokens: list[tuple[str, bool, float]] = field(default_factory=list)
     _sent: NDArray[np.bool_] | None = None
     _last_tick: float = 0.0
     _join_deadline: float | None = None
     _late: bool = False
-    _next: dict[str, float] = field(default_factory=dict)
+    cadence: Cadence = field(init=False)
     _seq: int = 0
     _continued: bool = False
-    _watched: tuple[object, object, Box] | None = None
-    _heard: Box | None = None
-    _neighbours: tuple[object, frozenset[str]] | None = None
-    _ask: bool = False
+    hearing: Hearing = field(init=False)
     _wake: tuple[tuple[object, ...], float] | None = None
     _steps: int = 0
     # The sim time of the last tick (pose-only ones included): what we last said we flew to.
     _posed_t: float = -math.inf
 
     def __post_init__(self) -> None:
-        self.members = Membership(
-            self.cfg.id,
-            self.roster,
-            self.timing.membership_timeout_s,
-            self.wall0,
-            token_grace=self.timing.token_grace_s,
-            failover_grace=self.timing.failover_grace_s,
-        )
+        self.members = self.timing.membership(self.cfg.id, self.roster, self.wall0)
         self._last_tick = self.wall0
-        self._next = {"pose": -math.inf, "beat": -math.inf, "cov": -math.inf}
-        self._next["resend"] = self.wall0 + self.timing.coverage_resend_s
+        self.cadence = Cadence.start(self.timing.periods(), self.wall0)
+        self.hearing = Hearing(lambda: self.state)
 
     @classmethod
     def for_scenario(
@@ -176,9 +183,7 @@ class UavPeer:
         if self._late and not states and wall <= self._join_deadline:
             return None
         # Tokens our liveliness watch reported already count too: a query can time out.
-        for peer, up, at in self._tokens:
-            self.members.token(peer, up, at)
-        self._tokens.clear()
+        self.members.take_queued()
         for peer in holders:
             self.members.token(peer, True)
         for peer in self.roster - {self.cfg.id}:
@@ -197,23 +202,13 @@ class UavPeer:
 
     def receive(self, msg: Message, wall: float) -> None:
         """A checked message off the bus, with its receive wall time."""
-        if self._heard is not None:
-            if isinstance(msg, SurvivorState) and not self._hears(msg):
-                return
-            if isinstance(msg, MissionState):
-                msg = msgspec.structs.replace(
-                    msg, survivors=[v for v in msg.survivors if self._hears(v)]
-                )
-        self._inbox.append((msg, wall))
-
-    def _hears(self, msg: SurvivorState) -> bool:
-        assert self._heard is not None
-        x0, y0, x1, y1 = self._heard
-        return x0 <= msg.position[0] <= x1 and y0 <= msg.position[1] <= y1
+        heard = self.hearing.hears(msg)
+        if heard is not None:
+            self._inbox.append((heard, wall))
 
     def token(self, peer: str, up: bool, wall: float) -> None:
         """A peer's liveliness token appeared or vanished at `wall`."""
-        self._tokens.append((peer, up, wall))
+        self.members.queue(peer, up, wall)
 
     def link(self, up: bool, wall: float) -> None:
         """Whether we can reach a router at `wall`: while we cannot, we judge nobody."""
@@ -233,14 +228,13 @@ class UavPeer:
         s = self.state
         assert s is not None, "join first"
         # Stopped since the last tick: we hovered, and must not claim to have flown on.
-        quiet = self.quiet(wall, t)
-        stopped = self._continued or wall - self._last_tick > self.timing.hover_gap_s
+        stopped = self._stopped(wall)
+        quiet = not stopped and self._only_pose(wall, t)
         self._continued = False
         if quiet:
             self._last_tick = wall
             self._posed_t = t
-            due = self._due("pose", wall, self.timing.pose_period_s, 0.99)
-            return [sm.pose(s, t)] if due else []
+            return [sm.pose(s, t)] if self.cadence.due("pose", wall) else []
         held: list[Message] = []
         if stopped:
             # Pose-only ticks flew us on to where we last said we were: the stop began
@@ -256,7 +250,7 @@ class UavPeer:
         own = s.own
         s, stepped = sm.step(s, sm.Inputs(messages=msgs, alive=alive), t)
         if s.own is not own and not s.own <= own:
-            self._ask = True
+            self.hearing.grew = True
         # The state machine's own per-step Coverage is for its direct users: a peer batches.
         said = [m for m in (*held, *stepped) if not isinstance(m, Coverage)]
         if self.timing.say_coverage and any(isinstance(m, Plan) and m.mode == "done" for m in said):
@@ -273,8 +267,11 @@ class UavPeer:
     def quiet(self, wall: float, t: float) -> bool:
         """Whether a tick at `wall` would only say where we are: it judges nobody, so it
         needs no link state, and changes nothing the shell follows."""
-        stopped = self._continued or wall - self._last_tick > self.timing.hover_gap_s
-        return not stopped and self._only_pose(wall, t)
+        return not self._stopped(wall) and self._only_pose(wall, t)
+
+    def _stopped(self, wall: float) -> bool:
+        """Whether our process was stopped since the last tick (continued, or a wall gap)."""
+        return self._continued or wall - self._last_tick > self.timing.hover_gap_s
 
     def _only_pose(self, wall: float, t: float) -> bool:
         """Whether this tick can only say where we are: nothing heard, nobody to judge,
@@ -282,31 +279,21 @@ class UavPeer:
         coverage due. The next full step flies from the last one with every event at its
         time, so skipping the steps between changes nothing but how finely the flight is
         cut into swept pieces (coarser: a cell's time is its piece's end)."""
-        s = self.state
-        n = self._next
         return (
             self.timing.pose_only_ticks
-            and s is not None
+            and self.state is not None
             and not self._inbox
-            and not self._tokens
+            and not self.members.queued
             and self.members.settled
-            and wall < min(n["beat"], n["cov"], n["resend"])
+            and self.cadence.before(wall, ("beat", "cov", "resend"))
             and t < self.next_wakeup()
         )
 
     def _judge(self, wall: float, t: float) -> tuple[frozenset[str] | None, list[Message]]:
         """Update membership from heartbeats and tokens: the new alive set (None: same)."""
-        timeout = self.members.timeout
-        if timeout is not None and wall - self._last_tick > timeout:
-            self.members.woke(wall)
+        beats = [(m.uav, received) for m, received in self._inbox if isinstance(m, Heartbeat)]
+        alive, lost, back = self.members.judge(wall, self._last_tick, beats)
         self._last_tick = wall
-        for m, received in self._inbox:
-            if isinstance(m, Heartbeat):
-                self.members.heartbeat(m.uav, received)
-        for peer, up, at in self._tokens:
-            self.members.token(peer, up, at)
-        self._tokens.clear()
-        alive, lost, back = self.members.update(wall)
         if back:
             # Coverage deltas sent while they could not hear us are lost: send it all again.
             self._resend()
@@ -318,33 +305,24 @@ class UavPeer:
     def _resend(self) -> None:
         if self._sent is not None:
             self._sent[:] = False
-        self._next["cov"] = -math.inf
+        self.cadence.now("cov")
 
     def _periodic(self, wall: float, t: float) -> list[Message]:
         """Pose, heartbeat and coverage when their wall periods are due."""
         s = self.state
         assert s is not None
         out: list[Message] = []
-        tm = self.timing
-        # Pose and heartbeat count a hair early: ticks land just before the period as
-        # often as just after.
-        if self._due("pose", wall, tm.pose_period_s, 0.99):
+        due = self.cadence.due
+        if due("pose", wall):
             out.append(sm.pose(s, t))
-        if self._due("beat", wall, tm.heartbeat_period_s, 0.99):
+        if due("beat", wall):
             self._seq += 1
             out.append(sm.heartbeat(s, t, self._seq))
-        if self._due("resend", wall, tm.coverage_resend_s):
+        if due("resend", wall):
             self._resend()
-        if self._due("cov", wall, tm.coverage_period_s) and tm.say_coverage:
+        if due("cov", wall) and self.timing.say_coverage:
             out += self.flush(t)
         return out
-
-    def _due(self, what: str, wall: float, period: float, early: float = 1.0) -> bool:
-        """Whether `what` is due at `wall`, and if so when it is next; a period of inf: never."""
-        if wall < self._next[what] or period == math.inf:
-            return False
-        self._next[what] = wall + period * early
-        return True
 
     def next_due_wall(self, coalesce: float = 0.0) -> float:
         """The wall time at which `tick` must run again (inf: never by itself).
@@ -354,18 +332,9 @@ class UavPeer:
         for our own sleep. With `coalesce`, as much later than the earliest as the last
         one due within that time, so that one tick says them all.
         """
-        tm = self.timing
-        periods = {
-            "pose": tm.pose_period_s,
-            "beat": tm.heartbeat_period_s,
-            "cov": tm.coverage_period_s,
-            "resend": tm.coverage_resend_s,
-        }
-        due = [self._next[what] for what, period in periods.items() if period != math.inf]
-        if self.members.timeout is not None:
-            due.append(self._last_tick + self.members.timeout / 2.0)
-        first = min(due, default=math.inf)
-        return max(d for d in due if d <= first + coalesce) if due else math.inf
+        timeout = self.members.timeout
+        also = () if timeout is None else (self._last_tick + timeout / 2.0,)
+        return self.cadence.next_wall(coalesce, also)
 
     def flush(self, t: float | None = None) -> list[Message]:
         """Everything covered by this UAV and not yet sent, as one Coverage (or nothing)."""
@@ -383,46 +352,6 @@ class UavPeer:
         """What this UAV knows, for a (re)starting peer (with `box`, only the coverage in
         it, for a peer whose cells grew); None before it has joined."""
         return None if self.state is None else sm.mission_state(self.state, self.state.t, box)
-
-    def ask_box(self) -> sm.CellBox | None:
-        """The cells around our own whose coverage we ask the team for (`own_box`)."""
-        return None if self.state is None else own_box(self.state)
-
-    def watched(self) -> Box | None:
-        """The box of survivors' truth this UAV must hear (None before it has joined); it
-        changes only with the own cells and the plan."""
-        s = self.state
-        if s is None:
-            return None
-        w = self._watched
-        if w is None or w[0] is not s.own or w[1] is not s.track:
-            self._watched = w = (s.own, s.track, watched_box(s))
-        return w[2]
-
-    def coverage_from(self) -> frozenset[str] | None:
-        """Whose Coverage this UAV must hear as it comes: its partition's neighbours, who
-        hand it cells when one of them goes (None: everyone's; pmap's clouds span the
-        area). The rest of the team's it asks for when the team changes (`ask_due`)."""
-        s = self.state
-        if s is None or s.cfg.strategy == "pmap":
-            return None
-        n = self._neighbours
-        if n is None or n[0] is not s.partition:
-            self._neighbours = n = (s.partition, s.partition.neighbours(s.cfg.id))
-        return n[1]
-
-    def ask_due(self) -> bool:
-        """Whether our cells grew since last asked, and the team's coverage of them (beyond
-        the neighbours' above, which we follow) is wanted (`ask_box`); once per change."""
-        due, self._ask = self._ask, False
-        return due
-
-    def hears_only(self, box: Box) -> None:
-        """From now on the bus brings truth from `box` alone: forget survivors outside it,
-        and take no state from outside it (one from a region just left, say)."""
-        self._heard = box
-        if self.state is not None:
-            forget_outside(self.state, box)
 
     def next_wakeup(self) -> float:
         """The next sim time at which the state machine changes by itself (inf: never);

@@ -53,7 +53,9 @@ def test_the_box_holds_the_own_cells_and_the_whole_plan_with_a_footprint_to_spar
     # A quadrant each: far from the others' homes.
     for x, y in list(TEAM.values())[1:]:
         assert not (x0 <= x <= x1 and y0 <= y <= y1)
-    assert peer.watched() is peer.watched()  # the same until the cell or plan changes
+    assert (
+        peer.hearing.watched() is peer.hearing.watched()
+    )  # the same until the cell or plan changes
 
 
 def test_a_uav_forgets_and_refuses_survivors_outside_what_it_hears() -> None:
@@ -65,7 +67,7 @@ def test_a_uav_forgets_and_refuses_survivors_outside_what_it_hears() -> None:
     assert s is not None and set(s.survivors) == {"s1", "s2"}
     box = watched_box(s)
     heard = Keys.for_area("interest", 600.0, 600.0).regions_box(box)
-    peer.hears_only(heard)
+    peer.hearing.hears_only(heard)
     assert set(s.survivors) == {"s1"}
     peer.receive(state("s2", 590.0, 590.0, 2.0), 0.7)  # from a region just left
     peer.receive(state("s3", 60.0, 40.0, 2.0), 0.7)
@@ -84,8 +86,8 @@ def test_an_older_state_does_not_replace_a_newer_one() -> None:
 
 def test_a_uav_follows_its_neighbours_coverage_and_asks_the_team_when_its_cells_grow() -> None:
     peer = joined()
-    assert peer.coverage_from() == {"uav2", "uav3", "uav4"}  # quadrants: corners touch
-    assert not peer.ask_due()
+    assert peer.hearing.coverage_from() == {"uav2", "uav3", "uav4"}  # quadrants: corners touch
+    assert not peer.hearing.ask_due()
     s = peer.state
     assert s is not None
     before = s.own
@@ -93,20 +95,20 @@ def test_a_uav_follows_its_neighbours_coverage_and_asks_the_team_when_its_cells_
     peer.token("uav4", False, 1.0)
     peer.tick(1.5, 1.5)
     assert s.own == before and set(s.partition.members) == {"uav1", "uav2", "uav3"}
-    assert not peer.ask_due()
+    assert not peer.hearing.ask_due()
     # uav2, beside us: we take part of its quadrant, and ask the team about our cells once.
     peer.token("uav2", False, 2.0)
     peer.tick(2.5, 2.5)
     assert s.own > before
-    assert peer.ask_due() and not peer.ask_due()
-    i0, j0, i1, j1 = box = peer.ask_box() or (0, 0, 0, 0)
+    assert peer.hearing.ask_due() and not peer.hearing.ask_due()
+    i0, j0, i1, j1 = box = peer.hearing.ask_box() or (0, 0, 0, 0)
     assert all(i0 <= i <= i1 and j0 <= j <= j1 for i, j in s.own), box
     # Both come back: our cells shrink again, and nothing is asked.
     peer.token("uav2", True, 3.0)
     peer.token("uav4", True, 3.0)
     peer.tick(3.5, 3.5)
     assert s.own == before
-    assert not peer.ask_due()
+    assert not peer.hearing.ask_due()
 
 
 def test_an_answer_to_a_peer_whose_cells_grew_holds_only_its_cells_coverage() -> None:
@@ -127,7 +129,7 @@ def test_a_peers_mission_state_brings_its_coverage_and_what_it_heard() -> None:
     peer = joined()
     s = peer.state
     assert s is not None
-    peer.hears_only((0.0, 0.0, 300.0, 300.0))
+    peer.hearing.hears_only((0.0, 0.0, 300.0, 300.0))
     far = MissionState(
         uav="uav4",
         t=2.0,
@@ -145,7 +147,7 @@ def test_neighbours_are_the_members_whose_cells_touch() -> None:
     peer = UavPeer.for_scenario(sc, "uav1", PeerTiming.for_scenario(sc), 0.0, -1.0)
     peer.join(0.0, 0.0, ["uav1", "uav2", "uav3"], [])  # uav4 never came up
     assert peer.state is not None and set(peer.state.partition.members) == {"uav1", "uav2", "uav3"}
-    assert peer.coverage_from() == {"uav2", "uav3"}
+    assert peer.hearing.coverage_from() == {"uav2", "uav3"}
 
 
 def test_a_pose_only_tick_is_quiet_and_steps_nothing_the_shell_follows() -> None:
