@@ -101,25 +101,45 @@ def capability_of(spec: UavSpec) -> Capability:
 def voronoi_cells(width: float, height: float, generators: list[Point]) -> list[Polygon]:
     """Voronoi cells of `generators` clipped to [0, width] x [0, height], in generator order.
 
-    GEOS builds them, unless the generators are degenerate for it: many on one circle, as
-    homes on a regular grid with some missing are. It then returns invalid polygons or
-    fails outright (seen: "unable to assign free hole to a shell" as a 150-UAV team
-    re-partitioned), and the cells are the unweighted power cells instead, which are the
-    same diagram cut by half-planes."""
+    GEOS builds them (`_geos_voronoi`), unless the generators are degenerate for it; the
+    cells are then the unweighted power cells, which are the same diagram cut by
+    half-planes."""
+    cells = _geos_voronoi(width, height, generators)
+    if cells is None:
+        cells = power_cells(width, height, generators, [0.0] * len(generators), nearest_first=True)
+    return cells
+
+
+def voronoi_cell(width: float, height: float, generators: list[Point], i: int) -> Polygon:
+    """Generator i's cell of `voronoi_cells`, without building the others where GEOS cannot
+    (then unwelded: its vertices may differ from its neighbours' by a few ulps)."""
+    cells = _geos_voronoi(width, height, generators)
+    if cells is not None:
+        return cells[i]
+    ring = _voronoi_ring(width, height, generators, [0.0] * len(generators), i)
+    cell = Polygon(ring) if len(ring) >= 3 else Polygon()
+    return cell if cell.area > 0.0 else Polygon()
+
+
+def _geos_voronoi(width: float, height: float, generators: list[Point]) -> list[Polygon] | None:
+    """GEOS's Voronoi cells, clipped; None where the generators are degenerate for it:
+    many on one circle, as homes on a regular grid with some missing are. GEOS then
+    returns invalid polygons or fails outright (seen: "unable to assign free hole to a
+    shell" as a 150-UAV team re-partitioned)."""
     env = box(0.0, 0.0, width, height)
     if len(generators) == 1:
         return [env]
     try:
         regions = shapely.voronoi_polygons(MultiPoint(generators), extend_to=env, ordered=True)
-        if all(poly.is_valid for poly in regions.geoms):
-            cells: list[Polygon] = []
-            for poly in regions.geoms:
-                clipped = poly.intersection(env)
-                cells.append(clipped if isinstance(clipped, Polygon) else Polygon())
-            return cells
+        if not all(poly.is_valid for poly in regions.geoms):
+            return None
+        cells: list[Polygon] = []
+        for poly in regions.geoms:
+            clipped = poly.intersection(env)
+            cells.append(clipped if isinstance(clipped, Polygon) else Polygon())
     except shapely.errors.GEOSException:
-        pass
-    return power_cells(width, height, generators, [0.0] * len(generators), nearest_first=True)
+        return None
+    return cells
 
 
 def _clip(poly: list[Point], a: Point, b: float) -> list[Point]:
@@ -289,6 +309,16 @@ class Partition:
         else:
             polys = power_cells(w, h, list(self.homes), list(self.weights))
         return dict(zip(self.members, polys, strict=True))
+
+    def polygon(self, uav: str) -> Polygon | None:
+        """`polygons[uav]` (None: not a member), without building every member's where
+        that is dear (a degenerate Voronoi diagram: see `voronoi_cell`)."""
+        if uav not in self.members:
+            return None
+        if self.weights is not None or "polygons" in self.__dict__:
+            return self.polygons[uav]
+        w, h = self.grid.width, self.grid.height
+        return voronoi_cell(w, h, list(self.homes), self.members.index(uav))
 
     def cells_of(self, uav: str) -> frozenset[Cell]:
         """The grid cells this member owns (empty if it is not a member)."""

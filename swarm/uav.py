@@ -225,7 +225,7 @@ def _event(s: UavState, t: float, kind: EventKind, detail: str) -> Event:
 
 
 def _partition_msg(s: UavState, t: float) -> Partition:
-    poly = s.partition.polygons.get(s.cfg.id)
+    poly = s.partition.polygon(s.cfg.id)
     coords = (
         []
         if poly is None or poly.is_empty

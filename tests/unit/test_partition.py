@@ -32,6 +32,7 @@ from swarm.partition import (
     sweep_lengths,
     sweep_times,
     version_of,
+    voronoi_cell,
     voronoi_cells,
 )
 from swarm.scenario import parse
@@ -121,6 +122,8 @@ def test_voronoi_cells_of_a_grid_of_homes_with_some_missing_tile_the_area(seed: 
         verts = np.asarray(poly.exterior.coords)
         d = np.hypot(verts[:, None, 0] - g[None, :, 0], verts[:, None, 1] - g[None, :, 1])
         assert np.all(d[:, k] <= d.min(axis=1) + 1e-6 * w)
+        one = voronoi_cell(w, h, gens, k)  # one cell alone, as a UAV publishes its own
+        assert one.symmetric_difference(poly).area <= 1e-9 * w * h
 
 
 def test_single_generator_owns_the_whole_rectangle():
