@@ -14,7 +14,7 @@ import sys
 import threading
 import time
 from collections import Counter, deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -421,6 +421,28 @@ class Tap:
             (node.watch_liveliness_channel(keys.all_alive, capacity), self._presence),
         ]
         self._threads = [self._pump(sub, keep) for sub, keep in self._pumps]
+        self._held: deque[tuple[str, bytes, int]] = deque(maxlen=EARLY_HOLD)
+
+    def messages(
+        self, clock: Clock, inbox: Inbox
+    ) -> Iterator[tuple[str, Message | Liveliness, bytes, int]]:
+        """What is queued, as `(key, message, bytes, receive time ns)`: checked by `inbox`
+        (what it refuses it counts, and is not yielded), liveliness as `Liveliness`. What
+        overtook the Start waits for the clock (`held_back`), up to EARLY_HOLD samples:
+        the one drain of the recorder and the live view."""
+        if self._held and clock.epoch is not None:
+            self.queue.extendleft(reversed(self._held))
+            self._held.clear()
+        while self.queue:
+            key, data, ns = self.queue.popleft()
+            if held_back(clock, self._keys, key):
+                self._held.append((key, data, ns))
+                continue
+            # Liveliness records are made by the pumps; everything else came off the bus.
+            alive = self._keys.is_alive(key)
+            msg = codec.decode_as(Liveliness, data) if alive else inbox.accept(key, data)
+            if msg is not None:
+                yield key, msg, data, ns
 
     def close(self, timeout_s: float = 0.5) -> None:
         """Stop listening, and queue what the channels still hold (call before the last

@@ -11,24 +11,20 @@ import resource
 import sys
 import threading
 import time
-from collections import deque
 from pathlib import Path
 
 from agents.common import (
-    EARLY_HOLD,
     AgentContext,
     Clock,
     ErrorReporter,
     Inbox,
     Tap,
     follow_start,
-    held_back,
     linger,
     orphan_done,
 )
 from agents.recording import RecordingWriter
 from schemas.messages import Liveliness, Start
-from swarm import codec
 from swarm.derived import Derived, Out
 
 FLUSH_PERIOD = 0.5
@@ -51,7 +47,6 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
 
         follow_start(node, k, clock, inbox)
         tap = Tap(node, k)
-        queue = tap.queue
         node.liveliness_token(k.alive("recorder", ctx.ident))
         # `swarm view --mission M` learns the scenario here (or from the launcher).
         node.queryable(k.scenario, lambda key, payload: scenario_text.encode())
@@ -62,25 +57,8 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
             for o in outs:
                 writer.write(o.topic, o.schema, o.data, log_ns, int(t * 1e9))
 
-        held: deque[tuple[str, bytes, int]] = deque(maxlen=EARLY_HOLD)
-
         def drain() -> None:
-            if held and clock.epoch is not None:
-                queue.extendleft(reversed(held))
-                held.clear()
-            while queue:
-                key, data, log_ns = queue.popleft()
-                if held_back(clock, k, key):
-                    held.append((key, data, log_ns))
-                    continue
-                # Liveliness records are made here; everything else came off the bus.
-                msg = (
-                    codec.decode_as(Liveliness, data)
-                    if k.is_alive(key)
-                    else inbox.accept(key, data)
-                )
-                if msg is None:
-                    continue
+            for key, msg, data, log_ns in tap.messages(clock, inbox):
                 t = getattr(msg, "t", 0.0)
                 publish_ns = 0 if isinstance(msg, Liveliness) else int(t * 1e9)
                 writer.write(key, type(msg).__name__, data, log_ns, publish_ns)

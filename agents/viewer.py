@@ -25,19 +25,16 @@ import zenoh
 from foxglove.websocket import Capability, ChannelView, Client, ServerListener
 
 from agents.common import (
-    EARLY_HOLD,
     AgentContext,
     Clock,
     ErrorReporter,
     Inbox,
     Tap,
     follow_start,
-    held_back,
     orphan_done,
 )
 from agents.node import Node, make_config
 from schemas.messages import Liveliness
-from swarm import codec
 from swarm.derived import Derived, Out, schema_bytes
 from swarm.keys import Keys
 
@@ -155,29 +152,17 @@ def main(ctx: AgentContext, stop: threading.Event, at: Address) -> int:
     with ctx.open() as node:
         follow_start(node, k, clock, inbox)
 
-        queue = Tap(node, k).queue
+        tap = Tap(node, k)
         node.liveliness_token(k.alive("viewer", ctx.ident))
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         # The derived channels exist before anything is said, so a viewer sees them at once.
         put(derived.current(0.0, 0), 0)
         next_time = 0.0
-        held: deque[tuple[str, bytes, int]] = deque(maxlen=EARLY_HOLD)
         while not stop.is_set() and not orphan_done(ctx.parent, clock, 0.0):
             t = max(clock.now(), 0.0) if clock.epoch is not None else 0.0
             now_ns = int(t * 1e9)
-            if held and clock.epoch is not None:
-                queue.extendleft(reversed(held))
-                held.clear()
-            while queue:
-                key, data, received = queue.popleft()
-                if held_back(clock, k, key):
-                    held.append((key, data, received))
-                    continue
-                # Liveliness records are made by the tap; everything else came off the bus.
-                alive = k.is_alive(key)
-                msg = codec.decode_as(Liveliness, data) if alive else inbox.accept(key, data)
-                if msg is None:
-                    continue
+            for key, msg, data, _ in tap.messages(clock, inbox):
+                alive = isinstance(msg, Liveliness)
                 ns = now_ns if alive else int(getattr(msg, "t", 0.0) * 1e9)
                 latest[key] = (type(msg).__name__, data, ns)
                 log(key, *latest[key])

@@ -25,11 +25,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from procstat import cpu_seconds, memory_mb, threads
 from results_file import stamp, write
 
 ROOT = Path(__file__).resolve().parents[1]
 KINDS = ("uav", "survivor", "observer")
-TICKS = os.sysconf("SC_CLK_TCK")
 
 
 @dataclass
@@ -59,31 +59,6 @@ def children(parent: int) -> list[Agent]:
         if kind in KINDS and "--id" in args:
             out.append(Agent(kind, args[args.index("--id") + 1], int(entry.name)))
     return sorted(out, key=lambda a: (KINDS.index(a.kind), a.ident))
-
-
-def cpu_seconds(pid: int) -> float:
-    """User plus system CPU time of a process so far."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / TICKS
-
-
-def memory_mb(pid: int) -> dict[str, float]:
-    """VmRSS, and its anonymous and file-backed parts, in MB.
-
-    The file-backed part (shared libraries) depends on what the page cache holds, so it
-    varies from run to run; the anonymous part is the process's own.
-    """
-    fields = {"VmRSS:": "rss_mb", "RssAnon:": "anon_mb", "RssFile:": "file_mb"}
-    out = {}
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        name, *value = line.split()
-        if name in fields:
-            out[fields[name]] = int(value[0]) / 1024.0
-    return out
-
-
-def threads(pid: int) -> int:
-    return len(list(Path(f"/proc/{pid}/task").iterdir()))
 
 
 def measure(agents: list[Agent], window: float) -> list[dict[str, Any]]:

@@ -39,6 +39,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import losses  # noqa: E402
+from procstat import machine_ticks  # noqa: E402
 from results_file import ROOT, stamp, write  # noqa: E402
 from scale import HEARTBEAT_HZ, TIME_SCALE, reaction_ms, scenario  # noqa: E402
 
@@ -54,16 +55,10 @@ class MachineCpu(threading.Thread):
         self.stop = threading.Event()
         self.samples: list[tuple[float, float]] = []  # (wall, busy % of all cores)
 
-    @staticmethod
-    def _read() -> tuple[int, int]:
-        f = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-        idle = f[3] + f[4]
-        return sum(f) - idle, sum(f)
-
     def run(self) -> None:
-        busy0, total0 = self._read()
+        busy0, total0 = machine_ticks()
         while not self.stop.wait(1.0):
-            busy, total = self._read()
+            busy, total = machine_ticks()
             if total > total0:
                 self.samples.append((time.time(), 100.0 * (busy - busy0) / (total - total0)))
             busy0, total0 = busy, total

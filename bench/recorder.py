@@ -24,6 +24,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from procstat import cpu_seconds, rss_mb  # noqa: E402
 from results_file import show, stamp, write  # noqa: E402
 
 from agents.node import Node, free_port, make_config  # noqa: E402
@@ -35,18 +36,6 @@ from swarm.tools import recording as fmt  # noqa: E402
 SCENARIO = ROOT / "launch" / "paper_5uav.toml"
 UAVS = ["uav1", "uav2", "uav3", "uav4", "uav5"]
 TICK = 0.005
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return 0.0
 
 
 def main(

@@ -43,6 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import losses  # noqa: E402
+from procstat import cpu_seconds, rss_mb  # noqa: E402
 from results_file import show, stamp, write  # noqa: E402
 
 from schemas.messages import Alert, Heartbeat, Plan, Pose  # noqa: E402
@@ -138,15 +139,9 @@ def _procs(mission: str) -> dict[int, str]:
 def _sample(pid: int) -> tuple[float, float] | None:
     """(cpu seconds, RSS MB) of a process, or None if it is gone."""
     try:
-        stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        status = Path(f"/proc/{pid}/status").read_text()
+        return cpu_seconds(pid), rss_mb(pid)
     except OSError:
         return None
-    cpu = (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
-    rss = next(
-        (int(ln.split()[1]) / 1024 for ln in status.splitlines() if ln.startswith("VmRSS")), 0
-    )
-    return cpu, rss
 
 
 class Sampler(threading.Thread):

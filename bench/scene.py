@@ -54,7 +54,7 @@ from swarm import codec  # noqa: E402
 from swarm import scene as sc  # noqa: E402
 from swarm.derived import SCENE_PERIOD_S, Derived  # noqa: E402
 from swarm.keys import Keys  # noqa: E402
-from swarm.motion import Track, plan_track  # noqa: E402
+from swarm.motion import Track, track_of  # noqa: E402
 from swarm.scenario import parse  # noqa: E402
 from swarm.sim import mission as sim  # noqa: E402
 from swarm.tools import recording as fmt  # noqa: E402
@@ -185,7 +185,7 @@ def in_process(n: int, seconds: float, seed: int, tmp: Path) -> dict[str, Any]:
             while k < len(log) and log[k][0] <= t:
                 msg = log[k][1]
                 if isinstance(msg, Plan):
-                    tr = plan_track(msg.start, msg.t_start, msg.waypoints, msg.speed)
+                    tr = track_of(msg)
                     tracks[msg.uav] = (tr, msg)
                 feed(msg, log[k][0])
                 k += 1

@@ -36,7 +36,7 @@ from schemas.scenario import Scenario
 from swarm import codec
 from swarm.grid import Cell, Grid, grid_of
 from swarm.keys import Keys
-from swarm.motion import Track, bounded_linear_track, plan_track, stationary
+from swarm.motion import Track, bounded_linear_track, stationary, track_of
 from swarm.partition import capability_of, compute, sort_ids
 from swarm.validate import Limits, Rejected, Validator
 
@@ -228,13 +228,6 @@ def _cut_out(
             out.append((a, b, stationary(here), False))
         pieces = sorted(out, key=lambda p: p[0])
     return pieces
-
-
-def track_of(p: Plan) -> Track:
-    """A plan's track, as the UAV flies it (`swarm.uav`)."""
-    if p.waypoints:
-        return plan_track(p.start, p.t_start, p.waypoints, p.speed)
-    return stationary(p.start)
 
 
 @dataclass

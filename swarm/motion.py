@@ -20,6 +20,8 @@ if TYPE_CHECKING:
     import numpy as np
     from numpy.typing import NDArray
 
+    from schemas.messages import Plan
+
     Floats = Sequence[float] | NDArray[np.float64]
 
 Point = tuple[float, float]
@@ -181,6 +183,13 @@ def _from_arrays(times: NDArray[np.float64], points: NDArray[np.float64]) -> Tra
 
 def stationary(p: Point) -> Track:
     return Track((0.0,), ((float(p[0]), float(p[1])),))
+
+
+def track_of(p: Plan) -> Track:
+    """A plan's track, as the UAV flies it (`swarm.uav`): the one Plan-to-Track rule."""
+    if p.waypoints:
+        return plan_track(p.start, p.t_start, p.waypoints, p.speed)
+    return stationary(p.start)
 
 
 def plan_track(start: Point, t_start: float, waypoints: Sequence[Point], speed: float) -> Track:

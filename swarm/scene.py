@@ -31,7 +31,7 @@ import msgspec
 from schemas.messages import Alert, Detection, Message, Partition, Plan, Pose, SurvivorState
 from schemas.scenario import Scenario
 from swarm.grid import uav_radius
-from swarm.motion import plan_track
+from swarm.motion import track_of
 from swarm.survivor import track_from_state
 
 FRAME = "map"
@@ -296,7 +296,7 @@ class SceneBuilder:
         z = self.altitudes.get(uav, 0.0)
         plan = self.plans.get(uav)
         if plan is not None:
-            track = plan_track(plan.start, plan.t_start, plan.waypoints, plan.speed)
+            track = track_of(plan)
             x, y = track.at(t)
             return x, y, z, track.heading(t), plan.mode
         x, y = self.homes.get(uav, (0.0, 0.0))

@@ -52,7 +52,7 @@ from schemas.scenario import Scenario
 from swarm import lawnmower, pmap, wbe
 from swarm.coverage import from_runs, mask_runs, swept_cells, swept_paths, to_runs
 from swarm.grid import Cell, Grid, cell_mask, grid_of, uav_radius
-from swarm.motion import Track, first_contact, plan_track, stationary
+from swarm.motion import Track, first_contact, plan_track, stationary, track_of
 from swarm.partition import Capability, capability_of
 from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute as compute_partition
@@ -810,11 +810,7 @@ def _absorb(s: UavState, msg: Message) -> None:
         case Plan() if msg.uav != s.cfg.id and s.cfg.strategy == "pmap":
             if s.clouds:
                 _pmap_sync(s, msg.t_start)
-            s.peer_tracks[msg.uav] = (
-                plan_track(msg.start, msg.t_start, msg.waypoints, msg.speed)
-                if msg.waypoints
-                else stationary(msg.start)
-            )
+            s.peer_tracks[msg.uav] = track_of(msg)
         case Leave() if msg.uav != s.cfg.id:
             s.left.setdefault(msg.uav, msg)
         case Coverage() if msg.uav != s.cfg.id:

@@ -21,7 +21,6 @@ resumes shows the hole where the oldest were dropped.
 
 from __future__ import annotations
 
-import os
 import socket
 import time
 from collections import Counter
@@ -35,6 +34,7 @@ from websockets.exceptions import ConnectionClosed
 
 from agents.node import free_port
 from agents.viewer import BACKLOG
+from bench.procstat import cpu_seconds
 from swarm.keys import Keys
 from tests.foxglove_ws import FoxgloveClient, Received
 from tests.integration.conftest import copy_scenario, pid_of
@@ -92,13 +92,6 @@ def server_tx_queue(server_port: int, client_port: int) -> tuple[str, int] | Non
         if (f[1], f[2]) == want:
             return f[3], int(f[4].split(":")[0], 16)
     return None
-
-
-def cpu_s(pid: int) -> float:
-    """User + system CPU seconds a process has used."""
-    text = Path(f"/proc/{pid}/stat").read_text()
-    rest = text[text.rindex(")") + 2 :].split()
-    return (int(rest[11]) + int(rest[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def viewer_pid(mission: str) -> int:
@@ -362,14 +355,14 @@ def test_vanished_client_does_not_slow_the_mission(
         before = server_tx_queue(port, its_port)
         # Its CPU over the same stretch of the healthy client's reading, before and after.
         span = 2 * BACKLOG
-        c0, w0 = cpu_s(pid), time.monotonic()
+        c0, w0 = cpu_seconds(pid), time.monotonic()
         since = mark(healthy)
         healthy.wait_for(lambda c: sent_to(c, set(topics), since)[0] >= span, 30.0)
-        c1, w1 = cpu_s(pid), time.monotonic()
+        c1, w1 = cpu_seconds(pid), time.monotonic()
         gone.abort()
         since = mark(healthy)
         healthy.wait_for(lambda c: sent_to(c, set(topics), since)[0] >= span, 30.0)
-        c2, w2 = cpu_s(pid), time.monotonic()
+        c2, w2 = cpu_seconds(pid), time.monotonic()
         busy = ((c1 - c0) / (w1 - w0), (c2 - c1) / (w2 - w1))
         after = server_tx_queue(port, its_port)
         print(

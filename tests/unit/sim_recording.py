@@ -16,7 +16,7 @@ from agents.recording import RecordingWriter
 from schemas.messages import Heartbeat, Message, Partition, Plan, Pose
 from swarm import codec
 from swarm.keys import Keys
-from swarm.motion import plan_track
+from swarm.motion import track_of
 from swarm.scenario import parse
 from swarm.sim.mission import SimResult, run
 from swarm.tools.recording import Recording, read
@@ -53,7 +53,7 @@ def synth_poses(
     out: list[Pose] = []
     n = int(t_end / dt + 1e-9)
     for uid, ps in plans.items():
-        tracks = [plan_track(p.start, p.t_start, p.waypoints, p.speed) for p in ps]
+        tracks = [track_of(p) for p in ps]
         for k in range(n + 1):
             t = k * dt
             if dead is not None and t > dead.get(uid, math.inf):
