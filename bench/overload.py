@@ -112,6 +112,7 @@ def window(
         "slowest_pose_hz": round(min(rates), 2) if rates else None,
         "losses": lo.total,
         "false_losses": lo.false_or_none(),
+        "unknown_losses": lo.unknown,
         "false_examples": lo.false_examples,
     }
 
@@ -216,7 +217,7 @@ def main(a: argparse.Namespace) -> dict[str, Any]:
             f"  {name:>8} t={w['from_t']:g}..{w['to_t']:g}: {w['uavs']} UAVs, machine"
             f" {out['machine_busy_pct'][name]} % busy, heartbeats missed {w['missed_pct']} %"
             f" (worst gap {w['worst_heartbeat_gap_s']} s), slowest poses {w['slowest_pose_hz']} Hz,"
-            f" false losses {losses.cell(w['false_losses'])} of {w['losses']}"
+            f" false losses {losses.cell(w['false_losses'], w['unknown_losses'])} of {w['losses']}"
         )
     print(
         f"  set-up {out['all_up_s']} s; reaction p50/p99 {out['reaction_p50_ms']}/"

@@ -3,7 +3,7 @@
 Each generated block sits between `<!-- generated: NAME -->` and `<!-- end: NAME -->`
 and is rewritten whole, so a benchmark rerun followed by this script keeps the page
 true to its files; text outside the blocks is left as it is. Blocks so far: `scale`
-(bench/scale.py).
+(bench/scale.py) and `overload` (bench/overload.py).
 
     .venv/bin/python bench/performance_page.py [--check]
 
@@ -19,6 +19,9 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import losses  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "performance.md"
@@ -142,8 +145,62 @@ def scale(doc: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def overload(doc: dict[str, Any]) -> str:
+    """The overload run's two windows, what broke first and whether it recovered."""
+    commit = str(doc.get("commit") or "")[:7] or NO_DATA
+    args = doc.get("args", {})
+    dirty = ", dirty" if doc.get("dirty") else ""
+    lines = [
+        f"From `bench/results/overload.json` (commit {commit}{dirty},"
+        f" {doc.get('when', NO_DATA)[:10]}; {doc.get('uavs')} UAVs, {doc.get('shed')} of them"
+        f" killed at t = {num(args.get('shed_at'), 'g')} s, {num(args.get('seconds'), 'g')} s in"
+        f" all, seed {args.get('seed')}, {args.get('observers')} observers, time scale 1;"
+        f" all up in {num(doc.get('all_up_s'), '.1f')} s, ended by {doc.get('end_reason')}).",
+        "",
+    ]
+    header = [
+        "window",
+        "sim s",
+        "UAVs",
+        "machine busy",
+        "heartbeats missed",
+        "worst gap, s",
+        "slowest UAV's poses",
+        "losses",
+        "false losses",
+    ]
+    rows = []
+    for name in ("loaded", "relieved"):
+        w = doc.get(name, {})
+        rows.append(
+            [
+                name,
+                f"{num(w.get('from_t'), 'g')} to {num(w.get('to_t'), 'g')}",
+                str(w.get("uavs")),
+                num(doc.get("machine_busy_pct", {}).get(name), ".1f", " %"),
+                num(w.get("missed_pct"), ".2f", " %"),
+                num(w.get("worst_heartbeat_gap_s"), ".1f"),
+                num(w.get("slowest_pose_hz"), ".2f", " Hz"),
+                num(w.get("losses")),
+                losses.cell(w.get("false_losses"), w.get("unknown_losses") or 0),
+            ]
+        )
+    lines += _table(header, rows, "lrrrrrrrr")
+    broke = "; ".join(doc.get("breaks_first") or []) or "nothing"
+    lines += [
+        "",
+        f"Before the kills: reaction p50 / p99 {num(doc.get('reaction_p50_ms'), '.1f')} /"
+        f" {num(doc.get('reaction_p99_ms'), '.1f')} ms ({doc.get('queued_alerts')} queued);"
+        f" {doc.get('alerted_found')} of {doc.get('alerted')} alerted survivors found."
+        f" Broke first: {broke}. Recovered when the load dropped:"
+        f" {'yes' if doc.get('recovers') else 'no'}.",
+    ]
+    return "\n".join(lines)
+
+
 BLOCKS: dict[str, tuple[str, Callable[[dict[str, Any]], str]]] = {
     "scale": ("scale.json", scale),
+    "overload": ("overload.json", overload),
 }
 
 
