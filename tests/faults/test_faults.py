@@ -95,8 +95,11 @@ def test_kill_uav_pursuing_an_alert(tmp_path: Path, scenario_copy) -> None:  # t
     # With the shipped s5 (8, 12) bearing 255 and the alert at t=5, uav5 finds s5 about 2 s
     # sim after its WBE start (0.2 s wall): no kill time in between is reliable. In this copy
     # s5 walks from (17.5, 8.5) at 0.3 m/s bearing 225 (still in uav5's cell) and is reported
-    # at t=10; uav5 then searches about 15 s sim before it finds s5 (checked without faults),
-    # and without uav5 the LKP (15.4, 6.4) is uav4's.
+    # at t=10; uav5 then searches about 11 s sim before it finds s5 (checked without faults),
+    # and without uav5 the LKP (15.4, 6.4) is uav4's. uav4's take-over must start by t = 16.9:
+    # from t = 17.0 on its search never finds s5, which stops at the edge (9, 0) at t = 40
+    # (the tick engine, kills from 13 to 18). Killed at 14, uav4 started at 16.1 as a rule,
+    # and at 17.0 once, when its loss took 2.0 s sim to be seen instead of 1.3.
     s5_old = 'id = "s5"\nstart = [8.0, 12.0]\nbearing_deg = 255.0\nspeed = 0.5'
     s5_new = 'id = "s5"\nstart = [17.5, 8.5]\nbearing_deg = 225.0\nspeed = 0.3'
     alert_old = 'alerts = [{ survivor = "s5", t = 5.0 }]'
@@ -107,10 +110,10 @@ def test_kill_uav_pursuing_an_alert(tmp_path: Path, scenario_copy) -> None:  # t
         {**RESUME, s5_old: s5_new, alert_old: alert_new, **ends_at(end)},
         stem="kill_wbe",
     )
-    with Live(path, tmp_path, "fault_kill_wbe", "--kill", "uav5@14") as live:
+    with Live(path, tmp_path, "fault_kill_wbe", "--kill", "uav5@13") as live:
         live.watch("uav5")
         run = live.finish()
-    print_common(run, "kill uav5@14 in WBE")
+    print_common(run, "kill uav5@13 in WBE")
     fault = run.fault("kill uav5")
     t_kill = fault.message.t
     t_dead = assert_killed(run, "uav5", fault)
