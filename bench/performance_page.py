@@ -97,13 +97,18 @@ def _table(header: list[str], rows: list[list[str]], align: str) -> list[str]:
     return ["| " + " | ".join(header) + " |", rule] + ["| " + " | ".join(r) + " |" for r in rows]
 
 
+def _source(doc: dict[str, Any], file: str) -> str:
+    """'From `bench/results/FILE` (commit C[, dirty], DATE': how a block names its file."""
+    commit = str(doc.get("commit") or "")[:7] or NO_DATA
+    dirty = ", dirty" if doc.get("dirty") else ""
+    return f"From `bench/results/{file}` (commit {commit}{dirty}, {doc.get('when', NO_DATA)[:10]}"
+
+
 def scale(doc: dict[str, Any]) -> str:
     """The scale table, the flatness ratios and re-partition cost, from scale.json."""
-    commit = str(doc.get("commit") or "")[:7] or NO_DATA
     args = doc.get("args", {})
-    dirty = ", dirty" if doc.get("dirty") else ""
     lines = [
-        f"From `bench/results/scale.json` (commit {commit}{dirty}, {doc.get('when', NO_DATA)[:10]};"
+        f"{_source(doc, 'scale.json')};"
         f" sizes {args.get('sizes')}, {num(args.get('seconds'), 'g')} s per size and"
         f" {num(args.get('big_seconds'), 'g')} s from 100 UAVs on, seed {args.get('seed')},"
         f" {args.get('observers')} observers, time scale {num(doc.get('time_scale'), 'g')},"
@@ -147,12 +152,9 @@ def scale(doc: dict[str, Any]) -> str:
 
 def overload(doc: dict[str, Any]) -> str:
     """The overload run's two windows, what broke first and whether it recovered."""
-    commit = str(doc.get("commit") or "")[:7] or NO_DATA
     args = doc.get("args", {})
-    dirty = ", dirty" if doc.get("dirty") else ""
     lines = [
-        f"From `bench/results/overload.json` (commit {commit}{dirty},"
-        f" {doc.get('when', NO_DATA)[:10]}; {doc.get('uavs')} UAVs, {doc.get('shed')} of them"
+        f"{_source(doc, 'overload.json')}; {doc.get('uavs')} UAVs, {doc.get('shed')} of them"
         f" killed at t = {num(args.get('shed_at'), 'g')} s, {num(args.get('seconds'), 'g')} s in"
         f" all, seed {args.get('seed')}, {args.get('observers')} observers, time scale 1;"
         f" all up in {num(doc.get('all_up_s'), '.1f')} s, ended by {doc.get('end_reason')}).",
