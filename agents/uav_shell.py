@@ -63,9 +63,9 @@ class UavShell:
         # fetched while its live samples arrive, and a live one that wins the race hides the
         # older ones (seen: a side's split-time coverage never recorded).
         self.hello = True
-        # A SIGCONT ends a stop (a freeze): the UAV hovered, however short it was. Only a
-        # flag is set in the handler; the next tick tells the peer.
-        self.continued = False
+        # A SIGCONT ends a stop (a freeze): the UAV hovered, however short it was. The
+        # handler only notes when it ran; the next tick tells the peer.
+        self.continued: float | None = None
 
     def begin(self, epoch: float, born: float) -> None:
         """The Start came: make the peer, answer state queries, and join if still early."""
@@ -109,7 +109,7 @@ class UavShell:
         return None if state is None else codec.encode(state)
 
     def _on_cont(self, signum: int, frame: object) -> None:
-        self.continued = True
+        self.continued = time.time()
 
     def _join(self, t: float) -> bool:
         """Ask the team and join (publishing the first plan); False: ask again later."""
@@ -143,9 +143,9 @@ class UavShell:
         # Sim time after the drain: nothing heard was stamped later than what we say.
         t = max(t, clock.at(wall))
         with self.lock:
-            if self.continued:
-                self.continued = False
-                peer.continued()
+            if self.continued is not None:
+                peer.continued(self.continued)
+                self.continued = None
             quiet = peer.quiet(wall, t)
         # A pose-only tick judges nobody: no link state is wanted. Zenoh is asked
         # outside the lock, which its callbacks take.

@@ -41,6 +41,10 @@ FAILOVER_GRACE_S = 2.0
 # the UAV hovered through it. Ticks come at least every second (heartbeats, the run loop's
 # longest sleep), so a loaded machine stays well inside it.
 HOVER_GAP_S = 2.0
+# A SIGCONT's handler runs on whichever thread the kernel picked, once it is scheduled: a
+# tick may see the stop's wall gap first. A continue heard this soon (wall s) after a tick
+# that hovered through a gap is that stop's, not a second one.
+CONTINUE_SLACK_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -135,6 +139,8 @@ class UavPeer:
     cadence: Cadence = field(init=False)
     _seq: int = 0
     _continued: bool = False
+    # The wall time of the last tick that hovered through a wall gap (None: none yet).
+    _gap_hover: float | None = None
     hearing: Hearing = field(init=False)
     _wake: tuple[tuple[object, ...], float] | None = None
     _steps: int = 0
@@ -214,10 +220,13 @@ class UavPeer:
         """Whether we can reach a router at `wall`: while we cannot, we judge nobody."""
         self.members.link(up, wall)
 
-    def continued(self) -> None:
-        """Our process was stopped and has been continued (SIGCONT): however short the
-        stop, the UAV hovered through it, and the next tick says so."""
-        self._continued = True
+    def continued(self, wall: float) -> None:
+        """Our process was stopped and has been continued (SIGCONT), as heard at `wall`:
+        however short the stop, the UAV hovered through it, and the next tick says so;
+        unless a tick just before hovered through the same stop's gap."""
+        gap = self._gap_hover
+        if gap is None or not 0.0 <= wall - gap <= CONTINUE_SLACK_S:
+            self._continued = True
 
     def router_gone(self, wall: float) -> None:
         """A router's token vanished at `wall`."""
@@ -230,6 +239,8 @@ class UavPeer:
         # Stopped since the last tick: we hovered, and must not claim to have flown on.
         stopped = self._stopped(wall)
         quiet = not stopped and self._only_pose(wall, t)
+        if wall - self._last_tick > self.timing.hover_gap_s:
+            self._gap_hover = wall
         self._continued = False
         if quiet:
             self._last_tick = wall

@@ -134,7 +134,7 @@ class _Team:
                 if f.kind == "cut" and f.agent is not None:
                     said += self.recovered(f.agent)
                 if f.kind == "freeze" and f.agent in self.peers:
-                    self.peers[f.agent].continued()  # as the process's SIGCONT tells it
+                    self.peers[f.agent].continued(wall)  # as the process's SIGCONT tells it
             if k in self.fired or t < f.t or f.agent not in self.peers:
                 continue
             self.fired[k] = wall

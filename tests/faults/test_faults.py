@@ -321,9 +321,10 @@ def test_freeze_one_uav(frozen: Run) -> None:
 
 def test_freeze_means_hover(frozen: Run) -> None:
     """While frozen, uav2 neither moves, covers nor sees anything: after the resume it says
-    so (a hover Event) and re-plans from within one pose step of its last pose before the
-    stop, its poses from then on lie on that plan (no jump), it never reports covered a cell
-    its footprint did not pass over, and it reports no find made while it was stopped."""
+    so (a hover Event) and re-plans from a point its own plans reached between its last
+    pose heard and the first sample that saw it stopped, its poses from then on lie on that
+    plan (no jump), it never reports covered a cell its footprint did not pass over, and it
+    reports no find made while it was stopped."""
     run = frozen
     fault = run.fault("freeze uav2")
     resume = run.fault("resume uav2")
@@ -333,7 +334,8 @@ def test_freeze_means_hover(frozen: Run) -> None:
     # The pose of the tick that notices the stop may go out on the link the router expired
     # meanwhile, so the first one heard can be a pose period later: judge it by the plan.
     first = next(p for p in poses if p.t >= resume.message.t)
-    plans = [m for r in run.plans("uav2") if isinstance(m := r.message, Plan) and m.t >= t_stop]
+    made = [m for r in run.plans("uav2") if isinstance(m := r.message, Plan)]
+    plans = [m for m in made if m.t >= t_stop]
     spec = next(u for u in run.scenario.uavs if u.id == "uav2")
     step = spec.speed * POSE_S * TIME_SCALE
     reported = run.coverage().get("uav2", set())
@@ -349,23 +351,44 @@ def test_freeze_means_hover(frozen: Run) -> None:
     assert plans, "uav2 made no plan after its freeze"
     plan = plans[0]
     moved = math.hypot(plan.start[0] - last.x, plan.start[1] - last.y)
+    # Judged by its flight, not by one pose step from the last pose heard: the pose sent
+    # just before the stop can be lost on the link the router expired meanwhile, and then
+    # the last one heard is a period older (seen once: 1.54 m on, a step being 1.50 m).
+    off_flight = _off_flight([m for m in made if m.t < t_stop], plan.start, last.t, t_stop)
     on_plan = track_of(plan).at(first.t) if first.t < _next_t(plans, plan) else None
     print(
         f"  last pose before the stop t={last.t:.1f} ({last.x:.2f}, {last.y:.2f}); after the "
         f"resume a plan at t={plan.t:.1f} from ({plan.start[0]:.2f}, {plan.start[1]:.2f}), "
-        f"{moved:.2f} m on (one step {step:.2f} m); first pose heard t={first.t:.1f} "
+        f"{moved:.2f} m on (one step {step:.2f} m), {off_flight:.4f} m off its flight from "
+        f"t={last.t:.2f} to {t_stop:.2f}; first pose heard t={first.t:.1f} "
         f"({first.x:.2f}, {first.y:.2f}); reported {len(reported)} cells, {len(extra)} never "
         f"flown over; hover events "
         f"{[(round(r.message.t, 1), r.message.detail) for r in hover]}"
     )
     assert hover, "uav2 reported no hover after its freeze"
     assert resume.message.t <= plan.t <= hover[0].message.t, (plan, hover[0].message)
-    assert moved <= step + 1e-6, f"uav2 re-planned from {moved:.2f} m on: it flew while frozen"
+    assert off_flight <= 1e-3, (
+        f"uav2 re-planned from {off_flight:.3f} m off where it flew from its last pose heard "
+        f"to its stop ({moved:.2f} m from that pose): it flew while frozen"
+    )
     assert on_plan is not None, f"another plan before the first pose at t={first.t:.1f}"
     off = math.hypot(first.x - on_plan[0], first.y - on_plan[1])
     assert off <= 1e-6, f"uav2's first pose after the resume is {off:.2f} m off its plan"
     assert not extra, f"uav2 reports {len(extra)} cells it never flew over: {extra[:20]}"
     assert not seen, f"uav2 found a survivor while it was frozen: {seen}"
+
+
+def _off_flight(plans: list[Plan], point: tuple[float, float], t0: float, t1: float) -> float:
+    """How far `point` is from where `plans` (each in force from its t until the next)
+    took the UAV from sim time t0 to t1, sampled every 0.1 ms of sim time."""
+    assert plans and plans[0].t <= t0, "no plan in force at the last pose before the stop"
+    tracks = [(p.t, track_of(p)) for p in plans]
+    best = math.inf
+    for k in range(int((t1 - t0) * 1e4) + 2):
+        tau = min(t0 + k / 1e4, t1)
+        x, y = next(track for t, track in reversed(tracks) if t <= tau).at(tau)
+        best = min(best, math.hypot(x - point[0], y - point[1]))
+    return best
 
 
 def _next_t(plans: list[Plan], plan: Plan) -> float:

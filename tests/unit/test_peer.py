@@ -295,10 +295,29 @@ def test_a_continued_peer_hovers_at_its_next_tick_however_short_the_stop() -> No
     q = peer()
     assert q.join(0.0, 0.0, ["uav1"], []) is not None
     q.tick(0.1, 1.0)
-    q.continued()
+    q.continued(0.15)
     out = q.tick(0.2, 2.0)
     assert [m.kind for m in out if isinstance(m, Event)] == ["hover"]
     assert not [m for m in q.tick(0.3, 3.0) if isinstance(m, Event) and m.kind == "hover"]
+
+
+def test_a_continue_heard_just_after_the_stops_gap_hovers_once_and_a_later_one_again() -> None:
+    """The SIGCONT handler may run after the first tick of the resume, which saw the gap:
+    that stop is hovered once (a second plan would contradict the first); a continue
+    heard later is a stop of its own."""
+    q = peer(timing=PeerTiming(membership_timeout_s=None, hover_gap_s=2.0))
+    assert q.join(0.0, 0.0, ["uav1"], []) is not None
+    q.tick(0.1, 1.0)
+
+    def hovers(wall: float) -> list[str]:
+        out = q.tick(wall, 10.0 * wall)
+        return [m.detail for m in out if isinstance(m, Event) and m.kind == "hover"]
+
+    assert len(hovers(3.2)) == 1, "a gap of 3.1 s is a stop"
+    q.continued(3.204)
+    assert hovers(3.21) == [], "the same stop, hovered twice"
+    q.continued(3.5)
+    assert len(hovers(3.6)) == 1, "a stop of its own, however short"
 
 
 def test_pose_only_ticks_say_the_flight_and_a_stop_after_them_hovers_where_they_said() -> None:
@@ -311,7 +330,7 @@ def test_pose_only_ticks_say_the_flight_and_a_stop_after_them_hovers_where_they_
     assert q._steps == steps, "ticks with nothing to decide step the state machine"
     assert [p.t for p in poses] == [1.0, 2.0, 3.0, 4.0, 5.0]
     assert len({(p.x, p.y) for p in poses}) == 5, "pose-only ticks must still fly"
-    q.continued()
+    q.continued(0.55)
     out = q.tick(0.6, 6.0)
     hover = [m for m in out if isinstance(m, Event) and m.kind == "hover"]
     assert len(hover) == 1, out
