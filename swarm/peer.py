@@ -146,6 +146,8 @@ class UavPeer:
     _steps: int = 0
     # The sim time of the last tick (pose-only ones included): what we last said we flew to.
     _posed_t: float = -math.inf
+    # Starts remembered across the missions of a study (None: every start made anew).
+    starts: sm.Starts | None = None
 
     def __post_init__(self) -> None:
         self.members = self.timing.membership(self.cfg.id, self.roster, self.wall0)
@@ -155,12 +157,18 @@ class UavPeer:
 
     @classmethod
     def for_scenario(
-        cls, scenario: Scenario, uid: str, timing: PeerTiming, epoch_wall: float, wall0: float
+        cls,
+        scenario: Scenario,
+        uid: str,
+        timing: PeerTiming,
+        epoch_wall: float,
+        wall0: float,
+        starts: sm.Starts | None = None,
     ) -> UavPeer:
         """The peer of UAV `uid` of a scenario, created at `wall0` (mission t = 0 at epoch)."""
         roster = frozenset(u.id for u in scenario.uavs)
         cfg = sm.UavConfig.from_scenario(scenario, uid)
-        return cls(cfg, roster, timing, epoch_wall, wall0)
+        return cls(cfg, roster, timing, epoch_wall, wall0, starts=starts)
 
     @classmethod
     def provisional(cls, scenario: Scenario, uid: str) -> UavPeer:
@@ -196,7 +204,9 @@ class UavPeer:
             self.members.tokens.setdefault(peer, False)
         self.members.current = self.members.alive(wall)
         # Lazy: the state machine's own Coverage is dropped below, `flush` reads `mine`.
-        self.state, out = sm.init(self.cfg, t, alive=self.members.current, prior=states, lazy=True)
+        self.state, out = sm.init(
+            self.cfg, t, alive=self.members.current, prior=states, lazy=True, starts=self.starts
+        )
         self._sent = np.zeros(self.state.mine.shape, dtype=bool)
         self._steps += 1
         self._last_tick = wall

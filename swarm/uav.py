@@ -174,6 +174,8 @@ class UavState:
     unswept: list[tuple[Track, float, float]] = field(default_factory=list)
     # No per-step Coverage (a peer batches from `mine`), so nothing is swept until read.
     lazy: bool = False
+    # The first sweep's legs, shared by every copy of a remembered start (see `Starts`).
+    legs: SharedLegs | None = None
 
     @property
     def position(self) -> Point:
@@ -623,7 +625,7 @@ def _sweep_flown(s: UavState, since: float = -math.inf) -> None:
     owner: list[int] = []
     known: list[tuple[int, NDArray[np.int64]]] = []
     for k, (tr, t0, t1) in enumerate(flown):
-        legs = _shared_legs(tr, grid, radius)
+        legs = s.legs.of(tr, grid, radius) if s.legs is not None else None
         lo, hi = bisect_right(tr.times, t0), bisect_left(tr.times, t1)
         if legs is None or hi - lo < 2:
             paths.append(tr.path_between(t0, t1))
@@ -649,24 +651,29 @@ def _sweep_flown(s: UavState, since: float = -math.inf) -> None:
     s.newly.update(zip((new // ny).tolist(), (new % ny).tolist(), strict=True))
 
 
-# The tracks every remembered start shares (its first sweep), by id, with the cells of each
-# leg once swept: (track, grid, radius, (ptr, cells)), leg j's cells cells[ptr[j]:ptr[j+1]].
-# The track is kept here, so its id stays its own.
 _Legs = tuple[NDArray[np.int64], NDArray[np.int64]]
-_LEGS: dict[int, tuple[Track, Grid, float, _Legs | None]] = {}
 
 
-def _shared_legs(tr: Track, grid: Grid, radius: float) -> _Legs | None:
-    """The swept cells of each leg of a shared track (swept on first use), or None."""
-    entry = _LEGS.get(id(tr))
-    if entry is None or entry[0] is not tr or entry[1] != grid or entry[2] != radius:
-        return None
-    if entry[3] is None:
-        pts = tr.arrays[1]
-        leg, cells = swept_paths(grid, [pts[j : j + 2] for j in range(len(pts) - 1)], radius)
-        ptr = np.searchsorted(leg, np.arange(len(pts)))  # pairs come sorted by leg
-        entry = _LEGS[id(tr)] = (tr, grid, radius, (ptr, cells))
-    return entry[3]
+@dataclass(eq=False)
+class SharedLegs:
+    """The swept cells of each leg of the track that the copies of a remembered start
+    share (their first sweep), swept on first use: leg j's cells are cells[ptr[j]:ptr[j+1]]."""
+
+    track: Track
+    grid: Grid
+    radius: float
+    swept: _Legs | None = None
+
+    def of(self, tr: Track, grid: Grid, radius: float) -> _Legs | None:
+        """The legs of `tr` if it is the shared track, swept the same way; else None."""
+        if tr is not self.track or grid != self.grid or radius != self.radius:
+            return None
+        if self.swept is None:
+            pts = tr.arrays[1]
+            leg, cells = swept_paths(grid, [pts[j : j + 2] for j in range(len(pts) - 1)], radius)
+            ptr = np.searchsorted(leg, np.arange(len(pts)))  # pairs come sorted by leg
+            self.swept = (ptr, cells)
+        return self.swept
 
 
 def _fold_newly(s: UavState) -> None:
@@ -837,38 +844,53 @@ def init(
     alive: frozenset[str] | None = None,
     prior: Sequence[Message] = (),
     lazy: bool = False,
+    starts: Starts | None = None,
 ) -> tuple[UavState, list[Message]]:
     """A UAV at home at t0, sweeping its cell of the partition among `alive` (default: roster).
 
     `prior` is what peers told a (re)starting UAV: their alerts, finds, coverage and survivors.
     `lazy`: the caller takes no per-step Coverage (it reads `mine`), so what is flown is
-    swept for coverage only when coverage is read.
-
-    A start with no `prior` is remembered (Monte-Carlo trials start alike thousands of
-    times): the same configuration gets a copy of the same start.
+    swept for coverage only when coverage is read. A start with no `prior` comes from
+    `starts` if given: a copy of the start of the same configuration made before.
     """
-    if prior:
+    if prior or starts is None:
         s, out = _init(cfg, t0, alive, prior, lazy)
-        _seed_prior(s, t0)
-        return s, out
-    key = (_config_key(cfg), t0, alive, lazy)
-    start = _STARTS.get(key)
-    if start is None:
-        if len(_STARTS) >= _STARTS_MAX:
-            _STARTS.clear()
-            _LEGS.clear()
-        start = _STARTS[key] = _init(cfg, t0, alive, (), lazy)
-        tr = start[0].track
-        _LEGS.setdefault(id(tr), (tr, cfg.grid, cfg.radius, None))
-    state, out = start
-    # A copy as deep as it must be: what nothing changes in place is shared.
-    fresh = copy.copy(state)
-    for name, value in vars(state).items():
-        if not isinstance(value, _IMMUTABLE):
-            setattr(fresh, name, copy.deepcopy(value))
-    fresh.cfg = cfg
-    _seed_prior(fresh, t0)
-    return fresh, list(out)
+    else:
+        s, out = starts.copy_of(cfg, t0, alive, lazy)
+    _seed_prior(s, t0)
+    return s, out
+
+
+@dataclass
+class Starts:
+    """Starts remembered across missions that start alike (Monte-Carlo trials, thousands
+    of times): whoever runs them owns one, and the same configuration gets a copy of the
+    same start, its first sweep's legs swept once for all of them. At most `limit` kept."""
+
+    limit: int = 64
+    kept: dict[tuple[object, ...], tuple[UavState, list[Message]]] = field(default_factory=dict)
+
+    def copy_of(
+        self, cfg: UavConfig, t0: float, alive: frozenset[str] | None, lazy: bool
+    ) -> tuple[UavState, list[Message]]:
+        """A fresh copy of the start of `cfg` (made now if not remembered), pmap's prior
+        not yet seeded."""
+        key = (_config_key(cfg), t0, alive, lazy)
+        start = self.kept.get(key)
+        if start is None:
+            if len(self.kept) >= self.limit:
+                self.kept.clear()
+            state, out = _init(cfg, t0, alive, (), lazy)
+            state.legs = SharedLegs(state.track, cfg.grid, cfg.radius)
+            start = self.kept[key] = (state, out)
+        state, out = start
+        # A copy as deep as it must be: what nothing changes in place is shared.
+        fresh = copy.copy(state)
+        for name, value in vars(state).items():
+            if not isinstance(value, _IMMUTABLE):
+                setattr(fresh, name, copy.deepcopy(value))
+        fresh.cfg = cfg
+        return fresh, list(out)
 
 
 def _seed_prior(s: UavState, t0: float) -> None:
@@ -883,9 +905,11 @@ def _seed_prior(s: UavState, t0: float) -> None:
         s.pmap_check = t0 + cfg.pmap_params.prior_after_s
 
 
-# What a UAV state holds that nothing changes in place (a remembered start shares it).
+# What a UAV state holds that nothing changes in place (a remembered start shares it;
+# SharedLegs only fills in its memo).
 _IMMUTABLE = (
     UavConfig,
+    SharedLegs,
     Track,
     Plan,
     PartitionMap,
@@ -896,11 +920,6 @@ _IMMUTABLE = (
     float,
     type(None),
 )
-
-
-# Starts remembered by `init`, by (configuration, t0, alive, lazy).
-_STARTS: dict[tuple[object, ...], tuple[UavState, list[Message]]] = {}
-_STARTS_MAX = 64
 
 
 # What a start does not depend on: the observers enter only pmap's prior, seeded after.

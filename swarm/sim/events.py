@@ -192,6 +192,7 @@ def run(
     stop_when_found: bool = True,
     lazy: bool = True,
     coverage: bool = True,
+    starts: uav_sm.Starts | None = None,
 ) -> Trial:
     """Run `scenario` from t = 0 to the end; `timer` (e.g. perf_counter) times the decisions.
 
@@ -200,11 +201,14 @@ def run(
     Without `coverage` the UAVs say no Coverage (the same finds; `coverage_complete` ends
     show as `all_idle`), which spares sweeping for it what they flew. Virtual wall time
     equals sim time here.
+    `starts`: the starts of the study this trial is one of (see `swarm.uav.Starts`).
     """
     t_max = scenario.timeout if t_max is None else t_max
     paths = survivor_sm.tracks(scenario, t_max)
     timing = mc_timing(coverage)
-    peers = {u.id: UavPeer.for_scenario(scenario, u.id, timing, 0.0, 0.0) for u in scenario.uavs}
+    peers = {
+        u.id: UavPeer.for_scenario(scenario, u.id, timing, 0.0, 0.0, starts) for u in scenario.uavs
+    }
     trial = Trial(0.0, "timeout", {}, {}, {})
     eng = _Engine(
         scenario, t_max, timer, lazy, trial, paths, _observers(scenario, paths, t_max), peers

@@ -26,6 +26,7 @@ import numpy as np
 
 from schemas.scenario import ObserverSpec, Scenario, SurvivorSpec
 from swarm.sim import events
+from swarm.uav import Starts
 
 STRATEGIES = ("wbe", "lawnmower", "pmap")
 CHUNK = 50
@@ -102,10 +103,16 @@ def draw(base: Scenario, seed: int, trial: int, strategy: str) -> Scenario:
     )
 
 
+# The trials of a study start alike: each process remembers their starts.
+_STARTS = Starts()
+
+
 def run_trial(base: Scenario, seed: int, trial: int, strategy: str) -> TrialResult:
     sc = draw(base, seed, trial, strategy)
     # Only finds are kept: no Coverage to say, so none is swept for it.
-    r = events.run(sc, t_max=flight_time(base), timer=time.perf_counter, coverage=False)
+    r = events.run(
+        sc, t_max=flight_time(base), timer=time.perf_counter, coverage=False, starts=_STARTS
+    )
     t = min((r.time_to_find(v.id) for v in sc.survivors), default=math.inf)
     return TrialResult(
         trial,

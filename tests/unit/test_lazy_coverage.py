@@ -60,11 +60,12 @@ def test_swept_when_read_is_swept_every_step(gaps: list[float], read_at: int, sh
     """Flying a plan in pieces and sweeping when read gives the cells and times of sweeping
     each piece as it was flown: on the remembered start's track (whole legs swept once) and
     on a track of its own; with a read in between (covered_since) and at the end."""
-    s, _ = uav.init(cfg(), 0.0, lazy=True)
+    s, _ = uav.init(cfg(), 0.0, lazy=True, starts=uav.Starts())
     if not shared:  # a plan of its own: diagonal legs across the grid and back
         wps = [(55.0, 40.0), (1.5, 30.0), (30.0, 1.5), (58.5, 22.5), (10.0, 10.0)]
         s.track = plan_track(s.track.at(0.0), 0.0, wps, s.cfg.speed)
-    assert (uav._shared_legs(s.track, GRID, s.cfg.radius) is not None) == shared
+    assert s.legs is not None
+    assert (s.legs.of(s.track, GRID, s.cfg.radius) is not None) == shared
     at = np.full(GRID.shape, -np.inf)
     newly: set[tuple[int, int]] = set(s.newly)
     at[np.isfinite(s.covered_raw)] = s.covered_raw[np.isfinite(s.covered_raw)]
@@ -129,10 +130,10 @@ def test_lazy_and_eager_states_agree_step_by_step() -> None:
 def test_a_remembered_start_is_a_fresh_start() -> None:
     """Two starts from the cache share nothing that changes, and equal a start made anew."""
     a, out_a = uav.init(cfg(), 0.0, lazy=True)
-    uav._STARTS.clear()
-    uav._LEGS.clear()
-    b, out_b = uav.init(cfg(), 0.0, lazy=True)
-    c, out_c = uav.init(cfg(), 0.0, lazy=True)
+    starts = uav.Starts()
+    b, out_b = uav.init(cfg(), 0.0, lazy=True, starts=starts)
+    c, out_c = uav.init(cfg(), 0.0, lazy=True, starts=starts)
+    assert len(starts.kept) == 1 and a.legs is None and b.legs is c.legs is not None
     assert out_a == out_b == out_c
     for x, y in ((a, b), (b, c)):
         assert x.covered_raw is not y.covered_raw and x.mine_raw is not y.mine_raw
@@ -143,8 +144,11 @@ def test_a_remembered_start_is_a_fresh_start() -> None:
     assert c.t == 0.0 and not np.isfinite(c.covered_at).sum() > np.isfinite(a.covered_at).sum()
     assert np.isfinite(b.covered_at).sum() > np.isfinite(c.covered_at).sum()
     other = uav.UavConfig(**{**cfg().__dict__, "survivor_speed": 2.0})
-    d, _ = uav.init(other, 0.0, lazy=True)
-    assert d.cfg is other
+    d, _ = uav.init(other, 0.0, lazy=True, starts=starts)
+    assert d.cfg is other and len(starts.kept) == 2
+    # The shared legs sweep what a start made anew sweeps cell by cell.
+    uav.step(a, uav.Inputs(), 30.0)
+    assert np.array_equal(a.covered_at, b.covered_at) and np.array_equal(a.mine, b.mine)
 
 
 @settings(derandomize=True, max_examples=200, deadline=None)
