@@ -35,6 +35,7 @@ from swarm.motion import plan_track  # noqa: E402
 from swarm.scenario import parse  # noqa: E402
 from swarm.sim import events  # noqa: E402
 from swarm.tools import search  # noqa: E402
+from swarm.uav import Starts  # noqa: E402
 
 STUDIES = {
     "table1": "launch/montecarlo_600m.toml",
@@ -61,9 +62,10 @@ def bound(trials: int, seed: int) -> dict[str, Any]:
     r = uav_radius(spec)
     taus = np.arange(0.0, 600.0, 0.05)
     rows = []
+    starts = Starts()
     for k in range(trials):
         sc = search.draw(base, seed, k, "wbe")
-        res = events.run(sc, t_max=search.flight_time(base))
+        res = events.run(sc, t_max=search.flight_time(base), starts=starts)
         ta = res.alerted.get(sc.survivors[0].id, math.inf)
         if not math.isfinite(ta):
             continue
