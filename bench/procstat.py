@@ -15,6 +15,14 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / TICKS
 
 
+def run_queue(pid: int) -> tuple[float, int]:
+    """(seconds spent runnable but waiting for a core, times run) of a process's main
+    thread so far (/proc/PID/schedstat; OSError once it is gone): how long a wake-up
+    waits for a core on this machine."""
+    _, wait_ns, slices = Path(f"/proc/{pid}/schedstat").read_text().split()
+    return int(wait_ns) / 1e9, int(slices)
+
+
 def memory_mb(pid: int) -> dict[str, float]:
     """VmRSS, and its anonymous and file-backed parts, in MB.
 

@@ -13,7 +13,9 @@ recording could not show one), alert-to-replan latency (an alert's arrival
 at the recorder to the first plan for its LKP) and alert reaction (the alert's
 sender-stamped sim time to its first WBE plan's, in wall ms, for alerts whose owner
 was free; those it queued behind another search are counted apart), the slowest UAV's
-pose rate at the recorder, and for the routers and the recorder, whose load grows
+pose rate at the recorder, how long each agent's main thread waited for a core each
+time it ran (/proc/PID/schedstat: what a wake-up, such as an alert's, waits on a full
+machine), and for the routers and the recorder, whose load grows
 with the swarm by design, CPU per 1,000 messages a second. A run counts as not
 saturated when every UAV's poses reach the recorder at 9.5 Hz or more and no
 heartbeat is missed; the per-agent CPU ratio between the largest and the
@@ -43,7 +45,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import losses  # noqa: E402
-from procstat import cpu_seconds, rss_mb  # noqa: E402
+from procstat import cpu_seconds, rss_mb, run_queue  # noqa: E402
 from results_file import show, stamp, write  # noqa: E402
 
 from schemas.messages import Alert, Heartbeat, Plan, Pose  # noqa: E402
@@ -136,23 +138,28 @@ def _procs(mission: str) -> dict[int, str]:
     return out
 
 
-def _sample(pid: int) -> tuple[float, float] | None:
-    """(cpu seconds, RSS MB) of a process, or None if it is gone."""
+Sample = tuple[float, float, float, float, int]
+
+
+def _sample(pid: int) -> tuple[float, float, float, int] | None:
+    """(cpu seconds, RSS MB, run-queue wait seconds, times run) of a process, or None if
+    it is gone."""
     try:
-        return cpu_seconds(pid), rss_mb(pid)
+        return (cpu_seconds(pid), rss_mb(pid), *run_queue(pid))
     except OSError:
         return None
 
 
 class Sampler(threading.Thread):
-    """Per agent process, (wall, cpu seconds, RSS MB) once a second."""
+    """Per agent process, (wall, cpu seconds, RSS MB, run-queue wait s, times run) once a
+    second."""
 
     def __init__(self, mission: str, period: float = 1.0) -> None:
         super().__init__(daemon=True)
         self.mission, self.period = mission, period
         self.stop = threading.Event()
         self.kinds: dict[int, str] = {}
-        self.samples: dict[int, list[tuple[float, float, float]]] = defaultdict(list)
+        self.samples: dict[int, list[Sample]] = defaultdict(list)
 
     def run(self) -> None:
         while not self.stop.wait(self.period):
@@ -161,26 +168,29 @@ class Sampler(threading.Thread):
                 s = _sample(pid)
                 if s is not None:
                     self.kinds[pid] = kind
-                    self.samples[pid].append((now, s[0], s[1]))
+                    self.samples[pid].append((now, *s))
 
     def summary(self, start_wall: float) -> dict[str, dict[str, float | None]]:
-        """Per kind: idle CPU % (up, before `start_wall`), busy CPU % (after), RSS MB; None
-        where no window of samples was long enough to tell."""
+        """Per kind: idle CPU % (up, before `start_wall`), busy CPU % (after), RSS MB, and
+        (after) the main thread's mean wait for a core each time it ran; None where no
+        window of samples was long enough to tell."""
         out: dict[str, dict[str, float | None]] = {}
         for kind in KINDS:
             pids = [p for p, k in self.kinds.items() if k == kind]
             if not pids:
                 continue
-            idle, busy, rss = [], [], []
+            idle, busy, rss, wait = [], [], [], []
             for p in pids:
                 xs = self.samples[p]
-                rss += [r for _, _, r in xs]
+                rss += [x[2] for x in xs]
                 before = [x for x in xs if xs[0][0] + WARM_S <= x[0] <= start_wall]
                 after = [x for x in xs if x[0] >= start_wall + 2.0]
                 for window, into in ((before, idle), (after, busy)):
                     if len(window) > 1 and window[-1][0] > window[0][0]:
                         cpu = window[-1][1] - window[0][1]
                         into.append(100 * cpu / (window[-1][0] - window[0][0]))
+                if len(after) > 1 and after[-1][4] > after[0][4]:
+                    wait.append(1000 * (after[-1][3] - after[0][3]) / (after[-1][4] - after[0][4]))
             out[kind] = {
                 "processes": len(pids),
                 "idle_cpu_pct_mean": round(float(np.mean(idle)), 2) if idle else None,
@@ -188,6 +198,8 @@ class Sampler(threading.Thread):
                 "busy_cpu_pct_total": round(float(np.sum(busy)), 1) if busy else None,
                 "rss_mb_mean": round(float(np.mean(rss)), 1) if rss else None,
                 "rss_mb_max": round(float(np.max(rss)), 1) if rss else None,
+                "run_queue_wait_ms_mean": round(float(np.mean(wait)), 2) if wait else None,
+                "run_queue_wait_ms_max": round(float(np.max(wait)), 2) if wait else None,
             }
         return out
 
@@ -380,7 +392,9 @@ def one(
         f"found {row['alerted_found']}/{row['alerted']} alerted; "
         + ", ".join(
             f"{k} idle {show(v['idle_cpu_pct_mean'], '.2f', '%')} "
-            f"busy {show(v['busy_cpu_pct_mean'], '.1f', '%')} {show(v['rss_mb_mean'], '.0f', 'MB')}"
+            f"busy {show(v['busy_cpu_pct_mean'], '.1f', '%')} "
+            f"{show(v['rss_mb_mean'], '.0f', 'MB')} "
+            f"waits {show(v['run_queue_wait_ms_mean'], '.1f', ' ms')} for a core"
             for k, v in row["per_kind"].items()
         ),
         flush=True,
