@@ -25,20 +25,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
-import struct
 import subprocess
 import sys
 import tempfile
 import threading
 import time
-from collections import defaultdict
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from websockets.exceptions import WebSocketException
-from websockets.sync.client import connect
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -58,56 +57,55 @@ from swarm.motion import Track, track_of  # noqa: E402
 from swarm.scenario import parse  # noqa: E402
 from swarm.sim import mission as sim  # noqa: E402
 from swarm.tools import recording as fmt  # noqa: E402
+from tests.foxglove_ws import FoxgloveClient  # noqa: E402
 
 POSE_HZ = 10.0
 
-SUBPROTOCOL = "foxglove.sdk.v1"
-
 
 class Watcher(threading.Thread):
-    """A Foxglove WebSocket client that subscribes to every channel and counts what comes."""
+    """A Foxglove WebSocket client (tests/foxglove_ws.py) on a thread of its own: it
+    subscribes to every channel the viewer advertises and counts what comes, until `stop`
+    is set or the viewer closes the connection."""
 
     def __init__(self, port: int) -> None:
         super().__init__(daemon=True)
         self.port = port
         self.stop = threading.Event()
-        self.bytes: dict[str, int] = defaultdict(int)
-        self.messages = 0
-        self.first = self.last = 0.0
+        self.client: FoxgloveClient | None = None
 
     def run(self) -> None:
-        while not self.stop.is_set():
-            try:
-                with connect(
-                    f"ws://127.0.0.1:{self.port}", subprotocols=[SUBPROTOCOL], max_size=None
-                ) as ws:
-                    self._watch(ws)
+        url = f"ws://127.0.0.1:{self.port}"
+        while self.client is None:
+            if self.stop.is_set():
                 return
+            try:
+                self.client = FoxgloveClient.connect(url, 1.0, keep=False)
             except (OSError, WebSocketException):
                 self.stop.wait(0.2)  # the viewer is not up yet
-
-    def _watch(self, ws: Any) -> None:
-        topics: dict[int, str] = {}
-        while not self.stop.is_set():
+        with self.client as c:
+            c.subscribe_all()
             try:
-                frame = ws.recv(timeout=0.5)
-            except TimeoutError:
-                continue
+                c.wait_for(lambda _: self.stop.is_set(), math.inf)
             except WebSocketException:
-                return
-            if isinstance(frame, str):
-                doc = json.loads(frame)
-                if doc.get("op") == "advertise":
-                    new = [c for c in doc["channels"] if c["id"] not in topics]
-                    topics.update({c["id"]: c["topic"] for c in new})
-                    subs = [{"id": c["id"], "channelId": c["id"]} for c in new]
-                    ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-            elif frame[0] == 1:
-                (sub,) = struct.unpack_from("<I", frame, 1)
-                self.bytes[topics.get(sub, "?")] += len(frame) - 13
-                self.messages += 1
-                self.last = time.time()
-                self.first = self.first or self.last
+                return  # the viewer closed the connection
+
+    @property
+    def bytes(self) -> Counter[str]:
+        """Payload bytes received (Message Data headers not included), by topic."""
+        return self.client.payload_bytes if self.client else Counter()
+
+    @property
+    def messages(self) -> int:
+        """Messages received."""
+        return self.client.frames.total() if self.client else 0
+
+    @property
+    def span(self) -> float:
+        """Wall seconds from the first message received to the last."""
+        c = self.client
+        if c is None or c.first_wall is None or c.last_wall is None:
+            return 0.0
+        return c.last_wall - c.first_wall
 
 
 def kb(v: float | None) -> str:
@@ -283,7 +281,7 @@ def one(n: int, seconds: float, seed: int, tmp: Path) -> dict[str, Any]:
     span = (t1 - t0) / 1e9
     sent = sum(len(r.data) for r in scene)
     whole = whole_every_tick(rec, t0, t1)
-    live_span = watcher.last - watcher.first
+    live_span = watcher.span
     setup = doc.get("setup_s") or 0.0
     snap_bytes = [len(r.data) for r in snaps]
     message_bytes = sum(len(r.data) for r in rec.records)

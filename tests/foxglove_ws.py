@@ -9,7 +9,8 @@ a message, 0x02 + uint64 LE for the server's time. The client sends `subscribe` 
 
 Everything is read on the caller's thread (`websockets.sync`), each wait with a deadline:
 `wait_for` reads until a predicate over what came in holds. Messages received meanwhile
-are kept in `messages`, in arrival order.
+are kept in `messages`, in arrival order (unless `keep=False`), and counted by topic.
+Also the one client of bench/scene.py, which subscribes to everything (`subscribe_all`).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ class Channel:
 
     @classmethod
     def of(cls, doc: dict[str, Any]) -> Channel:
+        """The channel of one entry of an advertise's `channels`."""
         return cls(
             id=int(doc["id"]),
             topic=str(doc["topic"]),
@@ -62,6 +64,7 @@ class Channel:
         )
 
     def schema_json(self) -> dict[str, Any]:
+        """The schema, parsed (a JSON Schema for jsonschema-encoded channels)."""
         doc: dict[str, Any] = json.loads(self.schema)
         return doc
 
@@ -79,6 +82,7 @@ class Received:
     wall: float
 
     def json(self) -> Any:
+        """The payload, parsed as JSON."""
         return json.loads(self.payload)
 
 
@@ -86,21 +90,33 @@ class FoxgloveClient:
     """One connection to a Foxglove WebSocket server."""
 
     def __init__(
-        self, ws: ClientConnection, sock: socket.socket, stack: contextlib.ExitStack
+        self,
+        ws: ClientConnection,
+        sock: socket.socket,
+        stack: contextlib.ExitStack,
+        keep: bool = True,
     ) -> None:
         self.ws = ws
         self.sock = sock
         self._stack = stack
         self.server_info: dict[str, Any] | None = None
         self.channels: dict[int, Channel] = {}
+        # Every message received, if `keep` (a long watch counts them only).
+        self.keep = keep
         self.messages: list[Received] = []
         self.statuses: list[dict[str, Any]] = []
         self.server_time_ns: int | None = None
         # Message Data frames and their bytes (whole frames, headers included), by topic.
         self.frames: Counter[str] = Counter()
         self.frame_bytes: Counter[str] = Counter()
+        # Their payloads' bytes (headers not included), by topic.
+        self.payload_bytes: Counter[str] = Counter()
+        # time.monotonic() when the first and the last Message Data frame were read.
+        self.first_wall: float | None = None
+        self.last_wall: float | None = None
         self.subscriptions: dict[int, int] = {}  # subscription id -> channel id
         self._next_sub = 1
+        self._subscribe_all = False  # each channel as it is advertised (subscribe_all)
         self.closed = False
 
     @classmethod
@@ -112,6 +128,7 @@ class FoxgloveClient:
         max_queue: int | None = 16,
         rcvbuf: int | None = None,
         ping: bool = True,
+        keep: bool = True,
     ) -> FoxgloveClient:
         """Connect to `url` (ws://HOST:PORT), trying again while the port refuses (the
         server is not up yet) until `timeout_s` has passed; then read serverInfo.
@@ -119,7 +136,8 @@ class FoxgloveClient:
         `rcvbuf` sets SO_RCVBUF before the TCP handshake (so the advertised window is
         small from the start); `max_queue` is websockets' frame queue, past which its
         reader thread stops reading the socket; `ping=False` sends no keepalive pings (a
-        client that never reads would otherwise close itself when no pong is read).
+        client that never reads would otherwise close itself when no pong is read);
+        `keep=False` keeps no messages, only their counts.
         """
         host, _, port = url.removeprefix("ws://").rstrip("/").rpartition(":")
         deadline = time.monotonic() + timeout_s
@@ -160,7 +178,7 @@ class FoxgloveClient:
             )
             if ws.subprotocol != SUBPROTOCOL:
                 raise ProtocolError(f"server chose subprotocol {ws.subprotocol!r}")
-            client = cls(ws, sock, stack)
+            client = cls(ws, sock, stack, keep)
             left = max(deadline - time.monotonic(), 5.0)
             client.wait_for(lambda c: c.server_info is not None, left)
         except BaseException:
@@ -182,6 +200,8 @@ class FoxgloveClient:
                 for ch in doc["channels"]:
                     c = Channel.of(ch)
                     self.channels[c.id] = c
+                if self._subscribe_all:
+                    self._subscribe_new()
             elif op == "unadvertise":
                 for cid in doc["channelIds"]:
                     self.channels.pop(int(cid), None)
@@ -198,35 +218,39 @@ class FoxgloveClient:
             ch = self.channels.get(cid)
             if ch is None:
                 raise ProtocolError(f"message on channel {cid}, which is not advertised")
+            wall = time.monotonic()
             self.frames[ch.topic] += 1
             self.frame_bytes[ch.topic] += len(frame)
-            self.messages.append(
-                Received(
-                    ch.topic,
-                    cid,
-                    sub,
-                    log_ns,
-                    bytes(frame[_MESSAGE_HEAD.size :]),
-                    time.monotonic(),
-                )
-            )
+            self.payload_bytes[ch.topic] += len(frame) - _MESSAGE_HEAD.size
+            if self.first_wall is None:
+                self.first_wall = wall
+            self.last_wall = wall
+            if self.keep:
+                payload = bytes(frame[_MESSAGE_HEAD.size :])
+                self.messages.append(Received(ch.topic, cid, sub, log_ns, payload, wall))
         elif frame[0] == OP_TIME:
             (_, self.server_time_ns) = _TIME.unpack_from(frame)
 
     def wait_for(self, done: Callable[[FoxgloveClient], bool], timeout_s: float) -> None:
-        """Read frames until `done(self)` holds; AssertionError if it does not in time."""
+        """Read frames until `done(self)` holds; AssertionError if it does not in time.
+
+        `done` is asked after each frame and at least every 0.5 s (so it may watch
+        something else than the frames, e.g. a threading.Event); `timeout_s` may be
+        math.inf. ConnectionClosed if the server closes the connection.
+        """
         deadline = time.monotonic() + timeout_s
         while not done(self):
             left = deadline - time.monotonic()
             if left <= 0:
                 raise AssertionError(f"not done in {timeout_s:g} s: {self.describe()}")
             try:
-                frame = self.ws.recv(timeout=left)
+                frame = self.ws.recv(timeout=min(left, 0.5))
             except TimeoutError:
                 continue
             self._take(frame)
 
     def describe(self) -> str:
+        """A line on what came in, for failure messages."""
         topics = sorted(c.topic for c in self.channels.values())
         return (
             f"serverInfo={self.server_info is not None}, {len(topics)} channels "
@@ -236,15 +260,18 @@ class FoxgloveClient:
     # -- channels ----------------------------------------------------------------------
 
     def topics(self) -> dict[str, Channel]:
+        """The advertised channels, by topic."""
         return {c.topic: c for c in self.channels.values()}
 
     def channel(self, topic: str) -> Channel:
+        """The channel of `topic`; AssertionError if it is not advertised."""
         got = self.topics().get(topic)
         if got is None:
             raise AssertionError(f"{topic!r} is not advertised: {self.describe()}")
         return got
 
     def wait_topics(self, topics: Iterable[str], timeout_s: float) -> None:
+        """Read frames until every one of `topics` is advertised."""
         want = set(topics)
         self.wait_for(lambda c: want <= set(c.topics()), timeout_s)
 
@@ -252,19 +279,33 @@ class FoxgloveClient:
 
     def subscribe(self, topics: Iterable[str]) -> dict[str, int]:
         """Subscribe to each topic's channel; topic -> subscription id."""
+        return self._subscribe([self.channel(topic) for topic in topics])
+
+    def subscribe_all(self) -> dict[str, int]:
+        """Subscribe to every channel advertised and not yet subscribed to, and from now
+        on to each channel as it is advertised; topic -> subscription id of those now."""
+        self._subscribe_all = True
+        return self._subscribe_new()
+
+    def _subscribe_new(self) -> dict[str, int]:
+        have = set(self.subscriptions.values())
+        new = [c for c in self.channels.values() if c.id not in have]
+        return self._subscribe(new) if new else {}
+
+    def _subscribe(self, channels: list[Channel]) -> dict[str, int]:
         subs: list[dict[str, int]] = []
         out: dict[str, int] = {}
-        for topic in topics:
-            ch = self.channel(topic)
+        for ch in channels:
             sid = self._next_sub
             self._next_sub += 1
             self.subscriptions[sid] = ch.id
             subs.append({"id": sid, "channelId": ch.id})
-            out[topic] = sid
+            out[ch.topic] = sid
         self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
         return out
 
     def unsubscribe(self, subscription_ids: Iterable[int]) -> None:
+        """Unsubscribe; what is already on its way still comes (and is counted)."""
         ids = list(subscription_ids)
         self.ws.send(json.dumps({"op": "unsubscribe", "subscriptionIds": ids}))
 
