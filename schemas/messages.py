@@ -146,6 +146,28 @@ class Event(_Msg, tag="event", frozen=True):
     detail: str = ""
 
 
+FaultAction = Literal["kill", "died", "freeze", "cut", "resume", "split", "heal"]
+"""What the launcher did: killed, froze or cut an agent, found one dead that will
+respawn (`died`), ended a freeze or cut (`resume`), split the sites or healed them."""
+
+
+class FaultEvent(_Msg, tag="fault", frozen=True):
+    """A fault the launcher injects or ends, announced just before it acts: peers react
+    within milliseconds, and what they say must not come before its cause."""
+
+    t: SimTime
+    action: FaultAction
+    # Kill, died, freeze, cut and resume: whom it is aimed at.
+    agent: Id | None = None
+    # Freeze, cut and split: how long it lasts, in wall seconds.
+    duration: NonNeg = 0.0
+    # Resume: the fault it ends (a freeze and a cut of one agent may both be on).
+    ends: Literal["freeze", "cut"] | None = None
+    # Split: the site ids on each side, and the UAVs at those sites.
+    sides: list[list[Id]] = []
+    uavs: list[list[Id]] = []
+
+
 class Dropped(_Msg, tag="dropped", frozen=True):
     """An agent's cumulative count of payloads its receivers refused, per reason."""
 
@@ -213,6 +235,7 @@ Message = (
     | SurvivorState
     | Alert
     | Event
+    | FaultEvent
     | Dropped
     | Leave
 )
@@ -229,6 +252,7 @@ MESSAGE_TYPES: tuple[type[_Msg], ...] = (
     SurvivorState,
     Alert,
     Event,
+    FaultEvent,
     Dropped,
     Leave,
 )

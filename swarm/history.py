@@ -23,6 +23,7 @@ from schemas.messages import (
     Detection,
     Dropped,
     Event,
+    FaultEvent,
     Heartbeat,
     Leave,
     Liveliness,
@@ -34,6 +35,7 @@ from schemas.messages import (
 )
 from schemas.scenario import Scenario
 from swarm import codec
+from swarm.fault_events import from_event
 from swarm.grid import Cell, Grid, grid_of
 from swarm.keys import Keys
 from swarm.motion import Track, bounded_linear_track, stationary, track_of
@@ -77,54 +79,48 @@ class Fault:
     t1: float
     # Split: the UAVs on each side (when the launcher named them).
     groups: tuple[tuple[str, ...], ...] = ()
-    event: Event | None = None
+    notice: FaultEvent | None = None
 
     def covers(self, t: float, after: float = 0.0, before: float = 0.0) -> bool:
         return self.t0 - before <= t <= self.t1 + after
-
-
-def _uav_groups(detail: str, key: str) -> tuple[tuple[str, ...], ...]:
-    for tok in detail.split():
-        if tok.startswith(key + "="):
-            return tuple(
-                tuple(s for s in side.split(",") if s) for side in tok[len(key) + 1 :].split("|")
-            )
-    return ()
 
 
 NOTICE_S = 0.5
 """Wall seconds the launcher may take to notice that an agent died by itself."""
 
 
-def parse_faults(events: Sequence[Event], time_scale: float) -> list[Fault]:
-    """The launcher's fault Events (`agents.faults.Injector` words them) as timed faults."""
-    evs = sorted((e for e in events if e.agent == "launcher"), key=lambda e: e.t)
+def parse_faults(
+    notices: Sequence[FaultEvent], events: Sequence[Event], time_scale: float
+) -> list[Fault]:
+    """The launcher's fault notices as timed faults, each until what ended it: its heal,
+    or (a kill) the launcher's respawn Event."""
+    ordered = sorted(notices, key=lambda n: n.t)
+    respawns = sorted(
+        (e for e in events if e.agent == "launcher" and e.kind == "respawn"), key=lambda e: e.t
+    )
     out: list[Fault] = []
-    for k, e in enumerate(evs):
-        if e.kind != "fault":
-            continue
-        words = e.detail.split()
-        if not words:
-            continue
-        kind = words[0]
-        later = evs[k + 1 :]
-        if kind in ("kill", "died") and len(words) >= 2:
+    for k, n in enumerate(ordered):
+        later = ordered[k + 1 :]
+        if n.action in ("kill", "died") and n.agent is not None:
             # "died": a UAV that died by itself and will respawn, noticed within a tick.
-            agent = words[1]
-            back = next((x.t for x in later if x.kind == "respawn" and x.detail == agent), math.inf)
-            t0 = e.t if kind == "kill" else max(0.0, e.t - NOTICE_S * time_scale)
-            out.append(Fault("kill", agent, t0, back, (), e))
-        elif kind in ("freeze", "cut") and len(words) >= 2:
-            agent = words[1]
-            # "resume ID KIND"; older recordings say "resume ID" for either.
-            heals = (f"resume {agent} {kind}", f"resume {agent}")
-            back = next((x.t for x in later if x.kind == "fault" and x.detail in heals), math.inf)
-            out.append(Fault(kind, agent, e.t, back, (), e))
-        elif kind == "split":
+            agent = n.agent
+            back = next((e.t for e in respawns if e.t >= n.t and e.detail == agent), math.inf)
+            t0 = n.t if n.action == "kill" else max(0.0, n.t - NOTICE_S * time_scale)
+            out.append(Fault("kill", agent, t0, back, (), n))
+        elif n.action in ("freeze", "cut") and n.agent is not None:
+            # Older recordings end either with a resume that does not say which.
             back = next(
-                (x.t for x in later if x.kind == "fault" and x.detail == "heal split"), math.inf
+                (
+                    x.t
+                    for x in later
+                    if x.action == "resume" and x.agent == n.agent and x.ends in (n.action, None)
+                ),
+                math.inf,
             )
-            out.append(Fault("split", None, e.t, back, _uav_groups(e.detail, "uavs"), e))
+            out.append(Fault(n.action, n.agent, n.t, back, (), n))
+        elif n.action == "split":
+            back = next((x.t for x in later if x.action == "heal"), math.inf)
+            out.append(Fault("split", None, n.t, back, tuple(tuple(g) for g in n.uavs), n))
     return out
 
 
@@ -251,6 +247,8 @@ class History:
     detections: list[Detection] = field(default_factory=list)
     alerts: list[Alert] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
+    # The launcher's fault notices (typed, or read from an older recording's Events).
+    notices: list[FaultEvent] = field(default_factory=list)
     leaves: dict[str, Leave] = field(default_factory=dict)
     dropped: dict[str, Dropped] = field(default_factory=dict)
     messages: list[Message] = field(default_factory=list)
@@ -291,6 +289,10 @@ class History:
                 self.alerts.append(msg)
             case Event():
                 self.events.append(msg)
+                if (notice := from_event(msg)) is not None:  # an older recording's
+                    self.notices.append(notice)
+            case FaultEvent():
+                self.notices.append(msg)
             case Leave():
                 if msg.uav not in self.leaves or msg.t < self.leaves[msg.uav].t:
                     self.leaves[msg.uav] = msg
@@ -337,7 +339,7 @@ class History:
         for by in (self.poses, self.plans, self.partitions, self.beats, self.coverage, self.truth):
             for k in by:
                 by[k] = _dedup(sorted(by[k], key=lambda m: m.t))
-        self.faults = parse_faults(self.events, self.time_scale)
+        self.faults = parse_faults(self.notices, self.events, self.time_scale)
         for uid in self.specs:
             mine = [f for f in self.faults if f.agent == uid or f.kind == "split"]
             self.lives[uid] = Flight(

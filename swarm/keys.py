@@ -22,6 +22,7 @@ from schemas.messages import (
     Detection,
     Dropped,
     Event,
+    FaultEvent,
     Heartbeat,
     Leave,
     Message,
@@ -113,6 +114,8 @@ TOPICS: tuple[Topic, ...] = (
     # A queryable: a UAV serves the mission state it knows here.
     Topic("state", "state/*", MissionState, "uav", "uav"),
     Topic("start", "control/start", Start, None, None),
+    # The launcher's faults, typed (older recordings carry them as Events, kind "fault").
+    Topic("fault", "control/fault", FaultEvent, None, None, cache=32),
 )
 """The wire table: key pattern under `sar/<mission>/` -> message type -> sender."""
 
@@ -382,6 +385,11 @@ class Keys:
     def start(self) -> str:
         """Where the launcher announces the epoch and time scale."""
         return self.key("start")
+
+    @property
+    def fault(self) -> str:
+        """Where the launcher announces each fault it injects or ends."""
+        return self.key("fault")
 
     @property
     def scenario(self) -> str:

@@ -7,6 +7,7 @@ from collections.abc import Iterable, Sequence
 
 from schemas.messages import Message
 from schemas.scenario import Scenario
+from swarm.fault_events import describe
 from swarm.history import Seen, history_of
 from swarm.keys import Keys
 from swarm.verify.alerts import check_alerts
@@ -59,7 +60,7 @@ def check(
     violations += bad_records
     violations.sort(key=lambda v: (v.t, v.promise, v.agent))
     refused = {a: d.total for a, d in sorted(facts.dropped.items()) if d.total}
-    faults = [f"{f.event.detail} @ t={f.t0:.2f}" for f in facts.faults if f.event is not None]
+    faults = [f"{describe(f.notice)} @ t={f.t0:.2f}" for f in facts.faults if f.notice is not None]
     worst = {k: round(v, 4) for k, v in sorted(facts.worst.items())}
     return Verdict(
         bounds, checked, violations, dict(unjudged), refused, misses, faults, worst, facts.notes

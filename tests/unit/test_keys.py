@@ -48,6 +48,7 @@ WIRE = {
     "dropped": "sar/m/dropped/u1",
     "state": "sar/m/state/u1",
     "start": "sar/m/control/start",
+    "fault": "sar/m/control/fault",
 }
 
 
@@ -117,8 +118,8 @@ def test_the_wire_is_unchanged() -> None:
     assert [KEYS.coverage("u1"), KEYS.detection("u1"), KEYS.truth("u1"), KEYS.alert("u1")] == [
         WIRE[k] for k in ("coverage", "detection", "truth", "alert")
     ]
-    assert [KEYS.event("u1"), KEYS.dropped("u1"), KEYS.state("u1"), KEYS.start] == [
-        WIRE[k] for k in ("event", "dropped", "state", "start")
+    assert [KEYS.event("u1"), KEYS.dropped("u1"), KEYS.state("u1"), KEYS.start, KEYS.fault] == [
+        WIRE[k] for k in ("event", "dropped", "state", "start", "fault")
     ]
     assert KEYS.uav("u1", "zz") == "sar/m/uav/u1/zz"
     assert (KEYS.prefix, KEYS.all, KEYS.all_alive) == ("sar/m", "sar/m/**", "sar/m/@alive/**")
