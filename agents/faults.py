@@ -13,7 +13,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from schemas.messages import FaultEvent
 from schemas.scenario import Fault
+from swarm.fault_events import resume
 from swarm.partition import sort_ids, version_of
 
 _SPEC = re.compile(r"^(?P<agent>[A-Za-z0-9_-]{1,32})@(?P<t>[0-9.]+)(?:\+(?P<d>[0-9.]+))?$")
@@ -105,14 +107,14 @@ class Injector:
     """Fires each scheduled fault at its sim time and ends freezes and cuts after their
     wall-second durations.
 
-    Every fault is announced (`announce(t, detail)`, the launcher's fault Event)
+    Every fault is announced (`announce(notice)`, the launcher's `FaultEvent`)
     before it is injected: peers react within milliseconds, and their events must
     not reach the recording before the fault that caused them.
     """
 
     pending: list[Pending]
     procs: Mapping[str, Handle]
-    announce: Callable[[float, str], None]
+    announce: Callable[[FaultEvent], None]
     # Agents that come back after a death, and after how many wall seconds.
     respawn_delay: Mapping[str, float]
     schedule_respawn: Callable[[str, float], None]
@@ -165,12 +167,12 @@ class Injector:
         assert self.network is not None
         sides = [list(side) for side in f.sides]
         detail = "|".join(",".join(side) for side in sides)
-        uavs = "|".join(
-            ",".join(u for s in side for u in self.site_uavs.get(s, [])) for side in sides
+        uavs = (
+            [[u for s in side for u in self.site_uavs.get(s, [])] for side in sides]
+            if self.site_uavs
+            else []
         )
-        self.announce(
-            t, f"split {detail} {f.duration:g}" + (f" uavs={uavs}" if self.site_uavs else "")
-        )
+        self.announce(FaultEvent(t=t, action="split", duration=f.duration, sides=sides, uavs=uavs))
         self.network.split(sides)
         self.sides = sides
         self.log.append({"kind": "split", "sides": sides, "t": round(t, 3), "duration": f.duration})
@@ -179,7 +181,7 @@ class Injector:
 
     def _rejoin(self, t: float) -> str:
         assert self.network is not None
-        self.announce(t, "heal split")
+        self.announce(FaultEvent(t=t, action="heal"))
         self.network.heal()
         self.sides = None
         self.lines.append(f"t={t:7.1f}  launcher heals the split")
@@ -187,7 +189,7 @@ class Injector:
 
     def _fire(self, f: Fault, p: Handle, t: float, now: float) -> str:
         assert f.agent is not None
-        self.announce(t, f"{f.kind} {f.agent} {f.duration:g}")
+        self.announce(FaultEvent(t=t, action=f.kind, agent=f.agent, duration=f.duration))
         if f.kind == "kill":
             p.expected_exit = True
             p.kill()
@@ -211,7 +213,7 @@ class Injector:
     def _heal(self, f: Fault, p: Handle, t: float) -> str:
         assert f.agent is not None
         # The kind too: a freeze and a cut of one agent may both be on.
-        self.announce(t, f"resume {f.agent} {f.kind}")
+        self.announce(resume(t, f.agent, f.kind))
         if f.kind == "freeze":
             p.thaw()
         else:

@@ -40,7 +40,7 @@ from agents.radio import SiteNames
 from agents.sites import Sites, SitesError
 from agents.supervisor import POLL_S, AgentProc, LaunchError, Supervisor, stop_all
 from agents.topology import MeshOptions, MeshPlan, Place, SiteLayout
-from schemas.messages import Event, EventKind, Heartbeat, Partition, Start
+from schemas.messages import Event, EventKind, FaultEvent, Heartbeat, Partition, Start
 from schemas.outcome import EndReason
 from schemas.scenario import Fault, Scenario
 from swarm import codec
@@ -278,7 +278,7 @@ class Mission:
         self.injector = Injector.of(
             faults,
             procs=self.sup.by_id(),
-            announce=lambda t, detail: self._event(t, "fault", detail),
+            announce=self._notice,
             respawn_delay=respawn,
             schedule_respawn=self.sup.schedule_respawn,
             lines=self.tracker.lines,
@@ -349,6 +349,13 @@ class Mission:
                 return bool(probe.alive(self.keys.alive("router", r.ident), timeout_s=1.0))
         except zenoh.ZError:
             return False
+
+    def _notice(self, notice: FaultEvent) -> None:
+        """Say a fault (on the durable fault topic), before it acts."""
+        msg = msgspec.structs.replace(notice, t=max(notice.t, 0.0))
+        self.node.publish(
+            self.keys.fault, codec.encode(msg), cache=self.keys.cache_of(self.keys.fault)
+        )
 
     def _event(self, t: float, kind: EventKind, detail: str) -> None:
         ev = Event(agent="launcher", t=max(t, 0.0), kind=kind, detail=detail)
@@ -626,7 +633,7 @@ class Mission:
             delay = self.sup.respawn_delay[p.ident]
             self.tracker.lines.append(f"t={t:7.1f}  {p.ident} died; respawn in {delay:g}s")
             # On the record as a fault, as a kill would be: its peers will say they lost it.
-            self._event(t, "fault", f"died {p.ident} 0")
+            self._notice(FaultEvent(t=t, action="died", agent=p.ident))
         if not died:
             return False
         dead = died[0]

@@ -193,7 +193,7 @@ def own_keys(scenario: Scenario, keys: Keys) -> dict[str, list[str]]:
         keys.dropped("recorder"),
         keys.alive("recorder", "recorder"),
     ]
-    out[LAUNCHER] = [keys.event(LAUNCHER), keys.start]
+    out[LAUNCHER] = [keys.event(LAUNCHER), keys.start, keys.fault]
     # A durable topic's publisher holds a token, answers history queries and says how far
     # it has got under `<key>/@adv/...`, which `**` does not match.
     out = {ident: [*exprs, *(f"{e}/@adv/**" for e in exprs)] for ident, exprs in out.items()}

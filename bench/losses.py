@@ -5,7 +5,7 @@ a count of heartbeats says nothing about whether the swarm lost a UAV it should
 have kept. This reads every membership Event in a recording: each UAV it names
 under `lost=` is one loss, reported by the Event's agent. A loss is
 
-- explained if the launcher's fault Events (kill, freeze or cut) had the lost UAV,
+- explained if the launcher's fault notices (kill, freeze or cut) had the lost UAV,
   or the UAV that reported the loss, down at the time (from the fault until its
   respawn or resume, plus `grace_s` sim seconds to notice), or the lost UAV had
   said Leave;
@@ -27,7 +27,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
-from schemas.messages import Event, Heartbeat, Leave, Pose
+from schemas.messages import Event, FaultEvent, Heartbeat, Leave, Pose
+from swarm.fault_events import from_event
+from swarm.history import parse_faults
 
 NO_DATA = "no data"
 
@@ -70,22 +72,15 @@ class Losses:
         }
 
 
-def _down_intervals(events: list[Event]) -> dict[str, list[tuple[float, float]]]:
-    """Agent -> sim-time intervals it was killed (until respawn), frozen or cut (until resume)."""
-    opened: dict[str, float] = {}
+def _down_intervals(
+    notices: list[FaultEvent], respawns: list[Event], time_scale: float
+) -> dict[str, list[tuple[float, float]]]:
+    """Agent -> sim-time intervals it was killed (until respawn), frozen or cut (until
+    resume), as `swarm.history` reads the launcher's notices; splits are not a UAV's."""
     out: dict[str, list[tuple[float, float]]] = defaultdict(list)
-    for ev in sorted(events, key=lambda e: e.t):
-        words = ev.detail.split()
-        if ev.kind == "fault" and len(words) >= 2 and words[0] in ("kill", "freeze", "cut"):
-            opened.setdefault(words[1], ev.t)
-        elif (ev.kind == "fault" and words[:1] == ["resume"] and len(words) >= 2) or (
-            ev.kind == "respawn" and words
-        ):
-            agent = words[1] if ev.kind == "fault" else words[0]
-            if agent in opened:
-                out[agent].append((opened.pop(agent), ev.t))
-    for agent, t in opened.items():
-        out[agent].append((t, math.inf))
+    for f in parse_faults(notices, respawns, time_scale):
+        if f.agent is not None:
+            out[f.agent].append((f.t0, f.t1))
     return out
 
 
@@ -104,11 +99,13 @@ def judge(
     t_end: float | None = None,
     cover_s: float = 5.0,
     examples: int = 5,
+    time_scale: float = 1.0,
 ) -> Losses:
     """Sort the losses of a recording's decoded messages (file order) into explained,
     false and unknown; `grace_s` and `cover_s` are sim seconds."""
     losses: list[tuple[str, str, float]] = []  # (reporter, lost UAV, sim t)
-    launcher: list[Event] = []
+    notices: list[FaultEvent] = []
+    respawns: list[Event] = []
     heard: dict[str, list[float]] = defaultdict(list)
     left: dict[str, float] = {}
     for m in messages:
@@ -116,12 +113,16 @@ def judge(
             heard[m.uav].append(m.t)
         elif isinstance(m, Leave):
             left[m.uav] = min(left.get(m.uav, math.inf), m.t)
+        elif isinstance(m, FaultEvent):
+            notices.append(m)
         elif isinstance(m, Event):
             if m.kind == "membership":
                 losses += [(m.agent, u, m.t) for u in lost_of(m)]
-            elif m.kind in ("fault", "respawn"):
-                launcher.append(m)
-    down = _down_intervals(launcher)
+            elif m.kind == "respawn":
+                respawns.append(m)
+            elif (notice := from_event(m)) is not None:  # an older recording's
+                notices.append(notice)
+    down = _down_intervals(notices, respawns, time_scale)
     last = {u: max(ts) for u, ts in heard.items()}
     out = Losses(total=len(losses), heard=bool(last))
     out.heard_until = max(last.values()) if last else None

@@ -36,9 +36,10 @@ from schemas.foxglove import (
     Time,
     scene_schema,
 )
-from schemas.messages import MESSAGE_TYPES, Dropped, Event, Liveliness, Message
+from schemas.messages import MESSAGE_TYPES, Dropped, Event, FaultEvent, Liveliness, Message
 from schemas.scenario import Scenario
 from swarm import codec
+from swarm.fault_events import describe
 from swarm.keys import Keys
 from swarm.outcome import Outcome
 from swarm.scene import SceneBuilder
@@ -105,6 +106,9 @@ class Derived:
                 level = WARNING if msg.kind in _WARN else INFO
                 text = f"t={msg.t:.1f} {msg.kind}" + (f": {msg.detail}" if msg.detail else "")
                 return [self._log(stamp_ns, level, text, msg.agent)]
+            case FaultEvent():
+                text = f"t={msg.t:.1f} fault: {describe(msg)}"
+                return [self._log(stamp_ns, WARNING, text, "launcher")]
             case Liveliness():
                 return self._liveliness(msg, stamp_ns)
             case Dropped():

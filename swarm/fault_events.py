@@ -28,6 +28,12 @@ def describe(f: FaultEvent) -> str:
             return f"{f.action} {f.agent} {f.duration:g}"
 
 
+def resume(t: float, agent: str, kind: str) -> FaultEvent:
+    """The notice that the freeze or cut (`kind`) of `agent` ends at sim time t."""
+    ends: Literal["freeze", "cut"] = "freeze" if kind == "freeze" else "cut"
+    return FaultEvent(t=t, action="resume", agent=agent, ends=ends)
+
+
 def from_event(e: Event) -> FaultEvent | None:
     """The notice an older recording's launcher Event (kind "fault") carried, or None if it
     is none: "kill ID D", "died ID D", "freeze ID D", "cut ID D", "resume ID [KIND]",

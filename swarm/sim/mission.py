@@ -15,11 +15,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from schemas.messages import Detection, Event, Message
+from schemas.messages import Detection, Event, FaultEvent, Message
 from schemas.scenario import Fault, Scenario
 from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
+from swarm.fault_events import resume
 from swarm.keys import BY_TYPE
 from swarm.outcome import Outcome
 from swarm.peer import HOVER_GAP_S, PeerTiming, UavPeer
@@ -123,14 +124,14 @@ class _Team:
 
     def fire(self, t: float, wall: float) -> list[Message]:
         """Start the faults due by sim time t; respawn the UAVs whose delay is over. Says
-        each, as the launcher's fault and respawn Events word them (`agents.faults`)."""
+        each, as the launcher's fault notices and respawn Events do (`agents.faults`)."""
         said: list[Message] = []
         for k, f in enumerate(self.faults):
             since = self.fired.get(k)
             ends = since is not None and f.kind in ("freeze", "cut") and k not in self.healed
             if ends and since is not None and wall >= since + f.duration:
                 self.healed.add(k)
-                said.append(_fault(t, f"resume {f.agent} {f.kind}"))
+                said.append(resume(t, f.agent or "", f.kind))
                 if f.kind == "cut" and f.agent is not None:
                     said += self.recovered(f.agent)
                 if f.kind == "freeze" and f.agent in self.peers:
@@ -138,7 +139,7 @@ class _Team:
             if k in self.fired or t < f.t or f.agent not in self.peers:
                 continue
             self.fired[k] = wall
-            said.append(_fault(t, f"{f.kind} {f.agent} {f.duration:g}"))
+            said.append(FaultEvent(t=t, action=f.kind, agent=f.agent, duration=f.duration))
             if f.kind == "kill":
                 del self.peers[f.agent]
                 spec = next(u for u in self.scenario.uavs if u.id == f.agent)
@@ -280,10 +281,6 @@ def _step(
         for m in inbox:
             peer.receive(m, wall)
     return peer.tick(wall, t)
-
-
-def _fault(t: float, detail: str) -> Event:
-    return Event(agent="launcher", t=t, kind="fault", detail=detail)
 
 
 def _record(res: SimResult, m: Message) -> None:

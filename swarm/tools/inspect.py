@@ -7,7 +7,8 @@ import json
 from collections.abc import Iterator
 from typing import Any
 
-from schemas.messages import Alert, Detection, Event, Leave, Liveliness
+from schemas.messages import Alert, Detection, Event, FaultEvent, Leave, Liveliness
+from swarm.fault_events import describe
 from swarm.outcome import Outcome, survivor_doc
 from swarm.tools.recording import Recording
 
@@ -68,6 +69,8 @@ def events(rec: Recording) -> list[dict[str, Any]]:
         m = r.message
         if isinstance(m, Event) and m.kind in TIMELINE_KINDS:
             out.append({"t": m.t, "agent": m.agent, "kind": m.kind, "detail": m.detail})
+        elif isinstance(m, FaultEvent):
+            out.append({"t": m.t, "agent": "launcher", "kind": "fault", "detail": describe(m)})
         elif isinstance(m, Alert) and (m.observer, m.survivor) not in alerted:
             alerted.add((m.observer, m.survivor))
             out.append(

@@ -27,9 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from schemas.messages import Coverage, Event, Heartbeat, Partition, Plan, Pose, Start
+from schemas.messages import Coverage, Event, FaultEvent, Heartbeat, Partition, Plan, Pose, Start
 from schemas.scenario import Scenario
 from swarm.coverage import from_runs, swept_cells
+from swarm.fault_events import describe
 from swarm.grid import Cell, Grid, grid_of, uav_radius
 from swarm.history import track_of
 from swarm.partition import Partition as PartitionMap
@@ -140,8 +141,12 @@ class Run:
         return sorted(hits, key=lambda r: r.message.t)
 
     def fault(self, detail: str) -> fmt.Record:
-        """The launcher's Event kind "fault" whose detail starts with `detail`."""
-        hits = [r for r in self.events("fault", "launcher") if r.message.detail.startswith(detail)]
+        """The launcher's first fault notice whose words start with `detail`."""
+        hits = [
+            r
+            for r in self.rec.messages(FaultEvent)
+            if isinstance(r.message, FaultEvent) and describe(r.message).startswith(detail)
+        ]
         assert hits, f"no fault event {detail!r} in the recording"
         return hits[0]
 

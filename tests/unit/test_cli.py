@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from schemas.messages import MESSAGE_TYPES
 from swarm.cli import main
 from swarm.grid import grid_of
 from swarm.partition import capability_of, compute
@@ -168,7 +169,7 @@ def test_bad_scenario_names_field_and_exits_2(
 def test_schemas_command_writes_every_type(tmp_path: Path) -> None:
     assert main(["schemas", "--out", str(tmp_path)]) == 0
     names = sorted(p.stem for p in tmp_path.glob("*.json"))
-    assert "Alert" in names and "Pose" in names and len(names) == 14
+    assert names == sorted(t.__name__ for t in MESSAGE_TYPES)
 
 
 PAPER_3 = str(ROOT / "launch" / "paper_3uav.toml")

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 from agents.faults import Injector, Network, parse
 from schemas.scenario import Fault
+from swarm.fault_events import describe
 
 
 @dataclass
@@ -49,7 +50,7 @@ class Rig:
         self.inj = Injector.of(
             self.faults,
             procs=self.procs,
-            announce=lambda t, detail: self.calls.append(f"event {detail}"),
+            announce=lambda notice: self.calls.append(f"event {describe(notice)}"),
             respawn_delay=self.respawn_delay,
             schedule_respawn=self.respawns.__setitem__,
             lines=self.lines,

@@ -24,6 +24,7 @@ from schemas.messages import (
     Detection,
     Event,
     EventKind,
+    FaultEvent,
     Heartbeat,
     Leave,
     Message,
@@ -36,6 +37,7 @@ from schemas.scenario import Fault as SimFault
 from schemas.scenario import Scenario
 from swarm import codec
 from swarm.cli import main
+from swarm.fault_events import describe
 from swarm.history import Seen, history_of, track_of
 from swarm.keys import Keys
 from swarm.partition import sort_ids, version_of
@@ -760,8 +762,11 @@ def respawn_run() -> SimRun:
 
 
 def launcher_said(r: SimRun) -> list[tuple[float, str, str]]:
+    """The launcher's fault notices (in their words) and Events, in bus order."""
     return [
-        (t, m.kind, m.detail) for t, m in r.log if isinstance(m, Event) and m.agent == "launcher"
+        (t, "fault", describe(m)) if isinstance(m, FaultEvent) else (t, m.kind, m.detail)
+        for t, m in r.log
+        if isinstance(m, FaultEvent) or (isinstance(m, Event) and m.agent == "launcher")
     ]
 
 
