@@ -5,10 +5,10 @@ a count of heartbeats says nothing about whether the swarm lost a UAV it should
 have kept. This reads every membership Event in a recording: each UAV it names
 under `lost=` is one loss, reported by the Event's agent. A loss is
 
-- explained if the launcher's fault notices (kill, freeze or cut) had the lost UAV,
-  or the UAV that reported the loss, down at the time (from the fault until its
-  respawn or resume, plus `grace_s` sim seconds to notice), or the lost UAV had
-  said Leave;
+- explained as `swarm verify` explains one (`swarm.history.loss_explained`): the
+  lost UAV had said Leave, or a fault the launcher announced (kill, freeze or cut
+  of either UAV, or a split between them) covered it, from the fault until its
+  respawn, resume or heal plus `grace_s` sim seconds to notice;
 - false if not, and the lost UAV was heard after it (a Pose or Heartbeat it
   stamped later): it was alive, and the swarm dropped it;
 - unknown if neither: the lost UAV is never heard again, so it died, or the
@@ -29,7 +29,7 @@ from typing import Any
 
 from schemas.messages import Event, FaultEvent, Heartbeat, Leave, Pose
 from swarm.fault_events import from_event
-from swarm.history import parse_faults
+from swarm.history import loss_explained, parse_faults
 
 NO_DATA = "no data"
 
@@ -72,18 +72,6 @@ class Losses:
         }
 
 
-def _down_intervals(
-    notices: list[FaultEvent], respawns: list[Event], time_scale: float
-) -> dict[str, list[tuple[float, float]]]:
-    """Agent -> sim-time intervals it was killed (until respawn), frozen or cut (until
-    resume), as `swarm.history` reads the launcher's notices; splits are not a UAV's."""
-    out: dict[str, list[tuple[float, float]]] = defaultdict(list)
-    for f in parse_faults(notices, respawns, time_scale):
-        if f.agent is not None:
-            out[f.agent].append((f.t0, f.t1))
-    return out
-
-
 def lost_of(ev: Event) -> list[str]:
     """The UAVs a membership Event names under `lost=`."""
     for tok in ev.detail.split():
@@ -122,18 +110,15 @@ def judge(
                 respawns.append(m)
             elif (notice := from_event(m)) is not None:  # an older recording's
                 notices.append(notice)
-    down = _down_intervals(notices, respawns, time_scale)
+    faults = parse_faults(notices, respawns, time_scale)
     last = {u: max(ts) for u, ts in heard.items()}
     out = Losses(total=len(losses), heard=bool(last))
     out.heard_until = max(last.values()) if last else None
     if t_end is not None:
         out.covers_end = out.heard_until is not None and out.heard_until >= t_end - cover_s
 
-    def was_down(agent: str, t: float) -> bool:
-        return any(a <= t <= b + grace_s for a, b in down.get(agent, ()))
-
     for reporter, uav, t in losses:
-        if was_down(uav, t) or was_down(reporter, t) or left.get(uav, math.inf) <= t + grace_s:
+        if loss_explained(faults, left, reporter, uav, t, grace_s):
             out.explained += 1
         elif last.get(uav, -math.inf) > t:
             out.false += 1

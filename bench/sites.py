@@ -6,8 +6,9 @@ ends when the area is swept) over sites joined by the radio (`swarm launch
 
 - three sites, no fault: the wall ms from each alert to the owner's first WBE
   plan for it (the alert's own t to the `wbe_start` Event's t, both sim times
-  stamped by their senders), false losses (membership losses in a run with no
-  fault), how the mission ended and whether every alerted survivor was found;
+  stamped by their senders), false losses (`bench/losses.py`: in a run with no
+  fault, every loss not explained by a Leave), how the mission ended and whether
+  every alerted survivor was found;
 - two sites split at t=8 for a few wall s: the wall s from the split until each
   side agreed on its own partition, and from the heal until all five agreed
   again (the launch summary's `convergence`, judged on the UAVs' sim stamps),
@@ -33,6 +34,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import losses  # noqa: E402
 from results_file import show, stamp, write  # noqa: E402
 
 from schemas.messages import Alert, Detection, Event  # noqa: E402
@@ -82,13 +84,10 @@ def alert_to_plan_ms(rec: fmt.Recording) -> list[float]:
 
 
 def false_losses(rec: fmt.Recording) -> int:
-    return sum(
-        1
-        for r in rec.messages(Event)
-        if isinstance(r.message, Event)
-        and r.message.kind == "membership"
-        and "lost=" in r.message.detail
-    )
+    """Losses no fault or Leave explains, as `bench/losses.py` (and `swarm verify`) judge
+    them; in a run with no fault, those never heard again count too."""
+    got = losses.judge((r.message for r in rec.records), time_scale=TIME_SCALE)
+    return got.false + got.unknown
 
 
 def all_alerted_found(doc: dict[str, Any]) -> bool:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_left, bisect_right
 from collections import Counter, defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -122,6 +122,33 @@ def parse_faults(
             back = next((x.t for x in later if x.action == "heal"), math.inf)
             out.append(Fault("split", None, n.t, back, tuple(tuple(g) for g in n.uavs), n))
     return out
+
+
+def loss_explained(
+    faults: Sequence[Fault],
+    left: Mapping[str, float],
+    who: str,
+    lost: str,
+    t: float,
+    after: float,
+    before: float = 0.0,
+) -> bool:
+    """Whether `who` losing `lost` at sim time t is explained: `lost` said Leave (at
+    `left[lost]`) by then, or a kill, freeze or cut of either, or a split between them
+    (or one with unnamed sides), covered t, from `before` its start to `after` its end.
+    A router kill explains none: every client fails over to another router."""
+    if left.get(lost, math.inf) <= t:
+        return True
+    for f in faults:
+        if not f.covers(t, after, before):
+            continue
+        if f.kind in ("kill", "freeze", "cut") and f.agent in (lost, who):
+            return True
+        if f.kind == "split":
+            side = {u: k for k, g in enumerate(f.groups) for u in g}
+            if not f.groups or side.get(lost) != side.get(who):
+                return True
+    return False
 
 
 class Flight:

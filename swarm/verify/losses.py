@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from swarm.history import loss_explained
 from swarm.verify.common import Bounds, Facts, Result, Violation, ev
 
 
@@ -36,20 +37,5 @@ def _field(detail: str, name: str) -> list[str]:
 def _explained(f: Facts, who: str, x: str, t: float, b: Bounds) -> bool:
     """`who` losing `x` at t is explained by x's Leave, a kill, freeze or cut of either,
     or a split between them (or one with unnamed sides)."""
-    lv = f.leaves.get(x)
-    if lv is not None and lv.t <= t:
-        return True
-    for flt in f.faults:
-        if (
-            flt.kind in ("kill", "freeze", "cut")
-            and flt.agent in (x, who)
-            and flt.covers(t, b.loss_s, b.stop_s)
-        ):
-            return True
-        if flt.kind == "split" and flt.covers(t, b.loss_s, b.stop_s):
-            if not flt.groups:
-                return True
-            side = {u: k for k, g in enumerate(flt.groups) for u in g}
-            if side.get(x) != side.get(who):
-                return True
-    return False
+    left = {u: lv.t for u, lv in f.leaves.items()}
+    return loss_explained(f.faults, left, who, x, t, b.loss_s, b.stop_s)

@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from schemas.messages import Event, Heartbeat, Leave, Pose
+from schemas.messages import Event, FaultEvent, Heartbeat, Leave, Pose
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -79,6 +79,22 @@ def test_kill_until_respawn_freeze_until_resume_and_leave_explain_a_loss() -> No
     # Long after the respawn and the resume, a loss is false again.
     later = losses.judge([*msgs, lost("uav1", 16.0, "uav3")], grace_s=2.0)
     assert later.false == 1
+
+
+def test_a_split_explains_a_loss_across_it_and_not_within_a_side() -> None:
+    """The typed notices, read by the same rule as `swarm verify` (history.loss_explained)."""
+    split = FaultEvent(t=8.0, action="split", duration=3.0, uavs=[["uav1"], ["uav2", "uav3"]])
+    msgs = [
+        *flight("uav1", "uav2", "uav3"),
+        split,
+        lost("uav1", 9.0, "uav2"),
+        lost("uav2", 9.5, "uav3"),
+        FaultEvent(t=11.0, action="heal"),
+        lost("uav1", 20.0, "uav3"),
+    ]
+    got = losses.judge(msgs, grace_s=2.0, t_end=20.0)
+    assert (got.total, got.explained, got.false, got.unknown) == (3, 1, 1, 1)
+    assert got.false_examples[0]["reporter"] == "uav2"
 
 
 def test_never_heard_again_is_unknown() -> None:
