@@ -20,10 +20,19 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from agents.node import ChannelClosed, ChannelSubscription, Mode, Node, make_config
-from schemas.messages import Dropped, Event, Liveliness, Message, MissionState, Start
+from schemas.messages import (
+    Dropped,
+    Event,
+    Liveliness,
+    MembershipChange,
+    Message,
+    MissionState,
+    Start,
+)
 from schemas.scenario import Scenario
 from swarm import codec
 from swarm.keys import BY_KIND, TOPICS, Keys, Role
+from swarm.notices import change_text
 from swarm.scenario import parse, timing
 from swarm.validate import Limits, Rejected, Validator
 
@@ -347,10 +356,12 @@ def linger(ctx: AgentContext) -> float:
 
 def publish(node: Node, keys: Keys, msgs: Iterable[Message], log: TextIO = sys.stderr) -> None:
     """Publish each message on its key (durable topics cached, see `swarm.keys.TOPICS`);
-    Events also go to the agent's log."""
+    Events and membership changes also go to the agent's log."""
     for m in msgs:
         if isinstance(m, Event):
             print(f"t={m.t:.1f} {m.kind} {m.detail}", file=log, flush=True)
+        elif isinstance(m, MembershipChange):
+            print(f"t={m.t:.1f} membership {change_text(m)}", file=log, flush=True)
         key = keys.for_message(m)
         node.publish(key, codec.encode(m), cache=keys.cache_of(key))
 

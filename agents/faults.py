@@ -15,7 +15,7 @@ from typing import Any, Protocol
 
 from schemas.messages import FaultEvent
 from schemas.scenario import Fault
-from swarm.fault_events import resume
+from swarm.notices import resume
 from swarm.partition import sort_ids, version_of
 
 _SPEC = re.compile(r"^(?P<agent>[A-Za-z0-9_-]{1,32})@(?P<t>[0-9.]+)(?:\+(?P<d>[0-9.]+))?$")

@@ -496,6 +496,7 @@ class Mission:
             "coverage",
             "alert",
             "event",
+            "membership",
             "dropped",
             "leave",
         )

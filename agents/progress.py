@@ -11,9 +11,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from schemas.messages import Alert, Detection, Event, Leave, Message
+from schemas.messages import Alert, Detection, Event, Leave, MembershipChange, Message
 from schemas.outcome import EndReason
 from schemas.scenario import Scenario
+from swarm.notices import change_text
 from swarm.outcome import Outcome, summary_doc
 from swarm.partition import sort_ids
 
@@ -50,12 +51,14 @@ class Tracker:
                 )
             case Event() if msg.kind in _SHOWN:
                 self.lines.append(f"t={msg.t:7.1f}  {msg.agent} {msg.kind} {msg.detail}")
+            case MembershipChange():
+                self.lines.append(f"t={msg.t:7.1f}  {msg.uav} membership {change_text(msg)}")
             case _:
                 pass
         out.take(msg)
 
 
-_SHOWN = ("mode", "wbe_start", "wbe_exhausted", "wbe_widen", "membership", "rejoin", "hover")
+_SHOWN = ("mode", "wbe_start", "wbe_exhausted", "wbe_widen", "rejoin", "hover")
 
 
 def status_line(tr: Tracker, n_surv: int, alive: int, n_uav: int) -> str:

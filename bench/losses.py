@@ -2,8 +2,8 @@
 
 UAVs no longer hear each other's heartbeats (a liveliness token tells a death), so
 a count of heartbeats says nothing about whether the swarm lost a UAV it should
-have kept. This reads every membership Event in a recording: each UAV it names
-under `lost=` is one loss, reported by the Event's agent. A loss is
+have kept. This reads every membership change in a recording: each UAV it lost
+is one loss, reported by the UAV that says the change. A loss is
 
 - explained as `swarm verify` explains one (`swarm.history.loss_explained`): the
   lost UAV had said Leave, or a fault the launcher announced (kill, freeze or cut
@@ -27,9 +27,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
-from schemas.messages import Event, FaultEvent, Heartbeat, Leave, Pose
-from swarm.fault_events import from_event
+from schemas.messages import Event, FaultEvent, Heartbeat, Leave, MembershipChange, Pose
 from swarm.history import loss_explained, parse_faults
+from swarm.notices import legacy
 
 NO_DATA = "no data"
 
@@ -72,14 +72,6 @@ class Losses:
         }
 
 
-def lost_of(ev: Event) -> list[str]:
-    """The UAVs a membership Event names under `lost=`."""
-    for tok in ev.detail.split():
-        if tok.startswith("lost="):
-            return [u for u in tok[5:].split(",") if u]
-    return []
-
-
 def judge(
     messages: Iterable[Any],
     *,
@@ -101,15 +93,15 @@ def judge(
             heard[m.uav].append(m.t)
         elif isinstance(m, Leave):
             left[m.uav] = min(left.get(m.uav, math.inf), m.t)
-        elif isinstance(m, FaultEvent):
-            notices.append(m)
-        elif isinstance(m, Event):
-            if m.kind == "membership":
-                losses += [(m.agent, u, m.t) for u in lost_of(m)]
-            elif m.kind == "respawn":
-                respawns.append(m)
-            elif (notice := from_event(m)) is not None:  # an older recording's
-                notices.append(notice)
+        elif isinstance(m, Event) and m.kind == "respawn":
+            respawns.append(m)
+        else:
+            if isinstance(m, Event):
+                m = legacy(m)  # what an older recording said in words
+            if isinstance(m, FaultEvent):
+                notices.append(m)
+            elif isinstance(m, MembershipChange):
+                losses += [(m.uav, u, m.t) for u in m.lost]
     faults = parse_faults(notices, respawns, time_scale)
     last = {u: max(ts) for u, ts in heard.items()}
     out = Losses(total=len(losses), heard=bool(last))

@@ -3,7 +3,7 @@
 Runs the paper's 5-UAV mission once per noise rate (`swarm launch --noise R`, the
 same seed each time) and reports, side by side: the rate the noise agent reached,
 what the receivers dropped, the worst gap between two heartbeats of one UAV at the
-recorder, false losses (`bench/losses.py`: a UAV a peer's membership Event lost
+recorder, false losses (`bench/losses.py`: a UAV a peer's membership change lost
 while the recording shows it alive; "no data" if the recording could not show
 one), and whether the finds match the run without noise. The highest rate with
 the same finds, no false loss and no heartbeat missed (a gap under two heartbeat

@@ -43,7 +43,7 @@ from procstat import machine_ticks  # noqa: E402
 from results_file import ROOT, stamp, write  # noqa: E402
 from scale import HEARTBEAT_HZ, TIME_SCALE, reaction_ms, scenario  # noqa: E402
 
-from schemas.messages import Event, Heartbeat, Pose  # noqa: E402
+from schemas.messages import Heartbeat, MembershipChange, Pose  # noqa: E402
 from swarm.tools import recording as fmt  # noqa: E402
 
 
@@ -96,11 +96,7 @@ def window(
         if len(v) > 2 and v[-1] > v[0]
     ]
     rates += [0.0] * len(uavs - set(poses))
-    judged = [
-        m
-        for m in msgs
-        if not (isinstance(m, Event) and m.kind == "membership" and not a <= m.t < b)
-    ]
+    judged = [m for m in msgs if not (isinstance(m, MembershipChange) and not a <= m.t < b)]
     lo = losses.judge(judged)
     return {
         "from_t": round(a, 1),

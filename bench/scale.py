@@ -7,7 +7,7 @@ included, split into idle (after the process is up, before the Start) and busy
 (after the Start). From the launch summary: how long until every router held
 every token. From the recording: bus messages per second, heartbeats missed
 against the 1 Hz schedule (a stalled UAV; heartbeats no longer tell deaths),
-false losses (`bench/losses.py`: a UAV a peer's membership Event lost while
+false losses (`bench/losses.py`: a UAV a peer's membership change lost while
 the recording shows it alive, no fault aimed at it; "no data" if the
 recording could not show one), alert-to-replan latency (an alert's arrival
 at the recorder to the first plan for its LKP) and alert reaction (the alert's

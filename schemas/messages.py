@@ -168,6 +168,17 @@ class FaultEvent(_Msg, tag="fault", frozen=True):
     uavs: list[list[Id]] = []
 
 
+class MembershipChange(_Msg, tag="membership", frozen=True):
+    """A UAV's view of who is up changed: whom it lost, who came back, and the members
+    it now partitions among."""
+
+    uav: Id
+    t: SimTime
+    lost: list[Id] = []
+    back: list[Id] = []
+    members: list[Id] = []
+
+
 class Dropped(_Msg, tag="dropped", frozen=True):
     """An agent's cumulative count of payloads its receivers refused, per reason."""
 
@@ -236,6 +247,7 @@ Message = (
     | Alert
     | Event
     | FaultEvent
+    | MembershipChange
     | Dropped
     | Leave
 )
@@ -253,6 +265,7 @@ MESSAGE_TYPES: tuple[type[_Msg], ...] = (
     Alert,
     Event,
     FaultEvent,
+    MembershipChange,
     Dropped,
     Leave,
 )

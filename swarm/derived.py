@@ -36,11 +36,19 @@ from schemas.foxglove import (
     Time,
     scene_schema,
 )
-from schemas.messages import MESSAGE_TYPES, Dropped, Event, FaultEvent, Liveliness, Message
+from schemas.messages import (
+    MESSAGE_TYPES,
+    Dropped,
+    Event,
+    FaultEvent,
+    Liveliness,
+    MembershipChange,
+    Message,
+)
 from schemas.scenario import Scenario
 from swarm import codec
-from swarm.fault_events import describe
 from swarm.keys import Keys
+from swarm.notices import change_text, describe
 from swarm.outcome import Outcome
 from swarm.scene import SceneBuilder
 from swarm.scene import encode as encode_scene
@@ -109,6 +117,9 @@ class Derived:
             case FaultEvent():
                 text = f"t={msg.t:.1f} fault: {describe(msg)}"
                 return [self._log(stamp_ns, WARNING, text, "launcher")]
+            case MembershipChange():
+                text = f"t={msg.t:.1f} membership: {change_text(msg)}"
+                return [self._log(stamp_ns, WARNING, text, msg.uav)]
             case Liveliness():
                 return self._liveliness(msg, stamp_ns)
             case Dropped():

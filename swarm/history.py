@@ -27,6 +27,7 @@ from schemas.messages import (
     Heartbeat,
     Leave,
     Liveliness,
+    MembershipChange,
     Message,
     Partition,
     Plan,
@@ -35,10 +36,10 @@ from schemas.messages import (
 )
 from schemas.scenario import Scenario
 from swarm import codec
-from swarm.fault_events import from_event
 from swarm.grid import Cell, Grid, grid_of
 from swarm.keys import Keys
 from swarm.motion import Track, bounded_linear_track, stationary, track_of
+from swarm.notices import legacy
 from swarm.partition import capability_of, compute, sort_ids
 from swarm.validate import Limits, Rejected, Validator
 
@@ -276,6 +277,8 @@ class History:
     events: list[Event] = field(default_factory=list)
     # The launcher's fault notices (typed, or read from an older recording's Events).
     notices: list[FaultEvent] = field(default_factory=list)
+    # Every UAV's membership changes (typed, or read from an older recording's Events).
+    changes: list[MembershipChange] = field(default_factory=list)
     leaves: dict[str, Leave] = field(default_factory=dict)
     dropped: dict[str, Dropped] = field(default_factory=dict)
     messages: list[Message] = field(default_factory=list)
@@ -316,10 +319,15 @@ class History:
                 self.alerts.append(msg)
             case Event():
                 self.events.append(msg)
-                if (notice := from_event(msg)) is not None:  # an older recording's
-                    self.notices.append(notice)
+                match legacy(msg):  # what an older recording said in words
+                    case FaultEvent() as notice:
+                        self.notices.append(notice)
+                    case MembershipChange() as change:
+                        self.changes.append(change)
             case FaultEvent():
                 self.notices.append(msg)
+            case MembershipChange():
+                self.changes.append(msg)
             case Leave():
                 if msg.uav not in self.leaves or msg.t < self.leaves[msg.uav].t:
                     self.leaves[msg.uav] = msg

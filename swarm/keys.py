@@ -25,6 +25,7 @@ from schemas.messages import (
     FaultEvent,
     Heartbeat,
     Leave,
+    MembershipChange,
     Message,
     MissionState,
     Partition,
@@ -103,6 +104,8 @@ TOPICS: tuple[Topic, ...] = (
     Topic("coverage", "uav/*/coverage", Coverage, "uav", "uav", cache=16),
     Topic("detection", "uav/*/detection", Detection, "uav", "uav", cache=64),
     Topic("leave", "uav/*/leave", Leave, "uav", "uav", cache=4),
+    # Older recordings carry these as Events, kind "membership".
+    Topic("membership", "uav/*/membership", MembershipChange, "uav", "uav", cache=32),
     # On change only (a turn, the edge, a new region): the cache's last state is what a late
     # joiner needs. Keyed by region too: a receiver subscribes to the regions it watches.
     Topic("truth", "survivor/*/truth", SurvivorState, "survivor", "survivor", 1, True),

@@ -170,11 +170,3 @@ class Membership:
         back = sorted(now - self.current)
         self.current = now
         return now, lost, back
-
-
-def describe(lost: Iterable[str], back: Iterable[str]) -> str:
-    parts = [f"lost={','.join(lost)}"] if lost else []
-    back = list(back)
-    if back:
-        parts.append(f"back={','.join(back)}")
-    return " ".join(parts)

@@ -21,6 +21,7 @@ from schemas.messages import (
     Coverage,
     Event,
     Heartbeat,
+    MembershipChange,
     Message,
     MissionState,
     Plan,
@@ -30,7 +31,7 @@ from swarm import uav as sm
 from swarm.cadence import Cadence
 from swarm.coverage import mask_runs
 from swarm.interest import Hearing
-from swarm.membership import Membership, describe
+from swarm.membership import Membership
 
 # Wall seconds to wait, after a token vanished, to hear whether a router's went too.
 TOKEN_GRACE_S = 0.1
@@ -320,8 +321,8 @@ class UavPeer:
             self._resend()
         if alive is None:
             return None, []
-        detail = f"{describe(lost, back)} members={','.join(sorted(alive))}"
-        return alive, [Event(agent=self.cfg.id, t=t, kind="membership", detail=detail)]
+        change = MembershipChange(uav=self.cfg.id, t=t, lost=lost, back=back, members=sorted(alive))
+        return alive, [change]
 
     def _resend(self) -> None:
         if self._sent is not None:

@@ -20,6 +20,7 @@ from schemas.messages import (
     Coverage,
     Detection,
     Heartbeat,
+    MembershipChange,
     Message,
     MissionState,
     Partition,
@@ -184,6 +185,9 @@ class Validator:
             case Partition():
                 self._points(msg.polygon)
                 for m in msg.members:
+                    self._known(m, self.uavs)
+            case MembershipChange():
+                for m in (*msg.lost, *msg.back, *msg.members):
                     self._known(m, self.uavs)
             case Coverage():
                 self._runs(msg.runs)

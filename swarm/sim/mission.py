@@ -15,13 +15,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from schemas.messages import Detection, Event, FaultEvent, Message
+from schemas.messages import Detection, Event, FaultEvent, MembershipChange, Message
 from schemas.scenario import Fault, Scenario
 from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
-from swarm.fault_events import resume
 from swarm.keys import BY_TYPE
+from swarm.notices import resume
 from swarm.outcome import Outcome
 from swarm.peer import HOVER_GAP_S, PeerTiming, UavPeer
 from swarm.scenario import fault_overlap, timing
@@ -40,6 +40,8 @@ class SimResult:
     events: list[Event] = field(default_factory=list)
     log: list[tuple[float, Message]] | None = None
     outcome: Outcome | None = None
+    # Every UAV's membership changes, in bus order.
+    changes: list[MembershipChange] = field(default_factory=list)
 
     def coverage(self) -> float:
         """Fraction of grid cells covered by anyone (the union of every UAV's knowledge)."""
@@ -288,6 +290,8 @@ def _record(res: SimResult, m: Message) -> None:
     res.outcome.take(m)
     if isinstance(m, Event):
         res.events.append(m)
+    elif isinstance(m, MembershipChange):
+        res.changes.append(m)
 
 
 def sim_timing(scenario: Scenario) -> PeerTiming:

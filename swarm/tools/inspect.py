@@ -7,8 +7,16 @@ import json
 from collections.abc import Iterator
 from typing import Any
 
-from schemas.messages import Alert, Detection, Event, FaultEvent, Leave, Liveliness
-from swarm.fault_events import describe
+from schemas.messages import (
+    Alert,
+    Detection,
+    Event,
+    FaultEvent,
+    Leave,
+    Liveliness,
+    MembershipChange,
+)
+from swarm.notices import change_text, describe
 from swarm.outcome import Outcome, survivor_doc
 from swarm.tools.recording import Recording
 
@@ -71,6 +79,8 @@ def events(rec: Recording) -> list[dict[str, Any]]:
             out.append({"t": m.t, "agent": m.agent, "kind": m.kind, "detail": m.detail})
         elif isinstance(m, FaultEvent):
             out.append({"t": m.t, "agent": "launcher", "kind": "fault", "detail": describe(m)})
+        elif isinstance(m, MembershipChange):
+            out.append({"t": m.t, "agent": m.uav, "kind": "membership", "detail": change_text(m)})
         elif isinstance(m, Alert) and (m.observer, m.survivor) not in alerted:
             alerted.add((m.observer, m.survivor))
             out.append(

@@ -7,9 +7,9 @@ from collections.abc import Iterable, Sequence
 
 from schemas.messages import Message
 from schemas.scenario import Scenario
-from swarm.fault_events import describe
 from swarm.history import Seen, history_of
 from swarm.keys import Keys
+from swarm.notices import describe
 from swarm.verify.alerts import check_alerts
 from swarm.verify.common import Bounds, Facts, Verdict, Violation
 from swarm.verify.convergence import check_convergence

@@ -14,24 +14,15 @@ def check_losses(f: Facts) -> Result:
     b = f.bounds
     out: list[Violation] = []
     n = 0
-    for e in sorted((e for e in f.events if e.kind == "membership"), key=lambda e: e.t):
-        lost = _field(e.detail, "lost")
-        for x in lost:
+    for c in sorted(f.changes, key=lambda c: c.t):
+        for x in c.lost:
             n += 1
-            if _explained(f, e.agent, x, e.t, b):
+            if _explained(f, c.uav, x, c.t, b):
                 continue
             out.append(
-                Violation("loss", e.agent, e.t, f"lost {x} with no fault to explain it", [ev(e)])
+                Violation("loss", c.uav, c.t, f"lost {x} with no fault to explain it", [ev(c)])
             )
     return n, out, 0
-
-
-def _field(detail: str, name: str) -> list[str]:
-    """The comma-separated ids of `name=a,b` in an Event's detail (none if absent)."""
-    for tok in detail.split():
-        if tok.startswith(name + "="):
-            return [s for s in tok[len(name) + 1 :].split(",") if s]
-    return []
 
 
 def _explained(f: Facts, who: str, x: str, t: float, b: Bounds) -> bool:

@@ -27,12 +27,22 @@ from typing import Any
 
 import numpy as np
 
-from schemas.messages import Coverage, Event, FaultEvent, Heartbeat, Partition, Plan, Pose, Start
+from schemas.messages import (
+    Coverage,
+    Event,
+    FaultEvent,
+    Heartbeat,
+    MembershipChange,
+    Partition,
+    Plan,
+    Pose,
+    Start,
+)
 from schemas.scenario import Scenario
 from swarm.coverage import from_runs, swept_cells
-from swarm.fault_events import describe
 from swarm.grid import Cell, Grid, grid_of, uav_radius
 from swarm.history import track_of
+from swarm.notices import describe
 from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute, sort_ids, version_of
 from swarm.peer import PeerTiming
@@ -150,15 +160,24 @@ class Run:
         assert hits, f"no fault event {detail!r} in the recording"
         return hits[0]
 
+    def changes(self, uav: str | None = None) -> list[fmt.Record]:
+        """The membership changes (of one UAV), in sim-time order."""
+        hits = [
+            r
+            for r in self.rec.messages(MembershipChange)
+            if isinstance(r.message, MembershipChange) and uav in (None, r.message.uav)
+        ]
+        return sorted(hits, key=lambda r: r.message.t)
+
     def membership(self, who: str, change: str, after: float) -> dict[str, fmt.Record]:
-        """Each UAV's first membership Event at or after sim time `after` that says `change`
+        """Each UAV's first membership change at or after sim time `after` that says `change`
         (lost or back) of `who`. Earlier ones (a flap at start-up, an earlier fault) do not
         count: the question is how each UAV reacted to this fault."""
         out: dict[str, fmt.Record] = {}
-        for r in self.events("membership"):
-            said = fields(r.message.detail).get(change, "").split(",")
-            if r.message.t >= after and who in said and r.message.agent not in out:
-                out[r.message.agent] = r
+        for r in self.changes():
+            said = r.message.lost if change == "lost" else r.message.back
+            if r.message.t >= after and who in said and r.message.uav not in out:
+                out[r.message.uav] = r
         return out
 
     def reactions(self, who: str, change: str, fault: fmt.Record) -> dict[str, float]:

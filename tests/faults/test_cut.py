@@ -92,7 +92,7 @@ def test_cut_uav_splits_then_converges(tmp_path: Path, scenario_copy) -> None:  
     logs = Path(run.doc["recording"]).parent / "logs"
     log = next(logs.glob(f"{run.doc['mission']}-*/uav3.log")).read_text()
     assert "lost=" not in log and "repartition" not in log, log
-    assert not run.events("membership", "uav3"), run.events("membership", "uav3")[0].message
+    assert not run.changes("uav3"), run.changes("uav3")[0].message
     assert all(u["alive"] for u in run.doc["uavs"])
     assert run.doc["coverage"] == 1.0
     alerted = {s["id"]: s["found"] for s in run.doc["survivors"] if s["alerted"]}

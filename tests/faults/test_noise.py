@@ -14,6 +14,7 @@ from agents.node import free_port
 from schemas.foxglove import DERIVED_TOPICS
 from schemas.messages import Dropped, Start
 from swarm.keys import Keys
+from swarm.notices import change_text
 from swarm.tools import recording as fmt
 from swarm.validate import sender_of
 from tests.integration.conftest import (
@@ -48,10 +49,9 @@ def found(run: Run) -> set[str]:
 
 def lost_events(run: Run) -> list[str]:
     out = []
-    for r in run.events("membership"):
-        fields = dict(tok.split("=", 1) for tok in r.message.detail.split() if "=" in tok)
-        if fields.get("lost"):
-            out.append(f"{r.message.agent} t={r.message.t:.1f} {r.message.detail}")
+    for r in run.changes():
+        if r.message.lost:
+            out.append(f"{r.message.uav} t={r.message.t:.1f} {change_text(r.message)}")
     return out
 
 

@@ -55,7 +55,7 @@ def test_kill_a_router_costs_no_repartition(tmp_path: Path, scenario_copy, route
     print_common(run, f"kill {router}@8")
     fault = run.fault(f"kill {router}")
     t_dead = assert_killed(run, router, fault)
-    lost = [r for r in run.events("membership") if "lost=" in r.message.detail]
+    lost = [r for r in run.changes() if r.message.lost]
     versions = {r.message.version for r in run.rec.records if r.schema == "Partition"}
     gaps = pose_gaps(run.rec, t_dead, 2 * LEASE_S * TIME_SCALE)
     print(

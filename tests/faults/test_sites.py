@@ -19,8 +19,9 @@ import pytest
 from shapely.geometry import Polygon, box
 from shapely.ops import unary_union
 
-from schemas.messages import Alert, Coverage, Detection, Event, Partition
+from schemas.messages import Alert, Coverage, Detection, Partition
 from swarm.coverage import from_runs
+from swarm.notices import change_text
 from swarm.partition import version_of
 from tests.integration.conftest import LAUNCH, agent_pids
 
@@ -152,9 +153,9 @@ def alert_to_plan(run: Run) -> dict[str, float]:
 def false_losses(run: Run) -> list[str]:
     """Membership losses in a mission with no fault: each one is false."""
     return [
-        f"{r.message.agent} t={r.message.t:.1f} {r.message.detail}"
-        for r in run.events("membership")
-        if isinstance(r.message, Event) and "lost=" in r.message.detail
+        f"{r.message.uav} t={r.message.t:.1f} {change_text(r.message)}"
+        for r in run.changes()
+        if r.message.lost
     ]
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from schemas.messages import Coverage, Event, Leave
+from schemas.messages import Coverage, Event, Leave, MembershipChange
 from swarm.cli import load_scenario
 from swarm.coverage import from_runs
 from swarm.grid import grid_of
@@ -62,7 +62,7 @@ def test_a_uav_on_a_low_battery_leaves_and_the_others_cover_its_cells(tmp_path: 
         assert rep and rep[0].detail.startswith("3->2"), rep
         print(f"{peer} re-partitions {rep[0].t - t_leave:.2f} sim s after the leave")
         assert t_leave <= rep[0].t < t_leave + lease_sim / 2
-    lost = [r.message for r in rec.messages(Event) if r.message.kind == "membership"]
+    lost = [r.message for r in rec.messages(MembershipChange)]
     assert not lost, lost
     # Every cell of uav2's own Voronoi cell was covered by the end, most by the others.
     grid = grid_of(sc)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from schemas.messages import Event, Partition
+from schemas.messages import MembershipChange, Partition
 from swarm.tools import recording as fmt
 from swarm.tools.inspect import outcome
 
@@ -34,8 +34,7 @@ def _mission(n: int, tmp_path: Path, time_scale: float) -> None:
     )
     with Path(doc["recording"]).open("rb") as f:
         rec = fmt.read(f)
-    events = [r.message for r in rec.records if isinstance(r.message, Event)]
-    lost = [e for e in events if e.kind == "membership" and "lost=" in e.detail]
+    lost = [m for r in rec.records if isinstance(m := r.message, MembershipChange) and m.lost]
     versions = {r.message.version for r in rec.records if isinstance(r.message, Partition)}
     rows = outcome(rec).survivors()
     alerted = [s for s in rows if s.alerted]

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from agents.faults import Injector, Network, parse
 from schemas.scenario import Fault
-from swarm.fault_events import describe
+from swarm.notices import describe
 
 
 @dataclass

@@ -42,6 +42,7 @@ WIRE = {
     "coverage": "sar/m/uav/u1/coverage",
     "detection": "sar/m/uav/u1/detection",
     "leave": "sar/m/uav/u1/leave",
+    "membership": "sar/m/uav/u1/membership",
     "truth": "sar/m/survivor/u1/truth/0_0",
     "alert": "sar/m/observer/u1/alert/0_0",
     "event": "sar/m/event/u1",
@@ -219,7 +220,7 @@ def test_keys_a_sender_publishes_on() -> None:
     assert [(f[0].kind, f[1]) for f in found if f] == [
         (t.kind, "u1") for t in TOPICS if t.role in ("uav", "agent")
     ]
-    assert len(found) == 10
+    assert len(found) == 11
 
 
 def test_truth_travels_in_the_region_of_its_position() -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from swarm.membership import Membership, describe
+from swarm.membership import Membership
 
 ROSTER = frozenset({"uav1", "uav2", "uav3"})
 
@@ -87,11 +87,6 @@ def test_waking_from_a_freeze_does_not_lose_the_team() -> None:
     assert m.update(104.5) == (None, [], [])
     # uav3, lost before, is not brought back by the wake-up.
     assert "uav3" not in m.alive(104.5)
-
-
-def test_describe() -> None:
-    assert describe(["uav2"], []) == "lost=uav2"
-    assert describe([], ["uav2", "uav3"]) == "back=uav2,uav3"
 
 
 def routed(t0: float = 100.0) -> Membership:

@@ -11,7 +11,16 @@ import math
 import numpy as np
 import pytest
 
-from schemas.messages import Coverage, Event, Heartbeat, Leave, MissionState, Plan, Pose
+from schemas.messages import (
+    Coverage,
+    Event,
+    Heartbeat,
+    Leave,
+    MembershipChange,
+    MissionState,
+    Plan,
+    Pose,
+)
 from schemas.scenario import Fault
 from swarm.coverage import from_runs, swept_cells
 from swarm.grid import Grid
@@ -54,13 +63,9 @@ def sim(*faults: Fault, respawn: bool = False) -> SimResult:
     return run(sc, faults=list(faults), keep_log=True)
 
 
-def membership(res: SimResult, agent: str) -> list[tuple[float, dict[str, str]]]:
-    """(t, fields) of an agent's membership events, e.g. {"lost": "uav2", "members": ...}."""
-    out = []
-    for ev in res.events:
-        if ev.agent == agent and ev.kind == "membership":
-            out.append((ev.t, dict(tok.split("=", 1) for tok in ev.detail.split())))
-    return out
+def membership(res: SimResult, agent: str) -> list[MembershipChange]:
+    """An agent's membership changes, in order."""
+    return [c for c in res.changes if c.uav == agent]
 
 
 def covered(res: SimResult) -> float:
@@ -75,33 +80,33 @@ def test_no_fault_no_membership_change() -> None:
     res = sim()
     assert res.end_reason == "coverage_complete"
     assert covered(res) == 1.0
-    assert not [e for e in res.events if e.kind == "membership"]
+    assert not res.changes
 
 
 def test_a_frozen_uav_is_lost_then_back_and_does_not_judge_its_peers() -> None:
     # Frozen at t = 10 (wall 1.0) for 3 wall s; lease and membership timeout are 1 wall s.
     res = sim(Fault(kind="freeze", agent="uav2", t=10.0, duration=3.0))
     for peer in ("uav1", "uav3"):
-        events = membership(res, peer)
-        lost = [t for t, f in events if f.get("lost") == "uav2"]
-        back = [t for t, f in events if f.get("back") == "uav2"]
+        changes = membership(res, peer)
+        lost = [c.t for c in changes if c.lost == ["uav2"]]
+        back = [c.t for c in changes if c.back == ["uav2"]]
         print(f"{peer}: lost uav2 at {lost}, back at {back}")
         # Lost within timeout + a tick of the freeze; back within a tick or two of the resume.
         assert len(lost) == 1 and 10.0 + 5.0 <= lost[0] <= 10.0 + 10.0 + 0.5
         assert len(back) == 1 and 40.0 <= back[0] <= 40.0 + 1.0
     # On resume uav2 sees a wall gap: it was asleep, so it loses nobody.
-    assert not [f for _, f in membership(res, "uav2") if "lost" in f]
+    assert not [c for c in membership(res, "uav2") if c.lost]
     assert set(final_members(res).values()) == {TEAM}
     assert covered(res) == 1.0
 
 
 def test_a_cut_uav_searches_alone_then_the_team_converges() -> None:
     res = sim(Fault(kind="cut", agent="uav3", t=10.0, duration=3.0))
-    alone = [f for _, f in membership(res, "uav3") if f.get("members") == "uav3"]
+    alone = [c for c in membership(res, "uav3") if c.members == ["uav3"]]
     assert alone, membership(res, "uav3")
     for peer in ("uav1", "uav2"):
-        assert any(f.get("lost") == "uav3" for _, f in membership(res, peer))
-        assert any(f.get("back") == "uav3" for _, f in membership(res, peer))
+        assert any(c.lost == ["uav3"] for c in membership(res, peer))
+        assert any(c.back == ["uav3"] for c in membership(res, peer))
     repart = [e for e in res.events if e.agent == "uav3" and e.kind == "repartition"]
     assert any(e.detail.startswith("3->1") for e in repart)
     assert set(final_members(res).values()) == {TEAM}
@@ -203,9 +208,9 @@ def test_coverage_is_batched_per_period_and_resent_in_full_to_a_peer_that_comes_
         if k >= 20:
             p.receive(beat["uav3"], wall)
         out = p.tick(wall, 10 * wall)
-        events = [m for m in out if isinstance(m, Event) and m.kind == "membership"]
-        if k >= 20 and events:
-            assert "back=uav3" in events[0].detail
+        changes = [m for m in out if isinstance(m, MembershipChange)]
+        if k >= 20 and changes:
+            assert changes[0].back == ["uav3"]
             resend = [m for m in out if isinstance(m, Coverage)]
             assert resend and {tuple(c) for c in np.argwhere(p.state.mine).tolist()} <= set(
                 from_runs(resend[0].runs)
@@ -245,7 +250,7 @@ def test_next_due_wall_with_periodic_outputs_off() -> None:
     p.tick(3.0, 30.0)
     assert p.next_due_wall() == pytest.approx(3.5)
     p.tick(3.5, 35.0)
-    assert not [m for m in p.tick(3.9, 39.0) if isinstance(m, Event) and m.kind == "membership"]
+    assert not [m for m in p.tick(3.9, 39.0) if isinstance(m, MembershipChange)]
     q = peer(timing=PeerTiming(membership_timeout_s=None, **off))
     assert q.join(0.0, 0.0, TEAM, []) is not None
     q.tick(3.0, 30.0)
@@ -354,7 +359,7 @@ def test_a_leaving_uav_is_out_of_the_split_at_once_and_its_cells_get_searched() 
         # At once: the first tick that heard the Leave (one tick of 0.25 s later).
         assert t_leave <= rep[0].t <= t_leave + 0.5
     # No membership change: nobody timed it out.
-    assert not [e for e in res.events if e.kind == "membership"]
+    assert not res.changes
     home = math.dist(res.uavs["uav2"].position, (0.0, 19.0))
     assert res.uavs["uav2"].mode == "done" and home < 1e-6
     assert covered(res) == 1.0 and res.end_reason == "coverage_complete"

@@ -22,6 +22,7 @@ from schemas.messages import (
     Dropped,
     Event,
     Heartbeat,
+    MembershipChange,
     Message,
     MissionState,
     Plan,
@@ -131,6 +132,11 @@ def test_senders_must_be_in_the_roster_and_match_the_key() -> None:
     assert v.check(KEYS.alert("obs1"), enc(alert), 10.0) == alert
     ghost = msgspec.structs.replace(alert, survivor="s99")
     assert reason(v, KEYS.alert("obs1"), enc(ghost)) == "unknown_sender"
+    # A membership change names only UAVs of the roster.
+    change = MembershipChange(uav="uav1", t=10.0, lost=["uav2"], members=["uav1"])
+    assert v.check(KEYS.for_message(change), enc(change), 10.0) == change
+    stranger = msgspec.structs.replace(change, lost=["uav9"])
+    assert reason(v, KEYS.for_message(stranger), enc(stranger)) == "unknown_sender"
     # Events may also come from the launcher and the recorder.
     ev = Event(agent="launcher", t=1.0, kind="fault", detail="kill uav1")
     assert v.check(KEYS.event("launcher"), enc(ev), 1.0) == ev

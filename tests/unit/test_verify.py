@@ -37,9 +37,9 @@ from schemas.scenario import Fault as SimFault
 from schemas.scenario import Scenario
 from swarm import codec
 from swarm.cli import main
-from swarm.fault_events import describe
 from swarm.history import Seen, history_of, track_of
 from swarm.keys import Keys
+from swarm.notices import describe
 from swarm.partition import sort_ids, version_of
 from swarm.scenario import parse
 from swarm.sim.mission import SimResult, run

@@ -1,5 +1,6 @@
-"""The launcher's fault notices (`FaultEvent`): their one line of text, and the
-notices of older recordings, which carried them as words in an Event's detail.
+"""The typed notices of faults (`FaultEvent`, the launcher's) and of membership changes
+(`MembershipChange`, a UAV's): the one line of text each says to people, and the one
+reader of older recordings, which carried them as words in an Event's detail.
 
 Pure: no clock, no I/O.
 """
@@ -8,7 +9,7 @@ from __future__ import annotations
 
 from typing import Literal, cast, get_args
 
-from schemas.messages import Event, FaultAction, FaultEvent
+from schemas.messages import Event, FaultAction, FaultEvent, MembershipChange
 
 _ACTIONS = frozenset(get_args(FaultAction))
 
@@ -26,6 +27,36 @@ def describe(f: FaultEvent) -> str:
             return f"split {sides} {f.duration:g}" + (f" uavs={uavs}" if f.uavs else "")
         case _:
             return f"{f.action} {f.agent} {f.duration:g}"
+
+
+def change_text(m: MembershipChange) -> str:
+    """ "lost=uav2 back=uav3 members=uav1,uav3": the words older recordings carried."""
+    parts = [f"lost={','.join(m.lost)}"] if m.lost else []
+    if m.back:
+        parts.append(f"back={','.join(m.back)}")
+    return " ".join([*parts, f"members={','.join(m.members)}"])
+
+
+def legacy(e: Event) -> FaultEvent | MembershipChange | None:
+    """The notice an older recording's Event carried (a launcher's kind "fault", a UAV's
+    kind "membership"), or None if it carried none."""
+    if e.kind == "membership":
+        return change_from_event(e)
+    return from_event(e)
+
+
+def change_from_event(e: Event) -> MembershipChange | None:
+    """The change an older recording's membership Event said in its words."""
+    if e.kind != "membership":
+        return None
+    said = {k: v for k, _, v in (w.partition("=") for w in e.detail.split() if "=" in w)}
+
+    def ids(name: str) -> list[str]:
+        return [x for x in said.get(name, "").split(",") if x]
+
+    return MembershipChange(
+        uav=e.agent, t=e.t, lost=ids("lost"), back=ids("back"), members=ids("members")
+    )
 
 
 def resume(t: float, agent: str, kind: str) -> FaultEvent:

@@ -1,4 +1,4 @@
-"""The launcher's typed fault notices, and those older recordings carried in Event words."""
+"""Typed fault and membership notices, and those older recordings carried in Event words."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from schemas.messages import Event, FaultEvent
+from schemas.messages import Event, FaultEvent, MembershipChange
 from swarm import codec
-from swarm.fault_events import describe, from_event
 from swarm.history import parse_faults
+from swarm.notices import change_text, describe, from_event, legacy
 
 LEGACY = [
     "kill uav2 0",
@@ -91,3 +91,21 @@ def test_an_older_resume_that_does_not_say_what_it_ends_ends_either() -> None:
     notices = [from_event(launcher(t, d)) for t, d in said]
     (f,) = parse_faults([n for n in notices if n is not None], [], 10.0)
     assert (f.kind, f.t0, f.t1) == ("freeze", 5.0, 8.0)
+
+
+@pytest.mark.parametrize(
+    "detail",
+    ["lost=uav2 members=uav1,uav3", "back=uav2,uav3 members=uav1,uav2,uav3", "members=uav1"],
+)
+def test_an_older_membership_event_reads_as_the_change_it_said(detail: str) -> None:
+    e = Event(agent="uav1", t=4.0, kind="membership", detail=detail)
+    change = legacy(e)
+    assert isinstance(change, MembershipChange) and (change.uav, change.t) == ("uav1", 4.0)
+    assert change_text(change) == detail
+    assert codec.decode(codec.encode(change)) == change
+
+
+def test_a_change_says_whom_it_lost_and_who_came_back() -> None:
+    m = MembershipChange(uav="uav1", t=1.0, lost=["uav2"], back=["uav4"], members=["uav1", "uav4"])
+    assert change_text(m) == "lost=uav2 back=uav4 members=uav1,uav4"
+    assert legacy(Event(agent="uav1", t=1.0, kind="mode", detail="lost=uav2")) is None
