@@ -76,6 +76,17 @@ class Membership:
             self.token(peer, alive, wall)
         self.queued.clear()
 
+    def begin(self, holders: Iterable[str], wall: float) -> frozenset[str]:
+        """At joining: every queued token change, then who holds a token now (the others
+        hold none); the members from then on."""
+        self.take_queued()  # a query can time out: what the watch reported counts too
+        for peer in holders:
+            self.token(peer, True)
+        for peer in self.roster - {self.me}:
+            self.tokens.setdefault(peer, False)
+        self.current = self.alive(wall)
+        return self.current
+
     def judge(
         self, wall: float, last: float, beats: Iterable[tuple[str, float]]
     ) -> tuple[frozenset[str] | None, list[str], list[str]]:

@@ -122,6 +122,34 @@ class PeerTiming:
 
 
 @dataclass
+class Stops:
+    """Whether our process was stopped (SIGSTOP, a freeze) since the last tick: a continue
+    was heard, or the wall gap since the last tick is longer than `gap_s`."""
+
+    gap_s: float
+    continued: bool = False
+    # The wall time of the last tick that began after a gap (None: none yet).
+    gap_seen: float | None = None
+
+    def heard_continue(self, wall: float) -> None:
+        """A SIGCONT, as heard at `wall`: a stop of its own, unless a tick just before
+        began after the same stop's gap."""
+        if self.gap_seen is None or not 0.0 <= wall - self.gap_seen <= CONTINUE_SLACK_S:
+            self.continued = True
+
+    def stopped(self, wall: float, last_tick: float) -> bool:
+        return self.continued or wall - last_tick > self.gap_s
+
+    def take(self, wall: float, last_tick: float) -> bool:
+        """Whether a tick at `wall` comes after a stop; that stop is then taken."""
+        stopped = self.stopped(wall, last_tick)
+        if wall - last_tick > self.gap_s:
+            self.gap_seen = wall
+        self.continued = False
+        return stopped
+
+
+@dataclass
 class UavPeer:
     """One UAV's whole decision logic between the bus and its state machine."""
 
@@ -133,16 +161,15 @@ class UavPeer:
     state: sm.UavState | None = None
     members: Membership = field(init=False)
     _inbox: list[tuple[Message, float]] = field(default_factory=list)
-    _sent: NDArray[np.bool_] | None = None
+    # Which of the cells we covered first the team has been told of (None: not joined).
+    _told: NDArray[np.bool_] | None = None
     _last_tick: float = 0.0
     _join_deadline: float | None = None
     _late: bool = False
     cadence: Cadence = field(init=False)
     _seq: int = 0
-    _continued: bool = False
-    # The wall time of the last tick that hovered through a wall gap (None: none yet).
-    _gap_hover: float | None = None
     hearing: Hearing = field(init=False)
+    _stops: Stops = field(init=False)
     _wake: tuple[tuple[object, ...], float] | None = None
     _steps: int = 0
     # The sim time of the last tick (pose-only ones included): what we last said we flew to.
@@ -152,6 +179,7 @@ class UavPeer:
 
     def __post_init__(self) -> None:
         self.members = self.timing.membership(self.cfg.id, self.roster, self.wall0)
+        self._stops = Stops(self.timing.hover_gap_s)
         self._last_tick = self.wall0
         self.cadence = Cadence.start(self.timing.periods(), self.wall0)
         self.hearing = Hearing(lambda: self.state)
@@ -197,18 +225,12 @@ class UavPeer:
             self._join_deadline = wall + (self.timing.join_wait_s if self._late else 0.0)
         if self._late and not states and wall <= self._join_deadline:
             return None
-        # Tokens our liveliness watch reported already count too: a query can time out.
-        self.members.take_queued()
-        for peer in holders:
-            self.members.token(peer, True)
-        for peer in self.roster - {self.cfg.id}:
-            self.members.tokens.setdefault(peer, False)
-        self.members.current = self.members.alive(wall)
+        alive = self.members.begin(holders, wall)
         # Lazy: the state machine's own Coverage is dropped below, `flush` reads `mine`.
         self.state, out = sm.init(
-            self.cfg, t, alive=self.members.current, prior=states, lazy=True, starts=self.starts
+            self.cfg, t, alive=alive, prior=states, lazy=True, starts=self.starts
         )
-        self._sent = np.zeros(self.state.mine.shape, dtype=bool)
+        self._told = np.zeros(self.state.mine.shape, dtype=bool)
         self._steps += 1
         self._last_tick = wall
         if self._late:
@@ -235,9 +257,7 @@ class UavPeer:
         """Our process was stopped and has been continued (SIGCONT), as heard at `wall`:
         however short the stop, the UAV hovered through it, and the next tick says so;
         unless a tick just before hovered through the same stop's gap."""
-        gap = self._gap_hover
-        if gap is None or not 0.0 <= wall - gap <= CONTINUE_SLACK_S:
-            self._continued = True
+        self._stops.heard_continue(wall)
 
     def router_gone(self, wall: float) -> None:
         """A router's token vanished at `wall`."""
@@ -248,11 +268,8 @@ class UavPeer:
         s = self.state
         assert s is not None, "join first"
         # Stopped since the last tick: we hovered, and must not claim to have flown on.
-        stopped = self._stopped(wall)
+        stopped = self._stops.take(wall, self._last_tick)
         quiet = not stopped and self._only_pose(wall, t)
-        if wall - self._last_tick > self.timing.hover_gap_s:
-            self._gap_hover = wall
-        self._continued = False
         if quiet:
             self._last_tick = wall
             self._posed_t = t
@@ -289,11 +306,7 @@ class UavPeer:
     def quiet(self, wall: float, t: float) -> bool:
         """Whether a tick at `wall` would only say where we are: it judges nobody, so it
         needs no link state, and changes nothing the shell follows."""
-        return not self._stopped(wall) and self._only_pose(wall, t)
-
-    def _stopped(self, wall: float) -> bool:
-        """Whether our process was stopped since the last tick (continued, or a wall gap)."""
-        return self._continued or wall - self._last_tick > self.timing.hover_gap_s
+        return not self._stops.stopped(wall, self._last_tick) and self._only_pose(wall, t)
 
     def _only_pose(self, wall: float, t: float) -> bool:
         """Whether this tick can only say where we are: nothing heard, nobody to judge,
@@ -325,8 +338,8 @@ class UavPeer:
         return alive, [change]
 
     def _resend(self) -> None:
-        if self._sent is not None:
-            self._sent[:] = False
+        if self._told is not None:
+            self._told[:] = False
         self.cadence.now("cov")
 
     def _periodic(self, wall: float, t: float) -> list[Message]:
@@ -361,14 +374,10 @@ class UavPeer:
     def flush(self, t: float | None = None) -> list[Message]:
         """Everything covered by this UAV and not yet sent, as one Coverage (or nothing)."""
         s = self.state
-        if s is None or self._sent is None:
+        if s is None or self._told is None or not (pending := s.mine & ~self._told).any():
             return []
-        t = s.t if t is None else t
-        pending = s.mine & ~self._sent
-        if not pending.any():
-            return []
-        self._sent |= pending
-        return [Coverage(uav=self.cfg.id, t=t, runs=mask_runs(pending))]
+        self._told |= pending
+        return [Coverage(uav=self.cfg.id, t=s.t if t is None else t, runs=mask_runs(pending))]
 
     def mission_state(self, box: sm.CellBox | None = None) -> MissionState | None:
         """What this UAV knows, for a (re)starting peer (with `box`, only the coverage in
