@@ -41,7 +41,7 @@ from schemas.messages import (
 from schemas.scenario import Scenario
 from swarm.coverage import from_runs, swept_cells
 from swarm.grid import Cell, Grid, grid_of, uav_radius
-from swarm.history import track_of
+from swarm.history import Flight, parse_faults
 from swarm.notices import describe
 from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute, sort_ids, version_of
@@ -265,38 +265,29 @@ class Run:
         return flown - self.coverage().get(uav, set())
 
     def flown(self, uav: str) -> set[Cell]:
-        """Cells the UAV's footprint swept while it flew, from its plans.
-
-        It flew the plan in force between any two of its poses at most two pose periods
-        apart, and for one pose period after the last pose before a longer gap (it may
-        have moved until it stopped). Over a longer gap (a freeze) it did not fly; after
-        it, only a plan made since the gap counts until the first pose, not the one it had
-        when it stopped. A UAV's position is a pure function of its plan and t, so this is
-        the path it flew, not an approximation of it.
-        """
+        """Cells the UAV's footprint swept while it flew, from its plans: its flight as
+        `swarm verify` rebuilds it (`swarm.history.Flight`), stopped by a freeze or kill
+        one pose period after its last pose before it. A UAV's position is a pure function
+        of its plan and t, so this is the path it flew, not an approximation of it."""
         poses = self.poses(uav)
         plans = [r.message for r in self.plans(uav) if isinstance(r.message, Plan)]
         assert poses and plans, f"no poses or plans from {uav}"
-        step = POSE_S * self.ts
-        spans = [(0.0, poses[0].t)]
-        for a, b in zip(poses, poses[1:], strict=False):
-            if b.t - a.t <= 2 * step:
-                spans.append((a.t, b.t))
-            else:
-                spans.append((a.t, a.t + step))
-                since = [p.t for p in plans if a.t + step < p.t <= b.t]
-                if since:
-                    spans.append((min(since), b.t))
-        spans.append((poses[-1].t, poses[-1].t + step))
-        tracks = [(p.t, track_of(p)) for p in plans]
-        spec = next(u for u in self.scenario.uavs if u.id == uav)
-        radius = uav_radius(spec)
+        notices = [
+            m for r in self.rec.messages(FaultEvent) if isinstance(m := r.message, FaultEvent)
+        ]
+        respawns = [
+            m for r in self.events("respawn", "launcher") if isinstance(m := r.message, Event)
+        ]
+        faults = [
+            f
+            for f in parse_faults(notices, respawns, self.ts)
+            if f.agent == uav or f.kind == "split"
+        ]
+        life = Flight(plans, poses, faults, POSE_S * self.ts)
+        radius = uav_radius(next(u for u in self.scenario.uavs if u.id == uav))
         cells: set[Cell] = set()
-        for u, v in spans:
-            cuts = [u] + [t for t, _ in tracks if u < t < v] + [v]
-            for a, b in zip(cuts, cuts[1:], strict=False):
-                in_force = [tr for t, tr in tracks if t <= a] or [tracks[0][1]]
-                cells |= swept_cells(self.grid, in_force[-1].path_between(a, b), radius)
+        for a, b, track in life.flying(max(p.t for p in poses) + POSE_S * self.ts):
+            cells |= swept_cells(self.grid, track.path_between(a, b), radius)
         return cells
 
     def convergence(self, cause: str) -> dict[str, Any]:

@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from schemas.messages import Detection, Plan
+from swarm.motion import track_of
 from swarm.peer import HOVER_GAP_S
 from tests.integration.conftest import copy_scenario
 
@@ -39,7 +40,6 @@ from .conftest import (
     assert_timeout_end,
     ends_at,
     print_common,
-    track_of,
 )
 
 UAVS = ["uav1", "uav2", "uav3", "uav4", "uav5"]
