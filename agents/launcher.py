@@ -31,7 +31,7 @@ from typing import TextIO
 import msgspec
 
 from agents import secure, topology
-from agents.faults import Convergence, Injector
+from agents.faults import Injector
 from agents.mission_loop import MainLoop
 from agents.mission_report import Ending, Report, Result
 from agents.mission_setup import SiteMap, Startup, make_pki, pki_hosts, start_sites
@@ -46,6 +46,7 @@ from agents.topology import MeshOptions, MeshPlan, Place, SiteLayout
 from schemas.messages import Event, EventKind, FaultEvent
 from schemas.scenario import Fault, Scenario
 from swarm import codec
+from swarm.convergence import Convergence
 from swarm.keys import Keys
 from swarm.scenario import timing
 

@@ -16,7 +16,7 @@ from typing import TextIO
 
 import msgspec
 
-from agents.faults import Convergence, Injector
+from agents.faults import Injector
 from agents.mission_report import Ending
 from agents.mission_watch import Hearing, Presence
 from agents.node import Node
@@ -26,6 +26,7 @@ from agents.supervisor import Supervisor
 from schemas.messages import EventKind, FaultEvent, Start
 from schemas.scenario import Scenario
 from swarm import codec
+from swarm.convergence import Convergence
 from swarm.keys import Keys
 
 START_EVERY_S = 0.2

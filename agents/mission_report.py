@@ -15,12 +15,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from agents.faults import Convergence, Injector
+from agents.faults import Injector
 from agents.mission_setup import SiteMap
 from agents.progress import Tracker, closing_report, print_summary, summary
 from agents.sites import Sites
 from agents.supervisor import AgentProc
 from schemas.outcome import EndReason
+from swarm.convergence import Convergence
 
 
 @dataclass(frozen=True)

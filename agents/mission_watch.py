@@ -13,13 +13,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from agents.common import Clock, Inbox, subscribe
-from agents.faults import Convergence, Injector
+from agents.faults import Injector
 from agents.mission_setup import SiteMap
 from agents.node import Node
 from agents.progress import Tracker
 from agents.supervisor import Supervisor
 from schemas.messages import Heartbeat, Partition
 from schemas.scenario import Scenario
+from swarm.convergence import Convergence
 from swarm.keys import Keys
 from swarm.validate import Limits, Validator
 
