@@ -129,80 +129,119 @@ class Noise:
         With `t_now` None (we have not heard the epoch) the time-based kinds come from
         far in the future: a "future" relative to a wrong clock could land in the window.
         """
-        r = self.rng
         t = 0.0 if t_now is None else max(t_now, 0.0)
         match kind:
             case "bytes":
-                key, _ = self._any(t, self._inside())
-                if r.random() < 0.1:
-                    key = self.keys.start
-                return key, r.randbytes(r.randint(0, 256))
+                return self._bytes(t)
             case "wrong_type":
-                key, msg = self._any(t, self._inside())
-                while True:
-                    _, other = self._any(t, self._inside())
-                    if type(other) is not type(msg):
-                        return key, codec.encode(other)
+                return self._wrong_type(t)
             case "non_finite":
-                key, msg = self._any(t, self._inside())
-                while isinstance(msg, Event):
-                    key, msg = self._any(t, self._inside())
-                text = codec.encode(msg).decode()
-                value = r.choice(("1e999", "-1e999", "NaN", "Infinity"))
-                # Replace the first number after a position or time field.
-                for name in ('"x":', '"home":[', '"start":[', '"position":[', '"lkp":[', '"t":'):
-                    at = text.find(name)
-                    if at >= 0:
-                        at += len(name)
-                        end = at
-                        while text[end] not in ",]}":
-                            end += 1
-                        return key, (text[:at] + value + text[end:]).encode()
-                raise AssertionError("no number to spoil")  # pragma: no cover
+                return self._non_finite(t)
             case "out_of_area":
-                key, msg = self._any(t, self._far())
-                while isinstance(msg, Event):
-                    key, msg = self._any(t, self._far())
-                return key, codec.encode(msg)
+                return self._out_of_area(t)
             case "spoofed":
-                key, msg = self._any(t, self._inside())
-                roster = self.uavs + self.survivors + self.observers
-                if r.random() < 0.5:
-                    # A stranger's id, on a key of its own.
-                    fake = f"{r.choice(('uav', 's', 'o', 'x'))}{r.randint(90, 999)}"
-                    while fake in roster:
-                        fake += "x"
-                    msg = _with_sender(msg, fake)
-                    return self.keys.for_message(msg), codec.encode(msg)
-                # A roster member's key, carrying someone else's id.
-                others = [a for a in roster if a != sender_of(msg)]
-                return key, codec.encode(_with_sender(msg, r.choice(others or ["intruder"])))
+                return self._spoofed(t)
             case "stale":
-                # Well clear of the edge: a receiver's clock may lag ours a little.
-                old = t - 2 * self.limits.stale_s - 10.0
-                if t_now is None or old < 0.0:
-                    # Nothing can be stale yet: make it from the future instead.
-                    return self.make("future", t_now)
-                key, msg = self._any(old, self._inside(), durable=False)
-                return key, codec.encode(msg)
+                return self._stale(t, t_now)
             case "future":
-                ahead = FAR_FUTURE if t_now is None else t + 2 * self.limits.future_s + 10.0
-                key, msg = self._any(ahead, self._inside())
-                return key, codec.encode(msg)
+                return self._future(t, t_now)
             case "replay":
-                # A few random draws: the capture is mostly recent, and this runs per payload.
-                for _ in range(REPLAY_DRAWS if captured else 0):
-                    t_sent, key, payload = captured[r.randrange(len(captured))]
-                    if t_sent < t - 2 * self.limits.stale_s - 10.0 and not self.keys.cache_of(key):
-                        return key, payload
-                return self.make("stale", t_now)
+                return self._replay(t, t_now, captured)
             case "huge":
-                key, msg = self._any(t, self._inside())
-                size = self.limits.max_bytes + r.randint(1, 4096)
-                raw = codec.encode(msg)
-                # The real message, padded past the size limit with an unknown field.
-                return key, raw[:-1] + b',"pad":"' + b"z" * size + b'"}'
+                return self._huge(t)
         raise ValueError(f"unknown noise kind {kind!r}")
+
+    def _bytes(self, t: float) -> tuple[str, bytes]:
+        """Random bytes, mostly on a real message's key, now and then on Start's."""
+        r = self.rng
+        key, _ = self._any(t, self._inside())
+        if r.random() < 0.1:
+            key = self.keys.start
+        return key, r.randbytes(r.randint(0, 256))
+
+    def _wrong_type(self, t: float) -> tuple[str, bytes]:
+        """A well-formed message of another type than its key carries."""
+        key, msg = self._any(t, self._inside())
+        while True:
+            _, other = self._any(t, self._inside())
+            if type(other) is not type(msg):
+                return key, codec.encode(other)
+
+    def _non_finite(self, t: float) -> tuple[str, bytes]:
+        """A message whose position or time is infinite or NaN."""
+        key, msg = self._any(t, self._inside())
+        while isinstance(msg, Event):
+            key, msg = self._any(t, self._inside())
+        text = codec.encode(msg).decode()
+        value = self.rng.choice(("1e999", "-1e999", "NaN", "Infinity"))
+        # Replace the first number after a position or time field.
+        for name in ('"x":', '"home":[', '"start":[', '"position":[', '"lkp":[', '"t":'):
+            at = text.find(name)
+            if at >= 0:
+                at += len(name)
+                end = at
+                while text[end] not in ",]}":
+                    end += 1
+                return key, (text[:at] + value + text[end:]).encode()
+        raise AssertionError("no number to spoil")  # pragma: no cover
+
+    def _out_of_area(self, t: float) -> tuple[str, bytes]:
+        """A message placed far outside the area."""
+        key, msg = self._any(t, self._far())
+        while isinstance(msg, Event):
+            key, msg = self._any(t, self._far())
+        return key, codec.encode(msg)
+
+    def _spoofed(self, t: float) -> tuple[str, bytes]:
+        """A message from a stranger on a key of its own, or naming someone else than
+        the roster member whose key it is on."""
+        r = self.rng
+        key, msg = self._any(t, self._inside())
+        roster = self.uavs + self.survivors + self.observers
+        if r.random() < 0.5:
+            fake = f"{r.choice(('uav', 's', 'o', 'x'))}{r.randint(90, 999)}"
+            while fake in roster:
+                fake += "x"
+            msg = _with_sender(msg, fake)
+            return self.keys.for_message(msg), codec.encode(msg)
+        others = [a for a in roster if a != sender_of(msg)]
+        return key, codec.encode(_with_sender(msg, r.choice(others or ["intruder"])))
+
+    def _stale(self, t: float, t_now: float | None) -> tuple[str, bytes]:
+        """A message older than the receivers' window, of a kind whose age is checked."""
+        # Well clear of the edge: a receiver's clock may lag ours a little.
+        old = t - 2 * self.limits.stale_s - 10.0
+        if t_now is None or old < 0.0:
+            # Nothing can be stale yet: make it from the future instead.
+            return self.make("future", t_now)
+        key, msg = self._any(old, self._inside(), durable=False)
+        return key, codec.encode(msg)
+
+    def _future(self, t: float, t_now: float | None) -> tuple[str, bytes]:
+        """A message from beyond the receivers' window (far beyond, without an epoch)."""
+        ahead = FAR_FUTURE if t_now is None else t + 2 * self.limits.future_s + 10.0
+        key, msg = self._any(ahead, self._inside())
+        return key, codec.encode(msg)
+
+    def _replay(
+        self, t: float, t_now: float | None, captured: Sequence[Captured]
+    ) -> tuple[str, bytes]:
+        """A real message captured long enough ago to be stale, on a key without history;
+        a made-up stale one if a few draws find none."""
+        r = self.rng
+        # A few random draws: the capture is mostly recent, and this runs per payload.
+        for _ in range(REPLAY_DRAWS if captured else 0):
+            t_sent, key, payload = captured[r.randrange(len(captured))]
+            if t_sent < t - 2 * self.limits.stale_s - 10.0 and not self.keys.cache_of(key):
+                return key, payload
+        return self.make("stale", t_now)
+
+    def _huge(self, t: float) -> tuple[str, bytes]:
+        """A real message, padded past the size limit with an unknown field."""
+        key, msg = self._any(t, self._inside())
+        size = self.limits.max_bytes + self.rng.randint(1, 4096)
+        raw = codec.encode(msg)
+        return key, raw[:-1] + b',"pad":"' + b"z" * size + b'"}'
 
     def next(self, t_now: float | None, captured: Sequence[Captured] = ()) -> tuple[str, bytes]:
         """One payload of a kind picked at random from `kinds`."""

@@ -449,15 +449,77 @@ def plan(
     """
     ncell = grid.nx * grid.ny
     own_flat = own.reshape(-1)
+    prior = _prior_map(clouds, grid, own_flat, t, params.smooth)
+    walkers = _walkers(clouds, speed)
+    n_steps = params.horizon if steps is None else steps
+    if not len(walkers.w):
+        return _plan_map(prior, grid, start, t, speed, n_steps)
     out = PathPlan([], [], [])
+    w = walkers.w
+    centres = grid.centers.reshape(-1, 2)
+    hx, hy = float(start[0]), float(start[1])
+    now = t
+    cross = grid.cell / speed
+    for _ in range(n_steps):
+        cell_of = _meeting_cells(walkers, grid, hx, hy, now)
+        alerted = np.bincount(cell_of, w, ncell)
+        alerted[~own_flat] = 0.0
+        gain = prior + alerted
+        cand = np.flatnonzero(gain > 0)
+        if not len(cand):
+            break
+        hop = np.hypot(centres[cand, 0] - hx, centres[cand, 1] - hy) / speed
+        k = int(np.argmax(gain[cand] / (hop + cross)))
+        best = int(cand[k])
+        out.gain.append(float(gain[best]))
+        prior[best] = 0.0
+        w = np.where(cell_of == best, 0.0, w)
+        out.cells.append((best // grid.ny, best % grid.ny))
+        now += float(hop[k])
+        out.arrival.append(now)
+        hx, hy = float(centres[best, 0]), float(centres[best, 1])
+    return out
+
+
+def _prior_map(
+    clouds: Sequence[Cloud], grid: Grid, own_flat: NDArray[np.bool_], t: float, smooth: bool
+) -> Floats:
+    """The priors' (clouds of no alert) mass per cell at t, flat; with `smooth` each cell's
+    3 x 3 mean; nothing outside the own cells."""
+    ncell = grid.nx * grid.ny
     prior = np.zeros(ncell)
     for c in clouds:
         if c.alert is None and c.w.any():
             xy = c.at(t)
             prior += np.bincount(_flat_cells(grid, xy[:, 0], xy[:, 1]), c.w, ncell) / len(c.w)
-    if params.smooth and prior.any():
+    if smooth and prior.any():
         prior = _box_mean(prior.reshape(grid.shape)).reshape(-1)
     prior[~own_flat] = 0.0
+    return prior
+
+
+@dataclass(frozen=True)
+class _Walkers:
+    """The alerted clouds' live particles as flat arrays, for a UAV flying at `speed`."""
+
+    x0: Floats
+    y0: Floats
+    vx: Floats
+    vy: Floats
+    # Where and when each stops (a standing one stops where it stands).
+    sx: Floats
+    sy: Floats
+    t0: Floats
+    t_stop: Floats
+    # Weight over its cloud's size: mass, as `mass_map` counts it.
+    w: Floats
+    # speed^2 - |v|^2, and its inverse: the meeting time's quadratic.
+    a: Floats
+    inv_a: Floats
+
+
+def _walkers(clouds: Sequence[Cloud], speed: float) -> _Walkers:
+    """Every alerted cloud's particles of weight > 0, end to end."""
     parts = [(c, c.w > 0) for c in clouds if c.alert is not None]
     parts = [(c, k) for c, k in parts if k.any()]
     xy0 = np.concatenate([c.xy0[k] for c, k in parts]) if parts else np.zeros((0, 2))
@@ -468,48 +530,31 @@ def plan(
     vv = (v * v).sum(axis=1)
     walk = np.where(np.isfinite(t_stop), t_stop - t0, 0.0)  # a standing one never stops
     stop = xy0 + v * walk[:, None]
-    centres = grid.centers.reshape(-1, 2)
-    hx, hy = float(start[0]), float(start[1])
-    now = t
-    cross = grid.cell / speed
-    s2 = speed * speed
-    x0, y0 = np.ascontiguousarray(xy0[:, 0]), np.ascontiguousarray(xy0[:, 1])
-    vx, vy = np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1])
-    sx, sy = np.ascontiguousarray(stop[:, 0]), np.ascontiguousarray(stop[:, 1])
-    a = s2 - vv
-    inv_a = 1.0 / a
-    cell_of = np.zeros(0, dtype=np.int64)
-    n_steps = params.horizon if steps is None else steps
-    if not len(w):
-        return _plan_map(prior, grid, start, t, speed, n_steps)
-    for _ in range(n_steps):
-        gain = prior
-        if len(w):
-            # Where the UAV, flying straight from here, first meets each particle.
-            dt = np.minimum(now, t_stop) - t0
-            qx = x0 + vx * dt - hx
-            qy = y0 + vy * dt - hy
-            b = qx * vx + qy * vy
-            tau = (b + np.sqrt(b * b + a * (qx * qx + qy * qy))) * inv_a
-            late = tau > t_stop - now
-            mx = np.where(late, sx, qx + (vx * tau + hx))
-            my = np.where(late, sy, qy + (vy * tau + hy))
-            cell_of = _flat_cells(grid, mx, my)
-            alerted = np.bincount(cell_of, w, ncell)
-            alerted[~own_flat] = 0.0
-            gain = prior + alerted
-        cand = np.flatnonzero(gain > 0)
-        if not len(cand):
-            break
-        hop = np.hypot(centres[cand, 0] - hx, centres[cand, 1] - hy) / speed
-        k = int(np.argmax(gain[cand] / (hop + cross)))
-        best = int(cand[k])
-        out.gain.append(float(gain[best]))
-        prior[best] = 0.0
-        if len(w):
-            w = np.where(cell_of == best, 0.0, w)
-        out.cells.append((best // grid.ny, best % grid.ny))
-        now += float(hop[k])
-        out.arrival.append(now)
-        hx, hy = float(centres[best, 0]), float(centres[best, 1])
-    return out
+    a = speed * speed - vv
+    return _Walkers(
+        x0=np.ascontiguousarray(xy0[:, 0]),
+        y0=np.ascontiguousarray(xy0[:, 1]),
+        vx=np.ascontiguousarray(v[:, 0]),
+        vy=np.ascontiguousarray(v[:, 1]),
+        sx=np.ascontiguousarray(stop[:, 0]),
+        sy=np.ascontiguousarray(stop[:, 1]),
+        t0=t0,
+        t_stop=t_stop,
+        w=w,
+        a=a,
+        inv_a=1.0 / a,
+    )
+
+
+def _meeting_cells(p: _Walkers, grid: Grid, hx: float, hy: float, now: float) -> NDArray[np.int64]:
+    """The flat cell where the UAV, flying straight from (hx, hy) at `now`, first meets
+    each particle; where it stops, for one the UAV would reach only after it stopped."""
+    dt = np.minimum(now, p.t_stop) - p.t0
+    qx = p.x0 + p.vx * dt - hx
+    qy = p.y0 + p.vy * dt - hy
+    b = qx * p.vx + qy * p.vy
+    tau = (b + np.sqrt(b * b + p.a * (qx * qx + qy * qy))) * p.inv_a
+    late = tau > p.t_stop - now
+    mx = np.where(late, p.sx, qx + (p.vx * tau + hx))
+    my = np.where(late, p.sy, qy + (p.vy * tau + hy))
+    return _flat_cells(grid, mx, my)

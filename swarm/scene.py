@@ -208,44 +208,29 @@ def _deletion(ts: Json, eid: str = "", kind: int = MATCHING_ID) -> Json:
     return {"timestamp": ts, "type": kind, "id": eid}
 
 
-class SceneBuilder:
-    """Keeps the latest of each thing worth drawing; renders it whole or as what changed."""
+class _Fleet:
+    """The UAVs: the latest Pose, Plan and Partition of each, and which are lost; drawn
+    as UAVs (with their footprints), homes, plans and partitions in each UAV's colour."""
 
-    def __init__(self, scenario: Scenario) -> None:
-        env = scenario.environment
-        self.width = env.width
-        self.height = env.height
-        # Marker sizes follow the area so a 10 m test and a 600 m study both look right.
-        self.unit = max(env.width, env.height) / 40.0
+    def __init__(self, scenario: Scenario, unit: float) -> None:
+        self.unit = unit
         self.uav_ids = [u.id for u in scenario.uavs]
         self.homes = {u.id: (float(u.home[0]), float(u.home[1])) for u in scenario.uavs}
         self.altitudes = {u.id: float(u.altitude) for u in scenario.uavs}
         self.radii = {u.id: uav_radius(u) for u in scenario.uavs}
-        self.observers = [
-            (o.id, (float(o.position[0]), float(o.position[1])), float(o.radius))
-            for o in scenario.observers
-        ]
         self.poses: dict[str, Pose] = {}
         self.plans: dict[str, Plan] = {}
         self.partitions: dict[str, Partition] = {}
-        self.survivors: dict[str, SurvivorState] = {}
-        self.alerts: dict[str, Alert] = {}
-        self.detections: dict[str, Detection] = {}
         # UAVs whose liveliness token went away (and has not come back).
         self.lost: set[str] = set()
-        # What delta() owes: ids of entities a newer message changed, and ids to delete.
-        self._dirty: set[str] = set()
-        self._gone: set[str] = set()
-        # Mover id -> (x, y, yaw, label) as last sent.
-        self._sent: dict[str, tuple[float, float, float, str]] = {}
 
     def colour(self, uav: str) -> Rgba:
         """The UAV's colour: its roster position, else a stable hash of its id."""
         k = self.uav_ids.index(uav) if uav in self.uav_ids else zlib.crc32(uav.encode())
         return PALETTE[k % len(PALETTE)]
 
-    def take(self, msg: Message) -> None:
-        """Remember a message; older copies (by sender time) than what is held are dropped."""
+    def take(self, msg: Pose | Plan | Partition) -> str | None:
+        """Keep msg if it is newer than what is held; the id of an entity it changed."""
         match msg:
             case Pose():
                 if _newer(self.poses.get(msg.uav), msg):
@@ -253,42 +238,14 @@ class SceneBuilder:
             case Plan():
                 if _newer(self.plans.get(msg.uav), msg):
                     self.plans[msg.uav] = msg
-                    self._dirty.add(f"plan/{msg.uav}")
+                    return f"plan/{msg.uav}"
             case Partition():
                 if _newer(self.partitions.get(msg.uav), msg):
                     self.partitions[msg.uav] = msg
-                    self._dirty.add(f"partition/{msg.uav}")
-            case SurvivorState():
-                if _newer(self.survivors.get(msg.survivor), msg):
-                    self.survivors[msg.survivor] = msg
-            case Alert():
-                if _newer(self.alerts.get(msg.survivor), msg):
-                    old = self.alerts.get(msg.survivor)
-                    self.alerts[msg.survivor] = msg
-                    if old is None or (old.lkp, old.heading) != (msg.lkp, msg.heading):
-                        self._dirty.add(f"alert/{msg.survivor}")
-            case Detection():
-                # The first find of a survivor is the one that counts.
-                if msg.survivor not in self.detections:
-                    self.detections[msg.survivor] = msg
-                    self._dirty.add(f"detection/{msg.survivor}")
-            case _:
-                pass
+                    return f"partition/{msg.uav}"
+        return None
 
-    def set_alive(self, uav: str, alive: bool) -> None:
-        """A UAV's liveliness token came or went: a lost UAV is drawn grey, its plan and
-        partition deleted (the team takes its area over); back, they are drawn again."""
-        owned = (f"plan/{uav}", f"partition/{uav}")
-        if not alive and uav not in self.lost:
-            self.lost.add(uav)
-            self._gone.update(owned)
-            self._dirty.difference_update(owned)
-        elif alive and uav in self.lost:
-            self.lost.discard(uav)
-            self._gone.difference_update(owned)
-            self._dirty.update(owned)
-
-    def uav_position(self, uav: str, t: float) -> tuple[float, float, float, float, str]:
+    def position(self, uav: str, t: float) -> tuple[float, float, float, float, str]:
         """(x, y, z, yaw, mode): the latest Pose, else dead-reckoned from the Plan, else home."""
         pose = self.poses.get(uav)
         if pose is not None:
@@ -302,17 +259,237 @@ class SceneBuilder:
         x, y = self.homes.get(uav, (0.0, 0.0))
         return x, y, z, 0.0, "idle"
 
-    def survivor_position(self, survivor: str, t: float) -> tuple[float, float]:
+    def homes_drawn(self, ts: Json) -> list[Json]:
+        u = self.unit
+        out = []
+        for uid in self.uav_ids:
+            x, y = self.homes[uid]
+            out.append(
+                _entity(
+                    f"home/{uid}",
+                    ts,
+                    "home",
+                    cubes=[_cube(x, y, 0.05 * u, (0.8 * u, 0.8 * u, 0.1 * u), self.colour(uid))],
+                )
+            )
+        return out
+
+    def uavs(self, ts: Json, t: float) -> list[Json]:
+        u = self.unit
+        out = []
+        for uid in sorted(set(self.uav_ids) | set(self.poses) | set(self.plans)):
+            x, y, z, yaw, mode = self.position(uid, t)
+            lost = uid in self.lost
+            c = LOST if lost else self.colour(uid)
+            r = self.radii.get(uid, 0.0)
+            # The footprint as a flat translucent disc: one primitive, not a 48-point ring.
+            disc = [_cylinder(x, y, 0.02, 2.0 * r, 0.01, (c[0], c[1], c[2], 0.2))]
+            out.append(
+                _entity(
+                    f"uav/{uid}",
+                    ts,
+                    "uav",
+                    spheres=[_sphere(x, y, z, 0.6 * u, c)],
+                    arrows=[_arrow(x, y, z, yaw, 1.2 * u, 0.1 * u, c)],
+                    cylinders=disc if r > 0 and not lost else [],
+                    texts=[_text(x, y, z + 0.8 * u, f"{uid} {'lost' if lost else mode}")],
+                    metadata=[("mode", mode), ("alive", "false" if lost else "true")],
+                )
+            )
+        return out
+
+    def partitions_drawn(self, ts: Json, ids: set[str] | None = None) -> list[Json]:
+        return [
+            _entity(
+                f"partition/{uid}",
+                ts,
+                "partition",
+                lines=[_line(_open_ring(p.polygon), 0.05, self.colour(uid), LINE_LOOP)]
+                if p.polygon
+                else [],
+                metadata=[("version", p.version), ("cells", str(p.cells))],
+            )
+            for uid, p in sorted(self.partitions.items())
+            if uid not in self.lost and _wanted(f"partition/{uid}", ids)
+        ]
+
+    def plans_drawn(self, ts: Json, ids: set[str] | None = None) -> list[Json]:
+        out = []
+        for uid, p in sorted(self.plans.items()):
+            if uid in self.lost or not _wanted(f"plan/{uid}", ids):
+                continue
+            z = self.altitudes.get(uid, 0.0)
+            c = self.colour(uid)
+            out.append(
+                _entity(
+                    f"plan/{uid}",
+                    ts,
+                    "plan",
+                    lines=[_line([p.start, *p.waypoints], z, (c[0], c[1], c[2], 0.6))],
+                    metadata=[("mode", p.mode), ("target", p.target or "")],
+                )
+            )
+        return out
+
+
+class _Ground:
+    """The survivors: the latest SurvivorState and Alert of each and its first find; drawn
+    as survivors (green once found), alerts' last known positions and finds."""
+
+    def __init__(self, scenario: Scenario, unit: float) -> None:
+        self.unit = unit
+        self.width = scenario.environment.width
+        self.height = scenario.environment.height
+        self.survivors: dict[str, SurvivorState] = {}
+        self.alerts: dict[str, Alert] = {}
+        self.detections: dict[str, Detection] = {}
+
+    def take(self, msg: SurvivorState | Alert | Detection) -> str | None:
+        """Keep msg if it is newer than what is held; the id of an entity it changed."""
+        match msg:
+            case SurvivorState():
+                if _newer(self.survivors.get(msg.survivor), msg):
+                    self.survivors[msg.survivor] = msg
+            case Alert():
+                if _newer(self.alerts.get(msg.survivor), msg):
+                    old = self.alerts.get(msg.survivor)
+                    self.alerts[msg.survivor] = msg
+                    if old is None or (old.lkp, old.heading) != (msg.lkp, msg.heading):
+                        return f"alert/{msg.survivor}"
+            case Detection():
+                # The first find of a survivor is the one that counts.
+                if msg.survivor not in self.detections:
+                    self.detections[msg.survivor] = msg
+                    return f"detection/{msg.survivor}"
+        return None
+
+    def position(self, survivor: str, t: float) -> tuple[float, float]:
         """Dead-reckoned from the latest SurvivorState, stopping at the area's boundary."""
         state = self.survivors[survivor]
         return track_from_state(state, self.width, self.height).at(t)
 
+    def survivors_drawn(self, ts: Json, t: float) -> list[Json]:
+        u = self.unit
+        out = []
+        for sid in sorted(self.survivors):
+            x, y = self.position(sid, t)
+            found = sid in self.detections
+            out.append(
+                _entity(
+                    f"survivor/{sid}",
+                    ts,
+                    "survivor",
+                    spheres=[_sphere(x, y, 0.25 * u, 0.5 * u, FOUND if found else SURVIVOR)],
+                    texts=[_text(x, y, 0.9 * u, sid)],
+                    metadata=[("found", "true" if found else "false")],
+                )
+            )
+        return out
+
+    def alerts_drawn(self, ts: Json, ids: set[str] | None = None) -> list[Json]:
+        u = self.unit
+        return [
+            _entity(
+                f"alert/{sid}",
+                ts,
+                "alert",
+                arrows=[_arrow(a.lkp[0], a.lkp[1], 0.1 * u, a.heading, 2.0 * u, 0.15 * u, ALERT)],
+                texts=[_text(a.lkp[0], a.lkp[1], 0.6 * u, f"LKP {sid} ({a.observer})", ALERT)],
+                metadata=[("observer", a.observer), ("t_seen", f"{a.t_seen:g}")],
+            )
+            for sid, a in sorted(self.alerts.items())
+            if _wanted(f"alert/{sid}", ids)
+        ]
+
+    def detections_drawn(self, ts: Json, ids: set[str] | None = None) -> list[Json]:
+        u = self.unit
+        out = []
+        for sid, d in sorted(self.detections.items()):
+            if not _wanted(f"detection/{sid}", ids):
+                continue
+            x, y = d.position
+            out.append(
+                _entity(
+                    f"detection/{sid}",
+                    ts,
+                    "detection",
+                    cylinders=[_cylinder(x, y, 0.05 * u, 1.2 * u, 0.1 * u, FOUND)],
+                    texts=[_text(x, y, 1.4 * u, f"{sid} found by {d.uav} t={d.t_seen:.1f}", FOUND)],
+                    metadata=[("uav", d.uav), ("t_seen", f"{d.t_seen:g}")],
+                )
+            )
+        return out
+
+
+class SceneBuilder:
+    """Keeps the latest of each thing worth drawing; renders it whole or as what changed.
+
+    The UAVs' side is `fleet`, the survivors' `ground`; this draws the area and the
+    observers, and keeps what `delta()` owes.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        env = scenario.environment
+        self.width = env.width
+        self.height = env.height
+        # Marker sizes follow the area so a 10 m test and a 600 m study both look right.
+        self.unit = max(env.width, env.height) / 40.0
+        self.observers = [
+            (o.id, (float(o.position[0]), float(o.position[1])), float(o.radius))
+            for o in scenario.observers
+        ]
+        self.fleet = _Fleet(scenario, self.unit)
+        self.ground = _Ground(scenario, self.unit)
+        # What delta() owes: ids of entities a newer message changed, and ids to delete.
+        self._dirty: set[str] = set()
+        self._gone: set[str] = set()
+        # Mover id -> (x, y, yaw, label) as last sent.
+        self._sent: dict[str, tuple[float, float, float, str]] = {}
+
+    def colour(self, uav: str) -> Rgba:
+        """The UAV's colour: its roster position, else a stable hash of its id."""
+        return self.fleet.colour(uav)
+
+    def take(self, msg: Message) -> None:
+        """Remember a message; older copies (by sender time) than what is held are dropped."""
+        changed: str | None = None
+        match msg:
+            case Pose() | Plan() | Partition():
+                changed = self.fleet.take(msg)
+            case SurvivorState() | Alert() | Detection():
+                changed = self.ground.take(msg)
+        if changed is not None:
+            self._dirty.add(changed)
+
+    def set_alive(self, uav: str, alive: bool) -> None:
+        """A UAV's liveliness token came or went: a lost UAV is drawn grey, its plan and
+        partition deleted (the team takes its area over); back, they are drawn again."""
+        owned = (f"plan/{uav}", f"partition/{uav}")
+        lost = self.fleet.lost
+        if not alive and uav not in lost:
+            lost.add(uav)
+            self._gone.update(owned)
+            self._dirty.difference_update(owned)
+        elif alive and uav in lost:
+            lost.discard(uav)
+            self._gone.difference_update(owned)
+            self._dirty.update(owned)
+
+    def uav_position(self, uav: str, t: float) -> tuple[float, float, float, float, str]:
+        """(x, y, z, yaw, mode): the latest Pose, else dead-reckoned from the Plan, else home."""
+        return self.fleet.position(uav, t)
+
+    def survivor_position(self, survivor: str, t: float) -> tuple[float, float]:
+        """Dead-reckoned from the latest SurvivorState, stopping at the area's boundary."""
+        return self.ground.position(survivor, t)
+
     def update(self, log_ns: int, t: float) -> Json:
         """The whole current picture at sim time `t`, stamped with `log_ns`."""
         ts = stamp(log_ns)
-        entities = [*self._static(ts), *self._uavs(ts, t), *self._partitions(ts)]
-        entities += [*self._plans(ts), *self._survivors(ts, t), *self._alerts(ts)]
-        entities += self._detections(ts)
+        fleet, ground = self.fleet, self.ground
+        entities = [*self._static(ts), *fleet.uavs(ts, t), *fleet.partitions_drawn(ts)]
+        entities += [*fleet.plans_drawn(ts), *ground.survivors_drawn(ts, t)]
+        entities += [*ground.alerts_drawn(ts), *ground.detections_drawn(ts)]
         return {"deletions": [], "entities": entities}
 
     def snapshot(self, log_ns: int, t: float) -> Json:
@@ -338,11 +515,11 @@ class SceneBuilder:
         return {"deletions": deletions, "entities": entities}
 
     def _movers(self, ts: Json, t: float) -> list[Json]:
-        return [*self._uavs(ts, t), *self._survivors(ts, t)]
+        return [*self.fleet.uavs(ts, t), *self.ground.survivors_drawn(ts, t)]
 
     def _changed(self, ts: Json, ids: set[str]) -> list[Json]:
-        out = [*self._partitions(ts, ids), *self._plans(ts, ids)]
-        return [*out, *self._alerts(ts, ids), *self._detections(ts, ids)]
+        out = [*self.fleet.partitions_drawn(ts, ids), *self.fleet.plans_drawn(ts, ids)]
+        return [*out, *self.ground.alerts_drawn(ts, ids), *self.ground.detections_drawn(ts, ids)]
 
     @staticmethod
     def _signature(e: Json) -> tuple[float, float, float, str]:
@@ -385,126 +562,7 @@ class SceneBuilder:
                     metadata=[("radius", f"{r:g}")],
                 )
             )
-        for uid in self.uav_ids:
-            x, y = self.homes[uid]
-            out.append(
-                _entity(
-                    f"home/{uid}",
-                    ts,
-                    "home",
-                    cubes=[_cube(x, y, 0.05 * u, (0.8 * u, 0.8 * u, 0.1 * u), self.colour(uid))],
-                )
-            )
-        return out
-
-    def _uavs(self, ts: Json, t: float) -> list[Json]:
-        u = self.unit
-        out = []
-        for uid in sorted(set(self.uav_ids) | set(self.poses) | set(self.plans)):
-            x, y, z, yaw, mode = self.uav_position(uid, t)
-            lost = uid in self.lost
-            c = LOST if lost else self.colour(uid)
-            r = self.radii.get(uid, 0.0)
-            # The footprint as a flat translucent disc: one primitive, not a 48-point ring.
-            disc = [_cylinder(x, y, 0.02, 2.0 * r, 0.01, (c[0], c[1], c[2], 0.2))]
-            out.append(
-                _entity(
-                    f"uav/{uid}",
-                    ts,
-                    "uav",
-                    spheres=[_sphere(x, y, z, 0.6 * u, c)],
-                    arrows=[_arrow(x, y, z, yaw, 1.2 * u, 0.1 * u, c)],
-                    cylinders=disc if r > 0 and not lost else [],
-                    texts=[_text(x, y, z + 0.8 * u, f"{uid} {'lost' if lost else mode}")],
-                    metadata=[("mode", mode), ("alive", "false" if lost else "true")],
-                )
-            )
-        return out
-
-    def _partitions(self, ts: Json, ids: set[str] | None = None) -> list[Json]:
-        return [
-            _entity(
-                f"partition/{uid}",
-                ts,
-                "partition",
-                lines=[_line(_open_ring(p.polygon), 0.05, self.colour(uid), LINE_LOOP)]
-                if p.polygon
-                else [],
-                metadata=[("version", p.version), ("cells", str(p.cells))],
-            )
-            for uid, p in sorted(self.partitions.items())
-            if uid not in self.lost and _wanted(f"partition/{uid}", ids)
-        ]
-
-    def _plans(self, ts: Json, ids: set[str] | None = None) -> list[Json]:
-        out = []
-        for uid, p in sorted(self.plans.items()):
-            if uid in self.lost or not _wanted(f"plan/{uid}", ids):
-                continue
-            z = self.altitudes.get(uid, 0.0)
-            c = self.colour(uid)
-            out.append(
-                _entity(
-                    f"plan/{uid}",
-                    ts,
-                    "plan",
-                    lines=[_line([p.start, *p.waypoints], z, (c[0], c[1], c[2], 0.6))],
-                    metadata=[("mode", p.mode), ("target", p.target or "")],
-                )
-            )
-        return out
-
-    def _survivors(self, ts: Json, t: float) -> list[Json]:
-        u = self.unit
-        out = []
-        for sid in sorted(self.survivors):
-            x, y = self.survivor_position(sid, t)
-            found = sid in self.detections
-            out.append(
-                _entity(
-                    f"survivor/{sid}",
-                    ts,
-                    "survivor",
-                    spheres=[_sphere(x, y, 0.25 * u, 0.5 * u, FOUND if found else SURVIVOR)],
-                    texts=[_text(x, y, 0.9 * u, sid)],
-                    metadata=[("found", "true" if found else "false")],
-                )
-            )
-        return out
-
-    def _alerts(self, ts: Json, ids: set[str] | None = None) -> list[Json]:
-        u = self.unit
-        return [
-            _entity(
-                f"alert/{sid}",
-                ts,
-                "alert",
-                arrows=[_arrow(a.lkp[0], a.lkp[1], 0.1 * u, a.heading, 2.0 * u, 0.15 * u, ALERT)],
-                texts=[_text(a.lkp[0], a.lkp[1], 0.6 * u, f"LKP {sid} ({a.observer})", ALERT)],
-                metadata=[("observer", a.observer), ("t_seen", f"{a.t_seen:g}")],
-            )
-            for sid, a in sorted(self.alerts.items())
-            if _wanted(f"alert/{sid}", ids)
-        ]
-
-    def _detections(self, ts: Json, ids: set[str] | None = None) -> list[Json]:
-        u = self.unit
-        out = []
-        for sid, d in sorted(self.detections.items()):
-            if not _wanted(f"detection/{sid}", ids):
-                continue
-            x, y = d.position
-            out.append(
-                _entity(
-                    f"detection/{sid}",
-                    ts,
-                    "detection",
-                    cylinders=[_cylinder(x, y, 0.05 * u, 1.2 * u, 0.1 * u, FOUND)],
-                    texts=[_text(x, y, 1.4 * u, f"{sid} found by {d.uav} t={d.t_seen:.1f}", FOUND)],
-                    metadata=[("uav", d.uav), ("t_seen", f"{d.t_seen:g}")],
-                )
-            )
-        return out
+        return out + self.fleet.homes_drawn(ts)
 
 
 def _wanted(eid: str, ids: set[str] | None) -> bool:

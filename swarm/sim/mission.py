@@ -21,6 +21,7 @@ from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
 from swarm.keys import BY_TYPE
+from swarm.motion import Track
 from swarm.notices import resume
 from swarm.outcome import Outcome
 from swarm.peer import HOVER_GAP_S, PeerTiming, UavPeer
@@ -197,61 +198,20 @@ def run(
         observer_sm.init(o, env.width, env.height, seed=scenario.seed + k)
         for k, o in enumerate(scenario.observers)
     ]
-    # Virtual wall time runs at the scenario's time scale, as in a launched mission.
-    scale = scenario.time_scale
-    peer_timing = sim_timing(scenario)
-    extra = [Fault(kind="kill", agent=u, t=tk) for u, tk in (kills or {}).items()]
-    overlap = fault_overlap([*scenario.faults, *faults], scale)
-    if overlap is not None:
-        raise ValueError(overlap)
-    team = _Team(
-        scenario,
-        {u.id: UavPeer.for_scenario(scenario, u.id, peer_timing, 0.0, 0.0) for u in scenario.uavs},
-        sorted([*scenario.faults, *faults, *extra], key=lambda f: f.t),
-        timing(scenario).link_lease_s,
-        peer_timing,
-    )
+    team = _team(scenario, kills or {}, faults)
     outcome = Outcome(scenario)
     res = SimResult(0.0, "timeout", outcome.found, {}, {}, [], bus.log, outcome)
-    for peer in team.peers.values():
-        for m in peer.join(0.0, 0.0, team.peers, []) or []:
-            _record(res, m)
-            bus.publish(0.0, m)
-    res.uavs.update({u: p.state for u, p in team.peers.items() if p.state is not None})
-    for sid, path in paths.items():
-        bus.publish(0.0, survivor_sm.state_at(sid, path, 0.0))
+    _start(team, bus, res, paths)
+    # Virtual wall time runs at the scenario's time scale, as in a launched mission.
+    scale = scenario.time_scale
     t = 0.0
     last_truth = 0.0
     while t < t_max:
         t_next = min(t + dt, t_max)
         wall = t_next / scale
         inbox = bus.deliver(t_next)
-        for sid, path in paths.items():
-            if survivor_sm.changed_between(path, t, t_next) or t_next - last_truth >= 1.0:
-                bus.publish(t_next, survivor_sm.state_at(sid, path, t_next))
-        if t_next - last_truth >= 1.0:
-            last_truth = t_next
-        for obs in observers:
-            _, alerts = observer_sm.step(obs, paths, t_next)
-            for a in alerts:
-                outcome.take(a)
-                bus.publish(t_next, a)
-        for e in team.fire(t_next, wall):
-            bus.publish(t_next, e)
-        team.tokens(wall)
-        for uid in sorted(team.peers):
-            state = team.status(uid, wall)[0]
-            if state in ("frozen", "cut"):
-                team.miss(uid, inbox)
-                heard = inbox
-            else:
-                heard = team.inbox_of(uid, inbox)
-            for m in _step(team, uid, state, wall, t_next, heard):
-                _record(res, m)  # a cut UAV's own log still has it
-                if state != "cut":
-                    bus.publish(t_next, m)
-                else:
-                    team.hold(uid, m)
+        last_truth = _world(bus, paths, observers, outcome, (t, t_next), last_truth)
+        _turns(team, bus, res, inbox, t_next, wall)
         t = res.t_end = t_next
         reason = outcome.end_reason(t, t_max, team.peers)
         if reason is not None:
@@ -261,6 +221,81 @@ def run(
     res.uavs.update({u: p.state for u, p in team.peers.items() if p.state is not None})
     res.alerted = {sid: a.t_seen for sid, a in outcome.alerts.items()}
     return res
+
+
+def _team(scenario: Scenario, kills: Mapping[str, float], faults: Sequence[Fault]) -> _Team:
+    """Every UAV's peer at home, and every fault it will suffer: the scenario's own,
+    `faults` and `kills`, in time order. ValueError if two faults of a UAV overlap."""
+    peer_timing = sim_timing(scenario)
+    extra = [Fault(kind="kill", agent=u, t=tk) for u, tk in kills.items()]
+    overlap = fault_overlap([*scenario.faults, *faults], scenario.time_scale)
+    if overlap is not None:
+        raise ValueError(overlap)
+    return _Team(
+        scenario,
+        {u.id: UavPeer.for_scenario(scenario, u.id, peer_timing, 0.0, 0.0) for u in scenario.uavs},
+        sorted([*scenario.faults, *faults, *extra], key=lambda f: f.t),
+        timing(scenario).link_lease_s,
+        peer_timing,
+    )
+
+
+def _start(team: _Team, bus: Bus, res: SimResult, paths: Mapping[str, Track]) -> None:
+    """Time 0: every peer joins the whole team, and each survivor says where it is."""
+    for peer in team.peers.values():
+        for m in peer.join(0.0, 0.0, team.peers, []) or []:
+            _record(res, m)
+            bus.publish(0.0, m)
+    res.uavs.update({u: p.state for u, p in team.peers.items() if p.state is not None})
+    for sid, path in paths.items():
+        bus.publish(0.0, survivor_sm.state_at(sid, path, 0.0))
+
+
+def _world(
+    bus: Bus,
+    paths: Mapping[str, Track],
+    observers: Sequence[observer_sm.ObserverState],
+    outcome: Outcome,
+    tick: tuple[float, float],
+    last_truth: float,
+) -> float:
+    """The world's part of the tick (t, t_next]: each survivor's truth when it turns, and
+    every sim second; the observers' alerts. Returns when the truth was last all sent."""
+    t, t_next = tick
+    for sid, path in paths.items():
+        if survivor_sm.changed_between(path, t, t_next) or t_next - last_truth >= 1.0:
+            bus.publish(t_next, survivor_sm.state_at(sid, path, t_next))
+    if t_next - last_truth >= 1.0:
+        last_truth = t_next
+    for obs in observers:
+        _, alerts = observer_sm.step(obs, paths, t_next)
+        for a in alerts:
+            outcome.take(a)
+            bus.publish(t_next, a)
+    return last_truth
+
+
+def _turns(
+    team: _Team, bus: Bus, res: SimResult, inbox: list[Message], t: float, wall: float
+) -> None:
+    """The team's part of the tick to `t`: faults due fire, tokens change, and each peer
+    hears `inbox` (unless it is deaf) and speaks (to the bus, or to its cache if cut)."""
+    for e in team.fire(t, wall):
+        bus.publish(t, e)
+    team.tokens(wall)
+    for uid in sorted(team.peers):
+        state = team.status(uid, wall)[0]
+        if state in ("frozen", "cut"):
+            team.miss(uid, inbox)
+            heard = inbox
+        else:
+            heard = team.inbox_of(uid, inbox)
+        for m in _step(team, uid, state, wall, t, heard):
+            _record(res, m)  # a cut UAV's own log still has it
+            if state != "cut":
+                bus.publish(t, m)
+            else:
+                team.hold(uid, m)
 
 
 def _step(
