@@ -7,23 +7,31 @@ watchers, queryables/get, and a bounded, idempotent shutdown.
 
 Never ``fork()`` a process that holds an open session; spawn a fresh
 interpreter (``subprocess``/``multiprocessing`` "spawn") instead.
+
+Node is a facade over parts with one concern each: agents/node_core.py (the
+session, what is declared through it, the errors, the close),
+agents/node_pubsub.py, agents/node_live.py (liveliness), agents/node_query.py
+and agents/node_channel.py (the channel subscriptions they return).
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
-import logging
 import random
 import signal
 import socket
 import threading
 from collections.abc import Callable
 from types import FrameType, TracebackType
-from typing import Any, Generic, Literal, TypeVar
+from typing import Any, Literal
 
 import zenoh
-import zenoh.ext
+
+from agents.node_channel import ChannelClosed, ChannelSubscription, RingSubscription
+from agents.node_core import ErrorHook, NodeCore
+from agents.node_live import Liveliness
+from agents.node_pubsub import PubSub
+from agents.node_query import Queries
 
 __all__ = [
     "ErrorHook",
@@ -37,19 +45,10 @@ __all__ = [
     "Mode",
 ]
 
-log = logging.getLogger(__name__)
-
-#: Called as ``hook(where, exc)`` when a user callback raised; ``where`` names
-#: the failing entity (e.g. ``"subscribe:swarm/**"``).
-ErrorHook = Callable[[str, BaseException], None]
-
 _KEEP_ALIVES_PER_LEASE = 4
-# An advanced publisher says how far it has got this often, if it published since.
-MISS_HEARTBEAT_S = 0.5
 
 
 Mode = Literal["peer", "client", "router"]
-_T = TypeVar("_T")
 
 
 def make_config(
@@ -96,20 +95,7 @@ def make_config(
         "scouting/gossip/enabled": False,
         "listen/endpoints": list(listen),
         "connect/endpoints": list(connect),
-        # A client waits for a router (however long set-up takes, by default); a router
-        # opens at once and dials in the background (0 would dial once only). Both
-        # re-dial fast after a drop.
-        "connect/timeout_ms": (
-            -1
-            if mode != "client" or connect_timeout_s is None
-            else max(1, round(connect_timeout_s * 1000))
-        ),
-        "connect/exit_on_failure": False,
-        "connect/retry": {
-            "period_init_ms": 100,
-            "period_max_ms": 250,
-            "period_increase_factor": 2,
-        },
+        **_dialling(mode, connect_timeout_s),
         # A handshake with a frozen process (the kernel still accepts its TCP connection)
         # must not block re-dialling for zenoh's default 10 s.
         "transport/unicast/open_timeout": max(1000, 2 * lease_ms),
@@ -128,6 +114,28 @@ def make_config(
     for key, value in settings.items():
         conf.insert_json5(key, json.dumps(value))
     return conf
+
+
+def _dialling(mode: Mode, connect_timeout_s: float | None) -> dict[str, Any]:
+    """How long `zenoh.open` waits for a router, and how fast endpoints are re-dialled.
+
+    A client waits for a router (however long set-up takes, by default); a router
+    opens at once and dials in the background (0 would dial once only). Both
+    re-dial fast after a drop.
+    """
+    return {
+        "connect/timeout_ms": (
+            -1
+            if mode != "client" or connect_timeout_s is None
+            else max(1, round(connect_timeout_s * 1000))
+        ),
+        "connect/exit_on_failure": False,
+        "connect/retry": {
+            "period_init_ms": 100,
+            "period_max_ms": 250,
+            "period_increase_factor": 2,
+        },
+    }
 
 
 # Below Linux's default ephemeral range (32768-60999), so that the outgoing
@@ -161,79 +169,6 @@ def install_stop_handlers() -> threading.Event:
     return stop
 
 
-def _untyped(obj: object) -> Any:
-    """View ``obj`` as Any: some zenoh stub methods (undeclare/close) lack annotations."""
-    return obj
-
-
-def _is_wild(key_expr: str) -> bool:
-    return "*" in key_expr
-
-
-class ChannelSubscription(Generic[_T]):
-    """A subscriber whose samples wait in a zenoh channel (FIFO or drop-oldest ring).
-
-    No Python runs on zenoh's threads: they hand a sample over without the GIL, so a
-    busy or descheduled receiver does not stall its link until a FIFO channel is full
-    (a Python callback waits for the GIL on zenoh's receive thread, and a link that is
-    not read backs up into the router). Drain it from your own loop without blocking,
-    or block in :meth:`recv` on a thread of your own; :meth:`undeclare` (for a durable
-    subscriber, the session's close) wakes that thread with :class:`ChannelClosed`.
-    """
-
-    def __init__(self, sub: Any, convert: Callable[[zenoh.Sample], _T]) -> None:
-        self._sub = sub
-        # Receiving goes through the handler, so that `undeclare` (on the subscriber)
-        # can run while a thread waits in `recv`.
-        self._handler = sub.handler
-        self._convert = convert
-
-    def try_recv(self) -> _T | None:
-        """Pop the oldest buffered sample, or ``None`` if empty (or closed and empty)."""
-        try:
-            sample = self._handler.try_recv()
-        except zenoh.ZError:
-            return None
-        return None if sample is None else self._convert(sample)
-
-    def recv(self) -> _T:
-        """Wait for the next sample (the GIL released); ChannelClosed once undeclared."""
-        try:
-            return self._convert(self._handler.recv())
-        except zenoh.ZError as exc:
-            raise ChannelClosed(str(exc)) from exc
-
-    def drain(self, max_items: int | None = None) -> list[_T]:
-        """Pop every buffered sample (at most ``max_items``) without blocking."""
-        out: list[_T] = []
-        while max_items is None or len(out) < max_items:
-            item = self.try_recv()
-            if item is None:
-                break
-            out.append(item)
-        return out
-
-    def undeclare(self) -> None:
-        """Undeclare the underlying subscriber (idempotent)."""
-        with contextlib.suppress(zenoh.ZError):
-            _untyped(self._sub).undeclare()
-
-
-class ChannelClosed(Exception):
-    """The channel's subscriber was undeclared (or its session closed)."""
-
-
-def _data(sample: zenoh.Sample) -> tuple[str, bytes]:
-    return str(sample.key_expr), sample.payload.to_bytes()
-
-
-def _presence(sample: zenoh.Sample) -> tuple[str, bool]:
-    return str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT
-
-
-RingSubscription = ChannelSubscription[tuple[str, bytes]]
-
-
 class Node:
     """One zenoh peer session plus every entity declared through it.
 
@@ -243,6 +178,10 @@ class Node:
     ``on_error`` hook and to the per-entity hook (zenoh would otherwise
     swallow it silently).  Callbacks run on zenoh/background threads, so
     keep them short and thread-safe.
+
+    A facade: the session, what is declared through it, the errors and the
+    close are its core (agents/node_core.py); publishing, liveliness and
+    queries are parts of their own that share that core.
     """
 
     def __init__(
@@ -251,14 +190,10 @@ class Node:
         *,
         on_error: ErrorHook | None = None,
     ) -> None:
-        self._on_error = on_error
-        self._lock = threading.Lock()
-        self._errors = 0
-        self._closed = False
-        self._publishers: dict[str, zenoh.Publisher] = {}
-        self._entities: list[Any] = []  # subscribers, queryables, rings
-        self._tokens: list[zenoh.LivelinessToken] = []
-        self._session: zenoh.Session = zenoh.open(config)
+        self._core = NodeCore(config, on_error)
+        self._pubsub = PubSub(self._core)
+        self._live = Liveliness(self._core)
+        self._queries = Queries(self._core)
 
     # -- context manager -------------------------------------------------
     def __enter__(self) -> Node:
@@ -276,58 +211,35 @@ class Node:
     @property
     def session(self) -> zenoh.Session:
         """The underlying zenoh session (escape hatch)."""
-        return self._session
+        return self._core.session
 
     @property
     def zid(self) -> str:
         """This session's zenoh id as a hex string."""
-        return str(self._session.zid())
+        return str(self._core.session.zid())
 
     @property
     def errors(self) -> int:
         """Number of exceptions raised by user callbacks so far."""
-        return self._errors
+        return self._core.errors
 
     @property
     def closed(self) -> bool:
         """True once :meth:`close` has been called."""
-        return self._closed
+        return self._core.closed
 
     def peers(self) -> list[str]:
         """Zenoh ids of the peers this session currently has a transport to."""
-        return [str(z) for z in self._session.info.peers_zid()]
+        return [str(z) for z in self._core.session.info.peers_zid()]
 
     def routers(self) -> list[str]:
         """Zenoh ids of the routers this session has a transport to (a client: 0 or 1)."""
-        return [str(z) for z in self._session.info.routers_zid()]
+        return [str(z) for z in self._core.session.info.routers_zid()]
 
-    # -- internals -------------------------------------------------------
     def report(self, where: str, exc: BaseException, hook: ErrorHook | None = None) -> None:
         """Count and log an error raised by code run for this node (a callback, a thread
         of the caller's), and hand it to the hooks."""
-        with self._lock:
-            self._errors += 1
-        log.error("callback %s raised %r", where, exc, exc_info=exc)
-        for h in (hook, self._on_error):
-            if h is None:
-                continue
-            try:
-                h(where, exc)
-            except Exception:  # an error hook must never kill a zenoh thread
-                log.exception("error hook for %s raised", where)
-
-    def _check_open(self) -> None:
-        if self._closed:
-            raise RuntimeError("Node is closed")
-
-    def _track(self, entity: Any) -> None:
-        with self._lock:
-            if self._closed:
-                # Raced with close(): undeclare right away.
-                with contextlib.suppress(Exception):
-                    entity.undeclare()
-                raise RuntimeError("Node is closed")
-            self._entities.append(entity)
+        self._core.report(where, exc, hook)
 
     # -- pub/sub ---------------------------------------------------------
     def publish(self, key: str, payload: bytes, *, cache: int = 0) -> None:
@@ -338,52 +250,20 @@ class Node:
         :meth:`subscribe` with ``durable``); its sequence numbers and sporadic
         heartbeat let subscribers notice and fetch what they missed.
         """
-        self._check_open()
-        pub = self._publishers.get(key)
-        if pub is None:
-            with self._lock:
-                self._check_open()
-                pub = self._publishers.get(key)
-                if pub is None:
-                    pub = self._declare_publisher(key, cache)
-                    self._publishers[key] = pub
-        pub.put(payload)
+        self._pubsub.publish(key, payload, cache)
 
     def declare(self, key: str, *, cache: int = 0) -> None:
         """Declare the publisher of ``key`` now, before its first :meth:`publish`: its
         subscribers (and, cached, its late-publisher watchers) know it beforehand."""
-        self._check_open()
-        with self._lock:
-            self._check_open()
-            if key not in self._publishers:
-                self._publishers[key] = self._declare_publisher(key, cache)
+        self._pubsub.declare(key, cache)
 
     def unsubscribe(self, sub: Any) -> None:
         """Undeclare one subscriber made by :meth:`subscribe` (a no-op if closed or gone)."""
-        with self._lock:
-            if self._closed or sub not in self._entities:
-                return
-            self._entities.remove(sub)
-        with contextlib.suppress(Exception):
-            sub.undeclare()
-
-    def _declare_publisher(self, key: str, cache: int) -> Any:
-        if cache <= 0:
-            return self._session.declare_publisher(key)
-        return zenoh.ext.declare_advanced_publisher(
-            self._session,
-            key,
-            cache=zenoh.ext.CacheConfig(cache),
-            sample_miss_detection=zenoh.ext.MissDetectionConfig(
-                heartbeat=None, sporadic_heartbeat=MISS_HEARTBEAT_S
-            ),
-            publisher_detection=True,
-        )
+        self._pubsub.unsubscribe(sub)
 
     def put(self, key: str, payload: bytes) -> None:
         """One-off put without a cached publisher (for keys used once, such as noise)."""
-        self._check_open()
-        self._session.put(key, payload)
+        self._pubsub.put(key, payload)
 
     def subscribe(
         self,
@@ -399,31 +279,7 @@ class Node:
         advanced publishers cached before it (or they) came up, and fetches samples it
         missed during a drop.
         """
-        self._check_open()
-        where = f"subscribe:{key_expr}"
-
-        def _cb(sample: zenoh.Sample) -> None:
-            if self._closed:
-                return
-            try:
-                handler(str(sample.key_expr), sample.payload.to_bytes())
-            except Exception as exc:
-                self.report(where, exc, on_error)
-
-        sub = self._declare_subscriber(key_expr, _cb, durable)
-        self._track(sub)
-        return sub
-
-    def _declare_subscriber(self, key_expr: str, handler: Any, durable: bool) -> Any:
-        if durable:
-            return zenoh.ext.declare_advanced_subscriber(
-                self._session,
-                key_expr,
-                handler,
-                history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
-                recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
-            )
-        return self._session.declare_subscriber(key_expr, handler)
+        return self._pubsub.subscribe(key_expr, handler, durable, on_error)
 
     def subscribe_ring(self, key_expr: str, capacity: int) -> RingSubscription:
         """Subscribe into a drop-oldest ring buffer of ``capacity`` samples."""
@@ -434,23 +290,12 @@ class Node:
     ) -> ChannelSubscription[tuple[str, bytes]]:
         """Subscribe into a channel of ``capacity`` samples: FIFO (a full one makes the
         link wait) or, with ``ring``, drop-oldest; ``durable`` as in :meth:`subscribe`."""
-        self._check_open()
-        if capacity < 1:
-            raise ValueError("capacity must be >= 1")
-        kind = zenoh.handlers.RingChannel if ring else zenoh.handlers.FifoChannel
-        declared = self._declare_subscriber(key_expr, kind(capacity), durable)
-        sub = ChannelSubscription(declared, _data)
-        self._track(sub)
-        return sub
+        return self._pubsub.subscribe_channel(key_expr, capacity, ring, durable)
 
     # -- liveliness ------------------------------------------------------
     def liveliness_token(self, key: str) -> zenoh.LivelinessToken:
         """Declare a liveliness token alive for as long as this session."""
-        self._check_open()
-        token = self._session.liveliness().declare_token(key)
-        with self._lock:
-            self._tokens.append(token)
-        return token
+        return self._live.token(key)
 
     def watch_liveliness(
         self,
@@ -464,23 +309,7 @@ class Node:
 
         With ``history`` (default) tokens that already exist are reported too.
         """
-        self._check_open()
-        where = f"liveliness:{key_expr}"
-
-        def _cb(sample: zenoh.Sample) -> None:
-            if self._closed:
-                return
-            try:
-                on_change(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
-            except Exception as exc:
-                self.report(where, exc, on_error)
-
-        sub = self._declare_liveliness(key_expr, _cb, history)
-        self._track(sub)
-        return sub
-
-    def _declare_liveliness(self, key_expr: str, handler: Any, history: bool) -> Any:
-        return self._session.liveliness().declare_subscriber(key_expr, handler, history=history)
+        return self._live.watch(key_expr, on_change, history, on_error)
 
     def watch_liveliness_channel(
         self, key_expr: str, capacity: int
@@ -488,22 +317,11 @@ class Node:
         """Tokens matching ``key_expr`` (those that exist, then every change) as
         ``(key, alive)`` in a FIFO channel of ``capacity``: :meth:`watch_liveliness`
         without Python on zenoh's threads."""
-        self._check_open()
-        sub = self._declare_liveliness(key_expr, zenoh.handlers.FifoChannel(capacity), True)
-        watch = ChannelSubscription(sub, _presence)
-        self._track(watch)
-        return watch
+        return self._live.watch_channel(key_expr, capacity)
 
     def alive(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
         """One-shot query of the liveliness tokens currently matching ``key_expr``."""
-        self._check_open()
-        replies = self._session.liveliness().get(key_expr, timeout=timeout_s)
-        out: list[str] = []
-        for reply in replies:
-            sample = reply.ok
-            if sample is not None:
-                out.append(str(sample.key_expr))
-        return out
+        return self._live.alive(key_expr, timeout_s)
 
     # -- query/reply -----------------------------------------------------
     def queryable(
@@ -521,28 +339,7 @@ class Node:
         query's key expression (which must then be concrete).  If the handler
         raises, an error reply is sent and the error is counted.
         """
-        self._check_open()
-        where = f"queryable:{key}"
-        key_is_wild = _is_wild(key)
-
-        def _cb(query: zenoh.Query) -> None:
-            with query:
-                if self._closed:
-                    return
-                qkey = str(query.key_expr)
-                try:
-                    raw = query.payload
-                    result = handler(qkey, None if raw is None else raw.to_bytes())
-                    if result is not None:
-                        query.reply(qkey if key_is_wild else key, result)
-                except Exception as exc:
-                    self.report(where, exc, on_error)
-                    with contextlib.suppress(Exception):
-                        query.reply_err(repr(exc))
-
-        qbl = self._session.declare_queryable(key, _cb, complete=complete)
-        self._track(qbl)
-        return qbl
+        return self._queries.queryable(key, handler, complete, on_error)
 
     def get(
         self,
@@ -558,23 +355,7 @@ class Node:
         Blocks until every queryable answered or ``timeout_s`` elapsed.
         Defaults ask *all* queryables and keep every reply (no consolidation).
         """
-        self._check_open()
-        replies = self._session.get(
-            key_expr,
-            payload=payload,
-            timeout=timeout_s,
-            consolidation=consolidation,
-            target=target,
-        )
-        out: list[tuple[str, bytes]] = []
-        for reply in replies:
-            sample = reply.ok
-            if sample is not None:
-                out.append((str(sample.key_expr), sample.payload.to_bytes()))
-            else:
-                err = reply.err
-                log.debug("get %s: error reply %r", key_expr, err and err.payload.to_bytes())
-        return out
+        return self._queries.get(key_expr, payload, timeout_s, consolidation, target)
 
     def get_async(
         self,
@@ -585,27 +366,7 @@ class Node:
     ) -> None:
         """Query all matching queryables without waiting: ``on_reply(key, payload)`` for
         each OK reply, on a zenoh thread (errors counted as for callbacks)."""
-        self._check_open()
-        where = f"get:{key_expr}"
-
-        def _cb(reply: zenoh.Reply) -> None:
-            if self._closed:
-                return
-            try:
-                sample = reply.ok
-                if sample is not None:
-                    on_reply(str(sample.key_expr), sample.payload.to_bytes())
-            except Exception as exc:
-                self.report(where, exc, None)
-
-        self._session.get(
-            key_expr,
-            _cb,
-            payload=payload,
-            timeout=timeout_s,
-            consolidation=zenoh.ConsolidationMode.NONE,
-            target=zenoh.QueryTarget.ALL,
-        )
+        self._queries.get_async(key_expr, on_reply, timeout_s, payload)
 
     # -- shutdown --------------------------------------------------------
     def close(self, timeout_s: float = 2.0) -> bool:
@@ -614,32 +375,4 @@ class Node:
         Returns True if teardown finished in time (False: it is still running
         in a daemon thread and will not block interpreter exit).  Idempotent.
         """
-        with self._lock:
-            if self._closed:
-                return True
-            self._closed = True
-            entities = list(reversed(self._entities))
-            tokens = list(reversed(self._tokens))
-            publishers = list(self._publishers.values())
-            self._entities.clear()
-            self._tokens.clear()
-            self._publishers.clear()
-
-        def _teardown() -> None:
-            for obj in [*entities, *publishers, *tokens]:
-                try:
-                    obj.undeclare()
-                except Exception as exc:  # already undeclared by the user, etc.
-                    log.debug("undeclare %r failed: %r", obj, exc)
-            try:
-                _untyped(self._session).close()
-            except Exception as exc:
-                log.warning("session.close failed: %r", exc)
-
-        worker = threading.Thread(target=_teardown, name="zenoh-close", daemon=True)
-        worker.start()
-        worker.join(timeout_s)
-        if worker.is_alive():
-            log.warning("zenoh teardown did not finish within %.1fs", timeout_s)
-            return False
-        return True
+        return self._core.close(timeout_s)

@@ -792,14 +792,30 @@ def _add_schemas(sub: Subparsers) -> None:
 
 
 def _add_launch(sub: Subparsers) -> None:
-    """The parser of `swarm launch`."""
+    """The parser of `swarm launch`: its options group by group, in the order of its help."""
     la = sub.add_parser("launch", help="run a mission: every agent its own process")
+    _add_launch_run(la)
+    _add_launch_network(la)
+    _add_launch_faults(la)
+    _add_launch_sites(la)
+    _add_launch_noise(la)
+    _add_launch_security(la)
+    _add_launch_end(la)
+    la.set_defaults(func=_launch)
+
+
+def _add_launch_run(la: argparse.ArgumentParser) -> None:
+    """Options of `swarm launch`: what to run, for how long, where its results go."""
     la.add_argument("scenario")
     la.add_argument("--time-scale", type=float, default=None, help="sim s per wall s")
     la.add_argument("--out", default="recordings", help="run folder (default recordings/)")
     la.add_argument("--timeout", type=float, default=None, help="sim seconds (default: scenario)")
     la.add_argument("--summary", help="also write the summary as JSON here")
     la.add_argument("--mission", help="mission id (default: the scenario's)")
+
+
+def _add_launch_network(la: argparse.ArgumentParser) -> None:
+    """Options of `swarm launch`: links beyond its own routers, agents started elsewhere."""
     la.add_argument(
         "--listen", action="append", default=[], help="one more listener for the first router"
     )
@@ -816,6 +832,10 @@ def _add_launch(sub: Subparsers) -> None:
         metavar="ID",
         help="an agent started elsewhere: wait for it instead of starting it",
     )
+
+
+def _add_launch_faults(la: argparse.ArgumentParser) -> None:
+    """Options of `swarm launch`: faults of single agents at given sim times."""
     la.add_argument(
         "--kill", action="append", default=[], metavar="ID@T", help="SIGKILL agent ID at sim time T"
     )
@@ -833,6 +853,10 @@ def _add_launch(sub: Subparsers) -> None:
         metavar="ID@T+D",
         help="cut agent ID's network at sim time T for D wall seconds (root)",
     )
+
+
+def _add_launch_sites(la: argparse.ArgumentParser) -> None:
+    """Options of `swarm launch`: a mission over sites, the splits between them, their radio."""
     la.add_argument(
         "--sites",
         type=int,
@@ -853,6 +877,10 @@ def _add_launch(sub: Subparsers) -> None:
         metavar="NETEM",
         help='the links between sites, in netem\'s words: "delay 50ms 10ms loss 5%%"',
     )
+
+
+def _add_launch_noise(la: argparse.ArgumentParser) -> None:
+    """Options of `swarm launch`: junk traffic flooding the mission."""
     la.add_argument(
         "--noise",
         type=float,
@@ -861,6 +889,10 @@ def _add_launch(sub: Subparsers) -> None:
         help="also flood the mission with RATE junk payloads per wall second (swarm agent noise)",
     )
     la.add_argument("--noise-seed", type=int, default=None, help="noise seed (default: scenario)")
+
+
+def _add_launch_security(la: argparse.ArgumentParser) -> None:
+    """Options of `swarm launch`: mutual TLS and per-agent ACLs."""
     la.add_argument(
         "--secure",
         action="store_true",
@@ -872,6 +904,10 @@ def _add_launch(sub: Subparsers) -> None:
         metavar="DIR",
         help="--secure with the CA and certificates in DIR (from swarm pki), not a new set",
     )
+
+
+def _add_launch_end(la: argparse.ArgumentParser) -> None:
+    """Options of `swarm launch`: the live view, and what is done at the end."""
     la.add_argument(
         "--view",
         default=None,
@@ -885,7 +921,6 @@ def _add_launch(sub: Subparsers) -> None:
         action="store_true",
         help="check the recording against the swarm's promises at the end (exit 1 if broken)",
     )
-    la.set_defaults(func=_launch)
 
 
 def _add_agent(sub: Subparsers) -> None:
