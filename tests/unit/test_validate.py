@@ -32,7 +32,7 @@ from schemas.messages import (
 )
 from swarm import codec
 from swarm import uav as sm
-from swarm.keys import Keys
+from swarm.keys import TOPICS, Keys
 from swarm.scenario import parse
 from swarm.sim.mission import run
 from swarm.validate import REASONS, Limits, Rejected, Validator, sender_of
@@ -314,7 +314,8 @@ def test_hostile_messages_are_dropped_or_sane(
         return
     # Whatever gets through is a message of this mission that a state machine can take.
     parsed = KEYS.parse(key)
-    assert (parsed is None and key == KEYS.start) or (parsed and parsed[1] == sender_of(got))
+    unsigned = {KEYS.key(t.kind) for t in TOPICS if t.sender is None}  # the launcher's
+    assert (parsed is None and key in unsigned) or (parsed and parsed[1] == sender_of(got))
     assert _all_finite(got)
     cfg = sm.UavConfig.from_scenario(SCENARIO, "uav1")
     state, _ = sm.init(cfg, 0.0)
