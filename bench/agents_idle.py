@@ -8,7 +8,7 @@ CPU is a percentage of one core, RSS the largest sample. `--env KEY=VALUE` is
 set in the launch's environment, so every process of the mission inherits it
 (e.g. ZENOH_RUNTIME).
 
-    .venv/bin/python bench/agents_idle.py [--warmup 8] [--window 20] [--env K=V]
+    .venv/bin/python -m bench.agents_idle [--warmup 8] [--window 20] [--env K=V]
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from procstat import cpu_seconds, memory_mb, threads
-from results_file import stamp, write
+from bench.procstat import cpu_seconds, memory_mb, threads
+from bench.results_file import stamp, write
 
 ROOT = Path(__file__).resolve().parents[1]
 KINDS = ("uav", "survivor", "observer")
@@ -150,7 +150,9 @@ def main(
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.agents_idle", description=__doc__.split("\n")[0]
+    )
     ap.add_argument("--scenario", type=Path, default=ROOT / "launch" / "physical_10m.toml")
     ap.add_argument("--warmup", type=float, default=8.0, help="wall s before measuring")
     ap.add_argument("--window", type=float, default=20.0, help="wall s measured")

@@ -11,7 +11,7 @@ faults (and recoveries) asked for that the launch never reported at all (the
 mission ended first, or the fault never fired). Times that nothing measured are
 null in the JSON and "no data" in the table.
 
-    .venv/bin/python bench/failover.py [--kills 20] [--freezes 10] [--seed 1]
+    .venv/bin/python -m bench.failover [--kills 20] [--freezes 10] [--seed 1]
 """
 
 from __future__ import annotations
@@ -27,13 +27,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bench.results_file import show, stamp, write
+from swarm.peer import FAILOVER_GRACE_S, TOKEN_GRACE_S
+from swarm.scenario import parse, timing
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from results_file import show, stamp, write  # noqa: E402
-
-from swarm.peer import FAILOVER_GRACE_S, TOKEN_GRACE_S  # noqa: E402
-from swarm.scenario import parse, timing  # noqa: E402
 
 KILL_EVERY = 4.0  # sim s = wall s at time scale 1
 FREEZE_EVERY = 6.0
@@ -160,7 +158,9 @@ def main(
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.failover", description=__doc__.split("\n")[0]
+    )
     ap.add_argument("--kills", type=int, default=20)
     ap.add_argument("--freezes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=1)

@@ -7,7 +7,7 @@ the UAV in WBE re-aim and publish a new Plan, and times each alert until the Pla
 that answers it arrives. Beside it, in the same run, the bare Zenoh round trip to
 an echo process with the same payload. Both are round trips seen from here.
 
-    .venv/bin/python bench/latency.py [--alerts 1000]
+    .venv/bin/python -m bench.latency [--alerts 1000]
 """
 
 from __future__ import annotations
@@ -24,15 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from agents.node import Node, free_port, make_config
+from bench.results_file import show, stamp, write
+from schemas.messages import Alert, Plan, Start
+from swarm import codec
+from swarm.keys import Keys
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from results_file import show, stamp, write  # noqa: E402
-
-from agents.node import Node, free_port, make_config  # noqa: E402
-from schemas.messages import Alert, Plan, Start  # noqa: E402
-from swarm import codec  # noqa: E402
-from swarm.keys import Keys  # noqa: E402
 
 SCENARIO = ROOT / "launch" / "table2_18m_v06.toml"
 LKPS = [(4.5, 4.5), (13.5, 13.5)]
@@ -66,7 +64,7 @@ def bare_round_trips(n: int, payload: bytes) -> list[float]:
     ep = f"tcp/127.0.0.1:{free_port()}"
     key_in, key_out = "bench/echo/in", "bench/echo/out"
     proc = subprocess.Popen(
-        [sys.executable, __file__, "--echo", ep],
+        [sys.executable, "-m", "bench.latency", "--echo", ep],
         stdin=subprocess.PIPE,
         cwd=ROOT,
     )
@@ -198,7 +196,11 @@ def main(n: int, out: Path, args: dict[str, Any] | None = None) -> dict[str, Any
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.latency",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
     ap.add_argument("--alerts", type=int, default=1000)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "latency.json")
     ap.add_argument("--echo", help=argparse.SUPPRESS)

@@ -6,7 +6,7 @@ per trial and the trials per second per core, then one process per core for the 
 study, whose wall time is the figure to beat (60 s for 10,000 trials of each of three
 strategies on 2 cores).
 
-    .venv/bin/python bench/montecarlo.py [--trials 10000] [--single 500] [--jobs 2]
+    .venv/bin/python -m bench.montecarlo [--trials 10000] [--single 500] [--jobs 2]
         [--strategies wbe,lawnmower,...]
 """
 
@@ -19,13 +19,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from bench.results_file import stamp, write
+from swarm.scenario import parse
+from swarm.tools import search
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from results_file import stamp, write  # noqa: E402
-
-from swarm.scenario import parse  # noqa: E402
-from swarm.tools import search  # noqa: E402
 
 SCENARIO = ROOT / "launch" / "montecarlo_600m.toml"
 TARGET_WALL_S = 60.0
@@ -104,7 +102,11 @@ def strategy_list(text: str) -> list[str]:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.montecarlo",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
     ap.add_argument("--trials", type=int, default=10000)
     ap.add_argument("--single", type=int, default=500)
     ap.add_argument("--jobs", type=int, default=search.default_jobs())

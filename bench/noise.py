@@ -10,7 +10,7 @@ the same finds, no false loss and no heartbeat missed (a gap under two heartbeat
 periods) is the rate the mission sustained; a figure nothing measured is null in
 the JSON, "no data" in the table, and never counts as sustained.
 
-    .venv/bin/python bench/noise.py [--rates 0,2000,4000,8000] [--time-scale 2.5] [--seed 6]
+    .venv/bin/python -m bench.noise [--rates 0,2000,4000,8000] [--time-scale 2.5] [--seed 6]
 """
 
 from __future__ import annotations
@@ -24,16 +24,14 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from bench import losses
+from bench.results_file import show, stamp, write
+from schemas.messages import Heartbeat
+from swarm.peer import PeerTiming
+from swarm.scenario import parse, timing
+from swarm.tools import recording as fmt
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-import losses  # noqa: E402
-from results_file import show, stamp, write  # noqa: E402
-
-from schemas.messages import Heartbeat  # noqa: E402
-from swarm.peer import PeerTiming  # noqa: E402
-from swarm.scenario import parse, timing  # noqa: E402
-from swarm.tools import recording as fmt  # noqa: E402
 
 SCENARIO = ROOT / "launch" / "paper_5uav.toml"
 
@@ -177,7 +175,11 @@ def main(
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.noise",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
     ap.add_argument("--rates", default="0,2000,4000,8000", help="comma-separated msg/s")
     ap.add_argument("--seed", type=int, default=6)
     ap.add_argument("--time-scale", type=float, default=2.5)

@@ -18,7 +18,7 @@ Before the shed it also gives the alert reaction (as bench/scale.py) and the set
 means that in the relieved window no heartbeat is missed, every pose rate is 9.5 Hz or
 more and no loss is false.
 
-    .venv/bin/python bench/overload.py [--uavs 150] [--shed 50] [--shed-at 150] [--seconds 300]
+    .venv/bin/python -m bench.overload [--uavs 150] [--shed 50] [--shed-at 150] [--seconds 300]
 """
 
 from __future__ import annotations
@@ -37,14 +37,12 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import losses  # noqa: E402
-from procstat import machine_ticks  # noqa: E402
-from results_file import ROOT, stamp, write  # noqa: E402
-from scale import HEARTBEAT_HZ, TIME_SCALE, reaction_ms, scenario  # noqa: E402
-
-from schemas.messages import Heartbeat, MembershipChange, Pose  # noqa: E402
-from swarm.tools import recording as fmt  # noqa: E402
+from bench import losses
+from bench.procstat import machine_ticks
+from bench.results_file import ROOT, stamp, write
+from bench.scale import HEARTBEAT_HZ, TIME_SCALE, reaction_ms, scenario
+from schemas.messages import Heartbeat, MembershipChange, Pose
+from swarm.tools import recording as fmt
 
 
 class MachineCpu(threading.Thread):
@@ -227,7 +225,11 @@ def main(a: argparse.Namespace) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.overload",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
     ap.add_argument("--uavs", type=int, default=150)
     ap.add_argument("--shed", type=int, default=50, help="UAVs killed to drop the load")
     ap.add_argument("--shed-at", type=float, default=150.0, help="sim s (= wall s) of the kills")

@@ -5,7 +5,7 @@ and is rewritten whole, so a benchmark rerun followed by this script keeps the p
 true to its files; text outside the blocks is left as it is. Blocks so far: `scale`
 (bench/scale.py) and `overload` (bench/overload.py).
 
-    .venv/bin/python bench/performance_page.py [--check]
+    .venv/bin/python -m bench.performance_page [--check]
 
 `--check` writes nothing and exits 1 if the page differs from what the files give.
 """
@@ -20,8 +20,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import losses  # noqa: E402
+from bench import losses
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "performance.md"
@@ -225,7 +224,7 @@ def main(check: bool = False) -> int:
     new = render(old)
     if check:
         if new != old:
-            stale = f"{PAGE.relative_to(ROOT)} is stale: run bench/performance_page.py"
+            stale = f"{PAGE.relative_to(ROOT)} is stale: run python -m bench.performance_page"
             print(stale, file=sys.stderr)
             return 1
         return 0
@@ -235,6 +234,8 @@ def main(check: bool = False) -> int:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.performance_page", description=__doc__.splitlines()[0]
+    )
     ap.add_argument("--check", action="store_true", help="exit 1 if the page is stale")
     sys.exit(main(ap.parse_args().check))

@@ -5,7 +5,7 @@ process publishes valid poses for uav1..uav5 at rising rates, a few seconds per
 step. Each pose carries its step number in `z`, so the recording tells how many of
 each step arrived. The recorder's CPU time comes from /proc, per step.
 
-    .venv/bin/python bench/recorder.py [--rates 500,1000,2000,4000,8000] [--seconds 4]
+    .venv/bin/python -m bench.recorder [--rates 500,1000,2000,4000,8000] [--seconds 4]
 """
 
 from __future__ import annotations
@@ -21,17 +21,15 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from agents.node import Node, free_port, make_config
+from bench.procstat import cpu_seconds, rss_mb
+from bench.results_file import show, stamp, write
+from schemas.messages import Pose
+from swarm import codec
+from swarm.keys import Keys
+from swarm.tools import recording as fmt
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from procstat import cpu_seconds, rss_mb  # noqa: E402
-from results_file import show, stamp, write  # noqa: E402
-
-from agents.node import Node, free_port, make_config  # noqa: E402
-from schemas.messages import Pose  # noqa: E402
-from swarm import codec  # noqa: E402
-from swarm.keys import Keys  # noqa: E402
-from swarm.tools import recording as fmt  # noqa: E402
 
 SCENARIO = ROOT / "launch" / "paper_5uav.toml"
 UAVS = ["uav1", "uav2", "uav3", "uav4", "uav5"]
@@ -132,7 +130,11 @@ def main(
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.recorder",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
     ap.add_argument("--rates", default="500,1000,2000,4000,8000")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "recorder.json")

@@ -1,7 +1,9 @@
 """What every benchmark's JSON starts with, and how it is written to bench/results/.
 
 `stamp(args)` records when, on what machine, at which commit and with which
-arguments (every option as parsed, defaults included) the figures were measured.
+arguments (every option as parsed, defaults included) the figures were measured,
+and `command`, how to run it again (`python -m bench.scale --sizes 5`; `argv` is
+the same arguments as a list, without the program).
 `commit` is the HEAD the code ran at; `dirty` says whether the code a benchmark
 runs (swarm, agents, schemas, bench, launch, pyproject.toml; not bench/results)
 differed from it, and `dirty_files` which. Paths in the repository are written
@@ -18,9 +20,10 @@ import math
 import os
 import platform
 import re
+import shlex
 import subprocess
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -73,12 +76,30 @@ def _plain(v: Any) -> Any:
     return v
 
 
+def main_module() -> str | None:
+    """The module `python -m` ran (`bench.scale`), or None for a script run by its path."""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    name = getattr(spec, "name", None)
+    if not isinstance(name, str):
+        return None
+    return name.removesuffix(".__main__")
+
+
+def command(argv: Sequence[str], module: str | None) -> str:
+    """How to run the benchmark again, from the repository root: `python -m MODULE ARGS`
+    for a module run, else `python PROGRAM ARGS` (argv[0], the path as given), with paths
+    in the repository written relative to it."""
+    prog = ["-m", module] if module else [relative(a) for a in argv[:1]]
+    return shlex.join(["python", *prog, *(relative(a) for a in argv[1:])])
+
+
 def stamp(args: argparse.Namespace | Mapping[str, Any] | None = None) -> dict[str, Any]:
     """When, on what, at which commit and with which arguments the figures were measured."""
     parsed = vars(args) if isinstance(args, argparse.Namespace) else dict(args or {})
     return {
         "when": datetime.now(UTC).isoformat(timespec="seconds"),
         **commit(),
+        "command": command(sys.argv, main_module()),
         "argv": [relative(a) for a in sys.argv[1:]],
         "args": _plain(parsed),
         "machine": {

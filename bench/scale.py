@@ -22,7 +22,7 @@ heartbeat is missed; the per-agent CPU ratio between the largest and the
 smallest such run is the "flat in N" figure. A figure nothing measured is null
 in the JSON and "no data" in the table.
 
-    .venv/bin/python bench/scale.py [--sizes 5,10,20,50,100,150] [--seconds 60] [--big-seconds 300]
+    .venv/bin/python -m bench.scale [--sizes 5,10,20,50,100,150] [--seconds 60] [--big-seconds 300]
 """
 
 from __future__ import annotations
@@ -41,15 +41,13 @@ from typing import Any
 
 import numpy as np
 
+from bench import losses
+from bench.procstat import cpu_seconds, rss_mb, run_queue
+from bench.results_file import show, stamp, write
+from schemas.messages import Alert, Heartbeat, Plan, Pose
+from swarm.tools import recording as fmt
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-import losses  # noqa: E402
-from procstat import cpu_seconds, rss_mb, run_queue  # noqa: E402
-from results_file import show, stamp, write  # noqa: E402
-
-from schemas.messages import Alert, Heartbeat, Plan, Pose  # noqa: E402
-from swarm.tools import recording as fmt  # noqa: E402
 
 TIME_SCALE = 1.0
 HEARTBEAT_HZ = 1.0
@@ -523,7 +521,11 @@ def flatness(rows: list[dict[str, Any]], base: int = 10) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.scale",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
     ap.add_argument("--sizes", default="5,10,20,50,100,150")
     ap.add_argument("--seconds", type=float, default=60.0, help="wall seconds per size")
     ap.add_argument("--big-seconds", type=float, default=300.0, help="wall seconds at 100+ UAVs")

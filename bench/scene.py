@@ -18,7 +18,7 @@ observers), at time scale 1 so that sim and wall seconds are the same:
   received. At 100 UAVs this machine (2 cores, 233 processes) starves the UAV
   agents (bench/results/scale.json), so those figures are of a starved mission.
 
-    .venv/bin/python bench/scene.py [--sim-sizes 5,100] [--launch-sizes 5,100] [--seconds 300]
+    .venv/bin/python -m bench.scene [--sim-sizes 5,100] [--launch-sizes 5,100] [--seconds 300]
 """
 
 from __future__ import annotations
@@ -39,25 +39,23 @@ from typing import Any
 import numpy as np
 from websockets.exceptions import WebSocketException
 
+from agents.node import free_port
+from agents.recording import RecordingWriter
+from bench import scale
+from bench.results_file import show, stamp, write
+from schemas.foxglove import SCENE_TOPIC
+from schemas.messages import Plan, Pose, Start
+from swarm import codec
+from swarm import scene as sc
+from swarm.derived import SCENE_PERIOD_S, Derived
+from swarm.keys import Keys
+from swarm.motion import Track, track_of
+from swarm.scenario import parse
+from swarm.sim import mission as sim
+from swarm.tools import recording as fmt
+from tests.foxglove_ws import FoxgloveClient
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-import scale  # noqa: E402
-from results_file import show, stamp, write  # noqa: E402
-
-from agents.node import free_port  # noqa: E402
-from agents.recording import RecordingWriter  # noqa: E402
-from schemas.foxglove import SCENE_TOPIC  # noqa: E402
-from schemas.messages import Plan, Pose, Start  # noqa: E402
-from swarm import codec  # noqa: E402
-from swarm import scene as sc  # noqa: E402
-from swarm.derived import SCENE_PERIOD_S, Derived  # noqa: E402
-from swarm.keys import Keys  # noqa: E402
-from swarm.motion import Track, track_of  # noqa: E402
-from swarm.scenario import parse  # noqa: E402
-from swarm.sim import mission as sim  # noqa: E402
-from swarm.tools import recording as fmt  # noqa: E402
-from tests.foxglove_ws import FoxgloveClient  # noqa: E402
 
 POSE_HZ = 10.0
 
@@ -337,7 +335,11 @@ def main(
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.scene",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
     ap.add_argument("--sim-sizes", default="5,100", help="UAV counts run in process")
     ap.add_argument("--launch-sizes", default="5,100", help="UAV counts launched with --view")
     ap.add_argument("--seconds", type=float, default=300.0, help="sim = wall seconds per size")

@@ -10,32 +10,29 @@ The bound: in an alerted Table 1 trial, no planner can reach the survivor sooner
 UAV that knew its whole path and flew straight to meet it from where WBE's UAV was when
 the alert came. Its median next to WBE's says how much an answer to the alert can gain.
 
-    .venv/bin/python bench/search_studies.py [--trials 10000] [--jobs 2] [--bound 2000]
+    .venv/bin/python -m bench.search_studies [--trials 10000] [--jobs 2] [--bound 2000]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from bench.results_file import stamp, write
+from swarm import lawnmower
+from swarm import survivor as survivor_sm
+from swarm.grid import grid_of, uav_radius
+from swarm.motion import plan_track
+from swarm.scenario import parse
+from swarm.sim import events
+from swarm.tools import search
+from swarm.uav import Starts
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from results_file import stamp, write  # noqa: E402
-
-from swarm import lawnmower  # noqa: E402
-from swarm import survivor as survivor_sm  # noqa: E402
-from swarm.grid import grid_of, uav_radius  # noqa: E402
-from swarm.motion import plan_track  # noqa: E402
-from swarm.scenario import parse  # noqa: E402
-from swarm.sim import events  # noqa: E402
-from swarm.tools import search  # noqa: E402
-from swarm.uav import Starts  # noqa: E402
 
 STUDIES = {
     "table1": "launch/montecarlo_600m.toml",
@@ -188,7 +185,11 @@ def main(
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.search_studies",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
     ap.add_argument("--trials", type=int, default=10000)
     ap.add_argument("--jobs", type=int, default=search.default_jobs())
     ap.add_argument("--seed", type=int, default=2026)

@@ -16,7 +16,7 @@ ends when the area is swept) over sites joined by the radio (`swarm launch
 
 Needs root (the sites are network namespaces).
 
-    .venv/bin/python bench/sites.py [--runs 3] [--link "delay 50ms 10ms loss 5%"]
+    .venv/bin/python -m bench.sites [--runs 3] [--link "delay 50ms 10ms loss 5%"]
 """
 
 from __future__ import annotations
@@ -31,14 +31,12 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from bench import losses
+from bench.results_file import show, stamp, write
+from schemas.messages import Alert, Detection, Event
+from swarm.tools import recording as fmt
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-import losses  # noqa: E402
-from results_file import show, stamp, write  # noqa: E402
-
-from schemas.messages import Alert, Detection, Event  # noqa: E402
-from swarm.tools import recording as fmt  # noqa: E402
 
 TIME_SCALE = 10.0
 SPLIT = "8+4"
@@ -182,7 +180,7 @@ def main(runs: int, link: str, out: Path, args: dict[str, Any] | None = None) ->
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m bench.sites", description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--link", default="delay 50ms 10ms loss 5%")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "sites.json")

@@ -16,14 +16,13 @@ and the `bounded_linear_track` it and `track_from_state` use for those runs, so 
 engine publishes and every UAV's dead reckoning agree. No scenario option was added for them:
 neither reproduces the paper's numbers.
 
-    .venv/bin/python bench/table2_speed.py [--out bench/results]
+    .venv/bin/python -m bench.table2_speed [--out bench/results]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -34,16 +33,14 @@ from unittest import mock
 
 import msgspec
 
+from bench.results_file import show, stamp, write
+from schemas.scenario import Scenario, SurvivorSpec
+from swarm import survivor as survivor_sm
+from swarm.motion import Track, bounded_linear_track
+from swarm.scenario import parse
+from swarm.sim import events, mission
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from results_file import show, stamp, write  # noqa: E402
-
-from schemas.scenario import Scenario, SurvivorSpec  # noqa: E402
-from swarm import survivor as survivor_sm  # noqa: E402
-from swarm.motion import Track, bounded_linear_track  # noqa: E402
-from swarm.scenario import parse  # noqa: E402
-from swarm.sim import events, mission  # noqa: E402
 
 # (size m, survivor speed m/s) -> the paper's T_W, s (Table 2, .tex lines 138-141)
 PAPER = {(18, 0.6): 173.0, (20, 0.6): 213.0, (18, 0.3): 63.0, (20, 0.3): 66.0}
@@ -536,7 +533,11 @@ def main(out_dir: Path, args: dict[str, Any] | None = None) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m bench.table2_speed",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     a = ap.parse_args()
     main(a.out, vars(a))

@@ -1,11 +1,13 @@
 """Every benchmark runs from the command line, at toy sizes: structure only, never speed.
 
-bench/failover.py runs in tests/integration/test_bench_guards.py, with its claims.
+Each is run as `python -m bench.NAME` from the repository root; bench.failover runs in
+tests/integration/test_bench_guards.py, with its claims.
 """
 
 from __future__ import annotations
 
 import json
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -17,15 +19,16 @@ from swarm.tools import search
 from tests.integration.conftest import ROOT, swarm_cmd
 
 
-def bench(script: str, *args: str, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
+def bench(module: str, *args: str, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
+    """Run `python -m bench.MODULE ARGS` from the repository root."""
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / script), *args],
+        [sys.executable, "-m", f"bench.{module}", *args],
         cwd=ROOT,
         capture_output=True,
         text=True,
         timeout=timeout,
     )
-    assert proc.returncode == 0, f"{script} failed:\n{proc.stdout}\n{proc.stderr}"
+    assert proc.returncode == 0, f"bench.{module} failed:\n{proc.stdout}\n{proc.stderr}"
     return proc
 
 
@@ -38,6 +41,7 @@ def load(path: Path, **args: Any) -> dict[str, Any]:
     """A bench JSON: stamped with the commit it ran at and every argument as parsed."""
     doc: dict[str, Any] = json.loads(path.read_text())
     assert doc["when"] and doc["machine"]["cpus"] >= 1
+    assert doc["command"] == shlex.join(["python", "-m", f"bench.{doc['benchmark']}", *doc["argv"]])
     if HEAD:
         assert doc["commit"] == HEAD and doc["dirty"] == bool(doc["dirty_files"])
     assert doc["args"]["out"] == str(path if "out" not in args else args.pop("out"))
@@ -100,7 +104,7 @@ def test_bench_search_bad_input_exits_2(argv: list[str], fragment: str) -> None:
 
 
 def test_paper_and_montecarlo_scripts(tmp_path: Path) -> None:
-    bench("paper.py", "--trials", "4", "--jobs", "1", "--out", str(tmp_path))
+    bench("paper", "--trials", "4", "--jobs", "1", "--out", str(tmp_path))
     doc = load(tmp_path / "paper.json", out=tmp_path, trials=4, jobs=1, seed=2026)
     assert [r["case"] for r in doc["table2"]][:4] == [
         "table2_18m_v06",
@@ -115,7 +119,7 @@ def test_paper_and_montecarlo_scripts(tmp_path: Path) -> None:
         row = f"| {r['label']} | {r['T_L']:.0f} | {r['paper_T_L']:.0f} | {r['T_W']:.0f} | "
         assert row in md, row
     out = tmp_path / "mc.json"
-    bench("montecarlo.py", "--trials", "4", "--single", "2", "--jobs", "1", "--out", str(out))
+    bench("montecarlo", "--trials", "4", "--single", "2", "--jobs", "1", "--out", str(out))
     every = list(search.STRATEGIES)  # the default
     doc = load(out, trials=4, single=2, jobs=1, strategies=every)
     assert doc["trials_per_s_per_core"] > 0
@@ -123,7 +127,7 @@ def test_paper_and_montecarlo_scripts(tmp_path: Path) -> None:
     assert list(doc["single_process"]["ms_per_trial"]) == every
     assert all(r["trials"] == 4 for r in doc["results"])
     bench(
-        "montecarlo.py",
+        "montecarlo",
         "--trials",
         "2",
         "--single",
@@ -142,12 +146,12 @@ def test_paper_and_montecarlo_scripts(tmp_path: Path) -> None:
 
 def test_latency_and_recorder_scripts(tmp_path: Path) -> None:
     out = tmp_path / "lat.json"
-    bench("latency.py", "--alerts", "10", "--out", str(out))
+    bench("latency", "--alerts", "10", "--out", str(out))
     doc = load(out, alerts=10)
     assert doc["alert_to_replan"]["n"] + doc["alert_to_replan"]["missed"] == 10
     assert doc["zenoh_round_trip"]["n"] > 0
     out = tmp_path / "rec.json"
-    bench("recorder.py", "--rates", "200", "--seconds", "1", "--out", str(out))
+    bench("recorder", "--rates", "200", "--seconds", "1", "--out", str(out))
     doc = load(out, rates="200", seconds=1.0)
     (step,) = doc["steps"]
     # 200 msg/s for a second is far below what the recorder keeps up with: nothing lost.
@@ -157,9 +161,7 @@ def test_latency_and_recorder_scripts(tmp_path: Path) -> None:
 
 def test_scale_and_noise_scripts(tmp_path: Path) -> None:
     out = tmp_path / "scale.json"
-    proc = bench(
-        "scale.py", "--sizes", "2", "--seconds", "4", "--observers", "2", "--out", str(out)
-    )
+    proc = bench("scale", "--sizes", "2", "--seconds", "4", "--observers", "2", "--out", str(out))
     doc = load(out, sizes="2", seconds=4.0, observers=2, seed=7)
     (row,) = doc["rows"]
     assert row["uavs"] == 2 and row["heartbeats"] > 0 and "uav" in row["per_kind"]
@@ -169,7 +171,7 @@ def test_scale_and_noise_scripts(tmp_path: Path) -> None:
     assert row["false_losses"] == 0 and row["losses"] == row["explained_losses"] == 0
     assert "nan" not in proc.stdout.lower()
     out = tmp_path / "noise.json"
-    bench("noise.py", "--rates", "0,200", "--time-scale", "10", "--out", str(out))
+    bench("noise", "--rates", "0,200", "--time-scale", "10", "--out", str(out))
     doc = load(out, rates="0,200", time_scale=10.0, seed=6)
     quiet, noisy = doc["rows"]
     assert quiet["sent"] == 0 and quiet["dropped_total"] == 0

@@ -25,29 +25,30 @@ def seed(default: int) -> int:
     return s
 
 
-def bench(script: str, out: Path, *args: str, timeout: float = 240.0) -> dict[str, Any]:
-    """Run bench/SCRIPT writing its JSON to `out`; that JSON."""
+def bench(module: str, out: Path, *args: str, timeout: float = 240.0) -> dict[str, Any]:
+    """Run `python -m bench.MODULE` from the repository root writing its JSON to `out`;
+    that JSON."""
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / script), *args, "--out", str(out)],
+        [sys.executable, "-m", f"bench.{module}", *args, "--out", str(out)],
         cwd=ROOT,
         capture_output=True,
         text=True,
         timeout=timeout,
     )
     print(proc.stdout)
-    assert proc.returncode == 0, f"{script} failed:\n{proc.stdout}\n{proc.stderr}"
+    assert proc.returncode == 0, f"bench.{module} failed:\n{proc.stdout}\n{proc.stderr}"
     doc: dict[str, Any] = json.loads(out.read_text())
     return doc
 
 
 def test_guard_every_fault_converges(tmp_path: Path) -> None:
-    """bench/failover.py, 2 kills and 1 freeze of the 5-UAV mission: after each kill, its
+    """`python -m bench.failover`, 2 kills and 1 freeze of the 5-UAV mission: after each kill, its
     respawn, the freeze and its resume, every UAV that is up came to use the partition of
     exactly those up (the launch saw it happen; how fast is not judged)."""
     s = seed(1)
     kills, freezes = 2, 1
     doc = bench(
-        "failover.py",
+        "failover",
         tmp_path / "failover.json",
         *("--kills", str(kills), "--freezes", str(freezes), "--seed", str(s)),
     )
@@ -69,12 +70,12 @@ def test_guard_every_fault_converges(tmp_path: Path) -> None:
 
 
 def test_guard_no_false_losses(tmp_path: Path) -> None:
-    """bench/scale.py, 5 UAVs for 15 s at time scale 1 with nothing killed: no UAV's
+    """`python -m bench.scale`, 5 UAVs for 15 s at time scale 1 with nothing killed: no UAV's
     membership ever lost a UAV that the recording shows alive, and the recording heard the
     UAVs up to the end (so that the zero is a measurement)."""
     s = seed(7)
     doc = bench(
-        "scale.py",
+        "scale",
         tmp_path / "scale.json",
         *("--sizes", "5", "--seconds", "15", "--observers", "5", "--seed", str(s)),
     )

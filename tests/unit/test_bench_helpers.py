@@ -12,22 +12,10 @@ from typing import Any
 
 import pytest
 
+from bench import losses, results_file
 from schemas.messages import Event, FaultEvent, Heartbeat, Leave, Pose
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _load(name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "bench" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
-
-
-losses = _load("losses")
-results_file = _load("results_file")
 
 
 def pose(uav: str, t: float) -> Pose:
@@ -146,6 +134,32 @@ def test_stamp_writes_paths_in_the_repository_relative_to_it(monkeypatch: Any) -
     # Outside the repository, or a folder that merely starts with its name: as given.
     assert results_file.relative("/elsewhere/x.json") == "/elsewhere/x.json"
     assert results_file.relative(f"{ROOT}-copy/x") == f"{ROOT}-copy/x"
+
+
+def test_stamp_records_the_command_that_reruns_it(monkeypatch: Any) -> None:
+    """A `python -m bench.x` run is recorded as that, whatever path argv[0] holds."""
+    out = ROOT / "bench" / "results" / "x.json"
+    argv = [str(ROOT / "bench" / "x.py"), "--out", str(out), "--link", "delay 50ms"]
+    monkeypatch.setattr(sys, "argv", argv)
+    monkeypatch.setattr(results_file, "main_module", lambda: "bench.x")
+    doc = results_file.stamp({})
+    assert doc["command"] == "python -m bench.x --out bench/results/x.json --link 'delay 50ms'"
+    assert doc["argv"] == ["--out", "bench/results/x.json", "--link", "delay 50ms"]
+    # Run by its path: the script as given, relative to the repository.
+    assert results_file.command(argv[:3], None) == "python bench/x.py --out bench/results/x.json"
+    assert results_file.command([], None) == "python"
+
+
+def test_main_module_is_what_python_m_ran(monkeypatch: Any) -> None:
+    """`python -m bench.scale` leaves __main__ the spec of bench.scale; a script run, none."""
+    main = ModuleType("__main__")
+    monkeypatch.setitem(sys.modules, "__main__", main)
+    main.__spec__ = importlib.util.find_spec("bench.scale")
+    assert results_file.main_module() == "bench.scale"
+    main.__spec__ = importlib.util.find_spec("pytest.__main__")  # `python -m pytest`
+    assert results_file.main_module() == "pytest"
+    main.__spec__ = None
+    assert results_file.main_module() is None
 
 
 def test_write_turns_nan_and_infinity_into_null(tmp_path: Path, capsys: Any) -> None:

@@ -62,8 +62,11 @@ def test_every_link_stays_in_the_repository_and_resolves(page: Path) -> None:
 
 
 def test_the_performance_page_is_what_the_benchmark_files_say() -> None:
-    script = ROOT / "bench" / "performance_page.py"
     res = subprocess.run(
-        [sys.executable, str(script), "--check"], capture_output=True, text=True, timeout=60
+        [sys.executable, "-m", "bench.performance_page", "--check"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
     assert res.returncode == 0, res.stderr
