@@ -142,10 +142,10 @@ class Stops:
 
     def take(self, wall: float, last_tick: float) -> bool:
         """Whether a tick at `wall` comes after a stop; that stop is then taken."""
-        stopped = self.stopped(wall, last_tick)
-        if wall - last_tick > self.gap_s:
+        gap = wall - last_tick > self.gap_s
+        if gap:
             self.gap_seen = wall
-        self.continued = False
+        stopped, self.continued = self.continued or gap, False
         return stopped
 
 
