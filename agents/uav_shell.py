@@ -27,6 +27,7 @@ from agents.node import Node
 from schemas.messages import Coverage
 from swarm import codec
 from swarm.peer import PeerTiming, UavPeer
+from swarm.uav import Starts
 
 # How soon a late joiner that has no answer from its peers yet asks them again, wall s.
 JOIN_RETRY_S = 0.1
@@ -48,7 +49,10 @@ class UavShell:
         # What it watches of the team's first partition, subscribed before the token: the
         # Start waits for every token, so every router knows these subscribers by then and
         # no first truth or alert is filtered out at its source.
-        provisional = UavPeer.provisional(ctx.scenario, ctx.ident)
+        # The start made here is the one the join at the epoch copies: 100 UAVs making
+        # theirs at once there (10 to 40 ms each) starved the machine at t = 0.
+        self.starts = Starts(limit=1)
+        provisional = UavPeer.provisional(ctx.scenario, ctx.ident, self.starts)
         self.interest = UavInterest(node, k, provisional, self.lock, inbox.push)
         self.interest.update()
         declare_publishers(node, k, "uav", ctx.ident)
@@ -74,7 +78,9 @@ class UavShell:
             # Born before the epoch: one of the team, not a late joiner (however slow the
             # machine is to get us going).
             timing = PeerTiming.for_scenario(ctx.scenario)
-            self.peer = peer = UavPeer.for_scenario(ctx.scenario, ctx.ident, timing, epoch, born)
+            self.peer = peer = UavPeer.for_scenario(
+                ctx.scenario, ctx.ident, timing, epoch, born, starts=self.starts
+            )
             for change in self.early:
                 peer.token(*change)
             self.interest.peer = peer

@@ -200,10 +200,13 @@ class UavPeer:
         return cls(cfg, roster, timing, epoch_wall, wall0, starts=starts)
 
     @classmethod
-    def provisional(cls, scenario: Scenario, uid: str) -> UavPeer:
+    def provisional(cls, scenario: Scenario, uid: str, starts: sm.Starts | None = None) -> UavPeer:
         """The peer as it would start with the whole team up, before any clock is known:
-        what it will watch, for subscribing before the mission begins."""
-        peer = cls.for_scenario(scenario, uid, PeerTiming.for_scenario(scenario), 0.0, 0.0)
+        what it will watch, for subscribing before the mission begins. Its start goes into
+        `starts`, so that the real peer's join at the epoch is a copy of it, not made anew
+        by every UAV at once."""
+        timing = PeerTiming.for_scenario(scenario)
+        peer = cls.for_scenario(scenario, uid, timing, 0.0, 0.0, starts=starts)
         peer.join(0.0, 0.0, sorted(peer.roster), [])
         return peer
 

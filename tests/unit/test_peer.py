@@ -28,7 +28,7 @@ from swarm.motion import plan_track
 from swarm.peer import PeerTiming, UavPeer
 from swarm.scenario import parse
 from swarm.sim.mission import SimResult, run
-from swarm.uav import UavConfig
+from swarm.uav import Starts, UavConfig
 from swarm.verify import check_log
 
 TEAM = ("uav1", "uav2", "uav3")
@@ -167,6 +167,23 @@ def test_an_early_joiner_starts_at_once_with_the_tokens_it_sees() -> None:
     assert out is not None and p.state is not None
     # uav3 holds no token: it is not a member of the first partition.
     assert p.state.partition.members == ("uav1", "uav2")
+
+
+def test_the_join_at_the_epoch_copies_the_provisional_start() -> None:
+    # A process makes its provisional peer before the Start; joining at the epoch with the
+    # same team must not make the start again (every UAV at once, on a full machine).
+    sc = parse(scenario().encode(), "peer_test")
+    starts = Starts(limit=1)
+    prov = UavPeer.provisional(sc, "uav1", starts)
+    real = UavPeer.for_scenario(sc, "uav1", PeerTiming.for_scenario(sc), 5.0, 4.0, starts=starts)
+    out = real.join(4.5, 0.0, TEAM, [])
+    assert out is not None and prov.state is not None and real.state is not None
+    assert real.state.legs is not None and real.state.legs is prov.state.legs
+    assert real.state is not prov.state and real.state.track is prov.state.track
+    fresh = UavPeer.for_scenario(sc, "uav1", PeerTiming.for_scenario(sc), 5.0, 4.0)
+    made = fresh.join(4.5, 0.0, TEAM, [])
+    assert made is not None and fresh.state is not None and fresh.state.legs is None
+    assert [m for m in out if isinstance(m, Plan)] == [m for m in made if isinstance(m, Plan)]
 
 
 def test_a_joiner_counts_the_tokens_its_watch_reported_when_its_query_came_back_short() -> None:
