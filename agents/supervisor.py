@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -20,6 +21,8 @@ from typing import IO
 from agents.netns import CutNet
 
 STOP_GRACE_S = 3.0
+# How long a SIGKILLed agent may take to go (wall s) before a shutdown goes on without it.
+KILL_WAIT_S = 5.0
 # Agents started at once, and how long to wait for a wave's tokens before the next.
 START_WAVE = 16
 WAVE_WAIT_S = 20.0
@@ -231,21 +234,37 @@ class Supervisor:
         stop_all([p for p in self.procs if p.kind == "router"], self.grace_s)
 
 
-def stop_all(procs: Sequence[AgentProc], grace_s: float = STOP_GRACE_S) -> None:
-    """SIGTERM everyone, then SIGKILL whoever is still there after the grace period."""
+def stop_all(procs: Sequence[AgentProc], grace_s: float = STOP_GRACE_S) -> list[AgentProc]:
+    """SIGTERM everyone, then SIGKILL whoever is still there after the grace period; the
+    ones not gone even KILL_WAIT_S after that (a saturated machine), left to the kernel
+    and said on stderr, so that a shutdown always goes on to the recorder and routers."""
     for p in procs:
         p.expected_exit = True
         if p.alive() and p.proc is not None:
             p.proc.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + grace_s
-    for p in procs:
-        if p.proc is None:
-            continue
-        try:
-            p.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            p.proc.kill()
-            p.proc.wait(timeout=5.0)
+    running = [p.proc for p in procs if p.proc is not None]
+    late = [proc for proc in _waited(running, grace_s) if proc.poll() is None]
+    for proc in late:
+        proc.kill()
+    stuck = {id(proc) for proc in _waited(late, KILL_WAIT_S)}
+    left = [p for p in procs if p.proc is not None and id(p.proc) in stuck]
+    for p in left:
+        print(f"{p.ident} did not exit {KILL_WAIT_S:g} s after SIGKILL", file=sys.stderr)
     for p in procs:
         if p.log is not None:
             p.log.close()
+    return left
+
+
+def _waited(
+    procs: Sequence[subprocess.Popen[bytes]], within_s: float
+) -> list[subprocess.Popen[bytes]]:
+    """Wait for each of `procs` until `within_s` from now: those still running then."""
+    deadline = time.monotonic() + within_s
+    still = []
+    for proc in procs:
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            still.append(proc)
+    return still
