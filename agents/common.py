@@ -300,7 +300,9 @@ def follow_start(node: Node, keys: Keys, clock: Clock, inbox: Inbox) -> None:
             else:
                 inbox.count("stale")
 
-    node.subscribe(keys.start, on_start)
+    # Durable: an agent that comes up after the Start (a respawn, one started by hand)
+    # gets it from the launcher's cache; the launcher says it only once.
+    node.subscribe(keys.start, on_start, durable=True)
 
 
 class ErrorReporter:

@@ -364,6 +364,8 @@ class Mission:
             self.startup.tls = secure.tls_settings(files[secure.LAUNCHER]) if files else None
             self.startup.start_routers()
             self._node = self.startup.open_node()
+            # Before any agent: each knows the Start's publisher before it is said once.
+            self._node.declare(self.keys.start, cache=self.keys.cache_of(self.keys.start))
             self.hearing.listen(self.node, self.path)
             self._setup()
             self.loop.run(self.node, len(self._ids()), self.wall0)

@@ -2,8 +2,10 @@
 
 Each tick (`TICK_S`) it feeds the tracker what was heard, fires the faults and
 respawns that are due, prints what changed, notes deaths and asks the outcome
-whether the mission is over. The Start goes out again every `START_EVERY_S`
-until then, and once more with the end's sim time when the mission is over.
+whether the mission is over. The Start goes out once, on a cached topic that
+late joiners read, and once more with the end's sim time when the mission is over
+(each repeat of it woke every agent's callback: 5 a second cost 233 agents 0.1 % of
+a core each).
 """
 
 from __future__ import annotations
@@ -29,7 +31,6 @@ from swarm import codec
 from swarm.convergence import Convergence
 from swarm.keys import Keys
 
-START_EVERY_S = 0.2
 TICK_S = 0.1
 # The epoch comes this long after the first Start (wall s): 0.3 s plus 8 ms per agent
 # (measured: 134 agents on 2 cores took 0.7 s to turn the Start into first plans).
@@ -81,18 +82,15 @@ class MainLoop:
         self.setup_s = time.monotonic() - wall0
         start = Start(t=0.0, epoch=epoch, time_scale=self.ts, t_end=self.t_max)
         self.hearing.started.on_start(start)
-        last_start = 0.0
+        cache = self.keys.cache_of(self.keys.start)
+        node.publish(self.keys.start, codec.encode(start), cache=cache)
         while not self.stop.is_set():
-            now = time.monotonic()
-            if now - last_start >= START_EVERY_S:
-                last_start = now
-                node.publish(self.keys.start, codec.encode(start))
             if self._tick(epoch):
                 # Say the mission is over: every agent stops acting at once (a UAV must not
                 # judge the peers we are about to stop), and those started by hand elsewhere
                 # stop on their own.
                 end = msgspec.structs.replace(start, t_end=self.tracker.t)
-                node.publish(self.keys.start, codec.encode(end))
+                node.publish(self.keys.start, codec.encode(end), cache=cache)
                 return
             time.sleep(TICK_S)
         self.ending.end_reason = "interrupted"

@@ -116,7 +116,8 @@ TOPICS: tuple[Topic, ...] = (
     Topic("dropped", "dropped/*", Dropped, "agent", "agent"),
     # A queryable: a UAV serves the mission state it knows here.
     Topic("state", "state/*", MissionState, "uav", "uav"),
-    Topic("start", "control/start", Start, None, None),
+    # Said once (and once more with the end): a late joiner gets it from the cache.
+    Topic("start", "control/start", Start, None, None, cache=1),
     # The launcher's faults, typed (older recordings carry them as Events, kind "fault").
     Topic("fault", "control/fault", FaultEvent, None, None, cache=32),
 )

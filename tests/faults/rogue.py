@@ -69,6 +69,8 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
                 epoch.setdefault("scale", s.time_scale)
 
         node.subscribe(keys.all, on_sample)
+        # The Start is said once, on a cached topic: as an agent does, ask for its history.
+        node.subscribe(keys.start, on_sample, durable=True)
         tokens: list[str] = []
         node.watch_liveliness(keys.all_alive, lambda k, up: tokens.append(k))
         x, y = (float(v) for v in args.lkp.split(","))
