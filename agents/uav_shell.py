@@ -152,17 +152,17 @@ class UavShell:
             if self.continued is not None:
                 peer.continued(self.continued)
                 self.continued = None
-            quiet = peer.quiet(wall, t)
-        # A pose-only tick judges nobody: no link state is wanted. Zenoh is asked
-        # outside the lock, which its callbacks take.
-        linked = None if quiet else bool(node.routers())
-        with self.lock:
-            if linked is None and not peer.quiet(wall, t):  # a token came meanwhile
-                linked = bool(node.routers())
-            if linked is not None:
+            # Most ticks only say where we are: nothing to judge, no link state wanted.
+            out = peer.tick_if_quiet(wall, t)
+            if out is not None:
+                due_wall, due = peer.next_due_wall(self.coalesce), peer.next_wakeup()
+        if out is None:
+            # Zenoh is asked outside the lock, which its callbacks take.
+            linked = bool(node.routers())
+            with self.lock:
                 peer.link(linked, wall)
-            out = peer.tick(wall, t)
-            due_wall, due = peer.next_due_wall(self.coalesce), peer.next_wakeup()
+                out = peer.tick(wall, t)
+                due_wall, due = peer.next_due_wall(self.coalesce), peer.next_wakeup()
         publish(node, k, out)
         self.interest.update()
         self.errors.tick(t)

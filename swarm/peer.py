@@ -272,11 +272,8 @@ class UavPeer:
         assert s is not None, "join first"
         # Stopped since the last tick: we hovered, and must not claim to have flown on.
         stopped = self._stops.take(wall, self._last_tick)
-        quiet = not stopped and self._only_pose(wall, t)
-        if quiet:
-            self._last_tick = wall
-            self._posed_t = t
-            return [sm.pose(s, t)] if self.cadence.due("pose", wall) else []
+        if not stopped and self._only_pose(wall, t):
+            return self._pose_only(wall, t)
         held: list[Message] = []
         if stopped:
             # Pose-only ticks flew us on to where we last said we were: the stop began
@@ -299,6 +296,17 @@ class UavPeer:
             # Whoever hears "done" may judge the mission by coverage at once: send it first.
             out += self.flush(t)
         return out + said + self._periodic(wall, t)
+
+    def tick_if_quiet(self, wall: float, t: float) -> list[Message] | None:
+        """The tick at `wall` if it is a quiet one (see `quiet`), which says only where we
+        are; None, having done nothing, if it is not: then call `tick`."""
+        return self._pose_only(wall, t) if self.quiet(wall, t) else None
+
+    def _pose_only(self, wall: float, t: float) -> list[Message]:
+        assert self.state is not None
+        self._last_tick = wall
+        self._posed_t = t
+        return [sm.pose(self.state, t)] if self.cadence.due("pose", wall) else []
 
     @property
     def steps(self) -> int:

@@ -361,6 +361,20 @@ def test_pose_only_ticks_say_the_flight_and_a_stop_after_them_hovers_where_they_
     assert "held 1.0s" in hover[0].detail, hover
 
 
+def test_tick_if_quiet_says_the_pose_of_a_quiet_tick_and_leaves_any_other_alone() -> None:
+    timing = PeerTiming(membership_timeout_s=None, heartbeat_period_s=10.0, pose_only_ticks=True)
+    q, full = peer(timing=timing), peer(timing=timing)
+    for p in (q, full):
+        assert p.join(0.0, 0.0, ["uav1", "uav2"], []) is not None
+        p.tick(0.0, 0.0)
+    out = q.tick_if_quiet(0.1, 1.0)
+    assert out == full.tick(0.1, 1.0) and [type(m) for m in out] == [Pose]
+    q.token("uav2", False, 0.15)  # someone to judge: not a quiet tick
+    steps = q.steps
+    assert q.tick_if_quiet(0.2, 2.0) is None and q.steps == steps
+    assert any(isinstance(m, MembershipChange) for m in q.tick(0.2, 2.0)), "the loss is judged"
+
+
 def test_a_leaving_uav_is_out_of_the_split_at_once_and_its_cells_get_searched() -> None:
     text = scenario().replace('id = "uav2"', 'id = "uav2"\nendurance = 60.0\nreserve = 0.2', 1)
     res = run(parse(text.encode(), "leave_test"), keep_log=True)
