@@ -35,7 +35,7 @@ from agents.faults import Injector
 from agents.mission_loop import MainLoop
 from agents.mission_report import Ending, Report, Result
 from agents.mission_setup import SiteMap, Startup, make_pki, pki_hosts, start_sites
-from agents.mission_watch import Hearing, Presence, site_uavs
+from agents.mission_watch import Listener, Presence, site_uavs
 from agents.netns import CutNet
 from agents.node import Node, free_port
 from agents.progress import Tracker
@@ -319,7 +319,7 @@ class Mission:
         )
         self.noise = self.spawn.proc(plan.noise) if plan.noise is not None else None
         self.conv = Convergence(self.ts)
-        self.hearing = Hearing(self.sc, self.keys, self.ts, self.tokens, self.tracker, self.conv)
+        self.hearing = Listener(self.sc, self.keys, self.ts, self.tokens, self.tracker, self.conv)
         self.presence = Presence(
             uavs, self.opts.external, self.tokens, self.sup, self.injector, self.site_map
         )

@@ -20,7 +20,7 @@ import msgspec
 
 from agents.faults import Injector
 from agents.mission_report import Ending
-from agents.mission_watch import Hearing, Presence
+from agents.mission_watch import Listener, Presence
 from agents.node import Node
 from agents.progress import Tracker, status_line
 from agents.sites import Sites
@@ -49,7 +49,7 @@ class MainLoop:
         t_max: float,
         stop: threading.Event,
         tracker: Tracker,
-        hearing: Hearing,
+        hearing: Listener,
         presence: Presence,
         injector: Injector,
         conv: Convergence,

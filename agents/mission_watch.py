@@ -47,7 +47,7 @@ def site_uavs(uavs: Sequence[str], site_map: SiteMap | None) -> dict[str, list[s
     return {site: [u for u in uavs if of.get(u) == k] for k, site in enumerate(site_map.ids)}
 
 
-class Hearing:
+class Listener:
     """What the launcher hears: the agents' messages, checked at its sim time once started,
     and whose liveliness token is up (`tokens`, shared with whoever asks)."""
 
