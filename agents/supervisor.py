@@ -246,8 +246,8 @@ def stop_all(procs: Sequence[AgentProc], grace_s: float = STOP_GRACE_S) -> list[
     late = [proc for proc in _waited(running, grace_s) if proc.poll() is None]
     for proc in late:
         proc.kill()
-    stuck = {id(proc) for proc in _waited(late, KILL_WAIT_S)}
-    left = [p for p in procs if p.proc is not None and id(p.proc) in stuck]
+    stuck = _waited(late, KILL_WAIT_S)
+    left = [p for p in procs if p.proc in stuck]
     for p in left:
         print(f"{p.ident} did not exit {KILL_WAIT_S:g} s after SIGKILL", file=sys.stderr)
     for p in procs:

@@ -26,7 +26,7 @@ from agents.interest import UavInterest, decode_box
 from agents.node import Node
 from schemas.messages import Coverage
 from swarm import codec
-from swarm.peer import PeerTiming, UavPeer
+from swarm.peer import PeerTiming, UavPeer, provisional
 from swarm.uav import Starts
 
 # How soon a late joiner that has no answer from its peers yet asks them again, wall s.
@@ -52,8 +52,8 @@ class UavShell:
         # The start made here is the one the join at the epoch copies: 100 UAVs making
         # theirs at once there (10 to 40 ms each) starved the machine at t = 0.
         self.starts = Starts(limit=1)
-        provisional = UavPeer.provisional(ctx.scenario, ctx.ident, self.starts)
-        self.interest = UavInterest(node, k, provisional, self.lock, inbox.push)
+        stand_in = provisional(ctx.scenario, ctx.ident, self.starts)
+        self.interest = UavInterest(node, k, stand_in, self.lock, inbox.push)
         self.interest.update()
         declare_publishers(node, k, "uav", ctx.ident)
         node.liveliness_token(k.alive("uav", ctx.ident))

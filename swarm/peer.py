@@ -199,17 +199,6 @@ class UavPeer:
         cfg = sm.UavConfig.from_scenario(scenario, uid)
         return cls(cfg, roster, timing, epoch_wall, wall0, starts=starts)
 
-    @classmethod
-    def provisional(cls, scenario: Scenario, uid: str, starts: sm.Starts | None = None) -> UavPeer:
-        """The peer as it would start with the whole team up, before any clock is known:
-        what it will watch, for subscribing before the mission begins. Its start goes into
-        `starts`, so that the real peer's join at the epoch is a copy of it, not made anew
-        by every UAV at once."""
-        timing = PeerTiming.for_scenario(scenario)
-        peer = cls.for_scenario(scenario, uid, timing, 0.0, 0.0, starts=starts)
-        peer.join(0.0, 0.0, sorted(peer.roster), [])
-        return peer
-
     @property
     def joined(self) -> bool:
         return self.state is not None
@@ -270,10 +259,11 @@ class UavPeer:
         """Judge the team, step the state machine to t, and say what is due; joined only."""
         s = self.state
         assert s is not None, "join first"
+        posed = self.tick_if_quiet(wall, t)
+        if posed is not None:
+            return posed
         # Stopped since the last tick: we hovered, and must not claim to have flown on.
         stopped = self._stops.take(wall, self._last_tick)
-        if not stopped and self._only_pose(wall, t):
-            return self._pose_only(wall, t)
         held: list[Message] = []
         if stopped:
             # Pose-only ticks flew us on to where we last said we were: the stop began
@@ -300,12 +290,10 @@ class UavPeer:
     def tick_if_quiet(self, wall: float, t: float) -> list[Message] | None:
         """The tick at `wall` if it is a quiet one (see `quiet`), which says only where we
         are; None, having done nothing, if it is not: then call `tick`."""
-        return self._pose_only(wall, t) if self.quiet(wall, t) else None
-
-    def _pose_only(self, wall: float, t: float) -> list[Message]:
+        if not self.quiet(wall, t):
+            return None
         assert self.state is not None
-        self._last_tick = wall
-        self._posed_t = t
+        self._last_tick, self._posed_t = wall, t
         return [sm.pose(self.state, t)] if self.cadence.due("pose", wall) else []
 
     @property
@@ -405,3 +393,14 @@ class UavPeer:
         if self._wake is None or self._wake[0] != key:
             self._wake = (key, sm.next_wakeup(s))
         return self._wake[1]
+
+
+def provisional(scenario: Scenario, uid: str, starts: sm.Starts | None = None) -> UavPeer:
+    """UAV `uid`'s peer as it would start with the whole team up, before any clock is
+    known: what it will watch, for subscribing before the mission begins. Its start goes
+    into `starts`, so that the real peer's join at the epoch is a copy of it, not made
+    anew by every UAV at once."""
+    timing = PeerTiming.for_scenario(scenario)
+    peer = UavPeer.for_scenario(scenario, uid, timing, 0.0, 0.0, starts=starts)
+    peer.join(0.0, 0.0, sorted(peer.roster), [])
+    return peer

@@ -25,7 +25,7 @@ from schemas.scenario import Fault
 from swarm.coverage import from_runs, swept_cells
 from swarm.grid import Grid
 from swarm.motion import plan_track
-from swarm.peer import PeerTiming, UavPeer
+from swarm.peer import PeerTiming, UavPeer, provisional
 from swarm.scenario import parse
 from swarm.sim.mission import SimResult, run
 from swarm.uav import Starts, UavConfig
@@ -174,7 +174,7 @@ def test_the_join_at_the_epoch_copies_the_provisional_start() -> None:
     # same team must not make the start again (every UAV at once, on a full machine).
     sc = parse(scenario().encode(), "peer_test")
     starts = Starts(limit=1)
-    prov = UavPeer.provisional(sc, "uav1", starts)
+    prov = provisional(sc, "uav1", starts)
     real = UavPeer.for_scenario(sc, "uav1", PeerTiming.for_scenario(sc), 5.0, 4.0, starts=starts)
     out = real.join(4.5, 0.0, TEAM, [])
     assert out is not None and prov.state is not None and real.state is not None
