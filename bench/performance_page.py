@@ -1,9 +1,11 @@
-"""Write the generated parts of docs/performance.md from bench/results/*.json.
+"""Write the generated parts of docs/performance.md and the README from bench/results/*.json.
 
 Each generated block sits between `<!-- generated: NAME -->` and `<!-- end: NAME -->`
-and is rewritten whole, so a benchmark rerun followed by this script keeps the page
-true to its files; text outside the blocks is left as it is. Blocks so far: `scale`
-(bench/scale.py) and `overload` (bench/overload.py).
+and is rewritten whole, so a benchmark rerun followed by this script keeps the pages
+true to their files; text outside the blocks is left as it is. Blocks so far: `scale`
+(bench/scale.py) and `overload` (bench/overload.py) in docs/performance.md, and
+`readme-scale` (the per-agent CPU curve and the full swarm against its targets) in the
+README.
 
     .venv/bin/python -m bench.performance_page [--check]
 
@@ -24,6 +26,7 @@ from bench import losses
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "performance.md"
+README = ROOT / "README.md"
 RESULTS = ROOT / "bench" / "results"
 NO_DATA = "no data"
 
@@ -199,38 +202,111 @@ def overload(doc: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-BLOCKS: dict[str, tuple[str, Callable[[dict[str, Any]], str]]] = {
-    "scale": ("scale.json", scale),
-    "overload": ("overload.json", overload),
+# The full swarm's targets (issue 26), each as (label, field of the 100-UAV row, bound,
+# format): a figure meets its target if it is at most the bound.
+FULL_SWARM_UAVS = 100
+FULL_SWARM: list[tuple[str, str, float, str]] = [
+    ("all agents up, s", "all_up_s", 60.0, "g"),
+    ("false losses over the run", "false_losses", 0, "g"),
+    ("alert reaction p99, ms (owner free)", "reaction_p99_ms", 250.0, ",g"),
+    ("busiest router's RSS, MB", "router_rss_mb_max", 150.0, "g"),
+    ("a UAV's busy CPU, % of a core", "uav_busy_cpu_pct", 0.6, "g"),
+]
+
+
+def _curve_row(r: dict[str, Any]) -> list[str]:
+    """One size's cells of the README's per-agent CPU curve."""
+    busy = [num(_kind(r, k).get("busy_cpu_pct_mean"), ".2f", " %") for k in KINDS]
+    found = f"{r.get('alerted_found')}/{r.get('alerted')}"
+    return [
+        str(r["uavs"]),
+        str(r["agents"]),
+        *busy,
+        num(r.get("missed_pct"), ".2f", " %"),
+        losses.cell(r.get("false_losses"), r.get("unknown_losses") or 0),
+        found,
+        num(r.get("reaction_p99_ms"), ",.0f"),
+    ]
+
+
+KINDS = ("uav", "survivor", "observer")
+
+
+def _full_swarm(r: dict[str, Any]) -> list[list[str]]:
+    """The 100-UAV row against each of its targets."""
+    have = dict(r)
+    have["router_rss_mb_max"] = _kind(r, "router").get("rss_mb_max")
+    have["uav_busy_cpu_pct"] = _kind(r, "uav").get("busy_cpu_pct_mean")
+    rows = []
+    for label, field, bound, fmt in FULL_SWARM:
+        x = have.get(field)
+        met = NO_DATA if x is None else ("yes" if x <= bound else "no")
+        rows.append([label, num(x, fmt), f"<= {bound:{fmt}}", met])
+    found = f"{r.get('alerted_found')}/{r.get('alerted')}"
+    every = "yes" if r.get("alerted_found") == r.get("alerted") else "no"
+    rows.insert(2, ["alerted survivors found", found, "all", every])
+    return rows
+
+
+def readme_scale(doc: dict[str, Any]) -> str:
+    """The README's short scale section: busy CPU per agent against N, and the full swarm."""
+    ok = [r for r in doc["rows"] if "error" not in r]
+    lines = [
+        f"{_source(doc, 'scale.json')}; time scale {num(doc.get('time_scale'), 'g')},"
+        f" each size its own launch, one process per agent).",
+        "",
+    ]
+    header = [
+        "UAVs",
+        "processes",
+        *(f"{k} busy CPU" for k in KINDS),
+        "heartbeats missed",
+        "false losses",
+        "alerted found",
+        "reaction p99, ms",
+    ]
+    lines += _table(header, [_curve_row(r) for r in ok], "rrrrrrrrr")
+    full = [r for r in ok if r["uavs"] == FULL_SWARM_UAVS]
+    if full:
+        lines += ["", f"The full swarm, {FULL_SWARM_UAVS} UAVs, {full[0]['agents']} processes:", ""]
+        lines += _table(["target", "measured", "bound", "met"], _full_swarm(full[0]), "lrrl")
+    return "\n".join(lines)
+
+
+PAGES: dict[Path, dict[str, tuple[str, Callable[[dict[str, Any]], str]]]] = {
+    PAGE: {"scale": ("scale.json", scale), "overload": ("overload.json", overload)},
+    README: {"readme-scale": ("scale.json", readme_scale)},
 }
 
 
-def render(page: str) -> str:
-    """The page with every generated block rewritten from its results file."""
-    for name, (file, make) in BLOCKS.items():
+def render(page: str, path: Path = PAGE) -> str:
+    """The page at `path` with every generated block rewritten from its results file."""
+    for name, (file, make) in PAGES[path].items():
         doc = json.loads((RESULTS / file).read_text())
         pattern = re.compile(
             rf"(<!-- generated: {name} -->\n)(?:.*?\n)?(<!-- end: {name} -->)", re.DOTALL
         )
-        if not pattern.search(page):
-            raise SystemExit(f"{PAGE}: no generated block {name!r}")
-        body = make(doc)
-        page = pattern.sub(lambda m, body=body: m.group(1) + body + "\n" + m.group(2), page)
+        found = pattern.search(page)
+        if found is None:
+            raise SystemExit(f"{path}: no generated block {name!r}")
+        page = f"{page[: found.end(1)]}{make(doc)}\n{page[found.start(2) :]}"
     return page
 
 
 def main(check: bool = False) -> int:
-    old = PAGE.read_text()
-    new = render(old)
-    if check:
-        if new != old:
-            stale = f"{PAGE.relative_to(ROOT)} is stale: run python -m bench.performance_page"
-            print(stale, file=sys.stderr)
-            return 1
-        return 0
-    PAGE.write_text(new)
-    print(f"wrote {PAGE.relative_to(ROOT)}")
-    return 0
+    stale = 0
+    for path in PAGES:
+        old = path.read_text()
+        new = render(old, path)
+        if check:
+            if new != old:
+                where = path.relative_to(ROOT)
+                print(f"{where} is stale: run python -m bench.performance_page", file=sys.stderr)
+                stale = 1
+            continue
+        path.write_text(new)
+        print(f"wrote {path.relative_to(ROOT)}")
+    return stale
 
 
 if __name__ == "__main__":
