@@ -4,7 +4,9 @@ Each size is one `swarm launch` (two routers, every agent a client, one process
 each) of a generated 600 m x 600 m scenario. While it runs, /proc is sampled for
 every agent process once a second: CPU and RSS per agent kind, the routers
 included, split into idle (after the process is up, before the Start) and busy
-(after the Start). From the launch summary: how long until every router held
+(the BUSY_S seconds from 2 s after the Start: the same phase of the mission at every
+size, while the UAVs still sweep; a 300-s run would otherwise average in UAVs done with
+their cells). From the launch summary: how long until every router held
 every token. From the recording: bus messages per second, heartbeats missed
 against the 1 Hz schedule (a stalled UAV; heartbeats no longer tell deaths),
 false losses (`bench/losses.py`: a UAV a peer's membership change lost while
@@ -55,6 +57,9 @@ KINDS = ("router", "uav", "survivor", "observer", "recorder")
 # Skip a process's first seconds when judging it idle: that is its interpreter starting.
 WARM_S = 3.0
 LINK_LEASE_S = 3.0
+# Busy CPU is judged over this many wall seconds from 2 s after the Start, at every size.
+BUSY_FROM_S = 2.0
+BUSY_S = 50.0
 
 
 def scenario(n: int, seed: int, observers: int = 30, stop_early: bool = True) -> str:
@@ -169,9 +174,9 @@ class Sampler(threading.Thread):
                     self.samples[pid].append((now, *s))
 
     def summary(self, start_wall: float) -> dict[str, dict[str, float | None]]:
-        """Per kind: idle CPU % (up, before `start_wall`), busy CPU % (after), RSS MB, and
-        (after) the main thread's mean wait for a core each time it ran; None where no
-        window of samples was long enough to tell."""
+        """Per kind: idle CPU % (up, before `start_wall`), busy CPU % (the BUSY_S s from
+        BUSY_FROM_S after it), RSS MB, and (busy) the main thread's mean wait for a core
+        each time it ran; None where no window of samples was long enough to tell."""
         out: dict[str, dict[str, float | None]] = {}
         for kind in KINDS:
             pids = [p for p, k in self.kinds.items() if k == kind]
@@ -182,7 +187,8 @@ class Sampler(threading.Thread):
                 xs = self.samples[p]
                 rss += [x[2] for x in xs]
                 before = [x for x in xs if xs[0][0] + WARM_S <= x[0] <= start_wall]
-                after = [x for x in xs if x[0] >= start_wall + 2.0]
+                lo = start_wall + BUSY_FROM_S
+                after = [x for x in xs if lo <= x[0] <= lo + BUSY_S]
                 for window, into in ((before, idle), (after, busy)):
                     if len(window) > 1 and window[-1][0] > window[0][0]:
                         cpu = window[-1][1] - window[0][1]
@@ -345,8 +351,13 @@ def one(
     react, queued = reaction_ms(data)
     alerted = [s for s in doc["survivors"] if s["alerted"]]
     setup = doc.get("setup_s")
-    per_kind = sampler.summary(wall0 + (setup or 0.0))
-    rate = len(data) / span if span else None
+    start_wall = wall0 + (setup or 0.0)
+    per_kind = sampler.summary(start_wall)
+    # Messages a second over the busy window, which the routers' and recorder's CPU is.
+    lo = start_wall + BUSY_FROM_S
+    hi = min(lo + BUSY_S, data[-1].log_ns / 1e9) if data else lo
+    inside = sum(1 for r in data if lo <= r.log_ns / 1e9 <= hi)
+    rate = inside / (hi - lo) if hi > lo else None
     for kind in ("router", "recorder"):
         v = per_kind.get(kind)
         if v is not None and rate and v["busy_cpu_pct_total"] is not None:
@@ -428,6 +439,7 @@ def main(
         "big_seconds": big_seconds,
         "observers": observers,
         "link_lease_s": LINK_LEASE_S,
+        "busy_window_s": [BUSY_FROM_S, BUSY_FROM_S + BUSY_S],
         "rows": rows,
     }
     print(
