@@ -1,11 +1,10 @@
-"""Write the generated parts of docs/performance.md and the README from bench/results/*.json.
+"""Write the generated parts of docs/performance.md from bench/results/*.json.
 
 Each generated block sits between `<!-- generated: NAME -->` and `<!-- end: NAME -->`
 and is rewritten whole, so a benchmark rerun followed by this script keeps the pages
-true to their files; text outside the blocks is left as it is. Blocks so far: `scale`
-(bench/scale.py) and `overload` (bench/overload.py) in docs/performance.md, and
-`readme-scale` (the per-agent CPU curve and the full swarm against its targets) in the
-README.
+true to their files; text outside the blocks is left as it is. Blocks so far:
+`scale-summary` (the per-agent CPU curve and the full swarm against its targets) and
+`scale` (bench/scale.py), and `overload` (bench/overload.py).
 
     .venv/bin/python -m bench.performance_page [--check]
 
@@ -26,7 +25,6 @@ from bench import losses
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "performance.md"
-README = ROOT / "README.md"
 RESULTS = ROOT / "bench" / "results"
 NO_DATA = "no data"
 
@@ -215,7 +213,7 @@ FULL_SWARM: list[tuple[str, str, float, str]] = [
 
 
 def _curve_row(r: dict[str, Any]) -> list[str]:
-    """One size's cells of the README's per-agent CPU curve."""
+    """One size's cells of the per-agent CPU curve."""
     busy = [num(_kind(r, k).get("busy_cpu_pct_mean"), ".2f", " %") for k in KINDS]
     found = f"{r.get('alerted_found')}/{r.get('alerted')}"
     return [
@@ -248,8 +246,8 @@ def _full_swarm(r: dict[str, Any]) -> list[list[str]]:
     return rows
 
 
-def readme_scale(doc: dict[str, Any]) -> str:
-    """The README's short scale section: busy CPU per agent against N, and the full swarm."""
+def scale_summary(doc: dict[str, Any]) -> str:
+    """The short scale table: busy CPU per agent against N, and the full swarm."""
     ok = [r for r in doc["rows"] if "error" not in r]
     lines = [
         f"{_source(doc, 'scale.json')}; time scale {num(doc.get('time_scale'), 'g')},"
@@ -273,40 +271,39 @@ def readme_scale(doc: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-PAGES: dict[Path, dict[str, tuple[str, Callable[[dict[str, Any]], str]]]] = {
-    PAGE: {"scale": ("scale.json", scale), "overload": ("overload.json", overload)},
-    README: {"readme-scale": ("scale.json", readme_scale)},
+BLOCKS: dict[str, tuple[str, Callable[[dict[str, Any]], str]]] = {
+    "scale-summary": ("scale.json", scale_summary),
+    "scale": ("scale.json", scale),
+    "overload": ("overload.json", overload),
 }
 
 
-def render(page: str, path: Path = PAGE) -> str:
-    """The page at `path` with every generated block rewritten from its results file."""
-    for name, (file, make) in PAGES[path].items():
+def render(page: str) -> str:
+    """The page with every generated block rewritten from its results file."""
+    for name, (file, make) in BLOCKS.items():
         doc = json.loads((RESULTS / file).read_text())
         pattern = re.compile(
             rf"(<!-- generated: {name} -->\n)(?:.*?\n)?(<!-- end: {name} -->)", re.DOTALL
         )
         found = pattern.search(page)
         if found is None:
-            raise SystemExit(f"{path}: no generated block {name!r}")
+            raise SystemExit(f"{PAGE}: no generated block {name!r}")
         page = f"{page[: found.end(1)]}{make(doc)}\n{page[found.start(2) :]}"
     return page
 
 
 def main(check: bool = False) -> int:
-    stale = 0
-    for path in PAGES:
-        old = path.read_text()
-        new = render(old, path)
-        if check:
-            if new != old:
-                where = path.relative_to(ROOT)
-                print(f"{where} is stale: run python -m bench.performance_page", file=sys.stderr)
-                stale = 1
-            continue
-        path.write_text(new)
-        print(f"wrote {path.relative_to(ROOT)}")
-    return stale
+    old = PAGE.read_text()
+    new = render(old)
+    if check:
+        if new != old:
+            stale = f"{PAGE.relative_to(ROOT)} is stale: run python -m bench.performance_page"
+            print(stale, file=sys.stderr)
+            return 1
+        return 0
+    PAGE.write_text(new)
+    print(f"wrote {PAGE.relative_to(ROOT)}")
+    return 0
 
 
 if __name__ == "__main__":
