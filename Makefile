@@ -18,7 +18,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 venv: $(STAMP)
 
 lint: $(STAMP)
-	$(BIN)/ruff check swarm schemas agents tests bench
+	$(BIN)/ruff check swarm schemas agents mcapio swarm_cli tests bench
 	$(BIN)/mypy
 
 # Everything: unit, integration (real processes), faults and the bench guards (~25 min).

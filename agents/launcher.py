@@ -139,7 +139,7 @@ class Argv:
 
     def of(self, p: Place) -> list[str]:
         cmd = ["nice", "-n", str(NICENESS.get(p.kind, 0))] if shutil.which("nice") else []
-        cmd += [sys.executable, "-m", "swarm.cli", "agent", p.kind]
+        cmd += [sys.executable, "-m", "swarm_cli", "agent", p.kind]
         cmd += ["--scenario", str(self.scenario_path), "--id", p.ident, "--mission", self.mission]
         cmd += ["--time-scale", repr(self.time_scale)]
         cmd += ["--parent", str(os.getpid()), "--lease", repr(self.lease)]

@@ -23,7 +23,7 @@ from agents.common import (
     linger,
     orphan_done,
 )
-from agents.recording import RecordingWriter
+from mcapio.recording import RecordingWriter
 from schemas.messages import Liveliness, Start
 from swarm.derived import Derived, Out
 

@@ -102,7 +102,7 @@ def main(
     with tempfile.TemporaryDirectory() as tmp:
         slow = Path(tmp) / scenario.name
         slow.write_text(scenario_text(scenario))
-        cmd = [sys.executable, "-m", "swarm.cli", "launch", str(slow), "--time-scale", "1"]
+        cmd = [sys.executable, "-m", "swarm_cli", "launch", str(slow), "--time-scale", "1"]
         cmd += ["--timeout", str(timeout), "--out", tmp, "--no-record", "--no-report"]
         launch = subprocess.Popen(
             cmd,

@@ -85,7 +85,7 @@ def main(
             [
                 sys.executable,
                 "-m",
-                "swarm.cli",
+                "swarm_cli",
                 "launch",
                 str(path),
                 "--out",

@@ -97,7 +97,7 @@ def replans(n: int, mission: str) -> tuple[list[float], int]:
     epoch = time.time() + 1.0
     log = tempfile.TemporaryFile()  # noqa: SIM115 - the agent writes to it until it stops
     proc = subprocess.Popen(
-        [sys.executable, "-m", "swarm.cli", "agent", "uav", "--scenario", str(SCENARIO)]
+        [sys.executable, "-m", "swarm_cli", "agent", "uav", "--scenario", str(SCENARIO)]
         + ["--id", "uav1", "--mission", mission, "--connect", ep, "--epoch", repr(epoch)]
         + ["--time-scale", "1.0", "--parent", str(os.getpid())],
         cwd=ROOT,

@@ -26,10 +26,10 @@ from typing import Any
 
 from bench import losses
 from bench.results_file import show, stamp, write
+from mcapio import recording as fmt
 from schemas.messages import Heartbeat
 from swarm.peer import PeerTiming
 from swarm.scenario import parse, timing
-from swarm.tools import recording as fmt
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,7 +42,7 @@ def one(rate: float, seed: int, time_scale: float, tmp: Path, lease_s: float) ->
     cmd = [
         sys.executable,
         "-m",
-        "swarm.cli",
+        "swarm_cli",
         "launch",
         str(SCENARIO),
         "--mission",

@@ -41,8 +41,8 @@ from bench import losses
 from bench.procstat import machine_ticks
 from bench.results_file import ROOT, stamp, write
 from bench.scale import HEARTBEAT_HZ, TIME_SCALE, reaction_ms, scenario
+from mcapio import recording as fmt
 from schemas.messages import Heartbeat, MembershipChange, Pose
-from swarm.tools import recording as fmt
 
 
 class MachineCpu(threading.Thread):
@@ -151,7 +151,7 @@ def main(a: argparse.Namespace) -> dict[str, Any]:
         cpu = MachineCpu()
         cpu.start()
         proc = subprocess.run(
-            [sys.executable, "-m", "swarm.cli", "launch", str(path)]
+            [sys.executable, "-m", "swarm_cli", "launch", str(path)]
             + ["--mission", f"bench_overload_{os.getpid()}", "--time-scale", repr(TIME_SCALE)]
             + ["--timeout", repr(a.seconds), "--out", str(tmp / "runs"), "--summary", str(summary)]
             + ["--no-report", *kills],

@@ -24,10 +24,10 @@ from typing import Any
 from agents.node import Node, free_port, make_config
 from bench.procstat import cpu_seconds, rss_mb
 from bench.results_file import show, stamp, write
+from mcapio import recording as fmt
 from schemas.messages import Pose
 from swarm import codec
 from swarm.keys import Keys
-from swarm.tools import recording as fmt
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -47,7 +47,7 @@ def main(
         mcap = Path(tmp) / "bench.mcap"
         log = (Path(tmp) / "recorder.log").open("wb")
         proc = subprocess.Popen(
-            [sys.executable, "-m", "swarm.cli", "agent", "recorder", "--scenario", str(SCENARIO)]
+            [sys.executable, "-m", "swarm_cli", "agent", "recorder", "--scenario", str(SCENARIO)]
             + ["--mission", mission, "--connect", ep, "--epoch", repr(epoch)]
             + ["--time-scale", "1.0", "--out", str(mcap), "--parent", str(os.getpid())],
             cwd=ROOT,

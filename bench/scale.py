@@ -46,8 +46,8 @@ import numpy as np
 from bench import losses
 from bench.procstat import cpu_seconds, rss_mb, run_queue
 from bench.results_file import show, stamp, write
+from mcapio import recording as fmt
 from schemas.messages import Alert, Heartbeat, Plan, Pose
-from swarm.tools import recording as fmt
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -310,7 +310,7 @@ def one(
     sampler.start()
     t0, wall0 = time.monotonic(), time.time()
     proc = subprocess.run(
-        [sys.executable, "-m", "swarm.cli", "launch", str(path), "--mission", mission]
+        [sys.executable, "-m", "swarm_cli", "launch", str(path), "--mission", mission]
         + ["--time-scale", repr(TIME_SCALE), "--timeout", repr(seconds * TIME_SCALE)]
         + ["--out", str(tmp / "runs"), "--summary", str(summary), "--no-report"]
         + list(launch_args),

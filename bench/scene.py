@@ -40,9 +40,10 @@ import numpy as np
 from websockets.exceptions import WebSocketException
 
 from agents.node import free_port
-from agents.recording import RecordingWriter
 from bench import scale
 from bench.results_file import show, stamp, write
+from mcapio import recording as fmt
+from mcapio.recording import RecordingWriter
 from schemas.foxglove import SCENE_TOPIC
 from schemas.messages import Plan, Pose, Start
 from swarm import codec
@@ -52,7 +53,6 @@ from swarm.keys import Keys
 from swarm.motion import Track, track_of
 from swarm.scenario import parse
 from swarm.sim import mission as sim
-from swarm.tools import recording as fmt
 from tests.foxglove_ws import FoxgloveClient
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -253,7 +253,7 @@ def one(n: int, seconds: float, seed: int, tmp: Path) -> dict[str, Any]:
     watcher.start()
     wall0 = time.time()
     proc = subprocess.run(
-        [sys.executable, "-m", "swarm.cli", "launch", str(path), "--mission", mission]
+        [sys.executable, "-m", "swarm_cli", "launch", str(path), "--mission", mission]
         + ["--time-scale", "1", "--timeout", repr(seconds), "--view", f"127.0.0.1:{port}"]
         + ["--out", str(tmp / "runs"), "--summary", str(summary), "--no-report"],
         cwd=ROOT,

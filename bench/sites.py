@@ -33,8 +33,8 @@ from typing import Any
 
 from bench import losses
 from bench.results_file import show, stamp, write
+from mcapio import recording as fmt
 from schemas.messages import Alert, Detection, Event
-from swarm.tools import recording as fmt
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,7 +54,7 @@ def launch(tmp: Path, name: str, text: str, *extra: str) -> tuple[dict[str, Any]
     path = tmp / f"{name}.toml"
     path.write_text(text)
     summary = tmp / f"{name}.json"
-    cmd = [sys.executable, "-m", "swarm.cli", "launch", str(path), "--out", str(tmp)]
+    cmd = [sys.executable, "-m", "swarm_cli", "launch", str(path), "--out", str(tmp)]
     cmd += ["--summary", str(summary), "--no-report", "--time-scale", repr(TIME_SCALE), *extra]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     if proc.returncode != 0 or not summary.exists():

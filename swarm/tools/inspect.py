@@ -7,6 +7,7 @@ import json
 from collections.abc import Iterator
 from typing import Any
 
+from mcapio.recording import Recording
 from schemas.messages import (
     Alert,
     Detection,
@@ -18,7 +19,6 @@ from schemas.messages import (
 )
 from swarm.notices import change_text, describe
 from swarm.outcome import Outcome, survivor_doc
-from swarm.tools.recording import Recording
 
 # Event kinds worth a line in the timeline (mode changes are summarised by wbe_start etc.).
 TIMELINE_KINDS = {

@@ -31,6 +31,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
+from mcapio.recording import Recording  # noqa: E402
 from schemas.messages import (  # noqa: E402
     Alert,
     Coverage,
@@ -51,7 +52,6 @@ from swarm.partition import Capability, capability_of, sort_ids  # noqa: E402
 from swarm.partition import compute as compute_partition  # noqa: E402
 from swarm.tools.plan import draw_wbe  # noqa: E402
 from swarm.tools.plan import save as save_figure  # noqa: E402
-from swarm.tools.recording import Recording  # noqa: E402
 
 Point = tuple[float, float]
 M = TypeVar("M", bound=Message)

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from mcapio.recording import Recording
 from schemas.messages import Start
 from schemas.scenario import Scenario
 from swarm.history import Seen
 from swarm.keys import Keys
-from swarm.tools.recording import Recording
 from swarm.verify import Bounds, Verdict, check
 
 

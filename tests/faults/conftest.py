@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from mcapio import recording as fmt
 from schemas.messages import (
     Coverage,
     Event,
@@ -47,7 +48,6 @@ from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute, sort_ids, version_of
 from swarm.peer import PeerTiming
 from swarm.scenario import parse, timing
-from swarm.tools import recording as fmt
 from tests.integration.conftest import (  # noqa: F401  (fixture)
     LAUNCH,
     ROOT,

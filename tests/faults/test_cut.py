@@ -106,7 +106,7 @@ def test_cut_uav_splits_then_converges(tmp_path: Path, scenario_copy) -> None:  
 def test_cut_without_root_exits_2(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from swarm.cli import main
+    from swarm_cli.main import main
 
     monkeypatch.setattr(os, "geteuid", lambda: 1000)
     rc = main(

@@ -34,8 +34,8 @@ from cryptography import x509
 
 from agents.node import free_port
 from agents.radio import SiteNames, pids_in, remove
+from mcapio import recording as fmt
 from schemas.messages import Alert, Liveliness, Pose, Start, SurvivorState
-from swarm.tools import recording as fmt
 from tests.integration.conftest import ROOT, copy_scenario, verified
 
 SWARM = str(Path(sys.executable).parent / "swarm")

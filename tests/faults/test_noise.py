@@ -11,11 +11,11 @@ import os
 from pathlib import Path
 
 from agents.node import free_port
+from mcapio import recording as fmt
 from schemas.foxglove import DERIVED_TOPICS
 from schemas.messages import Dropped, Start
 from swarm.keys import Keys
 from swarm.notices import change_text
-from swarm.tools import recording as fmt
 from swarm.validate import sender_of
 from tests.integration.conftest import (
     LAUNCH,

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from agents.common import LINGER_S
+from mcapio import recording as fmt
 from schemas.messages import Pose
-from swarm.tools import recording as fmt
 from swarm.tools.inspect import outcome
 from tests.integration.conftest import agent_pids
 

@@ -18,8 +18,8 @@ from typing import Any
 
 from agents import secure
 from agents.node import free_port
+from mcapio import recording as fmt
 from schemas.messages import Alert
-from swarm.tools import recording as fmt
 from tests.integration.conftest import LAUNCH, ROOT, start_launch, verified, wait_for_agents
 
 SCENARIO = LAUNCH / "paper_3uav.toml"

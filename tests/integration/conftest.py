@@ -63,7 +63,7 @@ class Tap:
 
 
 def swarm_cmd(*args: str) -> list[str]:
-    return [sys.executable, "-m", "swarm.cli", *args]
+    return [sys.executable, "-m", "swarm_cli", *args]
 
 
 def verified(recording: str | Path) -> dict[str, Any]:

@@ -108,7 +108,7 @@ def test_launcher_restarts_an_agent_whose_port_was_taken(tmp_path: Path) -> None
     """router1's first port is already bound: it dies in set-up and the routers start again,
     router1 elsewhere."""
     from agents import launcher
-    from swarm.cli import load_scenario
+    from swarm_cli.main import load_scenario
 
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as squatter:
         squatter.bind(("127.0.0.1", 0))
@@ -141,7 +141,7 @@ HEAVY = ("numpy", "shapely", "matplotlib", "cryptography")
 # Runs `swarm agent ...` in this interpreter, then prints which heavy modules it had loaded.
 PROBE = f"""
 import atexit, sys
-from swarm import cli
+from swarm_cli import main as cli
 atexit.register(lambda: print("HEAVY=" + ",".join(m for m in {HEAVY!r} if m in sys.modules)))
 sys.exit(cli.main(sys.argv[1:]))
 """

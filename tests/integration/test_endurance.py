@@ -10,10 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from schemas.messages import Coverage, Event, Leave, MembershipChange
-from swarm.cli import load_scenario
 from swarm.coverage import from_runs
 from swarm.grid import grid_of
 from swarm.partition import compute
+from swarm_cli.main import load_scenario
 
 from .conftest import LAUNCH, run_launch
 from .test_launch import settled_reason

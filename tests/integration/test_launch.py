@@ -17,9 +17,9 @@ import pytest
 
 from agents.node import free_port
 from schemas.messages import Alert, Detection
-from swarm.cli import load_scenario
 from swarm.grid import grid_of
 from swarm.partition import compute
+from swarm_cli.main import load_scenario
 
 from .conftest import (
     LAUNCH,

@@ -12,8 +12,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from mcapio import recording as fmt
 from schemas.messages import Alert, Plan
-from swarm.tools import recording as fmt
 
 from .conftest import run_launch
 

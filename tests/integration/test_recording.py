@@ -13,9 +13,9 @@ from pathlib import Path
 import jsonschema
 
 from agents.node import free_port
+from mcapio import recording
 from schemas.messages import MESSAGE_TYPES, Liveliness
 from swarm import codec
-from swarm.tools import recording
 
 from .conftest import LAUNCH, ROOT, Tap, agent_pids, run_launch, start_launch, swarm_cmd, verified
 from .test_launch import settled_reason

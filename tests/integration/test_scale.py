@@ -11,8 +11,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from mcapio import recording as fmt
 from schemas.messages import MembershipChange, Partition
-from swarm.tools import recording as fmt
 from swarm.tools.inspect import outcome
 
 from .conftest import LAUNCH, run_launch

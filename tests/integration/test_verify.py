@@ -16,10 +16,10 @@ from typing import Any
 import msgspec
 import pytest
 
-from agents.recording import RecordingWriter
+from mcapio import recording as fmt
+from mcapio.recording import RecordingWriter
 from schemas.messages import Detection, Message, Pose
 from swarm import codec
-from swarm.tools import recording as fmt
 
 from .conftest import LAUNCH, ROOT, run_launch, swarm_cmd
 

@@ -21,9 +21,9 @@ import jsonschema
 import pytest
 
 from agents.node import free_port
-from swarm.cli import load_scenario
 from swarm.derived import schema_bytes
 from swarm.keys import Keys
+from swarm_cli.main import load_scenario
 from tests.foxglove_ws import FoxgloveClient, Received
 
 from .conftest import LAUNCH, ROOT, run_launch, start_launch, swarm_cmd, verified

@@ -12,14 +12,13 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from agents.recording import RecordingWriter
+from mcapio.recording import Recording, RecordingWriter, read
 from schemas.messages import Heartbeat, Message, Partition, Plan, Pose
 from swarm import codec
 from swarm.keys import Keys
 from swarm.motion import track_of
 from swarm.scenario import parse
 from swarm.sim.mission import SimResult, run
-from swarm.tools.recording import Recording, read
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_5UAV = ROOT / "launch" / "paper_5uav.toml"

@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 
 from schemas.messages import MESSAGE_TYPES
-from swarm.cli import main
 from swarm.grid import grid_of
 from swarm.partition import capability_of, compute
 from swarm.scenario import parse
+from swarm_cli.main import main
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -413,7 +413,7 @@ def test_verify_without_a_recording_exits_2(capsys: pytest.CaptureFixture[str]) 
 def test_launch_verdict_on_a_missing_recording_is_a_broken_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from swarm.cli import _verify_run
+    from swarm_cli.main import _verify_run
 
     gone = tmp_path / "never-written.mcap"
     assert _verify_run(gone, None) is False

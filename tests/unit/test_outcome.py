@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from agents.progress import Tracker, summary
-from agents.recording import RecordingWriter
+from mcapio.recording import RecordingWriter
 from schemas.messages import (
     Alert,
     Coverage,
@@ -27,13 +27,13 @@ from schemas.messages import (
     Pose,
 )
 from schemas.scenario import Scenario
-from swarm import cli
 from swarm.coverage import to_runs
 from swarm.grid import grid_of
 from swarm.outcome import Outcome, summary_doc, survivor_doc
 from swarm.scenario import parse
 from swarm.sim import events
 from swarm.tools import inspect
+from swarm_cli import main as cli
 from tests.unit.sim_recording import PAPER_5UAV, SimRecording, make
 
 SCENARIO = parse(PAPER_5UAV.read_bytes(), PAPER_5UAV.stem)

@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Polygon
 
-from agents.recording import RecordingWriter
+from mcapio.recording import Recording, RecordingWriter, read
 from schemas.messages import (
     Alert,
     Coverage,
@@ -32,7 +32,6 @@ from swarm.grid import grid_of
 from swarm.keys import Keys
 from swarm.partition import compute
 from swarm.tools import report
-from swarm.tools.recording import Recording, read
 from tests.unit.sim_recording import EPOCH_NS, PAPER_5UAV, SimRecording, make
 
 UAVS = ["uav1", "uav2", "uav3", "uav4", "uav5"]

@@ -1,7 +1,7 @@
 """Every rejected scenario case gives exit code 2 and names the field, through the real CLI.
 
 Each bad file is the valid BASE of test_scenario with one edit, run as
-`python -m swarm.cli check FILE` (and a few as `swarm launch FILE --no-record`,
+`python -m swarm_cli check FILE` (and a few as `swarm launch FILE --no-record`,
 which must fail before it starts any process).
 """
 
@@ -83,7 +83,7 @@ def _write(tmp_path: Path, contents: str | bytes) -> Path:
 
 def _swarm(*argv: str | Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "swarm.cli", *map(str, argv)],
+        [sys.executable, "-m", "swarm_cli", *map(str, argv)],
         cwd=ROOT,
         capture_output=True,
         text=True,

@@ -17,7 +17,7 @@ from typing import Any
 import msgspec
 import pytest
 
-from agents.recording import RecordingWriter
+from mcapio.recording import RecordingWriter
 from schemas.messages import (
     Alert,
     Coverage,
@@ -36,7 +36,6 @@ from schemas.messages import (
 from schemas.scenario import Fault as SimFault
 from schemas.scenario import Scenario
 from swarm import codec
-from swarm.cli import main
 from swarm.history import Seen, history_of, track_of
 from swarm.keys import Keys
 from swarm.notices import describe
@@ -53,6 +52,7 @@ from swarm.verify import (
     check,
     check_log,
 )
+from swarm_cli.main import main
 from tests.unit.sim_recording import EPOCH_NS, PAPER_5UAV, SimRecording, make
 
 TIME_SCALE = 10.0

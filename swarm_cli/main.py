@@ -23,8 +23,8 @@ if TYPE_CHECKING:
     from agents.common import AgentContext
     from agents.launcher import LaunchOptions
     from agents.viewer import Address
+    from mcapio.recording import Recording
     from swarm.grid import Cell, Grid
-    from swarm.tools.recording import Recording
 
     Subparsers: TypeAlias = argparse._SubParsersAction[argparse.ArgumentParser]
 
@@ -660,7 +660,7 @@ def _launch_faults(args: argparse.Namespace, ids: set[str], path: Path) -> list[
 
 def _figures(recording: Path, out_dir: Path) -> list[Path]:
     """Draw the end-of-run figures of a launch (in the CLI: agents do not import swarm.tools)."""
-    from swarm.tools import recording as fmt
+    from mcapio import recording as fmt
     from swarm.tools.report import write_report
 
     with recording.open("rb") as f:
@@ -669,7 +669,7 @@ def _figures(recording: Path, out_dir: Path) -> list[Path]:
 
 
 def _read_recording(path: str) -> Recording:
-    from swarm.tools import recording
+    from mcapio import recording
 
     try:
         with open(path, "rb") as f:

@@ -1,0 +1,1 @@
+"""Recording I/O: the MCAP files a mission leaves, written and read in one module."""
