@@ -26,30 +26,10 @@ from swarm import uav as uav_sm
 from swarm.motion import Track
 from swarm.outcome import Outcome
 from swarm.peer import PeerTiming, UavPeer
+from swarm.sim.result import SimResult
 
 # A find reaches the other UAVs this long after it (sim s), as over a network.
 LATENCY = 0.05
-
-
-@dataclass
-class Trial:
-    """One run: when each survivor was found, how far each UAV flew, and what it cost."""
-
-    t_end: float
-    end_reason: str
-    found: dict[str, Detection]
-    alerted: dict[str, float]
-    distance: dict[str, float]
-    events: int = 0
-    decisions: int = 0
-    plan_s: float = 0.0
-    uavs: dict[str, uav_sm.UavState] = field(default_factory=dict)
-    outcome: Outcome | None = None
-
-    def time_to_find(self, survivor: str) -> float:
-        """Sim seconds until `survivor` was first seen, or inf."""
-        d = self.found.get(survivor)
-        return math.inf if d is None else d.t_seen
 
 
 def _truth_times(paths: dict[str, Track]) -> list[tuple[float, str]]:
@@ -101,7 +81,7 @@ class _Engine:
     t_max: float
     timer: Callable[[], float] | None
     lazy: bool
-    trial: Trial
+    trial: SimResult
     paths: dict[str, Track]
     observers: list[observer_sm.ObserverState]
     peers: dict[str, UavPeer]
@@ -193,7 +173,7 @@ def run(
     lazy: bool = True,
     coverage: bool = True,
     starts: uav_sm.Starts | None = None,
-) -> Trial:
+) -> SimResult:
     """Run `scenario` from t = 0 to the end; `timer` (e.g. perf_counter) times the decisions.
 
     `lazy` skips steps that could only fly (the default); without it every UAV steps
@@ -209,7 +189,7 @@ def run(
     peers = {
         u.id: UavPeer.for_scenario(scenario, u.id, timing, 0.0, 0.0, starts) for u in scenario.uavs
     }
-    trial = Trial(0.0, "timeout", {}, {}, {})
+    trial = SimResult(0.0, "timeout", {}, {}, {})
     eng = _Engine(
         scenario, t_max, timer, lazy, trial, paths, _observers(scenario, paths, t_max), peers
     )
@@ -217,7 +197,7 @@ def run(
     trial.uavs = {uid: p.state for uid, p in peers.items() if p.state is not None}
     t = 0.0
     while True:
-        trial.events += 1
+        trial.steps += 1
         eng.observe(t)
         eng.step_uavs(t)
         reason = eng.outcome.end_reason(t, t_max, peers, stop_when_found)
@@ -229,7 +209,6 @@ def run(
     for peer in peers.values():
         if peer.state is not None and peer.state.t < t:  # skipped steps: fly the rest
             peer.tick(t, t)
-    trial.distance = {uid: s.distance for uid, s in trial.uavs.items()}
     trial.alerted = {sid: a.t_seen for sid, a in eng.outcome.alerts.items()}
     trial.outcome = eng.outcome
     return trial

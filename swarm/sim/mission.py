@@ -13,13 +13,10 @@ from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from schemas.messages import Detection, Event, FaultEvent, MembershipChange, Message
+from schemas.messages import Event, FaultEvent, MembershipChange, Message
 from schemas.scenario import Fault, Scenario
 from swarm import observer as observer_sm
 from swarm import survivor as survivor_sm
-from swarm import uav as uav_sm
 from swarm.keys import BY_TYPE
 from swarm.motion import Track
 from swarm.notices import resume
@@ -27,30 +24,7 @@ from swarm.outcome import Outcome
 from swarm.peer import HOVER_GAP_S, PeerTiming, UavPeer
 from swarm.scenario import fault_overlap, timing
 from swarm.sim.bus import Bus
-
-
-@dataclass
-class SimResult:
-    """What happened: finds, end, and every UAV's final state."""
-
-    t_end: float
-    end_reason: str
-    found: dict[str, Detection]
-    alerted: dict[str, float]
-    uavs: dict[str, uav_sm.UavState]
-    events: list[Event] = field(default_factory=list)
-    log: list[tuple[float, Message]] | None = None
-    outcome: Outcome | None = None
-    # Every UAV's membership changes, in bus order.
-    changes: list[MembershipChange] = field(default_factory=list)
-
-    def coverage(self) -> float:
-        """Fraction of grid cells covered by anyone (the union of every UAV's knowledge)."""
-        arrays = [u.covered_at for u in self.uavs.values()]
-        covered = np.zeros(arrays[0].shape, dtype=bool)
-        for a in arrays:
-            covered |= np.isfinite(a)
-        return float(covered.mean())
+from swarm.sim.result import SimResult
 
 
 class _Durable:
@@ -200,7 +174,7 @@ def run(
     ]
     team = _team(scenario, kills or {}, faults)
     outcome = Outcome(scenario)
-    res = SimResult(0.0, "timeout", outcome.found, {}, {}, [], bus.log, outcome)
+    res = SimResult(0.0, "timeout", outcome.found, {}, {}, outcome, log=bus.log)
     _start(team, bus, res, paths)
     # Virtual wall time runs at the scenario's time scale, as in a launched mission.
     scale = scenario.time_scale

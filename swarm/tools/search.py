@@ -122,7 +122,7 @@ def run_trial(base: Scenario, seed: int, trial: int, strategy: str) -> TrialResu
         sum(r.distance.values()),
         r.decisions,
         r.plan_s,
-        r.events,
+        r.steps,
     )
 
 

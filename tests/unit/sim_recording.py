@@ -18,7 +18,8 @@ from swarm import codec
 from swarm.keys import Keys
 from swarm.motion import track_of
 from swarm.scenario import parse
-from swarm.sim.mission import SimResult, run
+from swarm.sim.mission import run
+from swarm.sim.result import SimResult
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_5UAV = ROOT / "launch" / "paper_5uav.toml"

@@ -32,7 +32,7 @@ def test_table2_finds_match_the_tick_runner_exactly(name: str) -> None:
     jumps = events.run(sc)
     assert set(jumps.found) == set(ticks.found) == {"s1"}
     assert jumps.found["s1"].t_seen == pytest.approx(ticks.found["s1"].t_seen, abs=1e-6)
-    assert jumps.events < 10
+    assert jumps.steps < 10
 
 
 @pytest.mark.parametrize("name", ["paper_3uav", "paper_4uav", "paper_5uav"])
@@ -59,7 +59,7 @@ def test_skipping_idle_steps_changes_nothing() -> None:
             eager = events.run(sc, t_max=1800.0, lazy=False)
             assert lazy.time_to_find("s1") == eager.time_to_find("s1"), (k, strategy)
             assert lazy.alerted == eager.alerted
-            assert lazy.events == eager.events
+            assert lazy.steps == eager.steps
             assert lazy.distance["uav1"] == pytest.approx(eager.distance["uav1"], rel=1e-9)
 
 
@@ -186,7 +186,7 @@ def test_turning_trials_skip_idle_steps_exactly() -> None:
             lazy = events.run(sc, t_max=1800.0)
             eager = events.run(sc, t_max=1800.0, lazy=False)
             assert lazy.time_to_find("s1") == eager.time_to_find("s1"), (k, strategy)
-            assert lazy.events == eager.events
+            assert lazy.steps == eager.steps
             # every turn before the end was an event
             turns = [b for b in survivor.tracks(sc, 1800.0)["s1"].times[1:] if b < lazy.t_end]
-            assert lazy.events > len(turns)
+            assert lazy.steps > len(turns)

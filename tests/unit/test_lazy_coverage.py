@@ -176,4 +176,4 @@ def test_monte_carlo_finds_do_not_depend_on_coverage() -> None:
             quiet = events.run(sc, t_max=1800.0, coverage=False)
             full = events.run(sc, t_max=1800.0)
             assert quiet.time_to_find("s1") == full.time_to_find("s1"), (k, strategy)
-            assert quiet.distance == full.distance and quiet.events == full.events
+            assert quiet.distance == full.distance and quiet.steps == full.steps

@@ -27,7 +27,8 @@ from swarm.grid import Grid
 from swarm.motion import plan_track
 from swarm.peer import PeerTiming, UavPeer, provisional
 from swarm.scenario import parse
-from swarm.sim.mission import SimResult, run
+from swarm.sim.mission import run
+from swarm.sim.result import SimResult
 from swarm.uav import Starts, UavConfig
 from swarm.verify import check_log
 

@@ -41,7 +41,8 @@ from swarm.keys import Keys
 from swarm.notices import describe
 from swarm.partition import sort_ids, version_of
 from swarm.scenario import parse
-from swarm.sim.mission import SimResult, run
+from swarm.sim.mission import run
+from swarm.sim.result import SimResult
 from swarm.tools.verify import history
 from swarm.verify import (
     PROMISES,
