@@ -13,6 +13,7 @@ import time
 from agents.common import AgentContext, Clock, Inbox, follow_start, run_loop, subscribe
 from agents.uav_shell import UavShell
 from schemas.messages import Alert, Detection, Leave
+from swarm.uav import search_of
 
 
 def main(ctx: AgentContext, stop: threading.Event) -> int:
@@ -28,7 +29,8 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         # 100 UAVs hearing each other's beats would cost 10,000 deliveries a second.
         # Truth, alerts and coverage follow what the UAV watches (agents/interest.py); pmap
         # applies every alert and the peers' flights to its clouds: no two search one mass.
-        kinds = ("detection", "leave", *(("alert", "plan") if sc.strategy == "pmap" else ()))
+        team = search_of(sc.strategy).hears_team
+        kinds = ("detection", "leave", *(("alert", "plan") if team else ()))
         subscribe(node, k, kinds, inbox.push)
         shell = UavShell(ctx, node, clock, inbox)
         if not clock.wait_ready(stop, ctx.parent) or clock.epoch is None:

@@ -145,6 +145,10 @@ class MonteCarlo(_Spec, frozen=True):
     survivor_turn_every: Positive | None = None
 
 
+# The search strategies (each one is a `swarm.uav.search.Search`, registered by name).
+Strategy = Literal["wbe", "lawnmower", "pmap"]
+
+
 class Scenario(_Spec, frozen=True):
     """A whole mission. `mission` defaults to the file's stem."""
 
@@ -158,7 +162,7 @@ class Scenario(_Spec, frozen=True):
     # `tc netem` settings of the links between sites ("delay 50ms 10ms loss 5%").
     link: str = ""
     mission: Id | None = None
-    strategy: Literal["wbe", "lawnmower", "pmap"] = "wbe"
+    strategy: Strategy = "wbe"
     time_scale: Positive = 1.0
     timeout: Positive = 600.0
     # End as soon as the outcome is settled (all found, or every UAV idle); false: always

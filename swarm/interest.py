@@ -18,7 +18,7 @@ import msgspec
 
 from schemas.messages import Message, MissionState, SurvivorState
 from swarm.keys import Box
-from swarm.uav import CellBox, UavState
+from swarm.uav import CellBox, UavState, search_of
 
 
 def watched_box(s: UavState) -> Box:
@@ -89,7 +89,7 @@ class Hearing:
         hand it cells when one of them goes (None: everyone's; pmap's clouds span the
         area). The rest of the team's it asks for when its cells grow (`ask_due`)."""
         s = self.state()
-        if s is None or s.cfg.strategy == "pmap":
+        if s is None or search_of(s.cfg.strategy).hears_team:
             return None
         n = self._neighbours
         if n is None or n[0] is not s.partition:

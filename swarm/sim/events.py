@@ -27,6 +27,7 @@ from swarm.motion import Track
 from swarm.outcome import Outcome
 from swarm.peer import PeerTiming, UavPeer
 from swarm.sim.result import SimResult
+from swarm.uav import Search, search_of
 
 # A find reaches the other UAVs this long after it (sim s), as over a network.
 LATENCY = 0.05
@@ -90,17 +91,19 @@ class _Engine:
     changes: list[tuple[float, str]] = field(default_factory=list)
     due: list[float] = field(default_factory=list)
     outcome: Outcome = field(init=False)
+    search: Search = field(init=False)
 
     def __post_init__(self) -> None:
         self.outcome = Outcome(self.scenario)
         self.trial.found = self.outcome.found
+        self.search = search_of(self.scenario.strategy)
 
     def take(self, out: list[Message]) -> None:
         for m in out:
             self.outcome.take(m)
             # pmap's UAVs take their peers' sweeps out of their clouds: plans travel too.
             shared = isinstance(m, (Detection, Leave)) or (
-                isinstance(m, Plan) and self.scenario.strategy == "pmap"
+                isinstance(m, Plan) and self.search.hears_team
             )
             if shared and len(self.peers) > 1:
                 self.outbox.append(m)
@@ -145,7 +148,7 @@ class _Engine:
             # itself, a step would only fly, which its next step does just as exactly.
             msgs = (
                 delivered
-                if peer.cfg.strategy != "lawnmower"
+                if self.search.answers_alerts
                 else [m for m in delivered if not isinstance(m, Alert)]
             )
             if self.lazy and not msgs and peer.next_wakeup() > t and t < self.t_max:
@@ -225,8 +228,8 @@ def _observers(
     """The observers that can act: an observer with no scheduled alert that no survivor ever
     comes near is left out (exact, and most of a Monte-Carlo trial's observers are such)."""
     env = scenario.environment
-    # Only a WBE UAV acts on alerts: a lawnmower team's search is the same without them.
-    specs = scenario.observers if scenario.strategy != "lawnmower" else []
+    # A lawnmower team's search is the same without alerts.
+    specs = scenario.observers if search_of(scenario.strategy).answers_alerts else []
     if not specs:
         return []
     near = _near(

@@ -18,6 +18,7 @@ from swarm.motion import plan_track
 from swarm.scenario import parse
 from swarm.sim import events
 from swarm.tools import search
+from swarm.uav import machine
 
 ROOT = Path(__file__).resolve().parents[2]
 GRID = Grid(60.0, 42.0, 3.0)
@@ -72,7 +73,7 @@ def test_swept_when_read_is_swept_every_step(gaps: list[float], read_at: int, sh
     t = 0.0
     for k, gap in enumerate(gaps):
         newly |= plain_cover(s, t, t + gap, at)
-        uav._advance(s, t + gap)
+        machine._advance(s, t + gap)
         t += gap
         if k == read_at:
             since = t - gap / 2

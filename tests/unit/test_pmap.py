@@ -19,6 +19,7 @@ from swarm.grid import Grid
 from swarm.motion import first_contact, plan_track, stationary
 from swarm.scenario import parse
 from swarm.sim import events, mission
+from swarm.uav import machine, pmap_search
 
 ROOT = Path(__file__).resolve().parents[2]
 SEED = 20261217
@@ -220,15 +221,15 @@ def test_peers_plans_take_their_sweeps_out_of_a_cloud() -> None:
     s, _ = uav_sm.init(uav_sm.UavConfig.from_scenario(sc, "uav1"), 0.0)
     alert = _alert(lkp=(300.0, 300.0), heading=0.0, t_seen=0.0)
     s.alerts["s1"] = alert
-    s.clouds["s1"] = uav_sm._pmap_seed(s, alert, 0.0)
+    s.clouds["s1"] = pmap_search._pmap_seed(s, alert, 0.0)
     plan = Plan(
         uav="uav2", t=0.0, mode="pmap", start=(290.0, 300.0), t_start=0.0, speed=12.0,
         waypoints=[(340.0, 300.0)],
     )  # fmt: skip
-    uav_sm._absorb(s, plan)
-    uav_sm._pmap_sync(s, 5.0)
+    machine._absorb(s, plan)
+    pmap_search._pmap_sync(s, 5.0)
     assert s.clouds["s1"].mass < 0.1  # uav2 flew along the whole ray
-    uav_sm._repartition(s, frozenset({"uav1"}), 5.0, [])
+    machine._repartition(s, frozenset({"uav1"}), 5.0, [])
     assert "uav2" not in s.peer_tracks  # a lost peer's plan searches nothing any more
 
 
@@ -238,10 +239,10 @@ def test_a_searched_out_cloud_is_widened_not_given_up() -> None:
     s, _ = uav_sm.init(cfg, 0.0)
     alert = _alert(lkp=(100.0, 100.0), t_seen=0.0)
     s.alerts["s1"] = alert
-    s.clouds["s1"] = uav_sm._pmap_seed(s, alert, 0.0)
+    s.clouds["s1"] = pmap_search._pmap_seed(s, alert, 0.0)
     s.clouds["s1"].w[:] = 0.0  # every particle searched away
     out: list = []
-    uav_sm._pmap_widen(s, 50.0, out)
+    pmap_search._pmap_widen(s, 50.0, out)
     c = s.clouds["s1"]
     assert c.round >= 1 and c.mass > pmap.Params().low_mass
     assert any(getattr(m, "kind", "") == "pmap_widen" for m in out)

@@ -1,17 +1,16 @@
-"""The UAV's decision logic as a state machine: `step(state, inputs, t) -> (state, outputs)`.
+"""The UAV's state machine: `step(state, inputs, t) -> (state, outputs)`, whatever its strategy.
 
-Modes: `lawnmower` (sweep the own cell), `wbe` (pursue an alert in the own
-cell), `return` (fly home: after a find, the paper's behaviour, or on a low
-battery), `resume` (sweep what is still uncovered after a find or an exhausted
-WBE run) and `done` (nothing left to do: hold, or landed at home). The state
-changes on an alert in the own cell, a detection, an exhausted plan, a new
-alive set, a peer's leave, a low battery, or a hover (the process was stopped).
+Modes: `lawnmower` (sweep the own cell), `return` (fly home: after a find, the
+paper's behaviour, or on a low battery), `resume` (sweep what is still
+uncovered after a find or a search that ended) and `done` (nothing left to do:
+hold, or landed at home), and the mode of a strategy's own searches (`wbe`,
+`pmap`: `swarm.uav.search` says what a strategy decides). The state changes on
+an alert, a detection, an exhausted plan, a new alive set, a peer's leave, a low
+battery, or a hover (the process was stopped).
 
 Nothing is given up while there is flight time: once the team is short of a
 member (lost, or left on a low battery), nobody goes home after a find, and a
-UAV at home takes off again for the cells that lost their UAV; a WBE run that
-ends without a find is followed by wider rounds around where the survivor could
-have walked since (`wbe_widen`), until it is found or the battery calls it home.
+UAV at home takes off again for the cells that lost their UAV.
 
 Time and messages come in as arguments; nothing here reads a clock or touches a
 socket. `step` updates the state it is given in place (copying the grids every
@@ -48,17 +47,17 @@ from schemas.messages import (
     Pose,
     SurvivorState,
 )
-from schemas.scenario import Scenario
-from swarm import lawnmower, pmap, wbe
+from schemas.scenario import Scenario, Strategy
+from swarm import lawnmower, pmap
 from swarm.coverage import from_runs, mask_runs, swept_cells, swept_paths, to_runs
-from swarm.grid import Cell, Grid, cell_mask, grid_of, uav_radius
-from swarm.motion import Track, first_contact, plan_track, stationary, track_of
+from swarm.grid import Cell, Grid, grid_of, uav_radius
+from swarm.motion import Track, first_contact, plan_track, stationary
 from swarm.partition import Capability, capability_of
 from swarm.partition import Partition as PartitionMap
 from swarm.partition import compute as compute_partition
 from swarm.survivor import model_of, track_from_state
+from swarm.uav.search import Search, search_of
 
-Strategy = Literal["wbe", "lawnmower", "pmap"]
 Point = tuple[float, float]
 
 
@@ -164,11 +163,12 @@ class UavState:
     # Pursuit rounds flown per survivor (the first is the paper's WBE run in the own cell).
     rounds: dict[str, int] = field(default_factory=dict)
     flown_s: float = 0.0
-    # `pmap`: a particle cloud per alerted survivor still missing, the peers' flight plans
-    # (their sweeps update the clouds too), and when to look again at the clouds' mass.
+    # When the strategy looks again by itself (`Search.decide(due=True)`; inf: never).
+    search_due: float = math.inf
+    # `pmap`: a particle cloud per alerted survivor still missing, and the peers' flight
+    # plans (their sweeps update the clouds too).
     clouds: dict[str, pmap.Cloud] = field(default_factory=dict)
     peer_tracks: dict[str, Track] = field(default_factory=dict)
-    pmap_check: float = math.inf
     # What was flown (track, from, to) and not yet swept for coverage: the cells come when
     # coverage is read (the same cells and times as sweeping every step).
     unswept: list[tuple[Track, float, float]] = field(default_factory=list)
@@ -253,8 +253,7 @@ def _set_plan(
     lkp: Point | None = None,
     heading: float | None = None,
 ) -> None:
-    if s.clouds:
-        _pmap_sync(s, t)
+    _search(s).before_plan(s, t)
     start = s.track.at(t)
     if mode != s.mode:
         out.append(
@@ -303,275 +302,20 @@ def _centre_table(grid: Grid) -> dict[Cell, Point]:
     return dict(zip(keys, zip(xs, ys, strict=True), strict=True))
 
 
+def _search(s: UavState) -> Search:
+    """The UAV's strategy."""
+    return search_of(s.cfg.strategy)
+
+
 def _sweep(s: UavState, t: float, mode: Mode, out: list[Message]) -> None:
-    """Lawnmower (or resume) over the own cells not yet covered; when none are left, pursue
-    an alerted survivor still missing, else done."""
+    """Lawnmower (or resume) over the own cells not yet covered; when none are left, the
+    strategy may search on for someone still missing, else done."""
     cells = lawnmower.plan(s.cfg.grid, s.own_uncovered(), s.track.at(t))
     if cells:
         _set_plan(s, t, mode, _centres(s, cells), out)
         return
-    missing = _pursuit(s)
-    if missing is None or not _widen(s, t, missing, out):
+    if not _search(s).pursue(s, t, out):
         _set_plan(s, t, "done", [], out)
-
-
-def _start_wbe(
-    s: UavState, t: float, alert: Alert, out: list[Message], replan: bool = False
-) -> None:
-    if not replan:
-        s.wbe_since = alert.t_seen
-        out.append(
-            _event(
-                s,
-                t,
-                "wbe_start",
-                f"survivor={alert.survivor} lkp=({alert.lkp[0]:.2f}, "
-                f"{alert.lkp[1]:.2f}) heading={alert.heading:.3f}",
-            )
-        )
-    order = wbe.plan(
-        s.cfg.grid, alert.lkp, alert.heading, s.own, covered=s.covered_since(s.wbe_since)
-    ).order
-    _set_plan(
-        s,
-        t,
-        "wbe",
-        _centres(s, order),
-        out,
-        target=alert.survivor,
-        lkp=alert.lkp,
-        heading=alert.heading,
-    )
-
-
-def _widen(s: UavState, t: float, alert: Alert, out: list[Message]) -> bool:
-    """Another pursuit round for a survivor a WBE run missed: WBE order over every cell it
-    could have walked to since it was seen (one more ring each round at least), in or out of
-    the own cell. False if there is nowhere to fly (the UAV is already on the only cell)."""
-    k = s.rounds.get(alert.survivor, 1) + 1
-    grid = s.cfg.grid
-    reach = max(
-        s.cfg.survivor_speed * max(0.0, t - alert.t_seen) + s.cfg.radius,
-        (k - 1) * grid.cell,
-    )
-    ii, jj = np.meshgrid(np.arange(grid.nx), np.arange(grid.ny), indexing="ij")
-    cells = np.stack([ii.ravel(), jj.ravel()], axis=1)
-    xy = grid.centres_of(cells)
-    near = np.hypot(xy[:, 0] - alert.lkp[0], xy[:, 1] - alert.lkp[1]) <= reach + grid.cell
-    region = list(zip(cells[near, 0].tolist(), cells[near, 1].tolist(), strict=True))
-    order = wbe.plan(grid, alert.lkp, alert.heading, region).order
-    waypoints = _centres(s, order)
-    here = s.track.at(t)
-    if all(math.dist(w, here) < 1e-9 for w in waypoints):
-        return False
-    s.rounds[alert.survivor] = k
-    s.wbe_since = t
-    out.append(_event(s, t, "wbe_widen", f"survivor={alert.survivor} round={k} reach={reach:.1f}m"))
-    _set_plan(
-        s,
-        t,
-        "wbe",
-        waypoints,
-        out,
-        target=alert.survivor,
-        lkp=alert.lkp,
-        heading=alert.heading,
-    )
-    return True
-
-
-def _pursuit(s: UavState) -> Alert | None:
-    """The freshest alert in the own cell whose survivor is still missing, tried or not."""
-    return _freshest(s, untried=False) if s.cfg.strategy == "wbe" else None
-
-
-# Widening rounds a cloud may be seeded in; the last is repeated while flight time remains.
-PMAP_ROUNDS = 8
-
-
-def _model(s: UavState) -> pmap.Model:
-    assert s.cfg.model is not None, "pmap needs a survivor model"
-    return s.cfg.model
-
-
-def _pmap_sync(s: UavState, t: float) -> None:
-    """Bayes on "not found" for every flight known up to t: ours and the peers' plans (and,
-    for the prior, the observers' silence)."""
-    tracks = [s.track, *s.peer_tracks.values()]
-    for c in s.clouds.values():
-        pmap.observe(c, tracks, t, s.cfg.radius, _model(s), s.cfg.pmap_params.pd)
-
-
-@lru_cache(maxsize=8)
-def _watch(observers: tuple[tuple[float, float, float], ...]) -> NDArray[np.float64]:
-    return np.array(observers, dtype=np.float64).reshape(-1, 3)
-
-
-def _pmap_seed(s: UavState, alert: Alert, t: float, round_: int = 0) -> pmap.Cloud:
-    """A cloud from an alert, minus what the coverage map says was searched since, at t."""
-    noise_m, noise_deg = s.cfg.observer_noise.get(alert.observer, (0.0, 0.0))
-    p = s.cfg.pmap_params
-    c = pmap.seed(alert, _model(s), noise_m, noise_deg, p, round_)
-    pmap.observe_cells(c, s.cfg.grid, s.covered_at, _model(s), p.pd)
-    pmap.propagate(c, t, _model(s))
-    return c
-
-
-def _pmap_clouds(s: UavState, t: float) -> bool:
-    """Seed a cloud per alerted survivor still missing, take each later report into it
-    (a new cloud if it cannot explain the report), drop the found ones; True if the plan
-    should change: a new cloud, or a report in a new cell (at most every refresh_s)."""
-    changed = False
-    for sid in [k for k in s.clouds if k in s.found]:
-        del s.clouds[sid]
-        changed = True
-    reported = len(set(s.alerts) | set(s.found))
-    if "" in s.clouds and reported >= s.cfg.missing:
-        del s.clouds[""]  # everyone missing has been reported: the prior is spent
-        changed = True
-    g = s.cfg.grid
-    for sid, a in s.alerts.items():
-        c = s.clouds.get(sid)
-        fuse = s.cfg.pmap_params.fuse_s
-        if sid in s.found or (c is not None and c.alert is not None and a.t_seen < c.heard + fuse):
-            continue
-        if c is not None and c.alert is not None:
-            seen = c.alert
-            noise_m, noise_deg = s.cfg.observer_noise.get(a.observer, (0.0, 0.0))
-            if pmap.report(c, a, noise_m, noise_deg, _model(s), s.cfg.pmap_params):
-                c.heard = a.t_seen
-                # Re-plan on a report in a new cell, at most every refresh_s.
-                if g.cell_of(*a.lkp) != g.cell_of(*seen.lkp) and (
-                    a.t_seen >= c.planned + s.cfg.pmap_params.refresh_s
-                ):
-                    c.planned = a.t_seen
-                    changed = True
-                else:
-                    c.alert = seen
-                continue
-        s.clouds[sid] = _pmap_seed(s, a, t)
-        changed = True
-    return changed
-
-
-def _pmap_widen(s: UavState, t: float, out: list[Message]) -> None:
-    """Never give up: a cloud searched nearly empty is seeded again, wider, from its alert,
-    minus what was searched since; the widest round again as the survivor's reach grows."""
-    _pmap_sync(s, t)
-    low = s.cfg.pmap_params.low_mass
-    for sid, c in list(s.clouds.items()):
-        alert = c.alert
-        if c.mass >= low or alert is None:
-            continue
-        k = c.round
-        if k >= PMAP_ROUNDS:  # the widest again: the survivor's reach has grown since
-            c = _pmap_seed(s, alert, t, k)
-        while c.mass < low and k < PMAP_ROUNDS:
-            k += 1
-            c = _pmap_seed(s, alert, t, k)
-        s.clouds[sid] = c
-        out.append(_event(s, t, "pmap_widen", f"survivor={sid} round={k} mass={c.mass:.3f}"))
-
-
-def _start_pmap(s: UavState, t: float, out: list[Message]) -> bool:
-    """Plan the next stretch of the search over the own cells; False if they hold no mass."""
-    if not s.clouds or s.cfg.id in s.left:
-        return False
-    _pmap_widen(s, t, out)
-    p = s.cfg.pmap_params
-    clouds = list(s.clouds.values())
-    alerted = [c.alert for c in clouds if c.alert is not None]
-    # Greedy: the first cells of a longer horizon are these, so only what is flown is planned.
-    path = pmap.plan(
-        clouds,
-        s.cfg.grid,
-        cell_mask(s.cfg.grid, s.own),
-        s.track.at(t),
-        t,
-        s.cfg.speed,
-        _model(s),
-        p,
-        steps=p.commit if alerted else p.prior_commit,
-    )
-    if not path.cells:
-        return False
-    own = cell_mask(s.cfg.grid, s.own)
-
-    def here(x: Alert) -> float:  # the cloud's mass in the own cells now
-        return float(pmap.mass_map([s.clouds[x.survivor]], s.cfg.grid, t)[own].sum())
-
-    a = max(alerted, key=here) if len(alerted) > 1 else (alerted[0] if alerted else None)
-    if s.mode != "pmap":
-        who = a.survivor if a is not None else "unreported"
-        out.append(_event(s, t, "pmap_start", f"survivor={who} gain={sum(path.gain):.3f}"))
-    s.pmap_check = math.inf
-    _set_plan(
-        s,
-        t,
-        "pmap",
-        _centres(s, path.cells),
-        out,
-        target=a.survivor if a is not None else None,
-        lkp=a.lkp if a is not None else None,
-        heading=a.heading if a is not None else None,
-    )
-    return True
-
-
-def _pmap_engage(s: UavState, t: float, out: list[Message]) -> bool:
-    """Whether the own cells hold enough of the mass left to search them (the owner of a
-    fresh LKP always does), and if so start."""
-    _pmap_widen(s, t, out)
-    clouds = list(s.clouds.values())
-    mm = pmap.mass_map(clouds, s.cfg.grid, t)
-    own = float(mm[cell_mask(s.cfg.grid, s.own)].sum())
-    lkp_here = any(c.alert is None or s.cfg.grid.cell_of(*c.alert.lkp) in s.own for c in clouds)
-    share = own >= s.cfg.pmap_params.engage_share * float(mm.sum())
-    return own > 0 and (share or lkp_here) and _start_pmap(s, t, out)
-
-
-def _pmap_decide(s: UavState, t: float, out: list[Message], due: bool = False) -> None:
-    """`pmap`'s answer to alerts, finds and the clock: search the clouds' mass in the own
-    cells, re-planning when a cloud changes; a UAV not searching looks again every check_s."""
-    if s.cfg.id in s.left:
-        return
-    changed = _pmap_clouds(s, t)
-    if not s.clouds:
-        s.pmap_check = math.inf
-        return
-    if s.mode == "pmap":
-        if changed and not _start_pmap(s, t, out):
-            _sweep(s, t, "resume", out)
-    elif s.mode in ("lawnmower", "resume", "done"):
-        due = due or changed or t >= s.pmap_check
-        if due and _pmap_engage(s, t, out):
-            return
-        if due or not math.isfinite(s.pmap_check):
-            s.pmap_check = t + s.cfg.pmap_params.check_s
-
-
-def _pmap_resolved(s: UavState, t: float, out: list[Message], *, found_by_me: bool) -> None:
-    """A survivor was found while searching: go home as the paper does, or go on."""
-    for sid in [k for k in s.clouds if k in s.found]:
-        del s.clouds[sid]
-    if found_by_me and _may_go_home(s):
-        _set_plan(s, t, "return", [s.cfg.home], out)
-    elif not _start_pmap(s, t, out):
-        _sweep(s, t, "resume", out)
-
-
-def _freshest(s: UavState, *, untried: bool) -> Alert | None:
-    """The freshest alert whose LKP lies in the own cell, for a survivor not yet found (and,
-    if `untried`, not searched for since that alert)."""
-    best: Alert | None = None
-    for sid, a in s.alerts.items():
-        if sid in s.found or (untried and s.spent.get(sid, -math.inf) >= a.t_seen):
-            continue
-        if s.cfg.grid.cell_of(*a.lkp) not in s.own:
-            continue
-        if best is None or a.t_seen > best.t_seen:
-            best = a
-    return best
 
 
 def _short(s: UavState) -> bool:
@@ -581,26 +325,7 @@ def _short(s: UavState) -> bool:
 
 def _may_go_home(s: UavState) -> bool:
     """The paper's return after a find, unless the team is short or an alert is open here."""
-    return s.cfg.after_find == "return" and not _short(s) and _pursuit(s) is None and not s.clouds
-
-
-def _actionable(s: UavState) -> Alert | None:
-    """The freshest alert whose LKP lies in the own cell, for a survivor not yet found or tried."""
-    return _freshest(s, untried=True)
-
-
-def _after_target(s: UavState, t: float, out: list[Message], *, found_by_me: bool) -> None:
-    """The WBE target is resolved: take the next alert, or go home, or sweep on."""
-    if found_by_me and _may_go_home(s):
-        _set_plan(s, t, "return", [s.cfg.home], out)
-        return
-    nxt = _actionable(s)
-    if nxt is not None:
-        _start_wbe(s, t, nxt, out)
-        return
-    missing = _pursuit(s)
-    if missing is None or not _widen(s, t, missing, out):
-        _sweep(s, t, "resume", out)
+    return s.cfg.after_find == "return" and not _short(s) and not _search(s).keeps_searching(s)
 
 
 def _mark_covered(s: UavState, cells: set[Cell], t: float) -> set[Cell]:
@@ -740,24 +465,19 @@ def _on_find(s: UavState, t: float, sid: str, out: list[Message]) -> None:
     s.found[sid] = det
     out.append(det)
     out.append(_event(s, t, "detection", f"survivor={sid} at ({pos[0]:.2f}, {pos[1]:.2f})"))
-    if s.mode == "wbe" and s.target == sid:
-        _after_target(s, t, out, found_by_me=True)
-    elif s.mode == "pmap":
-        _pmap_resolved(s, t, out, found_by_me=True)
-    elif _may_go_home(s) and s.mode in ("lawnmower", "resume", "wbe"):
+    search = _search(s)
+    searching = search.searching(s)
+    if searching and search.ends_search(s, sid):
+        search.resolved(s, t, out, found_by_me=True)
+    elif _may_go_home(s) and (searching or s.mode in ("lawnmower", "resume")):
         _set_plan(s, t, "return", [s.cfg.home], out)
 
 
 def _on_plan_end(s: UavState, t: float, out: list[Message]) -> None:
     s.plan_done = True
-    if s.mode == "wbe":
-        if s.target is not None:
-            s.spent[s.target] = s.alerts[s.target].t_seen if s.target in s.alerts else t
-            out.append(_event(s, t, "wbe_exhausted", f"survivor={s.target}"))
-        _after_target(s, t, out, found_by_me=False)
-    elif s.mode == "pmap":
-        if not _start_pmap(s, t, out):
-            _sweep(s, t, "resume", out)
+    search = _search(s)
+    if search.searching(s):
+        search.go_on(s, t, out, "plan_end")
     elif s.mode in ("lawnmower", "resume"):
         _sweep(s, t, s.mode, out)
     elif s.mode == "return":
@@ -783,15 +503,9 @@ def _repartition(s: UavState, alive: frozenset[str], t: float, out: list[Message
     )
     out.append(_partition_msg(s, t))
     s.peer_tracks = {u: tr for u, tr in s.peer_tracks.items() if u in part.members}
-    if s.mode == "pmap":
-        if not _start_pmap(s, t, out):
-            _sweep(s, t, "resume", out)
-    elif s.mode == "wbe" and s.target is not None:
-        alert = s.alerts.get(s.target)
-        if alert is not None and s.cfg.grid.cell_of(*alert.lkp) in s.own:
-            _start_wbe(s, t, alert, out, replan=True)
-        else:
-            _after_target(s, t, out, found_by_me=False)
+    search = _search(s)
+    if search.searching(s):
+        search.go_on(s, t, out, "team")
     elif s.mode in ("lawnmower", "resume", "done") or (s.mode == "return" and _short(s)):
         # A UAV that went home after its find flies again for cells that lost their UAV.
         _sweep(s, t, "resume" if s.mode in ("done", "return") else s.mode, out)
@@ -814,10 +528,8 @@ def _absorb(s: UavState, msg: Message) -> None:
         case Detection():
             if msg.survivor not in s.found:
                 s.found[msg.survivor] = msg
-        case Plan() if msg.uav != s.cfg.id and s.cfg.strategy == "pmap":
-            if s.clouds:
-                _pmap_sync(s, msg.t_start)
-            s.peer_tracks[msg.uav] = track_of(msg)
+        case Plan() if msg.uav != s.cfg.id and _search(s).hears_team:
+            _search(s).hears_plan(s, msg)
         case Leave() if msg.uav != s.cfg.id:
             s.left.setdefault(msg.uav, msg)
         case Coverage() if msg.uav != s.cfg.id:
@@ -857,7 +569,7 @@ def init(
         s, out = _init(cfg, t0, alive, prior, lazy)
     else:
         s, out = starts.copy_of(cfg, t0, alive, lazy)
-    _seed_prior(s, t0)
+    search_of(cfg.strategy).seed(s, t0)
     return s, out
 
 
@@ -873,8 +585,8 @@ class Starts:
     def copy_of(
         self, cfg: UavConfig, t0: float, alive: frozenset[str] | None, lazy: bool
     ) -> tuple[UavState, list[Message]]:
-        """A fresh copy of the start of `cfg` (made now if not remembered), pmap's prior
-        not yet seeded."""
+        """A fresh copy of the start of `cfg` (made now if not remembered), not yet seeded
+        by its strategy (`Search.seed`)."""
         key = (_config_key(cfg), t0, alive, lazy)
         start = self.kept.get(key)
         if start is None:
@@ -891,18 +603,6 @@ class Starts:
                 setattr(fresh, name, copy.deepcopy(value))
         fresh.cfg = cfg
         return fresh, list(out)
-
-
-def _seed_prior(s: UavState, t0: float) -> None:
-    """pmap's prior of the unreported survivors, from the observers of this mission (after
-    a remembered start: they are what differs between Monte-Carlo trials)."""
-    cfg = s.cfg
-    unreported = cfg.missing - len(set(s.alerts) | set(s.found))
-    if cfg.strategy == "pmap" and cfg.pmap_params.prior and unreported > 0:
-        s.clouds[""] = pmap.seed_prior(
-            _model(s), cfg.pmap_params.prior_particles, _watch(cfg.observers), t0
-        )
-        s.pmap_check = t0 + cfg.pmap_params.prior_after_s
 
 
 # What a UAV state holds that nothing changes in place (a remembered start shares it;
@@ -979,7 +679,7 @@ def _init(
         s.own = s.partition.cells_of(cfg.id)
     out: list[Message] = [_partition_msg(s, t0)]
     _sweep(s, t0, "lawnmower", out)
-    _decide_alerts(s, t0, out)
+    search_of(cfg.strategy).decide(s, t0, out)
     _emit_coverage(s, t0, out)
     return s, out
 
@@ -1027,8 +727,8 @@ def _fly_until(s: UavState, t: float, out: list[Message]) -> None:
         check = _battery_check(s)
         if check <= horizon:
             horizon = check
-        if s.pmap_check <= horizon:
-            horizon = s.pmap_check
+        if s.search_due <= horizon:
+            horizon = s.search_due
         det = _next_detection(s, horizon)
         if det is not None:
             _advance(s, det[0])
@@ -1038,13 +738,13 @@ def _fly_until(s: UavState, t: float, out: list[Message]) -> None:
         if horizon >= check and _slack(s, horizon) <= TURN_SLACK_S:
             _leave(s, horizon, out)
             continue
-        if horizon >= s.pmap_check:
-            s.pmap_check = math.inf  # `_pmap_decide` sets the next one if it is still due
-            _pmap_decide(s, horizon, out, due=True)
+        if horizon >= s.search_due:
+            s.search_due = math.inf  # the strategy sets the next one if it is still due
+            _search(s).decide(s, horizon, out, due=True)
             continue
         if not s.plan_done and horizon >= plan_end:
             _on_plan_end(s, horizon, out)
-            _decide_alerts(s, horizon, out)
+            _search(s).decide(s, horizon, out)
             continue
         if horizon >= t:
             break
@@ -1064,18 +764,16 @@ def step(s: UavState, inputs: Inputs, t: float) -> tuple[UavState, list[Message]
         _absorb(s, msg)
     if inputs.alive is not None or len(s.left) != left:
         _repartition(s, s.alive if inputs.alive is None else inputs.alive, t, out)
+    search = _search(s)
     if (
-        s.mode in ("wbe", "pmap")
+        search.searching(s)
         and s.target is not None
         and s.target in s.found
         and not target_found_before
     ):
         out.append(_event(s, t, "target_found_by_peer", f"survivor={s.target}"))
-        if s.mode == "pmap":
-            _pmap_resolved(s, t, out, found_by_me=False)
-        else:
-            _after_target(s, t, out, found_by_me=False)
-    _decide_alerts(s, t, out)
+        search.resolved(s, t, out, found_by_me=False)
+    search.decide(s, t, out)
     if s.track.t_end <= t and not s.plan_done:
         _fly_until(s, t, out)
     _emit_coverage(s, t, out)
@@ -1097,20 +795,8 @@ def hover(s: UavState, t: float) -> list[Message]:
     out.append(_event(s, t, "hover", f"held {held:.1f}s at ({here[0]:.2f}, {here[1]:.2f})"))
     if s.mode in ("lawnmower", "resume"):
         _sweep(s, t, s.mode, out)
-    elif s.mode == "wbe":
-        alert = s.alerts.get(s.target) if s.target is not None else None
-        rounds = s.rounds.get(s.target, 1) if s.target is not None else 1
-        if alert is not None and rounds > 1:
-            s.rounds[alert.survivor] = rounds - 1  # the same round again, from here
-            if not _widen(s, t, alert, out):
-                _after_target(s, t, out, found_by_me=False)
-        elif alert is not None and s.cfg.grid.cell_of(*alert.lkp) in s.own:
-            _start_wbe(s, t, alert, out, replan=True)
-        else:
-            _after_target(s, t, out, found_by_me=False)
-    elif s.mode == "pmap":
-        if not _start_pmap(s, t, out):
-            _sweep(s, t, "resume", out)
+    elif _search(s).searching(s):
+        _search(s).go_on(s, t, out, "hover")
     elif s.mode == "return":
         _set_plan(s, t, "return", [s.cfg.home], out)
     _emit_coverage(s, t, out)
@@ -1130,29 +816,6 @@ def _emit_coverage(s: UavState, t: float, out: list[Message]) -> None:
         _fold_newly(s)
 
 
-def _decide_alerts(s: UavState, t: float, out: list[Message]) -> None:
-    """Switch to WBE on an alert in the own cell, or re-aim at a fresher LKP of the target
-    (`pmap`: its own rules)."""
-    if s.cfg.strategy == "pmap":
-        _pmap_decide(s, t, out)
-        return
-    if s.cfg.strategy != "wbe" or s.cfg.id in s.left:
-        return
-    if s.mode in ("lawnmower", "resume", "done"):
-        alert = _actionable(s)
-        if alert is not None:
-            _start_wbe(s, t, alert, out)
-    elif s.mode == "wbe" and s.target is not None:
-        alert = s.alerts.get(s.target)
-        if (
-            alert is not None
-            and s.plan.lkp is not None
-            and s.cfg.grid.cell_of(*alert.lkp) != s.cfg.grid.cell_of(*s.plan.lkp)
-            and s.cfg.grid.cell_of(*alert.lkp) in s.own
-        ):
-            _start_wbe(s, t, alert, out)
-
-
 def next_wakeup(s: UavState) -> float:
     """The next sim time at which the UAV changes by itself, or inf.
 
@@ -1161,7 +824,7 @@ def next_wakeup(s: UavState) -> float:
     in `s.contact` (the one write) until the plan or the known survivors change.
     """
     end = s.track.t_end if not s.plan_done and s.track.t_end > s.t else math.inf
-    end = min(end, _battery_check(s), s.pmap_check)
+    end = min(end, _battery_check(s), s.search_due)
     key = (len(s.found), s.track, *s.survivors.values())
     old = s.contact
     fresh = (
