@@ -30,11 +30,11 @@ from schemas.messages import (
     Start,
 )
 from schemas.scenario import Scenario
-from swarm import codec
-from swarm.keys import BY_KIND, TOPICS, Keys, Role
-from swarm.notices import change_text
-from swarm.scenario import parse, timing
-from swarm.validate import Limits, Rejected, Validator
+from swarm.evidence.notices import change_text
+from swarm.mission.scenario import parse, timing
+from swarm.wire import codec
+from swarm.wire.keys import BY_KIND, TOPICS, Keys, Role
+from swarm.wire.validate import Limits, Rejected, Validator
 
 # A Start whose epoch is this far from our wall clock is junk or a replay from another day.
 START_SKEW_S = 3600.0
@@ -357,7 +357,7 @@ def linger(ctx: AgentContext) -> float:
 
 
 def publish(node: Node, keys: Keys, msgs: Iterable[Message], log: TextIO = sys.stderr) -> None:
-    """Publish each message on its key (durable topics cached, see `swarm.keys.TOPICS`);
+    """Publish each message on its key (durable topics cached, see `swarm.wire.keys.TOPICS`);
     Events and membership changes also go to the agent's log."""
     for m in msgs:
         if isinstance(m, Event):

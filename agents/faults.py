@@ -2,7 +2,7 @@
 
 A fault fires at a sim time; freezes, cuts and splits last a number of wall
 seconds. After every change of who is up (or who can hear whom), the launcher
-has `swarm.convergence.Convergence` measure the time until every UAV that is up
+has `swarm.evidence.convergence.Convergence` measure the time until every UAV that is up
 reports the partition version of exactly the set it can reach.
 """
 
@@ -15,7 +15,7 @@ from typing import Any, Protocol
 
 from schemas.messages import FaultEvent
 from schemas.scenario import Fault
-from swarm.notices import resume
+from swarm.evidence.notices import resume
 
 _SPEC = re.compile(r"^(?P<agent>[A-Za-z0-9_-]{1,32})@(?P<t>[0-9.]+)(?:\+(?P<d>[0-9.]+))?$")
 

@@ -1,6 +1,6 @@
 """The shell side of interest management: subscriptions that follow what an agent watches.
 
-The pure core says what it must hear (`swarm.interest.Hearing`: `watched`,
+The pure core says what it must hear (`swarm.team.interest.Hearing`: `watched`,
 `coverage_from`, `ask_due`); this declares and undeclares the matching Zenoh
 subscribers, so that the routers filter the traffic before any Python runs, and asks
 the team for its coverage of our cells when they grow (that of UAVs we do not follow).
@@ -15,10 +15,10 @@ from typing import TYPE_CHECKING, Any
 import msgspec
 
 from agents.node import Node
-from swarm.keys import Box, Keys
+from swarm.wire.keys import Box, Keys
 
 if TYPE_CHECKING:  # an observer imports this module too, and needs none of the UAV's
-    from swarm.peer import UavPeer
+    from swarm.team.peer import UavPeer
     from swarm.uav import CellBox
 
 # How long the peers have to answer a team-state query, wall s; the answers come in

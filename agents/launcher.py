@@ -45,10 +45,10 @@ from agents.supervisor import AgentProc, LaunchError, Supervisor
 from agents.topology import MeshOptions, MeshPlan, Place, SiteLayout
 from schemas.messages import Event, EventKind, FaultEvent
 from schemas.scenario import Fault, Scenario
-from swarm import codec
-from swarm.convergence import Convergence
-from swarm.keys import Keys
-from swarm.scenario import timing
+from swarm.evidence.convergence import Convergence
+from swarm.mission.scenario import timing
+from swarm.wire import codec
+from swarm.wire.keys import Keys
 
 # Scheduling priority per kind: the routers carry everyone's traffic and keep everyone's
 # lease, so on a small machine they must not wait for CPU behind 200 agents (a starved

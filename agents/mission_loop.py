@@ -27,9 +27,9 @@ from agents.sites import Sites
 from agents.supervisor import Supervisor
 from schemas.messages import EventKind, FaultEvent, Start
 from schemas.scenario import Scenario
-from swarm import codec
-from swarm.convergence import Convergence
-from swarm.keys import Keys
+from swarm.evidence.convergence import Convergence
+from swarm.wire import codec
+from swarm.wire.keys import Keys
 
 TICK_S = 0.1
 # The epoch comes this long after the first Start (wall s): 0.3 s plus 8 ms per agent

@@ -21,7 +21,7 @@ from agents.progress import Tracker, closing_report, print_summary, summary
 from agents.sites import Sites
 from agents.supervisor import AgentProc
 from schemas.outcome import EndReason
-from swarm.convergence import Convergence
+from swarm.evidence.convergence import Convergence
 
 
 @dataclass(frozen=True)

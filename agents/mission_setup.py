@@ -25,7 +25,7 @@ from agents.radio import SiteNames
 from agents.sites import Sites
 from agents.supervisor import POLL_S, AgentProc, LaunchError, Supervisor, stop_all
 from agents.topology import MeshPlan, Place, SiteLayout
-from swarm.keys import Keys
+from swarm.wire.keys import Keys
 
 SETUP_TIMEOUT_S = 90.0
 ROUTER_PROBE_S = 2.0

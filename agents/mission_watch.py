@@ -20,9 +20,9 @@ from agents.progress import Tracker
 from agents.supervisor import Supervisor
 from schemas.messages import Heartbeat, Partition
 from schemas.scenario import Scenario
-from swarm.convergence import Convergence
-from swarm.keys import Keys
-from swarm.validate import Limits, Validator
+from swarm.evidence.convergence import Convergence
+from swarm.wire.keys import Keys
+from swarm.wire.validate import Limits, Validator
 
 # What the launcher subscribes to: what the tracker follows, and the partitions and
 # heartbeats that convergence is judged by.

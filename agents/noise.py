@@ -15,8 +15,8 @@ from collections import Counter, deque
 from collections.abc import Sequence
 
 from agents.common import AgentContext, Clock, Inbox, follow_start, linger, orphan_done
-from swarm.noise import KINDS, Captured, Noise
-from swarm.validate import Limits
+from swarm.wire.noise import KINDS, Captured, Noise
+from swarm.wire.validate import Limits
 
 TICK_S = 0.01
 # Catch up at most this much after a stall, so a frozen flooder does not burst.

@@ -21,10 +21,10 @@ from agents.common import (
 )
 from agents.interest import watch_regions
 from schemas.messages import SurvivorState
-from swarm import observer as sm
-from swarm.motion import Track
-from swarm.survivor import track_from_state
-from swarm.survivor import tracks as survivor_tracks
+from swarm.space.motion import Track
+from swarm.world import observer as sm
+from swarm.world.survivor import track_from_state
+from swarm.world.survivor import tracks as survivor_tracks
 
 
 def main(ctx: AgentContext, stop: threading.Event) -> int:

@@ -1,6 +1,6 @@
 """What `swarm launch` shows and reports: the mission as heard on the bus, and the summary.
 
-What the mission came to is worked out by `swarm.outcome`, the reducer that
+What the mission came to is worked out by `swarm.mission.outcome`, the reducer that
 `swarm inspect` and the in-process engines use too; this adds the console.
 """
 
@@ -14,9 +14,9 @@ from typing import Any, TextIO
 from schemas.messages import Alert, Detection, Event, Leave, MembershipChange, Message
 from schemas.outcome import EndReason
 from schemas.scenario import Scenario
-from swarm.notices import change_text
-from swarm.outcome import Outcome, summary_doc
-from swarm.partition import sort_ids
+from swarm.evidence.notices import change_text
+from swarm.mission.outcome import Outcome, summary_doc
+from swarm.planners.partition import sort_ids
 
 
 @dataclass

@@ -44,7 +44,7 @@ from typing import IO
 
 from agents.netns import NetnsError, ip, networks_in_use
 from agents.netns import available as netns_available
-from swarm.scenario import netem_args
+from swarm.mission.scenario import netem_args
 
 TUNSETIFF = 0x400454CA
 IFF_TUN = 0x0001

@@ -25,7 +25,7 @@ from agents.common import (
 )
 from mcapio.recording import RecordingWriter
 from schemas.messages import Liveliness, Start
-from swarm.derived import Derived, Out
+from swarm.view.derived import Derived, Out
 
 FLUSH_PERIOD = 0.5
 LOOP_PERIOD = 0.05

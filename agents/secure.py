@@ -27,7 +27,7 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from agents.topology import router_ids
 from schemas.scenario import Scenario
-from swarm.keys import Keys
+from swarm.wire.keys import Keys
 
 VALID_DAYS = 7
 LAUNCHER = "launcher"

@@ -3,10 +3,10 @@
 Its track is a pure function of its last state (straight, stopping at the edge), so
 it wakes only when that changes: at t = 0 (said as soon as the Start is known, before
 the epoch), when it turns and when it reaches the
-boundary; and when it walks into a new truth region (`swarm.keys.Keys.region_of`), whose
+boundary; and when it walks into a new truth region (`swarm.wire.keys.Keys.region_of`), whose
 watchers then hear of it. The truth topic is durable: a late joiner or a healed link gets the last
 state from the publisher's cache, not from a periodic repeat. Its path is
-`swarm.survivor.tracks`' for the scenario, the one the in-process engines build.
+`swarm.world.survivor.tracks`' for the scenario, the one the in-process engines build.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ import threading
 from bisect import bisect_right
 
 from agents.common import AgentContext, Clock, Inbox, follow_start, run_loop
-from swarm import codec
-from swarm import survivor as sm
-from swarm.keys import BY_KIND
+from swarm.wire import codec
+from swarm.wire.keys import BY_KIND
+from swarm.world import survivor as sm
 
 CROSS_NUDGE_S = 1e-3
 

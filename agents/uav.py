@@ -1,4 +1,4 @@
-"""`swarm agent uav`: one UAV as a process, a thin shell around `swarm.peer.UavPeer`.
+"""`swarm agent uav`: one UAV as a process, a thin shell around `swarm.team.peer.UavPeer`.
 
 It decodes what the bus brings, feeds the peer, and publishes what the peer
 returns; membership, coverage gossip and rejoin are the peer's decisions. What

@@ -1,4 +1,4 @@
-"""The UAV process's moving parts around `swarm.peer.UavPeer`: its callbacks, its join
+"""The UAV process's moving parts around `swarm.team.peer.UavPeer`: its callbacks, its join
 and its tick.
 
 Zenoh's callbacks (tokens, routers, state queries) and the main loop share the peer
@@ -25,9 +25,9 @@ from agents.common import (
 from agents.interest import UavInterest, decode_box
 from agents.node import Node
 from schemas.messages import Coverage
-from swarm import codec
-from swarm.peer import PeerTiming, UavPeer, provisional
+from swarm.team.peer import PeerTiming, UavPeer, provisional
 from swarm.uav import Starts
+from swarm.wire import codec
 
 # How soon a late joiner that has no answer from its peers yet asks them again, wall s.
 JOIN_RETRY_S = 0.1

@@ -2,7 +2,7 @@
 
 A Zenoh client that only listens, like the recorder, and serves what the
 recording holds: every raw key as it is (named after its message type, with
-that type's JSON Schema) and the derived channels of `swarm.derived`. Log times
+that type's JSON Schema) and the derived channels of `swarm.view.derived`. Log times
 are sim time in ns (a raw message at its sender's `t`, like the recording's
 publish_time), and the server broadcasts the sim clock. A viewer that subscribes
 gets the whole scene, the survivor table and the latest message of each raw key
@@ -35,8 +35,8 @@ from agents.common import (
 )
 from agents.node import Node, make_config
 from schemas.messages import Liveliness
-from swarm.derived import Derived, Out, schema_bytes
-from swarm.keys import Keys
+from swarm.view.derived import Derived, Out, schema_bytes
+from swarm.wire.keys import Keys
 
 LOOP_PERIOD = 0.05
 # The server calls on_subscribe before the subscription takes effect, so what a join is

@@ -28,8 +28,8 @@ from pathlib import Path
 from typing import Any
 
 from bench.results_file import show, stamp, write
-from swarm.peer import FAILOVER_GRACE_S, TOKEN_GRACE_S
-from swarm.scenario import parse, timing
+from swarm.mission.scenario import parse, timing
+from swarm.team.peer import FAILOVER_GRACE_S, TOKEN_GRACE_S
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -27,8 +27,8 @@ import numpy as np
 from agents.node import Node, free_port, make_config
 from bench.results_file import show, stamp, write
 from schemas.messages import Alert, Plan, Start
-from swarm import codec
-from swarm.keys import Keys
+from swarm.wire import codec
+from swarm.wire.keys import Keys
 
 ROOT = Path(__file__).resolve().parents[1]
 

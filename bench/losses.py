@@ -5,7 +5,7 @@ a count of heartbeats says nothing about whether the swarm lost a UAV it should
 have kept. This reads every membership change in a recording: each UAV it lost
 is one loss, reported by the UAV that says the change. A loss is
 
-- explained as `swarm verify` explains one (`swarm.history.loss_explained`): the
+- explained as `swarm verify` explains one (`swarm.evidence.history.loss_explained`): the
   lost UAV had said Leave, or a fault the launcher announced (kill, freeze or cut
   of either UAV, or a split between them) covered it, from the fault until its
   respawn, resume or heal plus `grace_s` sim seconds to notice;
@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from schemas.messages import Event, FaultEvent, Heartbeat, Leave, MembershipChange, Pose
-from swarm.history import loss_explained, parse_faults
-from swarm.notices import legacy
+from swarm.evidence.history import loss_explained, parse_faults
+from swarm.evidence.notices import legacy
 
 NO_DATA = "no data"
 

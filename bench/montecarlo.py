@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.results_file import stamp, write
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
 from swarm.tools import search
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -28,8 +28,8 @@ from bench import losses
 from bench.results_file import show, stamp, write
 from mcapio import recording as fmt
 from schemas.messages import Heartbeat
-from swarm.peer import PeerTiming
-from swarm.scenario import parse, timing
+from swarm.mission.scenario import parse, timing
+from swarm.team.peer import PeerTiming
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -20,7 +20,7 @@ from typing import Any
 import msgspec
 
 from bench.results_file import show, stamp, write
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
 from swarm.sim import events
 from swarm.tools import search
 

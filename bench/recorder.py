@@ -26,8 +26,8 @@ from bench.procstat import cpu_seconds, rss_mb
 from bench.results_file import show, stamp, write
 from mcapio import recording as fmt
 from schemas.messages import Pose
-from swarm import codec
-from swarm.keys import Keys
+from swarm.wire import codec
+from swarm.wire.keys import Keys
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -264,8 +264,8 @@ def pose_hz(records: list[fmt.Record]) -> float | None:
 def repartition_ms(n: int, seed: int, losses_: int = 5) -> dict[str, float | int]:
     """In process, one UAV of the n-UAV scenario: the wall ms of the tick that takes in a
     peer's loss (the one re-partition it makes: new cells, new plan), `losses_` times."""
-    from swarm.peer import PeerTiming, UavPeer
-    from swarm.scenario import parse
+    from swarm.mission.scenario import parse
+    from swarm.team.peer import PeerTiming, UavPeer
 
     sc = parse(scenario(n, seed).encode(), f"scale_{n}")
     peer = UavPeer.for_scenario(sc, "uav1", PeerTiming.for_scenario(sc), 0.0, -1.0)

@@ -46,13 +46,13 @@ from mcapio import recording as fmt
 from mcapio.recording import RecordingWriter
 from schemas.foxglove import SCENE_TOPIC
 from schemas.messages import Plan, Pose, Start
-from swarm import codec
-from swarm import scene as sc
-from swarm.derived import SCENE_PERIOD_S, Derived
-from swarm.keys import Keys
-from swarm.motion import Track, track_of
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
 from swarm.sim import mission as sim
+from swarm.space.motion import Track, track_of
+from swarm.view import scene as sc
+from swarm.view.derived import SCENE_PERIOD_S, Derived
+from swarm.wire import codec
+from swarm.wire.keys import Keys
 from tests.foxglove_ws import FoxgloveClient
 
 ROOT = Path(__file__).resolve().parents[1]

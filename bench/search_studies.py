@@ -23,14 +23,14 @@ from typing import Any
 import numpy as np
 
 from bench.results_file import stamp, write
-from swarm import lawnmower
-from swarm import survivor as survivor_sm
-from swarm.grid import grid_of, uav_radius
-from swarm.motion import plan_track
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
+from swarm.planners import lawnmower
 from swarm.sim import events
+from swarm.space.grid import grid_of, uav_radius
+from swarm.space.motion import plan_track
 from swarm.tools import search
 from swarm.uav import Starts
+from swarm.world import survivor as survivor_sm
 
 ROOT = Path(__file__).resolve().parents[1]
 

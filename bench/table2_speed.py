@@ -11,7 +11,7 @@ the sweep point nearest the paper.
 
 Two setups need survivor motions that no scenario option expresses: a survivor that waits at
 its start until `walk_at` (for an alert that comes later, or a walk that starts after the
-alert), and one that walks on past the area's edge. The script swaps `swarm.survivor.track`
+alert), and one that walks on past the area's edge. The script swaps `swarm.world.survivor.track`
 and the `bounded_linear_track` it and `track_from_state` use for those runs, so the truth the
 engine publishes and every UAV's dead reckoning agree. No scenario option was added for them:
 neither reproduces the paper's numbers.
@@ -35,10 +35,10 @@ import msgspec
 
 from bench.results_file import show, stamp, write
 from schemas.scenario import Scenario, SurvivorSpec
-from swarm import survivor as survivor_sm
-from swarm.motion import Track, bounded_linear_track
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
 from swarm.sim import events, mission
+from swarm.space.motion import Track, bounded_linear_track
+from swarm.world import survivor as survivor_sm
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,7 +1,7 @@
 """A mission's MCAP recording, written (the recorder) and read (every offline tool).
 
 One channel per key, `message_encoding = "json"`, and a `jsonschema` schema per
-message type named after the type; the derived channels (`swarm.derived`: `/scene`,
+message type named after the type; the derived channels (`swarm.view.derived`: `/scene`,
 `/log`, ..., read back as plain dicts) beside them. Message bytes are stored exactly
 as they came off the bus. `log_time` is the receive wall time and `publish_time` the
 sender's sim time, both in ns. I/O is a stream passed in, so tests use BytesIO.
@@ -28,9 +28,9 @@ from mcap.writer import CompressionType, Writer
 from schemas.foxglove import DERIVED_TYPES, SCENE_SCHEMA
 from schemas.messages import Message
 from schemas.scenario import Scenario
-from swarm import codec
-from swarm.derived import schema_bytes
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
+from swarm.view.derived import schema_bytes
+from swarm.wire import codec
 
 
 class RecordingWriter:

@@ -2,7 +2,7 @@
 
 Types and ranges are checked by msgspec while decoding; checks that relate
 fields to each other (positions inside the area, unique ids, home spacing) live
-in `swarm.scenario`, which turns every failure into one line naming the field.
+in `swarm.mission.scenario`, which turns every failure into one line naming the field.
 
 Ranges: lengths, speeds, durations and rates are > 0 wherever 0 would make the
 mission meaningless (area, cell, UAV speed, altitude, footprint, endurance,
@@ -48,7 +48,7 @@ class Environment(_Spec, frozen=True):
 class UavSpec(_Spec, frozen=True):
     """One UAV: home (its Voronoi generator), flight and camera parameters.
 
-    Homes must be at least `swarm.scenario.MIN_HOME_SEPARATION` (0.5 m) apart.
+    Homes must be at least `swarm.mission.scenario.MIN_HOME_SEPARATION` (0.5 m) apart.
     """
 
     id: Id
@@ -71,7 +71,7 @@ class SurvivorSpec(_Spec, frozen=True):
     With `turn_deg` > 0 it walks straight legs of `turn_every` s and turns between them,
     its bearing changing by a normal draw of std `turn_deg` at each turn (a heading
     random walk, seeded by the scenario's seed and the survivor's id: see
-    `swarm.survivor.track`). 0, the default, is a straight line.
+    `swarm.world.survivor.track`). 0, the default, is a straight line.
     """
 
     id: Id

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeAlias
 
 from schemas.scenario import Fault, Scenario
-from swarm.scenario import ScenarioError, fault_overlap, parse
+from swarm.mission.scenario import ScenarioError, fault_overlap, parse
 
 if TYPE_CHECKING:
     import threading
@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from agents.launcher import LaunchOptions
     from agents.viewer import Address
     from mcapio.recording import Recording
-    from swarm.grid import Cell, Grid
+    from swarm.space.grid import Cell, Grid
 
     Subparsers: TypeAlias = argparse._SubParsersAction[argparse.ArgumentParser]
 
@@ -54,8 +54,8 @@ def _pair(text: str, sep: str, what: str) -> tuple[float, float]:
 
 def _plan_partition(args: argparse.Namespace) -> int:
     """`swarm plan partition`: each UAV's cells and sweep time, as used and as plain Voronoi."""
-    from swarm.grid import Grid, grid_of
-    from swarm.partition import capability_of, compute
+    from swarm.planners.partition import capability_of, compute
+    from swarm.space.grid import Grid, grid_of
     from swarm.tools import plan as tool
 
     if not args.scenario:
@@ -103,8 +103,8 @@ def _plan_pmap(
     import numpy as np
 
     from schemas.messages import Alert
-    from swarm import pmap
-    from swarm.compass import heading_from_bearing
+    from swarm.planners import pmap
+    from swarm.space.compass import heading_from_bearing
     from swarm.tools import plan as tool
     from swarm.uav import survivor_model
 
@@ -148,10 +148,10 @@ def _plan_pmap(
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from swarm import lawnmower, wbe
-    from swarm.compass import heading_from_bearing
-    from swarm.grid import Grid, grid_of
-    from swarm.partition import capability_of, compute
+    from swarm.planners import lawnmower, wbe
+    from swarm.planners.partition import capability_of, compute
+    from swarm.space.compass import heading_from_bearing
+    from swarm.space.grid import Grid, grid_of
     from swarm.tools import plan as tool
 
     if args.planner == "partition":
@@ -211,7 +211,7 @@ def _plan(args: argparse.Namespace) -> int:
 
 def _schemas(args: argparse.Namespace) -> int:
     from schemas.messages import MESSAGE_TYPES
-    from swarm import codec
+    from swarm.wire import codec
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -329,7 +329,7 @@ def _noise(args: argparse.Namespace) -> int:
     from agents import noise
     from agents.common import AgentContext
     from agents.node import install_stop_handlers
-    from swarm.noise import KINDS
+    from swarm.wire.noise import KINDS
 
     if args.noise_rate <= 0:
         raise UsageError("--noise-rate must be positive")
@@ -425,8 +425,8 @@ def _view(args: argparse.Namespace) -> int:
     from agents import viewer
     from agents.common import AgentContext
     from agents.node import install_stop_handlers
-    from swarm.keys import Keys
-    from swarm.scenario import timing
+    from swarm.mission.scenario import timing
+    from swarm.wire.keys import Keys
 
     if not args.connect:
         raise UsageError("view needs --connect ENDPOINT (a router of the mission)")
@@ -499,8 +499,8 @@ def _launch(args: argparse.Namespace) -> int:
 
 def _verify_run(recording: Path, summary: Path | None) -> bool:
     """`swarm verify` on a launch's recording: the verdict under the summary, and in its JSON."""
+    from swarm.evidence.verify import report_lines
     from swarm.tools.verify import VerifyError, verify
-    from swarm.verify import report_lines
 
     try:
         verdict = verify(_read_recording(str(recording)))
@@ -593,7 +593,7 @@ def _check_pki(args: argparse.Namespace, sc: Scenario, faults: list[Fault]) -> N
 def _check_sites(args: argparse.Namespace, sc: Scenario, faults: list[Fault]) -> None:
     """--sites, --split and --link against each other and the scenario."""
     from agents import radio
-    from swarm.scenario import netem_args
+    from swarm.mission.scenario import netem_args
 
     if args.sites is not None:
         if sc.sites:
@@ -705,8 +705,8 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _verify(args: argparse.Namespace) -> int:
+    from swarm.evidence.verify import BoundsError, report_lines
     from swarm.tools.verify import VerifyError, verify
-    from swarm.verify import BoundsError, report_lines
 
     rec = _read_recording(args.recording)
     if not rec.records and rec.error:

@@ -20,14 +20,14 @@ from numpy.typing import NDArray
 
 from schemas.messages import Alert, Detection, Leave, Message, Plan
 from schemas.scenario import Scenario
-from swarm import observer as observer_sm
-from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
-from swarm.motion import Track
-from swarm.outcome import Outcome
-from swarm.peer import PeerTiming, UavPeer
+from swarm.mission.outcome import Outcome
 from swarm.sim.result import SimResult
+from swarm.space.motion import Track
+from swarm.team.peer import PeerTiming, UavPeer
 from swarm.uav import Search, search_of
+from swarm.world import observer as observer_sm
+from swarm.world import survivor as survivor_sm
 
 # A find reaches the other UAVs this long after it (sim s), as over a network.
 LATENCY = 0.05

@@ -1,6 +1,6 @@
 """Run a whole scenario in one process: the same state machines, an in-memory bus, virtual time.
 
-Used by tests. Each UAV is a `swarm.peer.UavPeer`, the same object the UAV
+Used by tests. Each UAV is a `swarm.team.peer.UavPeer`, the same object the UAV
 process runs, on a virtual wall clock (sim time / time scale); each tick delivers
 what was published in the previous one, so a message takes one tick to arrive,
 as over a network. A killed UAV's liveliness token goes at once.
@@ -15,16 +15,16 @@ from dataclasses import dataclass, field
 
 from schemas.messages import Event, FaultEvent, MembershipChange, Message
 from schemas.scenario import Fault, Scenario
-from swarm import observer as observer_sm
-from swarm import survivor as survivor_sm
-from swarm.keys import BY_TYPE
-from swarm.motion import Track
-from swarm.notices import resume
-from swarm.outcome import Outcome
-from swarm.peer import HOVER_GAP_S, PeerTiming, UavPeer
-from swarm.scenario import fault_overlap, timing
+from swarm.evidence.notices import resume
+from swarm.mission.outcome import Outcome
+from swarm.mission.scenario import fault_overlap, timing
 from swarm.sim.bus import Bus
 from swarm.sim.result import SimResult
+from swarm.space.motion import Track
+from swarm.team.peer import HOVER_GAP_S, PeerTiming, UavPeer
+from swarm.wire.keys import BY_TYPE
+from swarm.world import observer as observer_sm
+from swarm.world import survivor as survivor_sm
 
 
 class _Durable:

@@ -14,7 +14,7 @@ import numpy as np
 
 from schemas.messages import Detection, Event, MembershipChange, Message
 from swarm import uav as uav_sm
-from swarm.outcome import Outcome
+from swarm.mission.outcome import Outcome
 
 
 @dataclass

@@ -17,8 +17,8 @@ from schemas.messages import (
     Liveliness,
     MembershipChange,
 )
-from swarm.notices import change_text, describe
-from swarm.outcome import Outcome, survivor_doc
+from swarm.evidence.notices import change_text, describe
+from swarm.mission.outcome import Outcome, survivor_doc
 
 # Event kinds worth a line in the timeline (mode changes are summarised by wbe_start etc.).
 TIMELINE_KINDS = {

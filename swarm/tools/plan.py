@@ -13,12 +13,12 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap, LogNorm  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from swarm import lawnmower  # noqa: E402
-from swarm.compass import bearing_from_heading  # noqa: E402
-from swarm.grid import Cell, Grid  # noqa: E402
-from swarm.partition import Capability, Partition, sweep_times  # noqa: E402
-from swarm.pmap import PathPlan  # noqa: E402
-from swarm.wbe import WbePlan  # noqa: E402
+from swarm.planners import lawnmower  # noqa: E402
+from swarm.planners.partition import Capability, Partition, sweep_times  # noqa: E402
+from swarm.planners.pmap import PathPlan  # noqa: E402
+from swarm.planners.wbe import WbePlan  # noqa: E402
+from swarm.space.compass import bearing_from_heading  # noqa: E402
+from swarm.space.grid import Cell, Grid  # noqa: E402
 
 
 def wbe_json(p: WbePlan) -> dict[str, Any]:

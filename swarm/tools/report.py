@@ -44,12 +44,12 @@ from schemas.messages import (  # noqa: E402
     SurvivorState,
 )
 from schemas.scenario import Scenario  # noqa: E402
-from swarm import wbe  # noqa: E402
-from swarm.compass import bearing_from_heading  # noqa: E402
-from swarm.coverage import from_runs  # noqa: E402
-from swarm.grid import Cell, Grid, grid_of  # noqa: E402
-from swarm.partition import Capability, capability_of, sort_ids  # noqa: E402
-from swarm.partition import compute as compute_partition  # noqa: E402
+from swarm.planners import wbe  # noqa: E402
+from swarm.planners.partition import Capability, capability_of, sort_ids  # noqa: E402
+from swarm.planners.partition import compute as compute_partition  # noqa: E402
+from swarm.space.compass import bearing_from_heading  # noqa: E402
+from swarm.space.coverage import from_runs  # noqa: E402
+from swarm.space.grid import Cell, Grid, grid_of  # noqa: E402
 from swarm.tools.plan import draw_wbe  # noqa: E402
 from swarm.tools.plan import save as save_figure  # noqa: E402
 

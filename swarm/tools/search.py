@@ -56,7 +56,7 @@ def draw(base: Scenario, seed: int, trial: int, strategy: str) -> Scenario:
 
     Each survivor gets a uniform start and bearing and one of `survivor_speeds`, and
     `survivor_turn_deg` and `survivor_turn_every` where the table gives them (its turns
-    then come from the drawn scenario's seed, see `swarm.survivor.track`); each observer
+    then come from the drawn scenario's seed, see `swarm.world.survivor.track`); each observer
     a uniform position, `observer_radius`, `observer_noise_m` and `observer_noise_deg`.
     The random numbers drawn do not depend on the noise and turn settings: with them
     at their defaults, a draw is what it was before they existed.

@@ -1,4 +1,5 @@
-"""`swarm verify`: a recording's history checked against the swarm's promises (`swarm.verify`).
+"""`swarm verify`: a recording's history checked against the swarm's promises
+(`swarm.evidence.verify`).
 
 Reading the file is the only I/O here: the recording's bus messages (not its derived
 channels) become the history, its metadata gives the scenario, and its Start message
@@ -12,9 +13,9 @@ from collections.abc import Mapping
 from mcapio.recording import Recording
 from schemas.messages import Start
 from schemas.scenario import Scenario
-from swarm.history import Seen
-from swarm.keys import Keys
-from swarm.verify import Bounds, Verdict, check
+from swarm.evidence.history import Seen
+from swarm.evidence.verify import Bounds, Verdict, check
+from swarm.wire.keys import Keys
 
 
 class VerifyError(ValueError):

@@ -48,15 +48,15 @@ from schemas.messages import (
     SurvivorState,
 )
 from schemas.scenario import Scenario, Strategy
-from swarm import lawnmower, pmap
-from swarm.coverage import from_runs, mask_runs, swept_cells, swept_paths, to_runs
-from swarm.grid import Cell, Grid, grid_of, uav_radius
-from swarm.motion import Track, first_contact, plan_track, stationary
-from swarm.partition import Capability, capability_of
-from swarm.partition import Partition as PartitionMap
-from swarm.partition import compute as compute_partition
-from swarm.survivor import model_of, track_from_state
+from swarm.planners import lawnmower, pmap
+from swarm.planners.partition import Capability, capability_of
+from swarm.planners.partition import Partition as PartitionMap
+from swarm.planners.partition import compute as compute_partition
+from swarm.space.coverage import from_runs, mask_runs, swept_cells, swept_paths, to_runs
+from swarm.space.grid import Cell, Grid, grid_of, uav_radius
+from swarm.space.motion import Track, first_contact, plan_track, stationary
 from swarm.uav.search import Search, search_of
+from swarm.world.survivor import model_of, track_from_state
 
 Point = tuple[float, float]
 

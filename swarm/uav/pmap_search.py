@@ -1,6 +1,6 @@
 """pmap: a particle cloud per alerted survivor, searched where most of its mass is.
 
-Each alert seeds a cloud of where its survivor may be (`swarm.pmap`), updated by
+Each alert seeds a cloud of where its survivor may be (`swarm.planners.pmap`), updated by
 Bayes on "not found" for every flight known (this UAV's and its peers' plans),
 and a UAV searches its own cells' share of the clouds' mass, re-planning when a
 cloud changes; a cloud searched nearly empty is seeded again, wider. With a prior,
@@ -16,9 +16,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from schemas.messages import Alert, Message, Plan
-from swarm import pmap
-from swarm.grid import cell_mask
-from swarm.motion import track_of
+from swarm.planners import pmap
+from swarm.space.grid import cell_mask
+from swarm.space.motion import track_of
 from swarm.uav.machine import UavState, _centres, _event, _may_go_home, _set_plan, _sweep
 from swarm.uav.search import Search, Why, register
 

@@ -1,7 +1,7 @@
 """Weight-Based Exploration, the paper's strategy: an alert in the own cell starts a WBE run.
 
 The owner of an alert's last known position flies WBE's weighted order of its
-own cells from there (`swarm.wbe`), re-aims when a fresher report moves the LKP
+own cells from there (`swarm.planners.wbe`), re-aims when a fresher report moves the LKP
 to another cell, and takes the next alert after a find. A WBE run that ends
 without a find is followed by wider rounds around where the survivor could have
 walked since (`wbe_widen`), until it is found or the battery calls the UAV home.
@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from schemas.messages import Alert, Message
-from swarm import wbe
+from swarm.planners import wbe
 from swarm.uav.machine import UavState, _centres, _event, _may_go_home, _set_plan, _sweep
 from swarm.uav.search import Search, Why, register
 

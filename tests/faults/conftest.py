@@ -40,14 +40,14 @@ from schemas.messages import (
     Start,
 )
 from schemas.scenario import Scenario
-from swarm.coverage import from_runs, swept_cells
-from swarm.grid import Cell, Grid, grid_of, uav_radius
-from swarm.history import Flight, parse_faults
-from swarm.notices import describe
-from swarm.partition import Partition as PartitionMap
-from swarm.partition import compute, sort_ids, version_of
-from swarm.peer import PeerTiming
-from swarm.scenario import parse, timing
+from swarm.evidence.history import Flight, parse_faults
+from swarm.evidence.notices import describe
+from swarm.mission.scenario import parse, timing
+from swarm.planners.partition import Partition as PartitionMap
+from swarm.planners.partition import compute, sort_ids, version_of
+from swarm.space.coverage import from_runs, swept_cells
+from swarm.space.grid import Cell, Grid, grid_of, uav_radius
+from swarm.team.peer import PeerTiming
 from tests.integration.conftest import (  # noqa: F401  (fixture)
     LAUNCH,
     ROOT,
@@ -266,7 +266,7 @@ class Run:
 
     def flown(self, uav: str) -> set[Cell]:
         """Cells the UAV's footprint swept while it flew, from its plans: its flight as
-        `swarm verify` rebuilds it (`swarm.history.Flight`), stopped by a freeze or kill
+        `swarm verify` rebuilds it (`swarm.evidence.history.Flight`), stopped by a freeze or kill
         one pose period after its last pose before it. A UAV's position is a pure function
         of its plan and t, so this is the path it flew, not an approximation of it."""
         poses = self.poses(uav)

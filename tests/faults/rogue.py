@@ -21,8 +21,8 @@ import zenoh
 
 from agents.node import Node, make_config
 from schemas.messages import Alert, Start
-from swarm import codec
-from swarm.keys import Keys
+from swarm.wire import codec
+from swarm.wire.keys import Keys
 
 
 def main(args: argparse.Namespace) -> dict[str, Any]:

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from schemas.messages import Detection, Plan
-from swarm.motion import track_of
-from swarm.peer import HOVER_GAP_S
+from swarm.space.motion import track_of
+from swarm.team.peer import HOVER_GAP_S
 from tests.integration.conftest import copy_scenario
 
 from .conftest import (

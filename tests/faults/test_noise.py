@@ -14,9 +14,9 @@ from agents.node import free_port
 from mcapio import recording as fmt
 from schemas.foxglove import DERIVED_TOPICS
 from schemas.messages import Dropped, Start
-from swarm.keys import Keys
-from swarm.notices import change_text
-from swarm.validate import sender_of
+from swarm.evidence.notices import change_text
+from swarm.wire.keys import Keys
+from swarm.wire.validate import sender_of
 from tests.integration.conftest import (
     LAUNCH,
     copy_scenario,

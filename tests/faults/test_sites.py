@@ -20,9 +20,9 @@ from shapely.geometry import Polygon, box
 from shapely.ops import unary_union
 
 from schemas.messages import Alert, Coverage, Detection, Partition
-from swarm.coverage import from_runs
-from swarm.notices import change_text
-from swarm.partition import version_of
+from swarm.evidence.notices import change_text
+from swarm.planners.partition import version_of
+from swarm.space.coverage import from_runs
 from tests.integration.conftest import LAUNCH, agent_pids
 
 from .conftest import RESUME, TIME_SCALE, Live, Run, ends_at, fields, print_common

@@ -35,7 +35,7 @@ from websockets.exceptions import ConnectionClosed
 from agents.node import free_port
 from agents.viewer import BACKLOG
 from bench.procstat import cpu_seconds
-from swarm.keys import Keys
+from swarm.wire.keys import Keys
 from tests.foxglove_ws import FoxgloveClient, Received
 from tests.integration.conftest import copy_scenario, pid_of
 

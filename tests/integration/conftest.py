@@ -38,7 +38,7 @@ class Tap:
 
     def _open(self, mission: str, endpoint: str) -> None:
         from agents.node import Node, make_config
-        from swarm.keys import Keys
+        from swarm.wire.keys import Keys
 
         node = Node(make_config([], [endpoint]))
         node.subscribe(Keys(mission).all, self._take)
@@ -50,7 +50,7 @@ class Tap:
 
     def messages(self, kind: type) -> list[Any]:
         """The decoded messages of one type, in arrival order."""
-        from swarm import codec
+        from swarm.wire import codec
 
         with self.lock:
             out = [codec.decode(p) for _, p, _ in self.seen]

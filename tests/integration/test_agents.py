@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from agents.node import Node, free_port, make_config
-from swarm.keys import Keys
+from swarm.wire.keys import Keys
 
 from .conftest import LAUNCH, ROOT, agent_pids, start_launch, swarm_cmd, verified, wait_for_agents
 
@@ -178,7 +178,7 @@ def test_survivor_and_observer_processes_load_no_heavy_modules(tmp_path: Path) -
     survivor and re-alerted; neither process may have loaded numpy, shapely, matplotlib or
     cryptography."""
     from schemas.messages import Alert
-    from swarm import codec
+    from swarm.wire import codec
 
     mission = f"light_{os.getpid()}"
     keys = Keys(mission)

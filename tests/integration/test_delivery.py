@@ -20,8 +20,8 @@ import pytest
 
 from agents.node import Node, free_port, make_config
 from schemas.messages import Alert, Plan, Start
-from swarm import codec
-from swarm.keys import Keys
+from swarm.wire import codec
+from swarm.wire.keys import Keys
 
 from .conftest import LAUNCH, ROOT, swarm_cmd
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from schemas.messages import Coverage, Event, Leave, MembershipChange
-from swarm.coverage import from_runs
-from swarm.grid import grid_of
-from swarm.partition import compute
+from swarm.planners.partition import compute
+from swarm.space.coverage import from_runs
+from swarm.space.grid import grid_of
 from swarm_cli.main import load_scenario
 
 from .conftest import LAUNCH, run_launch

@@ -17,8 +17,8 @@ import pytest
 
 from agents.node import free_port
 from schemas.messages import Alert, Detection
-from swarm.grid import grid_of
-from swarm.partition import compute
+from swarm.planners.partition import compute
+from swarm.space.grid import grid_of
 from swarm_cli.main import load_scenario
 
 from .conftest import (

@@ -336,8 +336,8 @@ def test_fifo_channel_and_tap_keep_every_message_in_order_without_callbacks() ->
     from agents.common import Tap
     from agents.node import ChannelClosed
     from schemas.messages import Event, Liveliness, Pose
-    from swarm import codec
-    from swarm.keys import Keys
+    from swarm.wire import codec
+    from swarm.wire.keys import Keys
 
     pa, pb = free_port(), free_port()
     k = Keys("tapm")

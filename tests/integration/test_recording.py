@@ -15,7 +15,7 @@ import jsonschema
 from agents.node import free_port
 from mcapio import recording
 from schemas.messages import MESSAGE_TYPES, Liveliness
-from swarm import codec
+from swarm.wire import codec
 
 from .conftest import LAUNCH, ROOT, Tap, agent_pids, run_launch, start_launch, swarm_cmd, verified
 from .test_launch import settled_reason

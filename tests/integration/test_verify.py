@@ -19,7 +19,7 @@ import pytest
 from mcapio import recording as fmt
 from mcapio.recording import RecordingWriter
 from schemas.messages import Detection, Message, Pose
-from swarm import codec
+from swarm.wire import codec
 
 from .conftest import LAUNCH, ROOT, run_launch, swarm_cmd
 

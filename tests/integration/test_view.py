@@ -21,8 +21,8 @@ import jsonschema
 import pytest
 
 from agents.node import free_port
-from swarm.derived import schema_bytes
-from swarm.keys import Keys
+from swarm.view.derived import schema_bytes
+from swarm.wire.keys import Keys
 from swarm_cli.main import load_scenario
 from tests.foxglove_ws import FoxgloveClient, Received
 

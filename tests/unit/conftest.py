@@ -8,7 +8,7 @@ import pytest
 
 from schemas.messages import Message
 from schemas.scenario import Scenario
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
 from swarm.sim import mission
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -14,12 +14,12 @@ from pathlib import Path
 
 from mcapio.recording import Recording, RecordingWriter, read
 from schemas.messages import Heartbeat, Message, Partition, Plan, Pose
-from swarm import codec
-from swarm.keys import Keys
-from swarm.motion import track_of
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
 from swarm.sim.mission import run
 from swarm.sim.result import SimResult
+from swarm.space.motion import track_of
+from swarm.wire import codec
+from swarm.wire.keys import Keys
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_5UAV = ROOT / "launch" / "paper_5uav.toml"

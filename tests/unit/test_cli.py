@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from schemas.messages import MESSAGE_TYPES
-from swarm.grid import grid_of
-from swarm.partition import capability_of, compute
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
+from swarm.planners.partition import capability_of, compute
+from swarm.space.grid import grid_of
 from swarm_cli.main import main
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -8,7 +8,7 @@ import msgspec
 import pytest
 
 from schemas.messages import MESSAGE_TYPES, Alert, Coverage, Event, Plan, Pose
-from swarm import codec
+from swarm.wire import codec
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -8,7 +8,7 @@ import hypothesis.strategies as st
 import pytest
 from hypothesis import given, settings
 
-from swarm import compass
+from swarm.space import compass
 
 
 def test_bearing_axes():

@@ -1,11 +1,11 @@
-"""The launcher's live convergence measure (swarm/convergence.py)."""
+"""The launcher's live convergence measure (swarm/evidence/convergence.py)."""
 
 from __future__ import annotations
 
 import pytest
 
-from swarm.convergence import Convergence
-from swarm.partition import version_of
+from swarm.evidence.convergence import Convergence
+from swarm.planners.partition import version_of
 
 
 def test_convergence_waits_for_every_member() -> None:

@@ -9,8 +9,8 @@ import hypothesis.strategies as st
 import numpy as np
 from hypothesis import given, settings
 
-from swarm.coverage import from_runs, swept_cells, to_runs
-from swarm.grid import Grid
+from swarm.space.coverage import from_runs, swept_cells, to_runs
+from swarm.space.grid import Grid
 
 CELLS = [1.0, 0.7, 2.5, 18.0, 1.0 / 3.0]
 

@@ -13,8 +13,8 @@ import pytest
 from schemas import foxglove as fx
 from schemas.messages import Alert, Detection, Event, Liveliness, Message, Plan
 from schemas.scenario import Scenario
-from swarm import derived as dv
-from swarm.keys import Keys
+from swarm.view import derived as dv
+from swarm.wire.keys import Keys
 
 ROOT = Path(__file__).resolve().parents[2]
 NS = 1_800_000_000_000_000_000

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from swarm import survivor
 from swarm import uav as sm
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
 from swarm.sim import events, mission
 from swarm.tools import search
+from swarm.world import survivor
 
 ROOT = Path(__file__).resolve().parents[2]
 SEED = int(os.environ.get("SWARM_TEST_SEED", "11"))

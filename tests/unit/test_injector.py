@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from agents.faults import Injector, Network, parse
 from schemas.scenario import Fault
-from swarm.notices import describe
+from swarm.evidence.notices import describe
 
 
 @dataclass

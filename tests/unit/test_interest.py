@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from schemas.messages import MissionState, SurvivorState
-from swarm.interest import watched_box
-from swarm.keys import Keys
-from swarm.peer import PeerTiming, UavPeer
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
+from swarm.team.interest import watched_box
+from swarm.team.peer import PeerTiming, UavPeer
+from swarm.wire.keys import Keys
 
 SCENARIO = b"""
 time_scale = 1.0

@@ -10,10 +10,10 @@ import pytest
 import zenoh
 
 from schemas.messages import MESSAGE_TYPES, Liveliness, Message, SurvivorState
-from swarm import codec
-from swarm.keys import BY_KIND, TOPICS, Keys, Topic, sender_of, topic_of
-from swarm.scenario import parse
-from swarm.validate import Rejected, Validator
+from swarm.mission.scenario import parse
+from swarm.wire import codec
+from swarm.wire.keys import BY_KIND, TOPICS, Keys, Topic, sender_of, topic_of
+from swarm.wire.validate import Rejected, Validator
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = parse((ROOT / "launch" / "paper_3uav.toml").read_bytes(), "paper_3uav")
@@ -192,7 +192,7 @@ def test_every_message_type_but_liveliness_has_one_row() -> None:
 
 def test_an_ambiguous_row_is_refused_at_import() -> None:
     from schemas.messages import Pose
-    from swarm.keys import _checked
+    from swarm.wire.keys import _checked
 
     good = Topic("pose2", "uav/*/pose2", Pose, "uav", "uav")
     with pytest.raises(ValueError, match="share a message type"):

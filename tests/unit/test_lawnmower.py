@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
-from swarm import lawnmower
-from swarm.grid import Cell, Grid
-from swarm.partition import compute
+from swarm.planners import lawnmower
+from swarm.planners.partition import compute
+from swarm.space.grid import Cell, Grid
 
 PAPER_HOMES = {
     3: [(0.0, 0.0), (0.0, 19.0), (19.0, 19.0)],

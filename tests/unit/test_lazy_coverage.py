@@ -12,11 +12,11 @@ from hypothesis import given, settings
 
 from schemas.messages import Alert, Coverage, SurvivorState
 from swarm import uav
-from swarm.coverage import from_runs, swept_cells, swept_paths
-from swarm.grid import Grid
-from swarm.motion import plan_track
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
 from swarm.sim import events
+from swarm.space.coverage import from_runs, swept_cells, swept_paths
+from swarm.space.grid import Grid
+from swarm.space.motion import plan_track
 from swarm.tools import search
 from swarm.uav import machine
 

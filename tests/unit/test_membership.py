@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from swarm.membership import Membership
+from swarm.team.membership import Membership
 
 ROSTER = frozenset({"uav1", "uav2", "uav3"})
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
-from swarm import motion
-from swarm.motion import (
+from swarm.space import motion
+from swarm.space.motion import (
     Track,
     bounded_linear_track,
     closest_approach,

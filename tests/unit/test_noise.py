@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from swarm.keys import Keys
-from swarm.noise import EXPECTED, KINDS, Noise
-from swarm.noise import captured as noise_captured
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
 from swarm.sim.mission import run
-from swarm.validate import Limits, Rejected, Validator
+from swarm.wire.keys import Keys
+from swarm.wire.noise import EXPECTED, KINDS, Noise
+from swarm.wire.noise import captured as noise_captured
+from swarm.wire.validate import Limits, Rejected, Validator
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = parse((ROOT / "launch" / "paper_5uav.toml").read_bytes(), "paper_5uav")

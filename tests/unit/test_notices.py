@@ -7,9 +7,9 @@ import math
 import pytest
 
 from schemas.messages import Event, FaultEvent, MembershipChange
-from swarm import codec
-from swarm.history import parse_faults
-from swarm.notices import change_text, describe, from_event, legacy
+from swarm.evidence.history import parse_faults
+from swarm.evidence.notices import change_text, describe, from_event, legacy
+from swarm.wire import codec
 
 LEGACY = [
     "kill uav2 0",

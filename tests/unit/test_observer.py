@@ -9,8 +9,8 @@ import pytest
 
 from schemas.messages import Alert
 from schemas.scenario import ObserverSpec, ScheduledAlert
-from swarm import observer as sm
-from swarm.motion import Track, bounded_linear_track, stationary
+from swarm.space.motion import Track, bounded_linear_track, stationary
+from swarm.world import observer as sm
 
 W = H = 40.0
 # East at 1 m/s along y = 20 from x = 10: enters the circle of radius 5 around (20, 20) at

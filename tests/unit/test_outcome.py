@@ -27,11 +27,11 @@ from schemas.messages import (
     Pose,
 )
 from schemas.scenario import Scenario
-from swarm.coverage import to_runs
-from swarm.grid import grid_of
-from swarm.outcome import Outcome, summary_doc, survivor_doc
-from swarm.scenario import parse
+from swarm.mission.outcome import Outcome, summary_doc, survivor_doc
+from swarm.mission.scenario import parse
 from swarm.sim import events
+from swarm.space.coverage import to_runs
+from swarm.space.grid import grid_of
 from swarm.tools import inspect
 from swarm_cli import main as cli
 from tests.unit.sim_recording import PAPER_5UAV, SimRecording, make

@@ -19,9 +19,10 @@ from hypothesis import example, given, settings
 from shapely.geometry import box
 
 from schemas.messages import Partition as PartitionMessage
-from swarm import lawnmower, uav
-from swarm.grid import Grid, grid_of
-from swarm.partition import (
+from swarm import uav
+from swarm.mission.scenario import parse
+from swarm.planners import lawnmower
+from swarm.planners.partition import (
     WELD,
     Capability,
     Partition,
@@ -35,7 +36,7 @@ from swarm.partition import (
     voronoi_cell,
     voronoi_cells,
 )
-from swarm.scenario import parse
+from swarm.space.grid import Grid, grid_of
 
 # Examples that do not change with the set of modules loaded (see the fixture)
 pytestmark = pytest.mark.usefixtures("hypothesis_without_local_constants")

@@ -22,15 +22,15 @@ from schemas.messages import (
     Pose,
 )
 from schemas.scenario import Fault
-from swarm.coverage import from_runs, swept_cells
-from swarm.grid import Grid
-from swarm.motion import plan_track
-from swarm.peer import PeerTiming, UavPeer, provisional
-from swarm.scenario import parse
+from swarm.evidence.verify import check_log
+from swarm.mission.scenario import parse
 from swarm.sim.mission import run
 from swarm.sim.result import SimResult
+from swarm.space.coverage import from_runs, swept_cells
+from swarm.space.grid import Grid
+from swarm.space.motion import plan_track
+from swarm.team.peer import PeerTiming, UavPeer, provisional
 from swarm.uav import Starts, UavConfig
-from swarm.verify import check_log
 
 TEAM = ("uav1", "uav2", "uav3")
 

@@ -11,15 +11,15 @@ import pytest
 
 from schemas.messages import Alert, Plan
 from schemas.scenario import SurvivorSpec
-from swarm import pmap
-from swarm import survivor as survivor_sm
 from swarm import uav as uav_sm
-from swarm.compass import bearing_from_heading
-from swarm.grid import Grid
-from swarm.motion import first_contact, plan_track, stationary
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
+from swarm.planners import pmap
 from swarm.sim import events, mission
+from swarm.space.compass import bearing_from_heading
+from swarm.space.grid import Grid
+from swarm.space.motion import first_contact, plan_track, stationary
 from swarm.uav import machine, pmap_search
+from swarm.world import survivor as survivor_sm
 
 ROOT = Path(__file__).resolve().parents[2]
 SEED = 20261217
@@ -54,7 +54,7 @@ def test_seed_is_the_same_for_every_uav_and_spread_as_told() -> None:
 
 
 def test_particles_move_as_survivors_do_and_stop_at_the_edge() -> None:
-    """Each particle follows exactly the path `swarm.survivor.track` gives a survivor
+    """Each particle follows exactly the path `swarm.world.survivor.track` gives a survivor
     starting where it starts, with its heading and speed."""
     c = pmap.seed(_alert(lkp=(580.0, 40.0), heading=-0.3), MODEL, 5.0, 40.0)
     rng = np.random.default_rng(SEED)

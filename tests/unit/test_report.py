@@ -26,12 +26,13 @@ from schemas.messages import (
     Pose,
     SurvivorState,
 )
-from swarm import codec, wbe
-from swarm.coverage import from_runs
-from swarm.grid import grid_of
-from swarm.keys import Keys
-from swarm.partition import compute
+from swarm.planners import wbe
+from swarm.planners.partition import compute
+from swarm.space.coverage import from_runs
+from swarm.space.grid import grid_of
 from swarm.tools import report
+from swarm.wire import codec
+from swarm.wire.keys import Keys
 from tests.unit.sim_recording import EPOCH_NS, PAPER_5UAV, SimRecording, make
 
 UAVS = ["uav1", "uav2", "uav3", "uav4", "uav5"]

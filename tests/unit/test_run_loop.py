@@ -102,7 +102,7 @@ def test_no_tick_once_the_mission_is_over(monkeypatch: pytest.MonkeyPatch) -> No
 
 
 def test_what_overtakes_the_start_is_held_back_until_the_epoch_is_known() -> None:
-    from swarm.keys import Keys
+    from swarm.wire.keys import Keys
 
     k = Keys("m")
     clock = Clock(None, 1.0)

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from swarm.scenario import MIN_HOME_SEPARATION, ScenarioError, parse
+from swarm.mission.scenario import MIN_HOME_SEPARATION, ScenarioError, parse
 
 LAUNCH = sorted((Path(__file__).resolve().parents[2] / "launch").glob("*.toml"))
 
@@ -645,7 +645,7 @@ def test_any_value_in_any_field_raises_only_scenario_error(key, value, which):
 
 
 def test_time_settings_have_one_meaning_each() -> None:
-    from swarm.scenario import timing
+    from swarm.mission.scenario import timing
 
     # The old name is read as the membership timeout; the lease and window follow it.
     old = timing(parse(BASE.replace("heartbeat_timeout = 1.0", "heartbeat_timeout = 2.0")))

@@ -25,9 +25,10 @@ from schemas.messages import (
     SurvivorState,
 )
 from schemas.scenario import ObserverSpec, Scenario
-from swarm import scene, survivor
-from swarm.motion import plan_track
-from swarm.survivor import track_from_state
+from swarm.space.motion import plan_track
+from swarm.view import scene
+from swarm.world import survivor
+from swarm.world.survivor import track_from_state
 
 ROOT = Path(__file__).resolve().parents[2]
 SCHEMA = json.loads((ROOT / "schemas/json/foxglove.SceneUpdate.json").read_bytes())

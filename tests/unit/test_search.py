@@ -12,7 +12,7 @@ import pytest
 
 from schemas.messages import Alert, Mode, Plan
 from schemas.scenario import Strategy
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
 from swarm.sim import mission
 from swarm.tools import search as search_tool
 from swarm.uav import SEARCHES, Search, search_of

@@ -11,8 +11,8 @@ from cryptography.x509.oid import NameOID
 
 from agents import secure
 from agents.node import make_config
-from swarm.keys import Keys
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
+from swarm.wire.keys import Keys
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = parse((ROOT / "launch" / "paper_3uav.toml").read_bytes(), "paper_3uav")

@@ -14,11 +14,11 @@ from hypothesis import strategies as st
 
 from schemas.messages import Detection, SurvivorState
 from schemas.scenario import MonteCarlo, Scenario, SurvivorSpec
-from swarm import survivor as sm
-from swarm.motion import Track, bounded_linear_track
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
 from swarm.sim import events, mission
+from swarm.space.motion import Track, bounded_linear_track
 from swarm.tools import search
+from swarm.world import survivor as sm
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -335,8 +335,8 @@ def test_a_trial_learns_nothing_of_its_draw_from_the_model(name: str) -> None:
 
 
 def test_a_survivor_says_its_state_on_each_region_line_it_crosses() -> None:
-    from swarm.motion import Track
-    from swarm.survivor import region_crossings
+    from swarm.space.motion import Track
+    from swarm.world.survivor import region_crossings
 
     path = Track((0.0, 100.0), ((150.0, 50.0), (350.0, 250.0)))  # 2 m/s east, 2 m/s north
     # x = 200 at t = 25, y = 100 at t = 25 too, x = 300 and y = 200 at t = 75.

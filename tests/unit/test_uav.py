@@ -6,8 +6,8 @@ import math
 
 from schemas.messages import Alert, Coverage, Detection, Event, Leave, Plan, SurvivorState
 from swarm import uav
-from swarm.coverage import from_runs
-from swarm.grid import Grid
+from swarm.space.coverage import from_runs
+from swarm.space.grid import Grid
 
 GRID = Grid(20.0, 20.0, 1.0)
 HOMES = {"uav1": (0.0, 0.0), "uav2": (0.0, 19.0), "uav3": (19.0, 19.0)}

@@ -30,12 +30,12 @@ from schemas.messages import (
     Start,
     SurvivorState,
 )
-from swarm import codec
 from swarm import uav as sm
-from swarm.keys import TOPICS, Keys
-from swarm.scenario import parse
+from swarm.mission.scenario import parse
 from swarm.sim.mission import run
-from swarm.validate import REASONS, Limits, Rejected, Validator, sender_of
+from swarm.wire import codec
+from swarm.wire.keys import TOPICS, Keys
+from swarm.wire.validate import REASONS, Limits, Rejected, Validator, sender_of
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = parse((ROOT / "launch" / "paper_3uav.toml").read_bytes(), "paper_3uav")

@@ -1,4 +1,4 @@
-"""`swarm.verify`: each promise's check catches a bad history and names it; real runs pass.
+"""`swarm.evidence.verify`: each promise's check catches a bad history and names it; real runs pass.
 
 Every bad history is the clean recording of a real 5-UAV mission (the in-process sim,
 `tests.unit.sim_recording`) with a few messages replaced, added or removed, re-encoded
@@ -35,16 +35,9 @@ from schemas.messages import (
 )
 from schemas.scenario import Fault as SimFault
 from schemas.scenario import Scenario
-from swarm import codec
-from swarm.history import Seen, history_of, track_of
-from swarm.keys import Keys
-from swarm.notices import describe
-from swarm.partition import sort_ids, version_of
-from swarm.scenario import parse
-from swarm.sim.mission import run
-from swarm.sim.result import SimResult
-from swarm.tools.verify import history
-from swarm.verify import (
+from swarm.evidence.history import Seen, history_of, track_of
+from swarm.evidence.notices import describe
+from swarm.evidence.verify import (
     PROMISES,
     Bounds,
     BoundsError,
@@ -53,6 +46,13 @@ from swarm.verify import (
     check,
     check_log,
 )
+from swarm.mission.scenario import parse
+from swarm.planners.partition import sort_ids, version_of
+from swarm.sim.mission import run
+from swarm.sim.result import SimResult
+from swarm.tools.verify import history
+from swarm.wire import codec
+from swarm.wire.keys import Keys
 from swarm_cli.main import main
 from tests.unit.sim_recording import EPOCH_NS, PAPER_5UAV, SimRecording, make
 

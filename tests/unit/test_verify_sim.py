@@ -1,4 +1,4 @@
-"""`swarm.verify.check_log`: in-process missions, checked in memory as recordings are.
+"""`swarm.evidence.verify.check_log`: in-process missions, checked in memory as recordings are.
 
 The scale scenario (20 UAVs, 20 survivors, 30 observers on 600 m), some survivors
 starting inside a UAV's footprint: the sim ticks every 0.25 s, so a UAV hears of a
@@ -13,9 +13,9 @@ import random
 import msgspec
 
 from schemas.scenario import Fault, Scenario
-from swarm.scenario import fault_overlap, parse
+from swarm.evidence.verify import check_log
+from swarm.mission.scenario import fault_overlap, parse
 from swarm.sim.mission import run
-from swarm.verify import check_log
 from tests.unit.conftest import ROOT
 
 SCALE_20 = ROOT / "launch" / "scale_20uav.toml"

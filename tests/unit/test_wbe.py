@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from hypothesis import example, given, settings
 
-from swarm import wbe
-from swarm.compass import heading_from_bearing
-from swarm.grid import Cell, Grid
-from swarm.partition import compute
+from swarm.planners import wbe
+from swarm.planners.partition import compute
+from swarm.space.compass import heading_from_bearing
+from swarm.space.grid import Cell, Grid
 
 MARGIN = 1e-6  # rad: "strictly inside" a quadrant
 

@@ -1,0 +1,1 @@
+"""The mission: the scenario file and the one mission-outcome reducer."""

@@ -1,0 +1,1 @@
+"""The planners: the partition (Voronoi and power diagram), the lawnmower, WBE, pmap."""

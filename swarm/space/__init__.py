@@ -1,0 +1,1 @@
+"""Space and motion: the grid, compass bearings, tracks, and coverage as runs of cells."""

@@ -1,0 +1,1 @@
+"""The team: the sans-IO UAV peer, membership, its cadences and what it watches."""

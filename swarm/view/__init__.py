@@ -1,0 +1,1 @@
+"""The view: the Foxglove scene and the derived channels of a mission."""
