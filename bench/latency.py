@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.node import Node, free_port, make_config
+from agents.runtime.node import Node, free_port, make_config
 from bench.results_file import show, stamp, write
 from schemas.messages import Alert, Plan, Start
 from swarm.wire import codec

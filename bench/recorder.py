@@ -21,7 +21,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from agents.node import Node, free_port, make_config
+from agents.runtime.node import Node, free_port, make_config
 from bench.procstat import cpu_seconds, rss_mb
 from bench.results_file import show, stamp, write
 from mcapio import recording as fmt

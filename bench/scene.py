@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from websockets.exceptions import WebSocketException
 
-from agents.node import free_port
+from agents.runtime.node import free_port
 from bench import scale
 from bench.results_file import show, stamp, write
 from mcapio import recording as fmt

@@ -20,9 +20,9 @@ if TYPE_CHECKING:
 
     from matplotlib.figure import Figure
 
-    from agents.common import AgentContext
-    from agents.launcher import LaunchOptions
-    from agents.viewer import Address
+    from agents.launch.launcher import LaunchOptions
+    from agents.process.viewer import Address
+    from agents.runtime.common import AgentContext
     from mcapio.recording import Recording
     from swarm.space.grid import Cell, Grid
 
@@ -234,7 +234,7 @@ def _pki(args: argparse.Namespace) -> int:
     """`swarm pki`: a CA and one certificate per id of a mission, naming the given hosts."""
     import ipaddress
 
-    from agents import secure
+    from agents.network import secure
 
     sc = load_scenario(args.scenario)
     hosts = ["127.0.0.1"]
@@ -258,8 +258,8 @@ def _pki(args: argparse.Namespace) -> int:
 
 
 def _agent(args: argparse.Namespace) -> int:
-    from agents.common import AgentContext
-    from agents.node import install_stop_handlers
+    from agents.runtime.common import AgentContext
+    from agents.runtime.node import install_stop_handlers
 
     if args.id is None:
         if args.kind not in ("recorder", "noise", "router", "viewer"):
@@ -276,13 +276,13 @@ def _agent(args: argparse.Namespace) -> int:
     stop = install_stop_handlers()
     ctx = AgentContext.from_args(args)
     if args.kind == "router":
-        from agents import router
+        from agents.process import router
 
         return router.main(ctx, stop)
     if args.kind == "recorder":
         from datetime import UTC, datetime
 
-        from agents import recorder
+        from agents.process import recorder
 
         stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
         out = (
@@ -290,7 +290,7 @@ def _agent(args: argparse.Namespace) -> int:
         )
         return recorder.main(ctx, stop, out, Path(args.scenario).read_text())
     if args.kind == "viewer":
-        from agents import viewer
+        from agents.process import viewer
 
         return _serve(ctx, stop, _view_address(args.view or str(viewer.DEFAULT_PORT)))
     roster = {
@@ -301,18 +301,18 @@ def _agent(args: argparse.Namespace) -> int:
     if ctx.ident not in roster:
         raise UsageError(f"--id: {ctx.ident!r} is not a {args.kind} of {args.scenario}")
     if args.kind == "uav":
-        from agents import uav as agent
+        from agents.process import uav as agent
     elif args.kind == "survivor":
-        from agents import survivor as agent  # type: ignore[no-redef]
+        from agents.process import survivor as agent  # type: ignore[no-redef]
     else:
-        from agents import observer as agent  # type: ignore[no-redef]
+        from agents.process import observer as agent  # type: ignore[no-redef]
     return agent.main(ctx, stop)
 
 
 def _check_tls(folder: Path, kind: str, ident: str) -> None:
     """--tls DIR holds this agent's certificate; a router's CN is one the ACL lets route."""
-    from agents import secure
-    from agents.topology import router_ids
+    from agents.launch.topology import router_ids
+    from agents.network import secure
 
     if kind == "router" and ident not in router_ids(secure.MAX_ROUTERS):
         raise UsageError(
@@ -326,9 +326,9 @@ def _check_tls(folder: Path, kind: str, ident: str) -> None:
 
 
 def _noise(args: argparse.Namespace) -> int:
-    from agents import noise
-    from agents.common import AgentContext
-    from agents.node import install_stop_handlers
+    from agents.process import noise
+    from agents.runtime.common import AgentContext
+    from agents.runtime.node import install_stop_handlers
     from swarm.wire.noise import KINDS
 
     if args.noise_rate <= 0:
@@ -389,7 +389,7 @@ def _bench_search(args: argparse.Namespace) -> int:
 
 
 def _view_address(text: str) -> Address:
-    from agents.viewer import Address
+    from agents.process.viewer import Address
 
     try:
         return Address.parse(text)
@@ -411,7 +411,7 @@ def _port_free(at: Address) -> None:
 
 
 def _serve(ctx: AgentContext, stop: threading.Event, at: Address) -> int:
-    from agents import viewer
+    from agents.process import viewer
 
     try:
         return viewer.main(ctx, stop, at)
@@ -422,9 +422,9 @@ def _serve(ctx: AgentContext, stop: threading.Event, at: Address) -> int:
 
 def _view(args: argparse.Namespace) -> int:
     """`swarm view`: join a running mission as a client of its routers, and serve it live."""
-    from agents import viewer
-    from agents.common import AgentContext
-    from agents.node import install_stop_handlers
+    from agents.process import viewer
+    from agents.runtime.common import AgentContext
+    from agents.runtime.node import install_stop_handlers
     from swarm.mission.scenario import timing
     from swarm.wire.keys import Keys
 
@@ -464,8 +464,8 @@ def _launch(args: argparse.Namespace) -> int:
     import signal
     import threading
 
-    from agents import launcher
-    from agents.netns import NetnsError
+    from agents.launch import launcher
+    from agents.network.netns import NetnsError
 
     path = Path(args.scenario)
     sc = launcher.with_overrides(load_scenario(path), args.mission)
@@ -523,7 +523,7 @@ def _verify_run(recording: Path, summary: Path | None) -> bool:
 
 def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> LaunchOptions:
     """Check `swarm launch`'s flags against the scenario; the launcher's options."""
-    from agents.launcher import LaunchOptions
+    from agents.launch.launcher import LaunchOptions
 
     if args.verify and args.no_record:
         raise UsageError("--verify checks the recording: not with --no-record")
@@ -543,7 +543,7 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
         raise UsageError(overlap)
     _check_sites(args, sc, faults)
     if any(f.kind == "cut" for f in faults):
-        from agents import netns
+        from agents.network import netns
 
         why = netns.available()
         if why is not None:
@@ -577,8 +577,8 @@ def _launch_options(args: argparse.Namespace, sc: Scenario, path: Path) -> Launc
 def _check_pki(args: argparse.Namespace, sc: Scenario, faults: list[Fault]) -> None:
     """--pki DIR holds a certificate for everyone the launcher starts, and nothing needs
     an address `swarm pki` could not have named."""
-    from agents import secure
-    from agents.topology import ROUTERS, roster, router_ids
+    from agents.launch.topology import ROUTERS, roster, router_ids
+    from agents.network import secure
 
     if any(f.kind == "cut" for f in faults) or args.sites is not None or sc.sites:
         raise UsageError("--pki: its certificates name only its hosts; --cut and sites: --secure")
@@ -592,7 +592,7 @@ def _check_pki(args: argparse.Namespace, sc: Scenario, faults: list[Fault]) -> N
 
 def _check_sites(args: argparse.Namespace, sc: Scenario, faults: list[Fault]) -> None:
     """--sites, --split and --link against each other and the scenario."""
-    from agents import radio
+    from agents.network import radio
     from swarm.mission.scenario import netem_args
 
     if args.sites is not None:
@@ -615,7 +615,7 @@ def _check_sites(args: argparse.Namespace, sc: Scenario, faults: list[Fault]) ->
     if over_sites:
         if any(f.kind == "cut" for f in faults):
             raise UsageError("--cut: over sites, cut the links between them with --split")
-        from agents import secure
+        from agents.network import secure
 
         count = args.sites if args.sites is not None else len(sc.sites)
         if args.secure and count > secure.MAX_ROUTERS:
@@ -630,7 +630,7 @@ def _check_sites(args: argparse.Namespace, sc: Scenario, faults: list[Fault]) ->
 
 def _routers(sites: int) -> list[str]:
     """The ids of the routers `swarm launch` starts: one per site, else two."""
-    from agents.topology import ROUTERS, router_ids
+    from agents.launch.topology import ROUTERS, router_ids
 
     return router_ids(sites or ROUTERS)
 
@@ -638,7 +638,7 @@ def _routers(sites: int) -> list[str]:
 def _launch_faults(args: argparse.Namespace, ids: set[str], path: Path) -> list[Fault]:
     """The --split, --kill, --freeze and --cut flags as Faults on `ids` (the scenario's
     agents, the recorder and the routers)."""
-    from agents import faults as fault_args
+    from agents.launch import faults as fault_args
 
     injected = []
     for text in args.split:
@@ -939,7 +939,7 @@ def _add_agent(sub: Subparsers) -> None:
     ag.add_argument("--seed", type=int, default=0, help="noise: random seed")
     ag.add_argument("--kinds", help="noise: comma-separated kinds (default: all)")
     ag.add_argument("--duration", type=float, help="noise: stop after this many wall seconds")
-    from agents.common import add_common_args
+    from agents.runtime.common import add_common_args
 
     add_common_args(ag)
     ag.set_defaults(func=_agent)

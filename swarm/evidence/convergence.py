@@ -1,6 +1,6 @@
 """How fast the swarm agrees again after a change of who is up (or who can hear whom).
 
-Fed live by the launcher (`agents.faults`): each change is a `Target`, the groups of
+Fed live by the launcher (`agents.launch.faults`): each change is a `Target`, the groups of
 UAVs that should each come to fly the partition of exactly their own group, and
 every Partition or Heartbeat says which version a UAV used at which sim time. Pure:
 no clock, no I/O.

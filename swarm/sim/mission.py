@@ -101,7 +101,7 @@ class _Team:
 
     def fire(self, t: float, wall: float) -> list[Message]:
         """Start the faults due by sim time t; respawn the UAVs whose delay is over. Says
-        each, as the launcher's fault notices and respawn Events do (`agents.faults`)."""
+        each, as the launcher's fault notices and respawn Events do (`agents.launch.faults`)."""
         said: list[Message] = []
         for k, f in enumerate(self.faults):
             since = self.fired.get(k)

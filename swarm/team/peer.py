@@ -1,6 +1,6 @@
 """The sans-IO UAV peer: the state machine plus membership, coverage gossip and rejoin.
 
-A process shell (`agents/uav.py`) or an in-process engine (`swarm.sim`) feeds it
+A process shell (`agents/process/uav.py`) or an in-process engine (`swarm.sim`) feeds it
 wall time, sim time, checked messages and liveliness changes, and publishes what
 it returns. It decides everything a UAV decides: who is alive (and whether we
 were asleep ourselves), when to batch and resend coverage, and how to join a

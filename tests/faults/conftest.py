@@ -405,7 +405,7 @@ class Live:
 
     def watch_link(self, ident: str) -> str:
         """For a cut agent (watched already): its network namespace, and have the sampler
-        read the operstate of the namespace's root-side veth (agents.netns names it
+        read the operstate of the namespace's root-side veth (agents.network.netns names it
         vs<tag> for namespace sar<tag>)."""
         pid = self.sampler.procs[ident][0]
         ino = os.stat(f"/proc/{pid}/ns/net").st_ino

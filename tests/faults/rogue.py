@@ -19,7 +19,7 @@ from typing import Any
 
 import zenoh
 
-from agents.node import Node, make_config
+from agents.runtime.node import Node, make_config
 from schemas.messages import Alert, Start
 from swarm.wire import codec
 from swarm.wire.keys import Keys

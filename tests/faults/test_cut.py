@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.netns import CutNet, NetnsError
+from agents.network.netns import CutNet, NetnsError
 from tests.integration.conftest import LAUNCH
 
 from .conftest import (

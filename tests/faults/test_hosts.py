@@ -1,6 +1,6 @@
 """docs/transport.md's "same mission on real hosts" recipe, with namespaces as the hosts.
 
-`python -m agents.radio` makes two namespaces joined by TUN interfaces on one /24: host
+`python -m agents.network.radio` makes two namespaces joined by TUN interfaces on one /24: host
 A and host B, each with an address of its own and a loopback of its own, so that the
 only way between them is the radio. The test then runs that page's commands as they
 stand, each with `ip netns exec <host>` in front: on B a router (router3) and B's agents
@@ -32,8 +32,8 @@ from typing import Any
 import pytest
 from cryptography import x509
 
-from agents.node import free_port
-from agents.radio import SiteNames, pids_in, remove
+from agents.network.radio import SiteNames, pids_in, remove
+from agents.runtime.node import free_port
 from mcapio import recording as fmt
 from schemas.messages import Alert, Liveliness, Pose, Start, SurvivorState
 from tests.integration.conftest import ROOT, copy_scenario, verified
@@ -82,7 +82,7 @@ def hosts() -> Iterator[Hosts]:
     """Two fresh namespaces on a free 10.232.N.0/24 (SiteNames checks `ip netns list` and
     `ip -o -4 addr` for clashes), joined by the radio; removed on every path."""
     names = SiteNames.choose(2, pid=os.getpid() + 4242)
-    cmd = [sys.executable, "-m", "agents.radio", "--tag", names.tag, "--base", names.base]
+    cmd = [sys.executable, "-m", "agents.network.radio", "--tag", names.tag, "--base", names.base]
     radio = subprocess.Popen(
         [*cmd, "--sites", "2"],
         cwd=ROOT,

@@ -10,7 +10,7 @@ import json
 import os
 from pathlib import Path
 
-from agents.node import free_port
+from agents.runtime.node import free_port
 from mcapio import recording as fmt
 from schemas.foxglove import DERIVED_TOPICS
 from schemas.messages import Dropped, Start

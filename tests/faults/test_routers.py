@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.common import LINGER_S
+from agents.runtime.common import LINGER_S
 from mcapio import recording as fmt
 from schemas.messages import Pose
 from swarm.tools.inspect import outcome

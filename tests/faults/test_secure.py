@@ -16,8 +16,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from agents import secure
-from agents.node import free_port
+from agents.network import secure
+from agents.runtime.node import free_port
 from mcapio import recording as fmt
 from schemas.messages import Alert
 from tests.integration.conftest import LAUNCH, ROOT, start_launch, verified, wait_for_agents

@@ -248,7 +248,7 @@ def radios(namespaces: list[str]) -> list[int]:
             cmd = (proc / "cmdline").read_bytes().split(b"\0")
         except OSError:
             continue
-        if b"agents.radio" in cmd and any(t.encode() in cmd for t in tags):
+        if b"agents.network.radio" in cmd and any(t.encode() in cmd for t in tags):
             out.append(int(proc.name))
     return out
 

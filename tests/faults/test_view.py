@@ -32,8 +32,8 @@ from pathlib import Path
 import pytest
 from websockets.exceptions import ConnectionClosed
 
-from agents.node import free_port
-from agents.viewer import BACKLOG
+from agents.process.viewer import BACKLOG
+from agents.runtime.node import free_port
 from bench.procstat import cpu_seconds
 from swarm.wire.keys import Keys
 from tests.foxglove_ws import FoxgloveClient, Received

@@ -28,7 +28,7 @@ class Tap:
     """
 
     def __init__(self, mission: str, endpoint: str) -> None:
-        from agents.node import Node
+        from agents.runtime.node import Node
 
         self.lock = threading.Lock()
         self.seen: list[tuple[str, bytes, float]] = []
@@ -37,7 +37,7 @@ class Tap:
         self.opener.start()
 
     def _open(self, mission: str, endpoint: str) -> None:
-        from agents.node import Node, make_config
+        from agents.runtime.node import Node, make_config
         from swarm.wire.keys import Keys
 
         node = Node(make_config([], [endpoint]))

@@ -1,7 +1,7 @@
 """Child-process program for tests/integration/test_node.py.
 
 Run as ``python -m tests.integration.node_peer --name A --listen 7447 [--connect 7448 ...]``
-from the repository root.  It opens one :class:`agents.node.Node`, declares a
+from the repository root.  It opens one :class:`agents.runtime.node.Node`, declares a
 liveliness token ``sartest/alive/<name>``, watches ``sartest/alive/*``,
 subscribes to ``sartest/msg/**`` and serves ``sartest/q/<name>``.
 
@@ -21,7 +21,7 @@ import threading
 import time
 from typing import Any
 
-from agents.node import Node, install_stop_handlers, make_config
+from agents.runtime.node import Node, install_stop_handlers, make_config
 
 _out_lock = threading.Lock()
 

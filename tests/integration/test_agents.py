@@ -13,7 +13,7 @@ import threading
 import time
 from pathlib import Path
 
-from agents.node import Node, free_port, make_config
+from agents.runtime.node import Node, free_port, make_config
 from swarm.wire.keys import Keys
 
 from .conftest import LAUNCH, ROOT, agent_pids, start_launch, swarm_cmd, verified, wait_for_agents
@@ -107,7 +107,7 @@ def test_unexpected_agent_death_exits_1(tmp_path: Path) -> None:
 def test_launcher_restarts_an_agent_whose_port_was_taken(tmp_path: Path) -> None:
     """router1's first port is already bound: it dies in set-up and the routers start again,
     router1 elsewhere."""
-    from agents import launcher
+    from agents.launch import launcher
     from swarm_cli.main import load_scenario
 
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as squatter:

@@ -18,7 +18,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
-from agents.node import Node, free_port, make_config
+from agents.runtime.node import Node, free_port, make_config
 from schemas.messages import Alert, Plan, Start
 from swarm.wire import codec
 from swarm.wire.keys import Keys

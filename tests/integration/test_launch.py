@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.node import free_port
+from agents.runtime.node import free_port
 from schemas.messages import Alert, Detection
 from swarm.planners.partition import compute
 from swarm.space.grid import grid_of

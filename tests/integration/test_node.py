@@ -1,4 +1,4 @@
-"""Multi-process integration tests for agents.node over real zenoh sessions on loopback.
+"""Multi-process integration tests for agents.runtime.node over real zenoh sessions on loopback.
 
 Each peer is a fresh interpreter running tests/integration/node_peer.py (never a
 fork of a process holding a session).  Conditions are awaited by polling the
@@ -23,7 +23,7 @@ from typing import Any
 import msgspec
 import pytest
 
-from agents.node import Node, free_port, make_config
+from agents.runtime.node import Node, free_port, make_config
 
 REPO = Path(__file__).resolve().parents[2]
 WAIT = 15.0  # generous wall timeout for anything that should take < 1 s
@@ -333,8 +333,8 @@ def test_fifo_channel_and_tap_keep_every_message_in_order_without_callbacks() ->
     """A FIFO channel loses nothing and keeps order; `recv` blocks with the GIL released
     and ends with ChannelClosed once undeclared. The tap hands over best-effort and
     durable messages once each, and liveliness changes as encoded Liveliness."""
-    from agents.common import Tap
-    from agents.node import ChannelClosed
+    from agents.runtime.common import Tap
+    from agents.runtime.node import ChannelClosed
     from schemas.messages import Event, Liveliness, Pose
     from swarm.wire import codec
     from swarm.wire.keys import Keys

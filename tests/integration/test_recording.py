@@ -12,7 +12,7 @@ from pathlib import Path
 
 import jsonschema
 
-from agents.node import free_port
+from agents.runtime.node import free_port
 from mcapio import recording
 from schemas.messages import MESSAGE_TYPES, Liveliness
 from swarm.wire import codec

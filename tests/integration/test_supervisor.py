@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.supervisor import AgentProc, LaunchError, Supervisor
+from agents.launch.supervisor import AgentProc, LaunchError, Supervisor
 
 SLEEP = [sys.executable, "-c", "import time; print('up', flush=True); time.sleep(60)"]
 EXIT = [sys.executable, "-c", "raise SystemExit(3)"]

@@ -20,7 +20,7 @@ from typing import Any
 import jsonschema
 import pytest
 
-from agents.node import free_port
+from agents.runtime.node import free_port
 from swarm.view.derived import schema_bytes
 from swarm.wire.keys import Keys
 from swarm_cli.main import load_scenario

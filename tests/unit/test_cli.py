@@ -217,7 +217,7 @@ def test_bad_noise_flags_exit_2(
 def not_root(monkeypatch: pytest.MonkeyPatch) -> None:
     import os
 
-    from agents import launcher
+    from agents.launch import launcher
 
     def no_launch(*args: object, **kw: object) -> None:
         raise AssertionError("swarm launch got past its usage checks")
@@ -308,7 +308,8 @@ def test_cut_with_sites_is_refused_once_cuts_could_be_made(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # As root (where --cut's own check passes), --cut over sites is still a usage error.
-    from agents import launcher, netns
+    from agents.launch import launcher
+    from agents.network import netns
 
     def no_launch(*args: object, **kw: object) -> None:
         raise AssertionError("swarm launch got past its usage checks")
@@ -370,7 +371,7 @@ def test_bad_view_flags_exit_2(
 
 
 def test_view_address_forms() -> None:
-    from agents.viewer import Address
+    from agents.process.viewer import Address
 
     assert Address.parse("8765") == Address("127.0.0.1", 8765)
     assert Address.parse("0.0.0.0:0") == Address("0.0.0.0", 0)

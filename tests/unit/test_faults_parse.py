@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from agents.faults import FaultSyntaxError, parse
+from agents.launch.faults import FaultSyntaxError, parse
 
 
 def test_parse_forms() -> None:

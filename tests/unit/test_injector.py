@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from agents.faults import Injector, Network, parse
+from agents.launch.faults import Injector, Network, parse
 from schemas.scenario import Fault
 from swarm.evidence.notices import describe
 

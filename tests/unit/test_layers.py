@@ -98,9 +98,9 @@ def test_a_module_imports_only_its_layer_and_those_below(name: str, path: Path) 
 def test_the_rule_catches_an_upward_import(tmp_path: Path) -> None:
     """The checker itself: a lazy import of the agents inside a core function is seen."""
     src = tmp_path / "x.py"
-    src.write_text("def f():\n    from agents import node\n    from . import tools\n")
+    src.write_text("def f():\n    from agents.runtime import node\n    from . import tools\n")
     found = imports("swarm.x", src)
-    assert (2, "agents.node") in found
+    assert (2, "agents.runtime.node") in found
     assert (3, "swarm.tools") in found
-    assert layer_of("agents.node") not in ALLOWED["core"]
+    assert layer_of("agents.runtime.node") not in ALLOWED["core"]
     assert layer_of("swarm.tools") not in ALLOWED["core"]

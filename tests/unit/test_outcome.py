@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from agents.progress import Tracker, summary
+from agents.launch.progress import Tracker, summary
 from mcapio.recording import RecordingWriter
 from schemas.messages import (
     Alert,

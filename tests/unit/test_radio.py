@@ -8,7 +8,7 @@ import struct
 
 import pytest
 
-from agents.radio import (
+from agents.network.radio import (
     MAX_SITES,
     RADIO_HOST,
     ROOT_HOST,

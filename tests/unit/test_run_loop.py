@@ -10,8 +10,8 @@ import time
 
 import pytest
 
-from agents import common
-from agents.common import Clock, run_loop
+from agents.runtime import common
+from agents.runtime.common import Clock, run_loop
 from schemas.messages import Start
 
 

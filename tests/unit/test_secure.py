@@ -9,8 +9,8 @@ from cryptography import x509
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import NameOID
 
-from agents import secure
-from agents.node import make_config
+from agents.network import secure
+from agents.runtime.node import make_config
 from swarm.mission.scenario import parse
 from swarm.wire.keys import Keys
 

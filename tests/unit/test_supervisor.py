@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from agents import supervisor
-from agents.supervisor import AgentProc, stop_all
+from agents.launch import supervisor
+from agents.launch.supervisor import AgentProc, stop_all
 
 
 class Unkillable:

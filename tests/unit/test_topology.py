@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import pytest
 
-from agents.topology import MeshOptions, MeshPlan, SiteLayout, layout, moved, placed, plan
+from agents.launch.topology import MeshOptions, MeshPlan, SiteLayout, layout, moved, placed, plan
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from agents.common import Inbox
+from agents.runtime.common import Inbox
 from schemas.messages import (
     MESSAGE_TYPES,
     Alert,

@@ -154,7 +154,7 @@ def one(v: Verdict, promise: str) -> Violation:
 
 
 def launcher(t: float, detail: str, kind: EventKind = "fault") -> Event:
-    """A fault Event worded as `agents.faults.Injector` words it."""
+    """A fault Event worded as `agents.launch.faults.Injector` words it."""
     return Event(agent="launcher", t=t, kind=kind, detail=detail)
 
 

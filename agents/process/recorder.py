@@ -13,7 +13,7 @@ import threading
 import time
 from pathlib import Path
 
-from agents.common import (
+from agents.runtime.common import (
     AgentContext,
     Clock,
     ErrorReporter,

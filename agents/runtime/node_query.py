@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 import zenoh
 
-from agents.node_core import ErrorHook, NodeCore, log
+from agents.runtime.node_core import ErrorHook, NodeCore, log
 
 
 def _is_wild(key_expr: str) -> bool:

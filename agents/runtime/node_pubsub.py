@@ -15,8 +15,8 @@ from typing import Any
 import zenoh
 import zenoh.ext
 
-from agents.node_channel import ChannelSubscription, data
-from agents.node_core import ErrorHook, NodeCore
+from agents.runtime.node_channel import ChannelSubscription, data
+from agents.runtime.node_core import ErrorHook, NodeCore
 
 # An advanced publisher says how far it has got this often, if it published since.
 MISS_HEARTBEAT_S = 0.5

@@ -18,13 +18,14 @@ from typing import Any, TextIO
 
 import zenoh
 
-from agents import secure, topology
-from agents.netns import CutNet
-from agents.node import Node, make_config
-from agents.radio import SiteNames
-from agents.sites import Sites
-from agents.supervisor import POLL_S, AgentProc, LaunchError, Supervisor, stop_all
-from agents.topology import MeshPlan, Place, SiteLayout
+from agents.launch import topology
+from agents.launch.supervisor import POLL_S, AgentProc, LaunchError, Supervisor, stop_all
+from agents.launch.topology import MeshPlan, Place, SiteLayout
+from agents.network import secure
+from agents.network.netns import CutNet
+from agents.network.radio import SiteNames
+from agents.network.sites import Sites
+from agents.runtime.node import Node, make_config
 from swarm.wire.keys import Keys
 
 SETUP_TIMEOUT_S = 90.0

@@ -8,10 +8,10 @@ watchers, queryables/get, and a bounded, idempotent shutdown.
 Never ``fork()`` a process that holds an open session; spawn a fresh
 interpreter (``subprocess``/``multiprocessing`` "spawn") instead.
 
-Node is a facade over parts with one concern each: agents/node_core.py (the
-session, what is declared through it, the errors, the close),
-agents/node_pubsub.py, agents/node_live.py (liveliness), agents/node_query.py
-and agents/node_channel.py (the channel subscriptions they return).
+Node is a facade over parts with one concern each, beside it in agents/runtime/:
+node_core.py (the session, what is declared through it, the errors, the close),
+node_pubsub.py, node_live.py (liveliness), node_query.py and node_channel.py (the
+channel subscriptions they return).
 """
 
 from __future__ import annotations
@@ -27,11 +27,11 @@ from typing import Any, Literal
 
 import zenoh
 
-from agents.node_channel import ChannelClosed, ChannelSubscription, RingSubscription
-from agents.node_core import ErrorHook, NodeCore
-from agents.node_live import Liveliness
-from agents.node_pubsub import PubSub
-from agents.node_query import Queries
+from agents.runtime.node_channel import ChannelClosed, ChannelSubscription, RingSubscription
+from agents.runtime.node_core import ErrorHook, NodeCore
+from agents.runtime.node_live import Liveliness
+from agents.runtime.node_pubsub import PubSub
+from agents.runtime.node_query import Queries
 
 __all__ = [
     "ErrorHook",
@@ -75,7 +75,7 @@ def make_config(
     in the background with a fast back-off, and a client waits for a router
     rather than failing. With `tls` (the `transport/link/tls` section) only TLS
     links are allowed; `access_control` is Zenoh's ACL section (see
-    agents/secure.py). `zid` fixes the Zenoh id (hex). Without `mode`, whoever
+    agents/network/secure.py). `zid` fixes the Zenoh id (hex). Without `mode`, whoever
     listens is a router and everyone else a client. A client's `zenoh.open`
     waits for a router `connect_timeout_s` (None: for ever) and then fails; a
     router's returns at once and keeps dialling in the background.
@@ -180,7 +180,7 @@ class Node:
     keep them short and thread-safe.
 
     A facade: the session, what is declared through it, the errors and the
-    close are its core (agents/node_core.py); publishing, liveliness and
+    close are its core (agents/runtime/node_core.py); publishing, liveliness and
     queries are parts of their own that share that core.
     """
 

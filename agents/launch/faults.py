@@ -82,14 +82,14 @@ class Pending:
 
 
 class Network(Protocol):
-    """What the injector needs of the sites' network (`agents.sites.Sites`)."""
+    """What the injector needs of the sites' network (`agents.network.sites.Sites`)."""
 
     def split(self, sides: list[list[str]]) -> None: ...
     def heal(self) -> None: ...
 
 
 class Handle(Protocol):
-    """What the injector needs of an agent process (`agents.supervisor.AgentProc`)."""
+    """What the injector needs of an agent process (`agents.launch.supervisor.AgentProc`)."""
 
     expected_exit: bool
 

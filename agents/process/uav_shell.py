@@ -3,7 +3,7 @@ and its tick.
 
 Zenoh's callbacks (tokens, routers, state queries) and the main loop share the peer
 under one lock; zenoh is asked and published to outside it, since its callbacks take it.
-`agents/uav.py` wires this to a session; this holds what happens on each event.
+`agents/process/uav.py` wires this to a session; this holds what happens on each event.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import signal
 import threading
 import time
 
-from agents.common import (
+from agents.runtime.common import (
     MAX_RATE,
     AgentContext,
     Clock,
@@ -22,8 +22,8 @@ from agents.common import (
     declare_publishers,
     publish,
 )
-from agents.interest import UavInterest, decode_box
-from agents.node import Node
+from agents.runtime.interest import UavInterest, decode_box
+from agents.runtime.node import Node
 from schemas.messages import Coverage
 from swarm.team.peer import PeerTiming, UavPeer, provisional
 from swarm.uav import Starts

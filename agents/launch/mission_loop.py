@@ -18,13 +18,13 @@ from typing import TextIO
 
 import msgspec
 
-from agents.faults import Injector
-from agents.mission_report import Ending
-from agents.mission_watch import Listener, Presence
-from agents.node import Node
-from agents.progress import Tracker, status_line
-from agents.sites import Sites
-from agents.supervisor import Supervisor
+from agents.launch.faults import Injector
+from agents.launch.mission_report import Ending
+from agents.launch.mission_watch import Listener, Presence
+from agents.launch.progress import Tracker, status_line
+from agents.launch.supervisor import Supervisor
+from agents.network.sites import Sites
+from agents.runtime.node import Node
 from schemas.messages import EventKind, FaultEvent, Start
 from schemas.scenario import Scenario
 from swarm.evidence.convergence import Convergence

@@ -33,7 +33,7 @@ Ports = Callable[[], int]
 
 
 class NsAddress(Protocol):
-    """The two ends of a cut agent's veth pair (`agents.netns.CutNet` is one)."""
+    """The two ends of a cut agent's veth pair (`agents.network.netns.CutNet` is one)."""
 
     @property
     def root_ip(self) -> str: ...

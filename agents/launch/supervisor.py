@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from agents.netns import CutNet
+from agents.network.netns import CutNet
 
 STOP_GRACE_S = 3.0
 # How long a SIGKILLed agent may take to go (wall s) before a shutdown goes on without it.

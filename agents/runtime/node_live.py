@@ -11,8 +11,8 @@ from typing import Any
 
 import zenoh
 
-from agents.node_channel import ChannelSubscription, presence
-from agents.node_core import ErrorHook, NodeCore
+from agents.runtime.node_channel import ChannelSubscription, presence
+from agents.runtime.node_core import ErrorHook, NodeCore
 
 
 class Liveliness:

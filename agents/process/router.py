@@ -3,7 +3,7 @@
 Every other agent is a Zenoh client of the mission's routers, so this is what
 relays their messages and holds their liveliness tokens; it expires a frozen
 or cut client after that client's lease. With `--tls` it also enforces the
-mission's access control on each client's first hop (see agents/secure.py).
+mission's access control on each client's first hop (see agents/network/secure.py).
 It holds a token of its own, so the launcher and the recorder see it come and go.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 
-from agents.common import AgentContext, Clock, Inbox, follow_start, linger, orphan_done
+from agents.runtime.common import AgentContext, Clock, Inbox, follow_start, linger, orphan_done
 
 
 def main(ctx: AgentContext, stop: threading.Event) -> int:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import threading
 
-from agents.common import (
+from agents.runtime.common import (
     AgentContext,
     Clock,
     ErrorReporter,
@@ -19,7 +19,7 @@ from agents.common import (
     publish,
     run_loop,
 )
-from agents.interest import watch_regions
+from agents.runtime.interest import watch_regions
 from schemas.messages import SurvivorState
 from swarm.space.motion import Track
 from swarm.world import observer as sm

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from agents.node import ChannelClosed, ChannelSubscription, Mode, Node, make_config
+from agents.runtime.node import ChannelClosed, ChannelSubscription, Mode, Node, make_config
 from schemas.messages import (
     Dropped,
     Event,
@@ -123,7 +123,7 @@ class AgentContext:
         tls: dict[str, Any] | None = None
         acl: dict[str, Any] | None = None
         if self.tls is not None:
-            from agents import secure  # only --secure runs need cryptography loaded
+            from agents.network import secure  # only --secure runs need cryptography loaded
 
             tls = secure.tls_settings(secure.TlsFiles.in_dir(self.tls, self.ident))
             # The routers are every client's first hop: access control lives there.

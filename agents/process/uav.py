@@ -2,7 +2,7 @@
 
 It decodes what the bus brings, feeds the peer, and publishes what the peer
 returns; membership, coverage gossip and rejoin are the peer's decisions. What
-happens on each tick and callback is `agents/uav_shell.py`'s.
+happens on each tick and callback is `agents/process/uav_shell.py`'s.
 """
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ from __future__ import annotations
 import threading
 import time
 
-from agents.common import AgentContext, Clock, Inbox, follow_start, run_loop, subscribe
-from agents.uav_shell import UavShell
+from agents.process.uav_shell import UavShell
+from agents.runtime.common import AgentContext, Clock, Inbox, follow_start, run_loop, subscribe
 from schemas.messages import Alert, Detection, Leave
 from swarm.uav import search_of
 
@@ -27,7 +27,7 @@ def main(ctx: AgentContext, stop: threading.Event) -> int:
         follow_start(node, k, clock, inbox)
         # No heartbeats: behind routers, tokens tell deaths (see PeerTiming.for_scenario), and
         # 100 UAVs hearing each other's beats would cost 10,000 deliveries a second.
-        # Truth, alerts and coverage follow what the UAV watches (agents/interest.py); pmap
+        # Truth, alerts and coverage follow what the UAV watches (agents/runtime/interest.py); pmap
         # applies every alert and the peers' flights to its clouds: no two search one mass.
         team = search_of(sc.strategy).hears_team
         kinds = ("detection", "leave", *(("alert", "plan") if team else ()))

@@ -42,8 +42,8 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import IO
 
-from agents.netns import NetnsError, ip, networks_in_use
-from agents.netns import available as netns_available
+from agents.network.netns import NetnsError, ip, networks_in_use
+from agents.network.netns import available as netns_available
 from swarm.mission.scenario import netem_args
 
 TUNSETIFF = 0x400454CA
@@ -452,7 +452,9 @@ def run(names: SiteNames, impair: Impairment, seed: int, deadline_s: float) -> i
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m agents.radio", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m agents.network.radio", description=__doc__.split("\n")[0]
+    )
     ap.add_argument("--tag", required=True)
     ap.add_argument("--base", required=True, help="the sites' /24, as A.B.C")
     ap.add_argument("--sites", type=int, required=True)

@@ -1,6 +1,6 @@
 """A subscription whose samples wait in a zenoh channel, read from the agent's own loop.
 
-What :meth:`agents.node.Node.subscribe_channel`, ``subscribe_ring`` and
+What :meth:`agents.runtime.node.Node.subscribe_channel`, ``subscribe_ring`` and
 ``watch_liveliness_channel`` return: a high-rate stream is read without Python
 on zenoh's threads.
 """
@@ -13,7 +13,7 @@ from typing import Any, Generic, TypeVar
 
 import zenoh
 
-from agents.node_core import untyped
+from agents.runtime.node_core import untyped
 
 _T = TypeVar("_T")
 

@@ -7,12 +7,12 @@ mission survives the death of any one process, a router's or the launcher's
 included. It hands out the mission clock (a Start message with the epoch)
 once every agent's liveliness token is up.
 
-This module only wires the parts: `agents.topology` plans the mesh,
-`agents.supervisor` runs the processes, `agents.mission_setup` makes the PKI and
-starts the sites' radio and the routers, `agents.mission_watch` hears the agents
-and says who is up, `agents.mission_loop` runs the mission until it ends (with
-`agents.faults` injecting the faults), `agents.mission_report` writes the summary
-(with `agents.progress`), `agents.sites` runs the network of a mission over sites.
+This module only wires the parts: `agents.launch.topology` plans the mesh,
+`agents.launch.supervisor` runs the processes, `agents.launch.mission_setup` makes the PKI and
+starts the sites' radio and the routers, `agents.launch.mission_watch` hears the agents
+and says who is up, `agents.launch.mission_loop` runs the mission until it ends (with
+`agents.launch.faults` injecting the faults), `agents.launch.mission_report` writes the summary
+(with `agents.launch.progress`), `agents.network.sites` runs the network of a mission over sites.
 """
 
 from __future__ import annotations
@@ -30,19 +30,20 @@ from typing import TextIO
 
 import msgspec
 
-from agents import secure, topology
-from agents.faults import Injector
-from agents.mission_loop import MainLoop
-from agents.mission_report import Ending, Report, Result
-from agents.mission_setup import SiteMap, Startup, make_pki, pki_hosts, start_sites
-from agents.mission_watch import Listener, Presence, site_uavs
-from agents.netns import CutNet
-from agents.node import Node, free_port
-from agents.progress import Tracker
-from agents.radio import SiteNames
-from agents.sites import Sites, SitesError
-from agents.supervisor import AgentProc, LaunchError, Supervisor
-from agents.topology import MeshOptions, MeshPlan, Place, SiteLayout
+from agents.launch import topology
+from agents.launch.faults import Injector
+from agents.launch.mission_loop import MainLoop
+from agents.launch.mission_report import Ending, Report, Result
+from agents.launch.mission_setup import SiteMap, Startup, make_pki, pki_hosts, start_sites
+from agents.launch.mission_watch import Listener, Presence, site_uavs
+from agents.launch.progress import Tracker
+from agents.launch.supervisor import AgentProc, LaunchError, Supervisor
+from agents.launch.topology import MeshOptions, MeshPlan, Place, SiteLayout
+from agents.network import secure
+from agents.network.netns import CutNet
+from agents.network.radio import SiteNames
+from agents.network.sites import Sites, SitesError
+from agents.runtime.node import Node, free_port
 from schemas.messages import Event, EventKind, FaultEvent
 from schemas.scenario import Fault, Scenario
 from swarm.evidence.convergence import Convergence
@@ -252,8 +253,9 @@ def plan_mesh(
 class Mission:
     """One run of `swarm launch`: the plan, the processes, the faults and the tracker.
 
-    It builds the parts and runs them in order: set-up (`agents.mission_setup`), the
-    main loop (`agents.mission_loop`), the shutdown, the summary (`agents.mission_report`).
+    It builds the parts and runs them in order: set-up (`agents.launch.mission_setup`), the
+    main loop (`agents.launch.mission_loop`), the shutdown, the summary
+    (`agents.launch.mission_report`).
     """
 
     def __init__(
@@ -413,7 +415,7 @@ class Mission:
         want = set(self._ids())
         self.startup.start_agents(want, self.opts.external, self.name, self.log_dir, self.out)
         if self.opts.view is not None:
-            from agents.viewer import Address
+            from agents.process.viewer import Address
 
             at = Address.parse(self.opts.view)
             print(f"live view: ws://{at.host}:{at.port} (Foxglove: Open connection)", file=self.out)

@@ -25,7 +25,7 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-from agents.topology import router_ids
+from agents.launch.topology import router_ids
 from schemas.scenario import Scenario
 from swarm.wire.keys import Keys
 

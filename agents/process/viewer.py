@@ -24,7 +24,7 @@ import foxglove
 import zenoh
 from foxglove.websocket import Capability, ChannelView, Client, ServerListener
 
-from agents.common import (
+from agents.runtime.common import (
     AgentContext,
     Clock,
     ErrorReporter,
@@ -33,7 +33,7 @@ from agents.common import (
     follow_start,
     orphan_done,
 )
-from agents.node import Node, make_config
+from agents.runtime.node import Node, make_config
 from schemas.messages import Liveliness
 from swarm.view.derived import Derived, Out, schema_bytes
 from swarm.wire.keys import Keys

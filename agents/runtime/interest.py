@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import msgspec
 
-from agents.node import Node
+from agents.runtime.node import Node
 from swarm.wire.keys import Box, Keys
 
 if TYPE_CHECKING:  # an observer imports this module too, and needs none of the UAV's
@@ -84,7 +84,8 @@ class UavInterest:
         if box is not None and box is not self._box:
             self._box = box
             regions = k.regions(box)
-            # Alerts by their LKP's region: pmap's clouds take every alert (see agents/uav.py).
+            # Alerts by their LKP's region: pmap's clouds take every alert (see
+            # agents/process/uav.py).
             kinds = ("truth",) if peers is None else ("truth", "alert")
             self.truth.follow(k.in_region(kind, r) for kind in kinds for r in regions)
             with self.lock:

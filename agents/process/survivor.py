@@ -15,7 +15,7 @@ import math
 import threading
 from bisect import bisect_right
 
-from agents.common import AgentContext, Clock, Inbox, follow_start, run_loop
+from agents.runtime.common import AgentContext, Clock, Inbox, follow_start, run_loop
 from swarm.wire import codec
 from swarm.wire.keys import BY_KIND
 from swarm.world import survivor as sm

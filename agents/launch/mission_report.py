@@ -1,6 +1,6 @@
 """The end of a `swarm launch` mission: why it ended, its summary, and the exit code.
 
-The summary is `agents.progress.summary` plus what only the launcher knows: how
+The summary is `agents.launch.progress.summary` plus what only the launcher knows: how
 long set-up took, the faults it fired, how fast the swarm converged after each,
 who ran as which process, and the sites. Everything read from a log (the noise
 agent's and the radio's closing reports) is read once everything has stopped.
@@ -15,11 +15,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from agents.faults import Injector
-from agents.mission_setup import SiteMap
-from agents.progress import Tracker, closing_report, print_summary, summary
-from agents.sites import Sites
-from agents.supervisor import AgentProc
+from agents.launch.faults import Injector
+from agents.launch.mission_setup import SiteMap
+from agents.launch.progress import Tracker, closing_report, print_summary, summary
+from agents.launch.supervisor import AgentProc
+from agents.network.sites import Sites
 from schemas.outcome import EndReason
 from swarm.evidence.convergence import Convergence
 

@@ -1,8 +1,8 @@
-"""What every part of a :class:`agents.node.Node` shares: its zenoh session, the entities
+"""What every part of a :class:`agents.runtime.node.Node` shares: its zenoh session, the entities
 declared through it, the count of callback errors, and the bounded close.
 
-The node's publishing, liveliness and queries (agents/node_pubsub.py,
-agents/node_live.py, agents/node_query.py) each hold this one core, so they
+The node's publishing, liveliness and queries (agents/runtime/node_pubsub.py,
+agents/runtime/node_live.py, agents/runtime/node_query.py) each hold this one core, so they
 track what they declare in one place and a close undeclares all of it.
 """
 
@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 import zenoh
 
 # Every part of a node logs as the node.
-log = logging.getLogger("agents.node")
+log = logging.getLogger("agents.runtime.node")
 
 #: Called as ``hook(where, exc)`` when a user callback raised; ``where`` names
 #: the failing entity (e.g. ``"subscribe:swarm/**"``).

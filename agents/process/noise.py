@@ -14,7 +14,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Sequence
 
-from agents.common import AgentContext, Clock, Inbox, follow_start, linger, orphan_done
+from agents.runtime.common import AgentContext, Clock, Inbox, follow_start, linger, orphan_done
 from swarm.wire.noise import KINDS, Captured, Noise
 from swarm.wire.validate import Limits
 

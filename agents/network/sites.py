@@ -1,6 +1,6 @@
 """The launcher's handle on a mission's sites: it starts the radio, splits, heals, stops.
 
-The radio (`agents.radio`) is a process of its own, in a session of its own, so
+The radio (`agents.network.radio`) is a process of its own, in a session of its own, so
 that it outlives a launcher that is killed: it then carries the agents' packets
 until they are done and removes the sites. This handle speaks to it on its
 stdin; its closing report is the last line of its log.
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from agents.radio import SiteNames, remove
+from agents.network.radio import SiteNames, remove
 
 READY_TIMEOUT_S = 20.0
 STOP_TIMEOUT_S = 5.0
@@ -50,7 +50,15 @@ class Sites:
         log_path: Path,
     ) -> Sites:
         """Make the sites and wait until the radio carries packets."""
-        cmd = [sys.executable, "-m", "agents.radio", "--tag", names.tag, "--base", names.base]
+        cmd = [
+            sys.executable,
+            "-m",
+            "agents.network.radio",
+            "--tag",
+            names.tag,
+            "--base",
+            names.base,
+        ]
         cmd += ["--sites", str(len(ids)), "--link", link, "--seed", str(seed)]
         cmd += ["--deadline", repr(orphan_deadline_s)]
         log = log_path.open("ab")

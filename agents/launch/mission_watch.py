@@ -12,12 +12,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from agents.common import Clock, Inbox, subscribe
-from agents.faults import Injector
-from agents.mission_setup import SiteMap
-from agents.node import Node
-from agents.progress import Tracker
-from agents.supervisor import Supervisor
+from agents.launch.faults import Injector
+from agents.launch.mission_setup import SiteMap
+from agents.launch.progress import Tracker
+from agents.launch.supervisor import Supervisor
+from agents.runtime.common import Clock, Inbox, subscribe
+from agents.runtime.node import Node
 from schemas.messages import Heartbeat, Partition
 from schemas.scenario import Scenario
 from swarm.evidence.convergence import Convergence
