@@ -36,7 +36,7 @@ def hypothesis_without_local_constants() -> Iterator[None]:
     `derandomize=True` does not pin that pool: the examples then depend on which other
     modules happen to be imported. A whole-suite run collects every test file first, and so
     imports many more of the project's modules than one file run alone: the same
-    derandomized test draws other examples (tests/unit/test_partition.py met a failure only
+    derandomized test draws other examples (tests/unit/planners/test_partition.py met a failure only
     in whole-suite runs that way). Module-scoped (Hypothesis flags function-scoped fixtures
     of `@given` tests); opt in with `pytestmark = pytest.mark.usefixtures(...)`. It empties
     the pool (the built-in constants stay) and the cache of what it permits, for as long as

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.unit.test_scenario import BASE, edit
+from tests.unit.mission.test_scenario import BASE, edit
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -14,7 +14,7 @@ from agents.runtime.node import make_config
 from swarm.mission.scenario import parse
 from swarm.wire.keys import Keys
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SCENARIO = parse((ROOT / "launch" / "paper_3uav.toml").read_bytes(), "paper_3uav")
 
 

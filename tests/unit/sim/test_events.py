@@ -14,7 +14,7 @@ from swarm.sim import events, mission
 from swarm.tools import search
 from swarm.world import survivor
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SEED = int(os.environ.get("SWARM_TEST_SEED", "11"))
 
 

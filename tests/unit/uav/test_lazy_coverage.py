@@ -20,7 +20,7 @@ from swarm.space.motion import plan_track
 from swarm.tools import search
 from swarm.uav import machine
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 GRID = Grid(60.0, 42.0, 3.0)
 HOMES = {"uav1": (0.0, 0.0), "uav2": (60.0, 42.0)}
 

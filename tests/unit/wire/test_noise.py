@@ -15,7 +15,7 @@ from swarm.wire.noise import EXPECTED, KINDS, Noise
 from swarm.wire.noise import captured as noise_captured
 from swarm.wire.validate import Limits, Rejected, Validator
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SCENARIO = parse((ROOT / "launch" / "paper_5uav.toml").read_bytes(), "paper_5uav")
 KEYS = Keys(SCENARIO.mission or "paper_5uav")
 LIMITS = Limits.for_scenario(SCENARIO, 10.0)

@@ -18,7 +18,7 @@ from swarm.tools import search as search_tool
 from swarm.uav import SEARCHES, Search, search_of
 from swarm.uav.search import register
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SHARED_MODES = {"lawnmower", "resume", "return", "done"}
 
 

@@ -275,7 +275,7 @@ def test_partition_version_matches_members():
 
 # --------------------------------------------------------------------------- power diagram
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 MIXED = ROOT / "launch" / "mixed_team.toml"
 PAPER_LAYOUTS = {
     3: [(0.0, 0.0), (0.0, 19.0), (19.0, 19.0)],

@@ -37,7 +37,7 @@ from swarm.wire import codec
 from swarm.wire.keys import TOPICS, Keys
 from swarm.wire.validate import REASONS, Limits, Rejected, Validator, sender_of
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SCENARIO = parse((ROOT / "launch" / "paper_3uav.toml").read_bytes(), "paper_3uav")
 KEYS = Keys(SCENARIO.mission or "paper_3uav")
 SEED = int(os.environ.get("SWARM_TEST_SEED", "20261213"))

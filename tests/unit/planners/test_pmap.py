@@ -21,7 +21,7 @@ from swarm.space.motion import first_contact, plan_track, stationary
 from swarm.uav import machine, pmap_search
 from swarm.world import survivor as survivor_sm
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SEED = 20261217
 MODEL = pmap.Model(600.0, 600.0, 2.0)
 GRID = Grid(600.0, 600.0, 18.0)

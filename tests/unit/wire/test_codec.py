@@ -10,7 +10,7 @@ import pytest
 from schemas.messages import MESSAGE_TYPES, Alert, Coverage, Event, Plan, Pose
 from swarm.wire import codec
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 SAMPLES = [
     Pose(uav="uav1", t=1.5, x=1.0, y=2.0, z=2.0, yaw=0.5, mode="wbe"),

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from swarm.mission.scenario import MIN_HOME_SEPARATION, ScenarioError, parse
 
-LAUNCH = sorted((Path(__file__).resolve().parents[2] / "launch").glob("*.toml"))
+LAUNCH = sorted((Path(__file__).resolve().parents[3] / "launch").glob("*.toml"))
 
 BASE = """\
 mission = "base"

@@ -15,7 +15,7 @@ from swarm.wire import codec
 from swarm.wire.keys import BY_KIND, TOPICS, Keys, Topic, sender_of, topic_of
 from swarm.wire.validate import Rejected, Validator
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SCENARIO = parse((ROOT / "launch" / "paper_3uav.toml").read_bytes(), "paper_3uav")
 KEYS = Keys("m")
 

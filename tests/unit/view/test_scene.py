@@ -30,7 +30,7 @@ from swarm.view import scene
 from swarm.world import survivor
 from swarm.world.survivor import track_from_state
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SCHEMA = json.loads((ROOT / "schemas/json/foxglove.SceneUpdate.json").read_bytes())
 # The schema declares no `$schema`, so validator_for falls back to Draft 7.
 VALIDATOR_CLS = jsonschema.validators.validator_for(SCHEMA, default=jsonschema.Draft7Validator)

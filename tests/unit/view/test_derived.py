@@ -16,7 +16,7 @@ from schemas.scenario import Scenario
 from swarm.view import derived as dv
 from swarm.wire.keys import Keys
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 NS = 1_800_000_000_000_000_000
 
 

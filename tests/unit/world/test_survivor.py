@@ -20,7 +20,7 @@ from swarm.space.motion import Track, bounded_linear_track
 from swarm.tools import search
 from swarm.world import survivor as sm
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def spec(**kw: object) -> SurvivorSpec:
