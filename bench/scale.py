@@ -173,12 +173,14 @@ class Sampler(threading.Thread):
                     self.kinds[pid] = kind
                     self.samples[pid].append((now, *s))
 
-    def summary(self, start_wall: float) -> dict[str, dict[str, float | None]]:
+    def summary(
+        self, start_wall: float, kinds: tuple[str, ...] = KINDS
+    ) -> dict[str, dict[str, float | None]]:
         """Per kind: idle CPU % (up, before `start_wall`), busy CPU % (the BUSY_S s from
         BUSY_FROM_S after it), RSS MB, and (busy) the main thread's mean wait for a core
         each time it ran; None where no window of samples was long enough to tell."""
         out: dict[str, dict[str, float | None]] = {}
-        for kind in KINDS:
+        for kind in kinds:
             pids = [p for p, k in self.kinds.items() if k == kind]
             if not pids:
                 continue

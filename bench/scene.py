@@ -44,14 +44,13 @@ from bench import scale
 from bench.results_file import show, stamp, write
 from mcapio import recording as fmt
 from mcapio.recording import RecordingWriter
+from mcapio.sim_log import in_time_order, poses_on_plans, record
 from schemas.foxglove import SCENE_TOPIC
-from schemas.messages import Plan, Pose, Start
+from schemas.messages import Start
 from swarm.mission.scenario import parse
 from swarm.sim import mission as sim
-from swarm.space.motion import Track, track_of
 from swarm.view import scene as sc
 from swarm.view.derived import SCENE_PERIOD_S, Derived
-from swarm.wire import codec
 from swarm.wire.keys import Keys
 from tests.foxglove_ws import FoxgloveClient
 
@@ -114,16 +113,6 @@ def per_s(v: float, span: float) -> int | None:
     return round(v / span) if span > 0 else None
 
 
-def busy_cpu(sampler: scale.Sampler, kind: str, start_wall: float) -> float | None:
-    """Mean CPU % of one core of the processes of `kind` after the Start."""
-    pcts = []
-    for pid, k in sampler.kinds.items():
-        xs = [x for x in sampler.samples[pid] if x[0] >= start_wall + 2.0]
-        if k == kind and len(xs) > 1 and xs[-1][0] > xs[0][0]:
-            pcts.append(100 * (xs[-1][1] - xs[0][1]) / (xs[-1][0] - xs[0][0]))
-    return round(float(np.mean(pcts)), 2) if pcts else None
-
-
 def whole_every_tick(rec: fmt.Recording, t0_ns: int, t1_ns: int) -> int:
     """Bytes of the whole scene every SCENE_PERIOD_S of log time from t0 to t1, fed the
     recording's bus messages as they arrived."""
@@ -156,7 +145,8 @@ def in_process(n: int, seconds: float, seed: int, tmp: Path) -> dict[str, Any]:
     alt = {u.id: u.altitude for u in scenario.uavs}
     derived = Derived(scenario, keys)
     path = tmp / f"scene_{n}.mcap"
-    tracks: dict[str, tuple[Track, Plan]] = {}
+    poses = poses_on_plans(log, alt, seconds, 1.0 / POSE_HZ)
+    items = in_time_order(log, [(p.t, p) for p in poses])
     sent = snap_bytes = snaps = whole = 0
     cpu = 0.0
     with path.open("wb") as stream:
@@ -168,31 +158,18 @@ def in_process(n: int, seconds: float, seed: int, tmp: Path) -> dict[str, Any]:
 
         def feed(msg: Any, t: float) -> None:
             nonlocal cpu
-            data = codec.encode(msg)
-            put(keys.for_message(msg), type(msg).__name__, data, t)
+            record(writer, keys, t, msg)
             c0 = time.process_time()
             outs = derived.take(msg, int(t * 1e9))
             cpu += time.process_time() - c0
             for o in outs:
                 put(o.topic, o.schema, o.data, t)
 
-        k, t, next_pose = 0, 0.0, 0.0
+        k, t = 0, 0.0
         while t <= seconds:
-            while k < len(log) and log[k][0] <= t:
-                msg = log[k][1]
-                if isinstance(msg, Plan):
-                    tr = track_of(msg)
-                    tracks[msg.uav] = (tr, msg)
-                feed(msg, log[k][0])
+            while k < len(items) and items[k][0] <= t:
+                feed(items[k][1], items[k][0])
                 k += 1
-            while next_pose <= t:
-                for uav, (tr, plan) in tracks.items():
-                    x, y = tr.at(next_pose)
-                    feed(
-                        Pose(uav, next_pose, x, y, alt[uav], tr.heading(next_pose), plan.mode),
-                        next_pose,
-                    )
-                next_pose += 1.0 / POSE_HZ
             c0 = time.process_time()
             outs = derived.tick(t, t, int(t * 1e9))
             cpu += time.process_time() - c0
@@ -281,6 +258,7 @@ def one(n: int, seconds: float, seed: int, tmp: Path) -> dict[str, Any]:
     whole = whole_every_tick(rec, t0, t1)
     live_span = watcher.span
     setup = doc.get("setup_s") or 0.0
+    busy = sampler.summary(wall0 + setup, kinds=("viewer", "recorder"))
     snap_bytes = [len(r.data) for r in snaps]
     message_bytes = sum(len(r.data) for r in rec.records)
     live = sum(watcher.bytes.values())
@@ -304,8 +282,8 @@ def one(n: int, seconds: float, seed: int, tmp: Path) -> dict[str, Any]:
         "live_messages": watcher.messages,
         "live_bytes_per_s": per_s(live, live_span),
         "live_scene_bytes_per_s": per_s(watcher.bytes[SCENE_TOPIC], live_span),
-        "viewer_cpu_pct": busy_cpu(sampler, "viewer", wall0 + setup),
-        "recorder_cpu_pct": busy_cpu(sampler, "recorder", wall0 + setup),
+        "viewer_cpu_pct": busy.get("viewer", {}).get("busy_cpu_pct_mean"),
+        "recorder_cpu_pct": busy.get("recorder", {}).get("busy_cpu_pct_mean"),
     }
     print(
         f"{n:>4} UAVs: /scene {kb(row['scene_bytes_per_s'])} kB/s ({len(snaps)} snapshots of "

@@ -28,7 +28,7 @@ from swarm.sim.mission import run
 from swarm.sim.result import SimResult
 from swarm.space.coverage import from_runs, swept_cells
 from swarm.space.grid import Grid
-from swarm.space.motion import plan_track
+from swarm.space.motion import track_of
 from swarm.team.peer import PeerTiming, UavPeer, provisional
 from swarm.uav import Starts, UavConfig
 
@@ -287,7 +287,7 @@ def test_a_frozen_uav_hovers_and_covers_nothing_while_stopped() -> None:
     before = [p for p in plans if p.t <= 10.0][-1]
     after = next(p for p in plans if p.t >= t_resume)
     # It goes on from where it was when stopped (its last tick was at t <= 10).
-    was = plan_track(before.start, before.t_start, before.waypoints, before.speed)
+    was = track_of(before)
     assert math.dist(after.start, was.at(10.0)) <= before.speed * 0.25 + 1e-6
     # Nothing it reports as covered lies on the path it would have flown while stopped.
     told = set()

@@ -25,7 +25,7 @@ from schemas.messages import (
     SurvivorState,
 )
 from schemas.scenario import ObserverSpec, Scenario
-from swarm.space.motion import plan_track
+from swarm.space.motion import track_of
 from swarm.view import scene
 from swarm.world import survivor
 from swarm.world.survivor import track_from_state
@@ -130,7 +130,7 @@ def test_uav_follows_its_plan_without_poses(
     ents = by_id(built(scenario, log, t))
     plans = latest(log, Plan, "uav", t)
     for uid, p in plans.items():
-        x, y = plan_track(p.start, p.t_start, p.waypoints, p.speed).at(t)
+        x, y = track_of(p).at(t)
         pos = ents[f"uav/{uid}"]["spheres"][0]["pose"]["position"]
         assert (pos["x"], pos["y"]) == pytest.approx((x, y), abs=MM)
         assert ents[f"uav/{uid}"]["texts"][0]["text"] == f"{uid} {p.mode}"
