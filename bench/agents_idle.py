@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bench.procstat import cpu_seconds, memory_mb, threads
+from bench.procstat import agent_processes, cpu_seconds, memory_mb, threads
 from bench.results_file import stamp, write
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,21 +43,11 @@ class Agent:
 
 def children(parent: int) -> list[Agent]:
     """The `swarm agent uav|survivor|observer` processes started by `parent`."""
-    out = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            argv = (entry / "cmdline").read_bytes().split(b"\0")
-            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, IndexError, ValueError):
-            continue
-        args = [a.decode() for a in argv]
-        if ppid != parent or "agent" not in args:
-            continue
-        kind = args[args.index("agent") + 1]
-        if kind in KINDS and "--id" in args:
-            out.append(Agent(kind, args[args.index("--id") + 1], int(entry.name)))
+    out = [
+        Agent(a.kind, a.ident, a.pid)
+        for a in agent_processes(parent=parent)
+        if a.kind in KINDS and a.ident is not None
+    ]
     return sorted(out, key=lambda a: (KINDS.index(a.kind), a.ident))
 
 

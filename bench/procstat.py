@@ -4,6 +4,7 @@ and the tests that measure CPU or memory."""
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 TICKS = os.sysconf("SC_CLK_TCK")
@@ -52,3 +53,38 @@ def machine_ticks() -> tuple[int, int]:
     f = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
     idle = f[3] + f[4]
     return sum(f) - idle, sum(f)
+
+
+@dataclass(frozen=True)
+class AgentProcess:
+    """A live `swarm agent KIND --id ID ...` process, as its command line names it."""
+
+    pid: int
+    kind: str
+    ident: str | None
+    parent: int
+
+
+def agent_processes(mission: str | None = None, parent: int | None = None) -> list[AgentProcess]:
+    """Every live (not zombie) agent process whose command line names `mission` and, if
+    given, whose parent is `parent`, in PID order: the one way the benchmarks and the
+    tests find a mission's agents."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            argv = (d / "cmdline").read_bytes().split(b"\0")
+            state, ppid = (d / "stat").read_text().rsplit(")", 1)[1].split()[:2]
+        except (OSError, ValueError):
+            continue
+        if state == "Z" or b"agent" not in argv or len(argv) <= argv.index(b"agent") + 1:
+            continue
+        if mission is not None and mission.encode() not in argv:
+            continue
+        if parent is not None and int(ppid) != parent:
+            continue
+        args = [a.decode(errors="replace") for a in argv]
+        ident = args[args.index("--id") + 1] if "--id" in args[:-1] else None
+        out.append(AgentProcess(int(d.name), args[args.index("agent") + 1], ident, int(ppid)))
+    return sorted(out, key=lambda a: a.pid)

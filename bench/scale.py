@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from bench import losses
-from bench.procstat import cpu_seconds, rss_mb, run_queue
+from bench.procstat import agent_processes, cpu_seconds, rss_mb, run_queue
 from bench.results_file import show, stamp, write
 from mcapio import recording as fmt
 from schemas.messages import Alert, Heartbeat, Plan, Pose
@@ -124,23 +124,6 @@ def scenario(n: int, seed: int, observers: int = 30, stop_early: bool = True) ->
     return "\n".join(lines) + "\n"
 
 
-def _procs(mission: str) -> dict[int, str]:
-    """PID -> agent kind of the mission's agent processes."""
-    out: dict[int, str] = {}
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            cmd = (d / "cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if b"agent" in cmd and mission.encode() in cmd:
-            k = cmd.index(b"agent")
-            if k + 1 < len(cmd):
-                out[int(d.name)] = cmd[k + 1].decode()
-    return out
-
-
 Sample = tuple[float, float, float, float, int]
 
 
@@ -167,7 +150,7 @@ class Sampler(threading.Thread):
     def run(self) -> None:
         while not self.stop.wait(self.period):
             now = time.time()
-            for pid, kind in _procs(self.mission).items():
+            for pid, kind in ((a.pid, a.kind) for a in agent_processes(self.mission)):
                 s = _sample(pid)
                 if s is not None:
                     self.kinds[pid] = kind

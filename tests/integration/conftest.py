@@ -14,6 +14,8 @@ from typing import Any
 
 import pytest
 
+from bench.procstat import agent_processes
+
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCH = ROOT / "launch"
 
@@ -147,31 +149,12 @@ def wait_for_agents(mission: str, count: int, timeout: float = 90.0) -> list[int
 
 def agent_pids(mission: str) -> list[int]:
     """PIDs of live processes whose command line names this mission."""
-    pids = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            cmd = (d / "cmdline").read_bytes().split(b"\0")
-            state = (d / "stat").read_text().split()[2]
-        except OSError:
-            continue
-        if state != "Z" and b"agent" in cmd and mission.encode() in cmd:
-            pids.append(int(d.name))
-    return pids
+    return [a.pid for a in agent_processes(mission)]
 
 
 def pid_of(mission: str, ident: str) -> int | None:
     """The PID of agent `ident` of the mission (its command line names both), if it runs."""
-    want = [b"--id", ident.encode()]
-    for pid in agent_pids(mission):
-        try:
-            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if any(cmd[k : k + 2] == want for k in range(len(cmd) - 1)):
-            return pid
-    return None
+    return next((a.pid for a in agent_processes(mission) if a.ident == ident), None)
 
 
 def proc_stat(pid: int) -> tuple[str, int] | None:
