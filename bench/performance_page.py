@@ -249,6 +249,7 @@ def _full_swarm(r: dict[str, Any]) -> list[list[str]]:
 def scale_summary(doc: dict[str, Any]) -> str:
     """The short scale table: busy CPU per agent against N, and the full swarm."""
     ok = [r for r in doc["rows"] if "error" not in r]
+    failed = [r for r in doc["rows"] if "error" in r]
     lines = [
         f"{_source(doc, 'scale.json')}; time scale {num(doc.get('time_scale'), 'g')},"
         f" each size its own launch, one process per agent).",
@@ -263,7 +264,9 @@ def scale_summary(doc: dict[str, Any]) -> str:
         "alerted found",
         "reaction p99, ms",
     ]
-    lines += _table(header, [_curve_row(r) for r in ok], "rrrrrrrrr")
+    rows = [_curve_row(r) for r in ok]
+    rows += [[str(r["uavs"]), str(r["agents"]), "set-up failed"] + [""] * 6 for r in failed]
+    lines += _table(header, rows, "rrrrrrrrr")
     full = [r for r in ok if r["uavs"] == FULL_SWARM_UAVS]
     if full:
         lines += ["", f"The full swarm, {FULL_SWARM_UAVS} UAVs, {full[0]['agents']} processes:", ""]
