@@ -38,6 +38,11 @@ def _kind(row: dict[str, Any], kind: str) -> dict[str, Any]:
     return dict(row.get("per_kind", {}).get(kind) or {})
 
 
+def _found(r: dict[str, Any]) -> str:
+    """'found/alerted' of one size's row."""
+    return f"{r.get('alerted_found')}/{r.get('alerted')}"
+
+
 def _row(r: dict[str, Any]) -> list[str]:
     """One size's cells of the scale table."""
     u, s, o = _kind(r, "uav"), _kind(r, "survivor"), _kind(r, "observer")
@@ -63,7 +68,7 @@ def _row(r: dict[str, Any]) -> list[str]:
         num(r.get("false_losses")),
         react,
         num(r.get("queued_alerts")),
-        f"{r.get('alerted_found')}/{r.get('alerted')}",
+        _found(r),
         f"{uav_cpu} %, {num(u.get('rss_mb_mean'), '.0f')} MB",
         num(s.get("busy_cpu_pct_mean"), ".2f", " %"),
         num(o.get("busy_cpu_pct_mean"), ".2f", " %"),
@@ -212,22 +217,22 @@ FULL_SWARM: list[tuple[str, str, float, str]] = [
 ]
 
 
+# The agents whose busy CPU the curve shows, one column each.
+CURVE_KINDS = ("uav", "survivor", "observer")
+
+
 def _curve_row(r: dict[str, Any]) -> list[str]:
     """One size's cells of the per-agent CPU curve."""
-    busy = [num(_kind(r, k).get("busy_cpu_pct_mean"), ".2f", " %") for k in KINDS]
-    found = f"{r.get('alerted_found')}/{r.get('alerted')}"
+    busy = [num(_kind(r, k).get("busy_cpu_pct_mean"), ".2f", " %") for k in CURVE_KINDS]
     return [
         str(r["uavs"]),
         str(r["agents"]),
         *busy,
         num(r.get("missed_pct"), ".2f", " %"),
         losses.cell(r.get("false_losses"), r.get("unknown_losses") or 0),
-        found,
+        _found(r),
         num(r.get("reaction_p99_ms"), ",.0f"),
     ]
-
-
-KINDS = ("uav", "survivor", "observer")
 
 
 def _full_swarm(r: dict[str, Any]) -> list[list[str]]:
@@ -240,9 +245,8 @@ def _full_swarm(r: dict[str, Any]) -> list[list[str]]:
         x = have.get(field)
         met = NO_DATA if x is None else ("yes" if x <= bound else "no")
         rows.append([label, num(x, fmt), f"<= {bound:{fmt}}", met])
-    found = f"{r.get('alerted_found')}/{r.get('alerted')}"
     every = "yes" if r.get("alerted_found") == r.get("alerted") else "no"
-    rows.insert(2, ["alerted survivors found", found, "all", every])
+    rows.insert(2, ["alerted survivors found", _found(r), "all", every])
     return rows
 
 
@@ -258,7 +262,7 @@ def scale_summary(doc: dict[str, Any]) -> str:
     header = [
         "UAVs",
         "processes",
-        *(f"{k} busy CPU" for k in KINDS),
+        *(f"{k} busy CPU" for k in CURVE_KINDS),
         "heartbeats missed",
         "false losses",
         "alerted found",

@@ -75,14 +75,15 @@ def agent_processes(mission: str | None = None, parent: int | None = None) -> li
             continue
         try:
             argv = (d / "cmdline").read_bytes().split(b"\0")
+            if b"agent" not in argv or len(argv) <= argv.index(b"agent") + 1:
+                continue
+            if mission is not None and mission.encode() not in argv:
+                continue
+            # Only an agent's stat is read: the sampler runs beside what it measures.
             state, ppid = (d / "stat").read_text().rsplit(")", 1)[1].split()[:2]
         except (OSError, ValueError):
             continue
-        if state == "Z" or b"agent" not in argv or len(argv) <= argv.index(b"agent") + 1:
-            continue
-        if mission is not None and mission.encode() not in argv:
-            continue
-        if parent is not None and int(ppid) != parent:
+        if state == "Z" or (parent is not None and int(ppid) != parent):
             continue
         args = [a.decode(errors="replace") for a in argv]
         ident = args[args.index("--id") + 1] if "--id" in args[:-1] else None

@@ -62,6 +62,12 @@ BUSY_FROM_S = 2.0
 BUSY_S = 50.0
 
 
+def busy_window(start_wall: float) -> tuple[float, float]:
+    """The wall-clock span busy CPU (and the message rate beside it) is judged over."""
+    lo = start_wall + BUSY_FROM_S
+    return lo, lo + BUSY_S
+
+
 def scenario(n: int, seed: int, observers: int = 30, stop_early: bool = True) -> str:
     """A 600 m square with n UAVs on a grid, n walking survivors (one starting in each UAV's
     cell) and `observers` observers, the first n of which each report one survivor once
@@ -163,6 +169,7 @@ class Sampler(threading.Thread):
         BUSY_FROM_S after it), RSS MB, and (busy) the main thread's mean wait for a core
         each time it ran; None where no window of samples was long enough to tell."""
         out: dict[str, dict[str, float | None]] = {}
+        lo, hi = busy_window(start_wall)
         for kind in kinds:
             pids = [p for p, k in self.kinds.items() if k == kind]
             if not pids:
@@ -172,8 +179,7 @@ class Sampler(threading.Thread):
                 xs = self.samples[p]
                 rss += [x[2] for x in xs]
                 before = [x for x in xs if xs[0][0] + WARM_S <= x[0] <= start_wall]
-                lo = start_wall + BUSY_FROM_S
-                after = [x for x in xs if lo <= x[0] <= lo + BUSY_S]
+                after = [x for x in xs if lo <= x[0] <= hi]
                 for window, into in ((before, idle), (after, busy)):
                     if len(window) > 1 and window[-1][0] > window[0][0]:
                         cpu = window[-1][1] - window[0][1]
@@ -339,8 +345,8 @@ def one(
     start_wall = wall0 + (setup or 0.0)
     per_kind = sampler.summary(start_wall)
     # Messages a second over the busy window, which the routers' and recorder's CPU is.
-    lo = start_wall + BUSY_FROM_S
-    hi = min(lo + BUSY_S, data[-1].log_ns / 1e9) if data else lo
+    lo, hi = busy_window(start_wall)
+    hi = min(hi, data[-1].log_ns / 1e9) if data else lo
     inside = sum(1 for r in data if lo <= r.log_ns / 1e9 <= hi)
     rate = inside / (hi - lo) if hi > lo else None
     for kind in ("router", "recorder"):

@@ -528,7 +528,7 @@ def _absorb(s: UavState, msg: Message) -> None:
         case Detection():
             if msg.survivor not in s.found:
                 s.found[msg.survivor] = msg
-        case Plan() if msg.uav != s.cfg.id and _search(s).hears_team:
+        case Plan() if msg.uav != s.cfg.id:
             _search(s).hears_plan(s, msg)
         case Leave() if msg.uav != s.cfg.id:
             s.left.setdefault(msg.uav, msg)
@@ -569,7 +569,7 @@ def init(
         s, out = _init(cfg, t0, alive, prior, lazy)
     else:
         s, out = starts.copy_of(cfg, t0, alive, lazy)
-    search_of(cfg.strategy).seed(s, t0)
+    _search(s).seed(s, t0)
     return s, out
 
 
@@ -679,7 +679,7 @@ def _init(
         s.own = s.partition.cells_of(cfg.id)
     out: list[Message] = [_partition_msg(s, t0)]
     _sweep(s, t0, "lawnmower", out)
-    search_of(cfg.strategy).decide(s, t0, out)
+    _search(s).decide(s, t0, out)
     _emit_coverage(s, t0, out)
     return s, out
 
@@ -795,8 +795,8 @@ def hover(s: UavState, t: float) -> list[Message]:
     out.append(_event(s, t, "hover", f"held {held:.1f}s at ({here[0]:.2f}, {here[1]:.2f})"))
     if s.mode in ("lawnmower", "resume"):
         _sweep(s, t, s.mode, out)
-    elif _search(s).searching(s):
-        _search(s).go_on(s, t, out, "hover")
+    elif (search := _search(s)).searching(s):
+        search.go_on(s, t, out, "hover")
     elif s.mode == "return":
         _set_plan(s, t, "return", [s.cfg.home], out)
     _emit_coverage(s, t, out)

@@ -215,7 +215,6 @@ class Pmap(Search):
     name = "pmap"
     mode = "pmap"
     hears_team = True
-    answers_alerts = True
 
     def decide(self, s: UavState, t: float, out: list[Message], due: bool = False) -> None:
         _pmap_decide(s, t, out, due)

@@ -33,8 +33,12 @@ class Search:
     # Whether it needs every peer's plan and every alert of the team, not only those of
     # the regions it watches (what the UAV process subscribes to follows).
     hears_team: ClassVar[bool] = False
-    # Whether alerts change what it does (the lawnmower's search is the same without).
-    answers_alerts: ClassVar[bool] = False
+
+    @property
+    def answers_alerts(self) -> bool:
+        """Whether alerts change what it does: a strategy that searches answers them (the
+        lawnmower's search is the same without)."""
+        return self.mode is not None
 
     def searching(self, s: UavState) -> bool:
         """Whether the UAV is in one of this strategy's searches."""
@@ -68,7 +72,7 @@ class Search:
         """The UAV's own track is about to change at t."""
 
     def hears_plan(self, s: UavState, plan: Plan) -> None:
-        """A peer's plan (only for a strategy that `hears_team`)."""
+        """A peer's plan, as heard (a strategy that `hears_team` hears every peer's)."""
 
     def seed(self, s: UavState, t0: float) -> None:
         """The start is made (or copied from a remembered one): what the strategy sets up

@@ -127,7 +127,6 @@ class Wbe(Search):
 
     name = "wbe"
     mode = "wbe"
-    answers_alerts = True
 
     def decide(self, s: UavState, t: float, out: list[Message], due: bool = False) -> None:
         """Switch to WBE on an alert in the own cell, or re-aim at a fresher LKP of the

@@ -30,16 +30,23 @@ ALLOWED: dict[str, set[str]] = {
 CORE_FORBIDS = ("zenoh", "mcap", "matplotlib", "websockets", "zstandard")
 
 
+# Top-level package -> its layer; `swarm.tools` is a layer of its own inside `swarm`.
+LAYER_OF_PACKAGE = {
+    "schemas": "schemas",
+    "swarm": "core",
+    "mcapio": "mcapio",
+    "agents": "agents",
+    "swarm_cli": "cli",
+    "bench": "bench",
+    "tests": "tests",
+}
+
+
 def layer_of(module: str) -> str | None:
     """The layer a dotted module name belongs to; None: not ours (the stdlib, a dependency)."""
-    top = module.split(".")[0]
-    if top == "swarm":
-        return "tools" if module.startswith("swarm.tools") else "core"
-    return (
-        top
-        if top in ("schemas", "mcapio", "agents", "bench")
-        else ("cli" if top == "swarm_cli" else ("tests" if top == "tests" else None))
-    )
+    if module == "swarm.tools" or module.startswith("swarm.tools."):
+        return "tools"
+    return LAYER_OF_PACKAGE.get(module.split(".")[0])
 
 
 def modules() -> list[tuple[str, Path]]:

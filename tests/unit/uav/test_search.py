@@ -33,8 +33,8 @@ def test_a_strategy_that_searches_flies_a_mode_of_its_own() -> None:
     modes = [s.mode for s in SEARCHES.values() if s.mode is not None]
     assert len(modes) == len(set(modes))
     assert set(modes) <= set(get_args(Mode)) - SHARED_MODES
-    # A strategy with a mode of its own answers alerts; the lawnmower has neither.
-    assert all(s.answers_alerts == (s.mode is not None) for s in SEARCHES.values())
+    # The two that search answer alerts; the lawnmower has no mode of its own and ignores them.
+    assert {n for n, s in SEARCHES.items() if s.answers_alerts} == {"wbe", "pmap"}
     assert search_of("lawnmower").mode is None
 
 
