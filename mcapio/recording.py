@@ -28,7 +28,7 @@ from mcap.writer import CompressionType, Writer
 from schemas.foxglove import DERIVED_TYPES, SCENE_SCHEMA
 from schemas.messages import Message
 from schemas.scenario import Scenario
-from swarm.mission.scenario import parse
+from swarm.mission.scenario import from_json, parse
 from swarm.view.derived import schema_bytes
 from swarm.wire import codec
 
@@ -120,6 +120,8 @@ class Recording:
         meta = self.metadata.get("scenario")
         if meta is None:
             return None
+        if "json" in meta:  # since geographic scenarios: the scenario as loaded
+            return from_json(meta["json"])
         return parse(meta["toml"], meta.get("mission", "mission"))
 
     def messages(self, kind: type | None = None) -> Iterator[Record]:

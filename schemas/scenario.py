@@ -37,11 +37,76 @@ class _Spec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """Base of every scenario table: unknown keys (typos) are errors."""
 
 
+Ring = Annotated[list[Point], Meta(min_length=3, description="polygon ring, m or [lat, lon]")]
+Latitude = Annotated[float, Meta(ge=-90.0, le=90.0, description="WGS84 latitude, deg")]
+Longitude = Annotated[float, Meta(ge=-180.0, le=180.0, description="WGS84 longitude, deg")]
+
+
+class Region(_Spec, frozen=True):
+    """One polygon of the search area: its outer ring and its holes (a lake, a block
+    already cleared), which are not searched."""
+
+    outer: Ring
+    holes: list[Ring] = []
+
+
+class NoFlyZone(_Spec, frozen=True):
+    """A polygon no flight enters (power lines, a helipad, a TFR)."""
+
+    outer: Ring
+    name: str = ""
+
+
+class GeoFrame(_Spec, frozen=True):
+    """Where the local frame sits on the earth: `origin` [lat, lon] is the tangent point
+    of the east/north plane (REP-103 ENU), and `offset` the east/north metres of the
+    local (0, 0) from it (the area's south-west corner)."""
+
+    origin: tuple[Latitude, Longitude]
+    offset: Point = (0.0, 0.0)
+
+
 class Environment(_Spec, frozen=True):
-    """The search rectangle [0, width] x [0, height] and its grid cell size."""
+    """The search rectangle [0, width] x [0, height] and its grid cell size.
+
+    With `area`, the searchable area is those polygons (minus their holes) inside the
+    rectangle; without, the whole rectangle. No flight enters a `no_fly` zone. `frame`
+    ties the local metres to WGS84 (a geographic scenario's, set at load).
+    """
 
     width: Positive
     height: Positive
+    cell: Positive | None = None
+    area: list[Region] = []
+    no_fly: list[NoFlyZone] = []
+    frame: GeoFrame | None = None
+
+
+class GeoNoFly(_Spec, frozen=True):
+    """A no-fly zone of a geographic scenario: a ring of [lat, lon], or a GeoJSON/KML file
+    (its polygons, each a zone)."""
+
+    outer: list[Point] = []
+    file: str | None = None
+    name: str = ""
+
+
+class GeoEnvironment(_Spec, frozen=True):
+    """The `[environment]` of a geographic scenario (one that gives `origin`).
+
+    Every position in the file (homes, survivor starts, observers) is then [lat, lon].
+    The area is `area_file` (GeoJSON or KML beside the scenario: Polygon and
+    MultiPolygon, with holes; features whose `role` property is "no_fly" are no-fly
+    zones), or `area` (rings of [lat, lon]), or else `width` x `height` m north-east of
+    the origin. Converted once, at load, to an `Environment` in local metres.
+    """
+
+    origin: tuple[Latitude, Longitude]
+    area_file: str | None = None
+    area: list[Region] = []
+    no_fly: list[GeoNoFly] = []
+    width: Positive | None = None
+    height: Positive | None = None
     cell: Positive | None = None
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeAlias
 
 from schemas.scenario import Fault, Scenario
-from swarm.mission.scenario import ScenarioError, fault_overlap, parse
+from swarm.mission.scenario import ScenarioError, fault_overlap, from_json
 
 if TYPE_CHECKING:
     import threading
@@ -34,12 +34,9 @@ class UsageError(Exception):
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise ScenarioError("<file>", f"cannot read {p}: {exc.strerror}") from None
-    return parse(data, p.stem)
+    from agents.runtime.scenario_file import read_scenario
+
+    return read_scenario(Path(path))
 
 
 def _pair(text: str, sep: str, what: str) -> tuple[float, float]:
@@ -227,6 +224,16 @@ def _check(args: argparse.Namespace) -> int:
         f"{args.scenario}: ok (mission {sc.mission}, {len(sc.uavs)} UAVs, "
         f"{len(sc.survivors)} survivors, {len(sc.observers)} observers)"
     )
+    env = sc.environment
+    if env.frame is not None:
+        lat, lon = env.frame.origin
+        print(f"  geographic: origin [{lat:g}, {lon:g}], {env.width:.0f} x {env.height:.0f} m")
+    if env.area or env.no_fly:
+        # Loaded and checked, not yet planned around: say so rather than fly through them.
+        print(
+            f"  note: {len(env.area)} area polygon(s) and {len(env.no_fly)} no-fly zone(s) are "
+            "checked, but the planners still search the whole rectangle"
+        )
     return 0
 
 
@@ -442,7 +449,7 @@ def _view(args: argparse.Namespace) -> int:
         except viewer.ViewError as exc:
             print(f"swarm: error: {exc}", file=sys.stderr)
             return 1
-        sc = parse(text, args.mission)
+        sc = from_json(text)
     mission = args.mission or sc.mission or Path(args.scenario).stem
     ctx = AgentContext(
         scenario=sc,

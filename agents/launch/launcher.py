@@ -368,7 +368,7 @@ class Mission:
             self._node = self.startup.open_node()
             # Before any agent: each knows the Start's publisher before it is said once.
             self._node.declare(self.keys.start, cache=self.keys.cache_of(self.keys.start))
-            self.hearing.listen(self.node, self.path)
+            self.hearing.listen(self.node)
             self._setup()
             self.loop.run(self.node, len(self._ids()), self.wall0)
             self.hearing.take_rest()

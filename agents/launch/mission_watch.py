@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 from agents.launch.faults import Injector
 from agents.launch.mission_setup import SiteMap
@@ -21,6 +20,7 @@ from agents.runtime.node import Node
 from schemas.messages import Heartbeat, Partition
 from schemas.scenario import Scenario
 from swarm.evidence.convergence import Convergence
+from swarm.mission.scenario import to_json
 from swarm.wire.keys import Keys
 from swarm.wire.validate import Limits, Validator
 
@@ -64,8 +64,9 @@ class Listener:
         self.started = Clock(None, time_scale)
         limits = Limits.for_scenario(scenario, time_scale)
         self.inbox = Inbox(Validator(scenario, keys, limits), self.started.now_or_none)
+        self.scenario = scenario
 
-    def listen(self, node: Node, scenario_path: Path) -> None:
+    def listen(self, node: Node) -> None:
         """Subscribe, follow the tokens, and answer for the scenario."""
         subscribe(node, self.keys, HEARD, self.inbox.push)
 
@@ -74,8 +75,8 @@ class Listener:
             (self.tokens.add if up else self.tokens.discard)(ident)
 
         node.watch_liveliness(self.keys.all_alive, on_alive)
-        # `swarm view --mission M` asks for the scenario here.
-        text = scenario_path.read_bytes()
+        # `swarm view --mission M` asks for the scenario here: self-contained, files read.
+        text = to_json(self.scenario)
         node.queryable(self.keys.scenario, lambda key, payload: text)
 
     def take(self) -> None:

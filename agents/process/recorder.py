@@ -25,6 +25,7 @@ from agents.runtime.common import (
 )
 from mcapio.recording import RecordingWriter
 from schemas.messages import Liveliness, Start
+from swarm.mission.scenario import to_json
 from swarm.view.derived import Derived, Out
 
 FLUSH_PERIOD = 0.5
@@ -40,8 +41,16 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("wb") as stream, ctx.open() as node:
         writer = RecordingWriter(stream)
+        # The file as written, and as loaded (local metres, named files read in).
+        resolved = to_json(ctx.scenario)
         writer.metadata(
-            "scenario", {"toml": scenario_text, "mission": k.mission, "recorder": ctx.ident}
+            "scenario",
+            {
+                "toml": scenario_text,
+                "json": resolved.decode(),
+                "mission": k.mission,
+                "recorder": ctx.ident,
+            },
         )
         writer.flush()
 
@@ -49,7 +58,7 @@ def main(ctx: AgentContext, stop: threading.Event, out: Path, scenario_text: str
         tap = Tap(node, k)
         node.liveliness_token(k.alive("recorder", ctx.ident))
         # `swarm view --mission M` learns the scenario here (or from the launcher).
-        node.queryable(k.scenario, lambda key, payload: scenario_text.encode())
+        node.queryable(k.scenario, lambda key, payload: resolved)
         errors = ErrorReporter(node, k, ctx.ident, inbox)
         last_flush = time.monotonic()
 

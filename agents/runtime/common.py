@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from agents.runtime.node import ChannelClosed, ChannelSubscription, Mode, Node, make_config
+from agents.runtime.scenario_file import read_scenario
 from schemas.messages import (
     Dropped,
     Event,
@@ -31,7 +32,7 @@ from schemas.messages import (
 )
 from schemas.scenario import Scenario
 from swarm.evidence.notices import change_text
-from swarm.mission.scenario import parse, timing
+from swarm.mission.scenario import timing
 from swarm.wire import codec
 from swarm.wire.keys import BY_KIND, TOPICS, Keys, Role
 from swarm.wire.validate import Limits, Rejected, Validator
@@ -99,7 +100,7 @@ class AgentContext:
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> AgentContext:
-        sc = parse(Path(args.scenario).read_bytes(), Path(args.scenario).stem)
+        sc = read_scenario(Path(args.scenario))
         mission = args.mission or sc.mission or "mission"
         return cls(
             scenario=sc,

@@ -10,21 +10,18 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import msgspec
+import shapely
+import shapely.validation
 
-from schemas.scenario import Fault, Scenario
+from schemas.scenario import Fault, Point, Scenario
+from swarm.mission.errors import ScenarioError, decoding
+from swarm.mission.geo_scenario import to_local
 
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be used; `path` is the offending field, e.g. `uavs[2].home`."""
-
-    def __init__(self, path: str, message: str) -> None:
-        super().__init__(f"{path}: {message}" if path else message)
-        self.path = path
-        self.message = message
+__all__ = ["ScenarioError", "fault_overlap", "from_json", "parse", "timing", "to_json", "validate"]
 
 
 # UAVs take off from their homes, and the homes are the Voronoi generators. Two homes
@@ -39,42 +36,50 @@ MIN_HOME_SEPARATION = 0.5  # m
 # many (a 30-minute mission turning every 0.02 s), so that no scenario can stall its start.
 MAX_TURNS = 100_000
 
-_FIELD = re.compile(r"^Object (?:contains unknown|missing required) field `([^`]+)`")
-_AT = re.compile(r"^(?P<msg>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
+
+Read = Callable[[str], bytes]
+"""Reads a file a scenario names (a polygon file), by its path as written there."""
 
 
-def parse(data: bytes | str, name: str = "scenario") -> Scenario:
-    """Decode and validate a scenario TOML document; `name` is the default mission id."""
+def parse(data: bytes | str, name: str = "scenario", read: Read | None = None) -> Scenario:
+    """Decode and validate a scenario TOML document; `name` is the default mission id.
+
+    A geographic scenario (one whose environment gives an `origin`) is converted to the
+    local frame here, its polygon files fetched with `read` (see `swarm.mission.geo`)."""
     if isinstance(data, str):
         data = data.removeprefix("\ufeff")
     else:
         data = data.removeprefix(b"\xef\xbb\xbf")  # a UTF-8 byte-order mark
     if not data.strip():
         raise ScenarioError("<file>", "empty file, not a scenario")
-    try:
-        scenario = msgspec.toml.decode(data, type=Scenario)
-    except msgspec.ValidationError as exc:
-        m = _AT.match(str(exc))
-        assert m is not None
-        path = (m.group("path") or "").lstrip(".")
-        msg = m.group("msg")
-        field = _FIELD.match(msg)
-        if field:
-            path = f"{path}.{field.group(1)}" if path else field.group(1)
-        raise ScenarioError(path or "<root>", msg) from None
-    except msgspec.DecodeError as exc:
-        raise ScenarioError("<file>", f"not a valid TOML document ({exc})") from None
-    except UnicodeError as exc:  # a str holding lone surrogates
-        raise ScenarioError("<file>", f"not a valid TOML document ({exc})") from None
-    except RecursionError:  # the TOML parser recurses into nested arrays and tables
-        raise ScenarioError(
-            "<file>", "not a scenario: arrays or tables nested too deeply"
-        ) from None
+    with decoding():
+        raw = msgspec.toml.decode(data)
+    env = raw.get("environment") if isinstance(raw, dict) else None
+    if isinstance(env, dict) and "origin" in env:
+        raw = to_local(raw, read)
+        with decoding():
+            scenario = msgspec.convert(raw, type=Scenario)
+    else:
+        with decoding():
+            scenario = msgspec.toml.decode(data, type=Scenario)
     if scenario.mission is None:
         stem = re.sub(r"[^A-Za-z0-9_-]", "_", name)[:32] or "mission"
         scenario = msgspec.structs.replace(scenario, mission=stem)
     validate(scenario)
     return scenario
+
+
+def from_json(data: bytes | str) -> Scenario:
+    """A scenario as `to_json` wrote it (resolved: local metres, files read), validated."""
+    with decoding(what="JSON"):
+        scenario = msgspec.json.decode(data, type=Scenario)
+    validate(scenario)
+    return scenario
+
+
+def to_json(scenario: Scenario) -> bytes:
+    """The scenario self-contained, for a recording or a peer that lacks its files."""
+    return msgspec.json.encode(scenario)
 
 
 def _fmt(p: tuple[float, float]) -> str:
@@ -178,12 +183,19 @@ def validate(s: Scenario) -> None:
     w, h = env.width, env.height
     if env.cell is not None and env.cell > max(w, h):
         raise ScenarioError("environment.cell", f"{env.cell:g} m is larger than the environment")
+    zones = _check_polygons(s)
     taken: dict[str, str] = {}
     _check_unique("uavs", (u.id for u in s.uavs), taken)
     _check_unique("survivors", (v.id for v in s.survivors), taken)
     _check_unique("observers", (o.id for o in s.observers), taken)
     for k, u in enumerate(s.uavs):
         _check_point(f"uavs[{k}].home", u.home, w, h)
+        for z, zone in zones:
+            if zone.intersects(shapely.Point(u.home)):
+                raise ScenarioError(
+                    f"uavs[{k}].home",
+                    f"{_fmt(u.home)} is inside {_zone_name(s, z)}: no flight enters it",
+                )
         for j, other in enumerate(s.uavs[:k]):
             gap = math.dist(u.home, other.home)
             if gap < MIN_HOME_SEPARATION:
@@ -226,6 +238,45 @@ def validate(s: Scenario) -> None:
             raise ScenarioError(
                 f"faults[{k}].duration", "a kill takes no duration (a freeze or cut does)"
             )
+
+
+# A polygon of the area may stick out of the rectangle by round-off of its conversion.
+EDGE_TOLERANCE_M = 1e-6
+
+
+def _zone_name(s: Scenario, z: int) -> str:
+    name = s.environment.no_fly[z].name
+    return f"environment.no_fly[{z}]" + (f" ({name!r})" if name else "")
+
+
+def _polygon(
+    path: str, outer: Sequence[Point], holes: Sequence[Sequence[Point]]
+) -> shapely.Polygon:
+    """A valid polygon of these rings, or ScenarioError saying where it is not."""
+    poly = shapely.Polygon(outer, holes)
+    if not poly.is_valid:
+        why = shapely.validation.explain_validity(poly)
+        raise ScenarioError(path, f"not a valid polygon: {why}")
+    if poly.area <= 0:
+        raise ScenarioError(path, "a polygon with no area")
+    return poly
+
+
+def _check_polygons(s: Scenario) -> list[tuple[int, shapely.Polygon]]:
+    """The area's polygons valid and inside the rectangle; the no-fly zones valid."""
+    env = s.environment
+    box = shapely.box(0.0, 0.0, env.width, env.height).buffer(EDGE_TOLERANCE_M)
+    for k, r in enumerate(env.area):
+        poly = _polygon(f"environment.area[{k}]", r.outer, r.holes)
+        if not box.contains(poly):
+            raise ScenarioError(
+                f"environment.area[{k}]",
+                f"sticks out of the {env.width:g} x {env.height:g} m environment",
+            )
+    return [
+        (z, _polygon(f"environment.no_fly[{z}]", zone.outer, []))
+        for z, zone in enumerate(env.no_fly)
+    ]
 
 
 def _check_sites(s: Scenario, agent_ids: set[str]) -> None:

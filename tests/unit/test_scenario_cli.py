@@ -7,6 +7,7 @@ which must fail before it starts any process).
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -109,6 +110,13 @@ def test_check_rejects_with_exit_2_and_names_the_field(
     tmp_path: Path, contents: str | bytes, path: str
 ) -> None:
     _assert_rejected(_swarm("check", _write(tmp_path, contents)), path)
+
+
+def test_check_names_a_bad_area_file_and_exits_2(tmp_path: Path) -> None:
+    from tests.unit.mission.test_geo import BOWTIE, GEO
+
+    (tmp_path / "plain.geojson").write_text(json.dumps(BOWTIE))
+    _assert_rejected(_swarm("check", _write(tmp_path, GEO)), "plain.geojson")
 
 
 def test_check_rejects_a_directory_and_a_missing_file(tmp_path: Path) -> None:
