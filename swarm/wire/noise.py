@@ -239,7 +239,7 @@ class Noise:
     def _huge(self, t: float) -> tuple[str, bytes]:
         """A real message, padded past the size limit with an unknown field."""
         key, msg = self._any(t, self._inside())
-        size = self.limits.max_bytes + self.rng.randint(1, 4096)
+        size = self.limits.bytes_for(type(msg)) + self.rng.randint(1, 4096)
         raw = codec.encode(msg)
         return key, raw[:-1] + b',"pad":"' + b"z" * size + b'"}'
 

@@ -72,11 +72,16 @@ class Limits:
     """How much a receiver tolerates. Times are sim seconds."""
 
     max_bytes: int = 64 * 1024
-    # Mission-state replies carry alerts, detections and coverage: allow more.
+    # Mission-state replies carry alerts, detections and coverage, and a lawnmower plan a
+    # waypoint per cell (a 1.4 x 2.2 km area of 25 m cells, one UAV: 75 kB): allow more.
     max_state_bytes: int = 1024 * 1024
     future_s: float = 5.0
     stale_s: float = 30.0
     margin_m: float = 1.0
+
+    def bytes_for(self, kind: type) -> int:
+        """The largest payload of message type `kind` a receiver takes."""
+        return self.max_state_bytes if kind in (MissionState, Plan) else self.max_bytes
 
     @classmethod
     def for_scenario(cls, scenario: Scenario, time_scale: float) -> Limits:
@@ -126,7 +131,7 @@ class Validator:
     def check(self, key: str, payload: bytes, t_now: float | None) -> Message:
         """The decoded message, or Rejected; `t_now` is our sim time (None: no epoch yet)."""
         kind, ident = self.expected(key)
-        limit = self.limits.max_state_bytes if kind is MissionState else self.limits.max_bytes
+        limit = self.limits.bytes_for(kind)
         if len(payload) > limit:
             raise Rejected("size", f"{len(payload)} bytes > {limit}")
         try:

@@ -106,6 +106,19 @@ def test_size_checked_before_decoding() -> None:
     assert v.check(KEYS.pose("uav1"), enc(pose()), 10.0) == pose()
 
 
+def test_a_plan_of_a_waypoint_per_cell_of_a_large_area_passes() -> None:
+    """A lawnmower over 5,000 cells (about 75 kB) is a plan, not a flood."""
+    v = validator()
+    wps = [(1.0 + k % 17 + 0.123456789, 1.0 + k % 13 + 0.987654321) for k in range(5000)]
+    plan = Plan(
+        uav="uav1", t=1.0, mode="lawnmower", start=(1.0, 1.0), t_start=1.0, speed=5.0, waypoints=wps
+    )
+    payload = enc(plan)
+    assert len(payload) > Limits().max_bytes
+    assert v.check(KEYS.plan("uav1"), payload, 1.0) == plan
+    assert reason(v, KEYS.pose("uav1"), b"x" * (Limits().max_bytes + 1)) == "size"
+
+
 def test_garbage_and_wrong_type() -> None:
     v = validator()
     assert reason(v, KEYS.pose("uav1"), b"\xff\x00garbage") == "decode"
