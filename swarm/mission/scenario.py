@@ -14,12 +14,9 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import msgspec
-import shapely
-import shapely.validation
 
-from schemas.scenario import Fault, Point, Scenario
+from schemas.scenario import Fault, Scenario
 from swarm.mission.errors import ScenarioError, decoding
-from swarm.mission.geo_scenario import to_local
 
 __all__ = ["ScenarioError", "fault_overlap", "from_json", "parse", "timing", "to_json", "validate"]
 
@@ -56,6 +53,8 @@ def parse(data: bytes | str, name: str = "scenario", read: Read | None = None) -
         raw = msgspec.toml.decode(data)
     env = raw.get("environment") if isinstance(raw, dict) else None
     if isinstance(env, dict) and "origin" in env:
+        from swarm.mission.geo_scenario import to_local  # numpy and pymap3d: only for these
+
         raw = to_local(raw, read)
         with decoding():
             scenario = msgspec.convert(raw, type=Scenario)
@@ -183,19 +182,17 @@ def validate(s: Scenario) -> None:
     w, h = env.width, env.height
     if env.cell is not None and env.cell > max(w, h):
         raise ScenarioError("environment.cell", f"{env.cell:g} m is larger than the environment")
-    zones = _check_polygons(s)
+    if env.area or env.no_fly:
+        # Only here: survivors and observers load scenarios too, and stay without shapely.
+        from swarm.mission.areas import check_areas
+
+        check_areas(s)
     taken: dict[str, str] = {}
     _check_unique("uavs", (u.id for u in s.uavs), taken)
     _check_unique("survivors", (v.id for v in s.survivors), taken)
     _check_unique("observers", (o.id for o in s.observers), taken)
     for k, u in enumerate(s.uavs):
         _check_point(f"uavs[{k}].home", u.home, w, h)
-        for z, zone in zones:
-            if zone.intersects(shapely.Point(u.home)):
-                raise ScenarioError(
-                    f"uavs[{k}].home",
-                    f"{_fmt(u.home)} is inside {_zone_name(s, z)}: no flight enters it",
-                )
         for j, other in enumerate(s.uavs[:k]):
             gap = math.dist(u.home, other.home)
             if gap < MIN_HOME_SEPARATION:
@@ -238,45 +235,6 @@ def validate(s: Scenario) -> None:
             raise ScenarioError(
                 f"faults[{k}].duration", "a kill takes no duration (a freeze or cut does)"
             )
-
-
-# A polygon of the area may stick out of the rectangle by round-off of its conversion.
-EDGE_TOLERANCE_M = 1e-6
-
-
-def _zone_name(s: Scenario, z: int) -> str:
-    name = s.environment.no_fly[z].name
-    return f"environment.no_fly[{z}]" + (f" ({name!r})" if name else "")
-
-
-def _polygon(
-    path: str, outer: Sequence[Point], holes: Sequence[Sequence[Point]]
-) -> shapely.Polygon:
-    """A valid polygon of these rings, or ScenarioError saying where it is not."""
-    poly = shapely.Polygon(outer, holes)
-    if not poly.is_valid:
-        why = shapely.validation.explain_validity(poly)
-        raise ScenarioError(path, f"not a valid polygon: {why}")
-    if poly.area <= 0:
-        raise ScenarioError(path, "a polygon with no area")
-    return poly
-
-
-def _check_polygons(s: Scenario) -> list[tuple[int, shapely.Polygon]]:
-    """The area's polygons valid and inside the rectangle; the no-fly zones valid."""
-    env = s.environment
-    box = shapely.box(0.0, 0.0, env.width, env.height).buffer(EDGE_TOLERANCE_M)
-    for k, r in enumerate(env.area):
-        poly = _polygon(f"environment.area[{k}]", r.outer, r.holes)
-        if not box.contains(poly):
-            raise ScenarioError(
-                f"environment.area[{k}]",
-                f"sticks out of the {env.width:g} x {env.height:g} m environment",
-            )
-    return [
-        (z, _polygon(f"environment.no_fly[{z}]", zone.outer, []))
-        for z, zone in enumerate(env.no_fly)
-    ]
 
 
 def _check_sites(s: Scenario, agent_ids: set[str]) -> None:
