@@ -685,6 +685,46 @@ def _read_recording(path: str) -> Recording:
         raise UsageError(f"cannot read {path}: {exc.strerror}") from None
 
 
+def _export(args: argparse.Namespace) -> int:
+    from swarm.tools import export
+
+    rec = _read_recording(args.recording)
+    if not rec.records and rec.error and not rec.channels:
+        raise UsageError(f"{args.recording} is not a readable MCAP recording ({rec.error})")
+    sc = rec.scenario()
+    origin = _pair(args.origin, ",", "--origin") if args.origin else None
+    try:
+        frame = export.frame_of(sc, origin)
+    except export.ExportError as exc:
+        raise UsageError(str(exc)) from None
+    if origin is not None:
+        from swarm.mission.geo import check_latlon
+
+        try:
+            check_latlon(origin)
+        except ValueError as exc:
+            raise UsageError(f"--origin: {exc}") from None
+    assert sc is not None
+    src = Path(args.recording)
+    out = Path(args.out) if args.out else src.parent
+    out.mkdir(parents=True, exist_ok=True)
+    doc = export.geojson(rec, frame)
+    written = [out / f"{src.stem}.geojson", out / f"{src.stem}.kml"]
+    written[0].write_text(json.dumps(doc))
+    written[1].write_text(export.kml(doc, src.stem))
+    homes = {u.id: u.home for u in sc.uavs}
+    for uav, plan in sorted(export.last_plans(rec).items()):
+        home, alt = homes.get(uav, plan.start), export.altitude_of(sc, uav)
+        qgc = out / f"{src.stem}-{uav}.plan"
+        qgc.write_text(json.dumps(export.qgc_plan(frame, plan, alt, home, sc), indent=2))
+        wpl = out / f"{src.stem}-{uav}.waypoints"
+        wpl.write_text(export.wpl(frame, plan, alt, home))
+        written += [qgc, wpl]
+    for f in written:
+        print(f"wrote {f}")
+    return 0
+
+
 def _inspect(args: argparse.Namespace) -> int:
     from swarm.tools import inspect
 
@@ -753,6 +793,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_view(sub)
     _add_bench(sub)
     _add_inspect(sub)
+    _add_export(sub)
     _add_report(sub)
     _add_verify(sub)
     _add_check(sub)
@@ -995,6 +1036,19 @@ def _add_inspect(sub: Subparsers) -> None:
     ins.add_argument("--json", action="store_true")
     ins.add_argument("--echo", metavar="KEY_GLOB", help="print matching messages as NDJSON")
     ins.set_defaults(func=_inspect)
+
+
+def _add_export(sub: Subparsers) -> None:
+    """The parser of `swarm export`."""
+    ex = sub.add_parser(
+        "export", help="a run in WGS84: GeoJSON, KML, and each UAV's plan for QGroundControl"
+    )
+    ex.add_argument("recording")
+    ex.add_argument("--out", help="folder to write to (default: the recording's)")
+    ex.add_argument(
+        "--origin", metavar="LAT,LON", help="where a metric scenario's (0, 0) lies on the earth"
+    )
+    ex.set_defaults(func=_export)
 
 
 def _add_report(sub: Subparsers) -> None:

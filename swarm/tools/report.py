@@ -176,7 +176,7 @@ def _area(ax: Axes, rec: Recording) -> None:
     ax.set_ylabel("y north (m)")
 
 
-def _finds(rec: Recording) -> list[Detection]:
+def finds(rec: Recording) -> list[Detection]:
     """The first detection of each survivor."""
     first: dict[str, Detection] = {}
     for d in _msgs(rec, Detection):
@@ -201,11 +201,11 @@ def trajectories_3d(rec: Recording) -> Figure:
             ax2.plot(a[:, 1], a[:, 2], label=aid, color=col[aid], ls=ls, lw=lw)
             ax3.scatter([a[0, 1]], [a[0, 2]], [a[0, 3]], color=col[aid], marker="o", s=18)
             ax2.scatter([a[0, 1]], [a[0, 2]], color=col[aid], marker="o", s=18)
-    finds = _finds(rec)
-    if finds:
-        fx = [d.position[0] for d in finds]
-        fy = [d.position[1] for d in finds]
-        ax3.scatter(fx, fy, [0.0] * len(finds), color="red", marker="*", s=90, label="find")
+    found = finds(rec)
+    if found:
+        fx = [d.position[0] for d in found]
+        fy = [d.position[1] for d in found]
+        ax3.scatter(fx, fy, [0.0] * len(found), color="red", marker="*", s=90, label="find")
         ax2.scatter(fx, fy, color="red", marker="*", s=90, label="find", zorder=5)
     sc = _scenario(rec)
     if sc is not None:
@@ -279,7 +279,7 @@ def partition_map(rec: Recording, version: str | None = None) -> Figure:
                 ax.add_patch(
                     Circle(o.position, o.radius, fill=False, edgecolor="red", ls=":", lw=1.0)
                 )
-    lkps = _distinct_alerts(rec)
+    lkps = distinct_alerts(rec)
     if lkps:
         lx = [a.lkp[0] for a in lkps]
         ly = [a.lkp[1] for a in lkps]
@@ -292,10 +292,10 @@ def partition_map(rec: Recording, version: str | None = None) -> Figure:
                 a.lkp[1] + 0.06 * span * np.sin(a.heading),
             )
             ax.annotate("", tip, a.lkp, arrowprops={"arrowstyle": "->", "color": "m", "lw": 1.2})
-    finds = _finds(rec)
-    if finds:
-        fx = [d.position[0] for d in finds]
-        fy = [d.position[1] for d in finds]
+    found = finds(rec)
+    if found:
+        fx = [d.position[0] for d in found]
+        fy = [d.position[1] for d in found]
         (line,) = ax.plot(fx, fy, "*", color="gold", mec="k", ms=14, label="find")
         line.set_gid("finds")
     _area(ax, rec)
@@ -307,7 +307,7 @@ def partition_map(rec: Recording, version: str | None = None) -> Figure:
     return fig
 
 
-def _distinct_alerts(rec: Recording) -> list[Alert]:
+def distinct_alerts(rec: Recording) -> list[Alert]:
     seen: dict[tuple[str, Point], Alert] = {}
     for a in _msgs(rec, Alert):
         seen.setdefault((a.survivor, (float(a.lkp[0]), float(a.lkp[1]))), a)
