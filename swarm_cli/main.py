@@ -6,6 +6,7 @@ Exit codes: 0 success, 1 runtime failure, 2 bad input (a bad scenario names its 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Sequence
@@ -52,7 +53,7 @@ def _pair(text: str, sep: str, what: str) -> tuple[float, float]:
 def _plan_partition(args: argparse.Namespace) -> int:
     """`swarm plan partition`: each UAV's cells and sweep time, as used and as plain Voronoi."""
     from swarm.planners.partition import capability_of, compute
-    from swarm.space.grid import Grid, grid_of
+    from swarm.space.grid import grid_of
     from swarm.tools import plan as tool
 
     if not args.scenario:
@@ -60,7 +61,7 @@ def _plan_partition(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     grid = grid_of(sc)
     if args.cell:
-        grid = Grid(grid.width, grid.height, args.cell)
+        grid = dataclasses.replace(grid, cell=args.cell)
     roster = {u.id: u.home for u in sc.uavs}
     alive = [a for a in args.alive.split(",") if a] if args.alive else list(roster)
     unknown = [a for a in alive if a not in roster]
@@ -160,7 +161,7 @@ def _plan(args: argparse.Namespace) -> int:
         sc = load_scenario(args.scenario)
         grid = grid_of(sc)
         if args.cell:
-            grid = Grid(grid.width, grid.height, args.cell)
+            grid = dataclasses.replace(grid, cell=args.cell)
         # the partition the UAVs fly: capability-weighted for a mixed team
         part = compute(
             grid, {u.id: u.home for u in sc.uavs}, {u.id: capability_of(u) for u in sc.uavs}
@@ -229,10 +230,11 @@ def _check(args: argparse.Namespace) -> int:
         lat, lon = env.frame.origin
         print(f"  geographic: origin [{lat:g}, {lon:g}], {env.width:.0f} x {env.height:.0f} m")
     if env.area or env.no_fly:
-        # Loaded and checked, not yet planned around: say so rather than fly through them.
+        # Searched around, not yet routed around: say so rather than let a leg cross one.
         print(
-            f"  note: {len(env.area)} area polygon(s) and {len(env.no_fly)} no-fly zone(s) are "
-            "checked, but the planners still search the whole rectangle"
+            f"  note: {len(env.area)} area polygon(s) and {len(env.no_fly)} no-fly zone(s): "
+            "their cells are not searched, but a leg between two waypoints may still cross "
+            "a hole or a no-fly zone"
         )
     return 0
 

@@ -325,7 +325,10 @@ class Partition:
         if uav not in self.members:
             return frozenset()
         k = self.members.index(uav)
-        ii, jj = np.nonzero(self.owner == k)
+        mine = self.owner == k
+        if self.grid.free is not None:
+            mine &= self.grid.searchable
+        ii, jj = np.nonzero(mine)
         return frozenset(zip(ii.tolist(), jj.tolist(), strict=True))
 
     def neighbours(self, uav: str) -> frozenset[str]:
@@ -428,6 +431,9 @@ def sweep_lengths(grid: Grid, gens: NDArray[np.float64], owner: NDArray[np.int64
     owner = np.asarray(owner, dtype=np.int64).ravel()
     ij = _cell_index(nx, ny)
     centres = grid.centers.reshape(-1, 2)
+    if grid.free is not None:  # only what is searched is flown
+        keep = grid.searchable.ravel()
+        owner, ij, centres = owner[keep], ij[keep], centres[keep]
     best = np.full(n, np.inf)
     back = np.zeros(n)
     has = np.bincount(owner, minlength=n) > 0

@@ -26,13 +26,34 @@ def default_cell(radius: float) -> float:
     return radius * math.sqrt(2.0)
 
 
+# A cell whose searchable part is below this fraction of its area is a sliver of round-off
+# where the area's boundary runs along a grid line: nothing to search.
+MIN_SEARCHABLE = 1e-6
+
+
 @dataclass(frozen=True)
 class Grid:
-    """A width x height rectangle cut into square cells of side `cell` (edge cells clipped)."""
+    """A width x height rectangle cut into square cells of side `cell` (edge cells clipped).
+
+    `free`, when given, is the searchable part of the rectangle (the area's polygons less
+    their holes and the no-fly zones) as WKB: cells outside it are not searched."""
 
     width: float
     height: float
     cell: float
+    free: bytes | None = None
+
+    @property
+    def searchable_fraction(self) -> NDArray[np.float64]:
+        """Per cell, the fraction of its area that is searchable (1 without `free`)."""
+        return _fraction(self.width, self.height, self.cell, self.free)
+
+    @cached_property
+    def searchable(self) -> NDArray[np.bool_]:
+        """Which cells hold some searchable area (all, without `free`)."""
+        mask = self.searchable_fraction > 0.0
+        mask.setflags(write=False)
+        return mask
 
     @cached_property
     def nx(self) -> int:
@@ -98,6 +119,30 @@ class Grid:
         return 0 <= c[0] < self.nx and 0 <= c[1] < self.ny
 
 
+@lru_cache(maxsize=16)
+def _fraction(width: float, height: float, cell: float, free: bytes | None) -> NDArray[np.float64]:
+    """`Grid.searchable_fraction`, remembered: every grid of a mission is the same grid."""
+    import numpy as np
+
+    g = Grid(width, height, cell)
+    if free is None:
+        frac = np.ones(g.shape)
+    else:
+        import shapely
+
+        geom = shapely.from_wkb(free)
+        ii, jj = np.meshgrid(np.arange(g.nx), np.arange(g.ny), indexing="ij")
+        x0, y0 = ii * cell, jj * cell
+        x1 = np.minimum(x0 + cell, width)
+        y1 = np.minimum(y0 + cell, height)
+        shapely.prepare(geom)
+        part = shapely.area(shapely.intersection(shapely.box(x0, y0, x1, y1), geom))
+        frac = np.asarray(part / ((x1 - x0) * (y1 - y0)), dtype=np.float64)
+        frac[frac < MIN_SEARCHABLE] = 0.0
+    frac.setflags(write=False)
+    return frac
+
+
 def uav_radius(spec: UavSpec) -> float:
     """Ground detection radius: a given square footprint's outer circle, else h*tan(FOV/2)."""
     if spec.footprint_m is not None:
@@ -113,7 +158,24 @@ def grid_of(scenario: Scenario) -> Grid:
         if env.cell is not None
         else min(default_cell(uav_radius(u)) for u in scenario.uavs)
     )
-    return Grid(env.width, env.height, cell)
+    return Grid(env.width, env.height, cell, free_space(scenario))
+
+
+def free_space(scenario: Scenario) -> bytes | None:
+    """The searchable part of the scenario's rectangle as WKB (None: all of it)."""
+    env = scenario.environment
+    if not env.area and not env.no_fly:
+        return None
+    import shapely
+
+    box = shapely.box(0.0, 0.0, env.width, env.height)
+    area = (
+        shapely.union_all([shapely.Polygon(r.outer, r.holes) for r in env.area])
+        if env.area
+        else box
+    )
+    zones = shapely.union_all([shapely.Polygon(z.outer) for z in env.no_fly])
+    return bytes(shapely.to_wkb(shapely.difference(shapely.intersection(area, box), zones)))
 
 
 @lru_cache(maxsize=64)
