@@ -230,11 +230,9 @@ def _check(args: argparse.Namespace) -> int:
         lat, lon = env.frame.origin
         print(f"  geographic: origin [{lat:g}, {lon:g}], {env.width:.0f} x {env.height:.0f} m")
     if env.area or env.no_fly:
-        # Searched around, not yet routed around: say so rather than let a leg cross one.
         print(
-            f"  note: {len(env.area)} area polygon(s) and {len(env.no_fly)} no-fly zone(s): "
-            "their cells are not searched, but a leg between two waypoints may still cross "
-            "a hole or a no-fly zone"
+            f"  {len(env.area)} area polygon(s), {len(env.no_fly)} no-fly zone(s): only "
+            "searchable cells are planned, and every leg goes around the no-fly zones"
         )
     return 0
 

@@ -52,6 +52,7 @@ from swarm.planners import lawnmower, pmap
 from swarm.planners.partition import Capability, capability_of
 from swarm.planners.partition import Partition as PartitionMap
 from swarm.planners.partition import compute as compute_partition
+from swarm.planners.routing import Obstacles, obstacles_of
 from swarm.space.coverage import from_runs, mask_runs, swept_cells, swept_paths, to_runs
 from swarm.space.grid import Cell, Grid, grid_of, uav_radius
 from swarm.space.motion import Track, first_contact, plan_track, stationary
@@ -90,6 +91,8 @@ class UavConfig:
     # The roster's speeds and flight times, which weight the partition of a mixed team
     # (empty: plain Voronoi).
     capabilities: Mapping[str, Capability] = field(default_factory=dict)
+    # The no-fly zones every leg goes around (None: none).
+    obstacles: Obstacles | None = None
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, uav_id: str) -> UavConfig:
@@ -112,6 +115,7 @@ class UavConfig:
             observers=tuple((*o.position, o.radius) for o in scenario.observers if o.radius > 0),
             missing=len(scenario.survivors),
             capabilities={u.id: capability_of(u) for u in scenario.uavs},
+            obstacles=obstacles_of([z.outer for z in scenario.environment.no_fly]),
         )
 
 
@@ -261,6 +265,8 @@ def _set_plan(
         )
     s.mode = mode
     s.target = target
+    if s.cfg.obstacles is not None:
+        waypoints = s.cfg.obstacles.routed(start, waypoints)
     s.track = plan_track(start, t, waypoints, s.cfg.speed) if waypoints else stationary(start)
     s.plan_done = False
     if mode != "return":
@@ -691,7 +697,9 @@ TURN_SLACK_S = 0.5
 def _slack(s: UavState, t: float) -> float:
     """Flight time left at t (flying on from s.t) beyond the way home and the reserve."""
     flown = s.flown_s + (0.0 if _landed(s) else max(0.0, t - s.t))
-    home = math.dist(s.track.at(t), s.cfg.home) / s.cfg.speed
+    here, obstacles = s.track.at(t), s.cfg.obstacles
+    way = math.dist(here, s.cfg.home) if obstacles is None else obstacles.length(here, s.cfg.home)
+    home = way / s.cfg.speed
     return s.cfg.endurance - flown - home - s.cfg.reserve
 
 
