@@ -3,9 +3,10 @@
 A visibility graph over the zones' corners: the zones are grown by `MARGIN_M` and the
 route runs along that grown outline, so it keeps at least half the margin from every
 zone (the visibility test uses zones grown by half the margin, so legs along the
-outline count as clear). Holes of the area are not obstacles: a UAV may overfly a lake.
-A waypoint that lies inside a zone (the centre of a cell the zone cuts) is moved to the
-nearest point of the grown outline.
+outline count as clear), and inside the mission's rectangle (corners outside it are
+not used, so a zone at the edge is passed on its inner side). Holes of the area are not
+obstacles: a UAV may overfly a lake. A waypoint that lies inside a zone (the centre of
+a cell the zone cuts) is moved to the nearest point of the grown outline.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ class Obstacles:
     """The no-fly zones of a mission (rings in local metres), ready to route around."""
 
     rings: tuple[tuple[Point, ...], ...]
+    # The mission's rectangle (x0, y0, x1, y1): routes stay inside it (None: anywhere).
+    box: tuple[float, float, float, float] | None = None
 
     @cached_property
     def _grown(self) -> shapely.Geometry:
@@ -39,6 +42,10 @@ class Obstacles:
     def _blocked(self) -> shapely.Geometry:
         zones = [shapely.Polygon(r) for r in self.rings]
         blocked = shapely.union_all([z.buffer(MARGIN_M / 2.0, join_style="mitre") for z in zones])
+        if self.box is not None:
+            x0, y0, x1, y1 = self.box
+            room = shapely.box(x0 - 1e-6, y0 - 1e-6, x1 + 1e-6, y1 + 1e-6)
+            blocked = shapely.union_all([blocked, room.buffer(1.0).difference(room)])
         shapely.prepare(blocked)
         return blocked
 
@@ -50,6 +57,9 @@ class Obstacles:
         polys = list(grown.geoms) if hasattr(grown, "geoms") else [grown]
         for poly in polys:
             out += [(float(x), float(y)) for x, y in list(poly.exterior.coords)[:-1]]
+        if self.box is not None:
+            x0, y0, x1, y1 = self.box
+            out = [(x, y) for x, y in out if x0 <= x <= x1 and y0 <= y <= y1]
         return tuple(out)
 
     def clear(self, a: Point, b: Point) -> bool:
@@ -118,8 +128,10 @@ class Obstacles:
         return out
 
 
-def obstacles_of(rings: Sequence[Sequence[Point]]) -> Obstacles | None:
-    """The zones to route around (None: none)."""
+def obstacles_of(
+    rings: Sequence[Sequence[Point]], box: tuple[float, float, float, float] | None = None
+) -> Obstacles | None:
+    """The zones to route around, inside `box` (None: no zones)."""
     if not rings:
         return None
-    return Obstacles(tuple(tuple((float(x), float(y)) for x, y in r) for r in rings))
+    return Obstacles(tuple(tuple((float(x), float(y)) for x, y in r) for r in rings), box)

@@ -115,7 +115,10 @@ class UavConfig:
             observers=tuple((*o.position, o.radius) for o in scenario.observers if o.radius > 0),
             missing=len(scenario.survivors),
             capabilities={u.id: capability_of(u) for u in scenario.uavs},
-            obstacles=obstacles_of([z.outer for z in scenario.environment.no_fly]),
+            obstacles=obstacles_of(
+                [z.outer for z in scenario.environment.no_fly],
+                (0.0, 0.0, scenario.environment.width, scenario.environment.height),
+            ),
         )
 
 

@@ -9,6 +9,7 @@ from schemas.messages import Message
 from schemas.scenario import Scenario
 from swarm.evidence.history import Seen, history_of
 from swarm.evidence.notices import describe
+from swarm.evidence.verify.airspace import check_airspace
 from swarm.evidence.verify.alerts import check_alerts
 from swarm.evidence.verify.common import Bounds, Facts, Verdict, Violation
 from swarm.evidence.verify.convergence import check_convergence
@@ -42,6 +43,7 @@ def check(
     misses: dict[str, str] = {}
     for name, fn in (
         ("motion", check_motion),
+        ("airspace", check_airspace),
         ("detection", check_detections),
         ("coverage", check_coverage),
         ("alert", check_alerts),

@@ -19,6 +19,7 @@ from swarm.wire.keys import Keys
 
 PROMISES: dict[str, str] = {
     "motion": "physically possible motion",
+    "airspace": "out of no-fly zones, over the area",
     "detection": "honest detections",
     "coverage": "honest coverage",
     "alert": "every alert acted on",

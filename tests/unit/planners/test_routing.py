@@ -86,3 +86,14 @@ def test_no_flight_of_a_mission_enters_the_no_fly_zone() -> None:
         ts = np.linspace(p.t_start, track.t_end, 200)
         xy = track.at_many(ts)
         assert not shapely.contains_xy(zone, xy[:, 0], xy[:, 1]).any()
+
+
+def test_verify_judges_the_airspace_of_that_mission() -> None:
+    from swarm.evidence.verify.checker import check_log
+
+    sc = parse(STRIP, "strip")
+    res = run(sc, keep_log=True, kills={"uav2": 30.0})
+    assert res.log is not None
+    verdict = check_log(res.log, sc, tick_s=0.25)
+    assert verdict.checked["airspace"] > 50
+    assert not [v for v in verdict.violations if v.promise == "airspace"], verdict.violations
