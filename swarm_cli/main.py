@@ -720,6 +720,12 @@ def _export(args: argparse.Namespace) -> int:
         wpl = out / f"{src.stem}-{uav}.waypoints"
         wpl.write_text(export.wpl(frame, plan, alt, home))
         written += [qgc, wpl]
+    if args.png:
+        from swarm.tools.plan import save
+
+        # Drawn from the file as written, as any reader of it would see it.
+        save(export.draw(json.loads(written[0].read_text())), Path(args.png))
+        written.append(Path(args.png))
     for f in written:
         print(f"wrote {f}")
     return 0
@@ -1048,6 +1054,7 @@ def _add_export(sub: Subparsers) -> None:
     ex.add_argument(
         "--origin", metavar="LAT,LON", help="where a metric scenario's (0, 0) lies on the earth"
     )
+    ex.add_argument("--png", help="also draw the exported GeoJSON as a map here")
     ex.set_defaults(func=_export)
 
 

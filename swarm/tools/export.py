@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
@@ -29,6 +29,9 @@ from swarm.space.compass import bearing_from_heading
 from swarm.space.coverage import from_runs
 from swarm.space.grid import grid_of
 from swarm.tools.report import distinct_alerts, finds, uav_tracks
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 # MAVLink: MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL (home), MAV_FRAME_GLOBAL_RELATIVE_ALT.
 NAV_WAYPOINT = 16
@@ -308,3 +311,75 @@ def wpl(frame: LocalFrame, plan: Plan, altitude: float, home: tuple[float, float
 def altitude_of(scenario: Scenario, uav: str) -> float:
     """The UAV's flight altitude in the scenario (its camera's), m above home."""
     return next((u.altitude for u in scenario.uavs if u.id == uav), math.nan)
+
+
+def draw(doc: dict[str, Any]) -> Figure:
+    """A map of an exported FeatureCollection (as read back from its file): the area and
+    its holes, no-fly zones, each UAV's last partition cell, track and coverage, the alerts
+    and the finds, in longitude and latitude."""
+    from matplotlib.figure import Figure
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path as MplPath
+
+    fig = Figure(figsize=(9, 6.5), layout="constrained")
+    ax = fig.add_subplot()
+    feats = doc["features"]
+
+    def polys(geom: dict[str, Any]) -> list[list[list[list[float]]]]:
+        return [geom["coordinates"]] if geom["type"] == "Polygon" else geom["coordinates"]
+
+    def patch(rings: list[list[list[float]]], **style: Any) -> None:
+        verts = [tuple(p) for r in rings for p in r]
+        codes = [c for r in rings for c in [MplPath.MOVETO] + [MplPath.LINETO] * (len(r) - 1)]
+        ax.add_patch(PathPatch(MplPath(verts, codes), **style))
+
+    uavs = sorted({f["properties"]["uav"] for f in feats if "uav" in f["properties"]})
+    colour = {u: f"C{k % 10}" for k, u in enumerate(uavs)}
+    last: dict[str, dict[str, Any]] = {}
+    for f in feats:
+        p = f["properties"]
+        if p["kind"] == "partition" and (
+            p["uav"] not in last or p["t"] >= last[p["uav"]]["properties"]["t"]
+        ):
+            last[p["uav"]] = f
+    for f in feats:
+        p, g = f["properties"], f["geometry"]
+        if p["kind"] == "area":
+            for rings in polys(g):
+                patch(rings, facecolor="#e8f1fa", edgecolor="#1f4e79", lw=1.5, label="area")
+        elif p["kind"] == "coverage":
+            for rings in polys(g):
+                patch(rings, facecolor=colour[p["uav"]], alpha=0.18, lw=0)
+    for f in feats:
+        p, g = f["properties"], f["geometry"]
+        if p["kind"] == "no_fly":
+            for rings in polys(g):
+                patch(rings, facecolor="#f4b6b6", edgecolor="#b00000", hatch="//", lw=1.2)
+        elif p["kind"] == "track":
+            xs, ys = zip(*g["coordinates"], strict=True)
+            ax.plot(xs, ys, color=colour[p["uav"]], lw=0.8, label=p["uav"])
+        elif p["kind"] == "alert":
+            ax.plot(*g["coordinates"], "m^", ms=7)
+        elif p["kind"] == "find":
+            ax.plot(*g["coordinates"], "*", color="gold", mec="k", ms=13)
+    for u, f in last.items():
+        for rings in polys(f["geometry"]):
+            patch(rings, facecolor="none", edgecolor=colour[u], lw=1.0, ls="--")
+    lats = [
+        c[1]
+        for f in feats
+        if f["properties"]["kind"] == "area"
+        for r in polys(f["geometry"])
+        for c in r[0]
+    ]
+    mid = (min(lats) + max(lats)) / 2.0 if lats else 0.0
+    ax.set_aspect(1.0 / math.cos(math.radians(mid)))
+    ax.autoscale_view()
+    ax.set_xlabel("longitude (deg)")
+    ax.set_ylabel("latitude (deg)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    ax.set_title(
+        "exported GeoJSON: area, no-fly (red), tracks, coverage, alerts (^), finds (*)",
+        fontsize="small",
+    )
+    return fig

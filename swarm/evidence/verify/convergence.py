@@ -181,7 +181,7 @@ def _owns_every_cell(
 ) -> tuple[int, Violation | None]:
     """The group's partitions of `want`, if all heard before the next change, own every
     cell between them: (1 if judged else 0, its violation or None)."""
-    total = f.grid.nx * f.grid.ny
+    total = int(f.grid.searchable.sum())  # every cell there is to search
     parts = {
         u: p
         for u in staying
