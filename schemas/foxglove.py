@@ -7,7 +7,10 @@ beside every raw bus key, so a layout names fixed topics whatever the mission:
   `schemas/json/`; foxglove-sdk ships its schemas as protobuf only);
 - `/survivors`: one row per survivor (missing, alerted or found), for a Table;
 - `/mission`: coverage, finds and UAVs up, for a Plot;
-- `/log`: the swarm's Events as `foxglove.Log`, for the Log panel.
+- `/log`: the swarm's Events as `foxglove.Log`, for the Log panel;
+- geographic missions only (a scenario with an origin), for the Map panel:
+  `/map/area`, a `foxglove.GeoJSON` of the area, its no-fly zones and each UAV's
+  partition cell; `/map/uav/<id>` and `/map/survivor/<id>`, `foxglove.LocationFix`.
 """
 
 from __future__ import annotations
@@ -29,7 +32,19 @@ MISSION_SCHEMA = "sar.MissionStatus"
 LOG_TOPIC = "/log"
 LOG_SCHEMA = "foxglove.Log"
 
+MAP_AREA_TOPIC = "/map/area"
+MAP_PREFIX = "/map/"
+GEOJSON_SCHEMA = "foxglove.GeoJSON"
+LOCATION_SCHEMA = "foxglove.LocationFix"
+
 DERIVED_TOPICS = (SCENE_TOPIC, SURVIVORS_TOPIC, MISSION_TOPIC, LOG_TOPIC)
+"""The derived topics of every mission (a geographic one adds those under MAP_PREFIX)."""
+
+
+def map_topic(kind: Literal["uav", "survivor"], ident: str) -> str:
+    """The LocationFix topic of one UAV or survivor."""
+    return f"{MAP_PREFIX}{kind}/{ident}"
+
 
 # foxglove.LogLevel
 INFO = 2
@@ -87,7 +102,28 @@ class MissionStatus(msgspec.Struct, frozen=True):
     uavs: Annotated[int, Meta(ge=0)]
 
 
+class LocationFix(msgspec.Struct, frozen=True):
+    """foxglove.LocationFix: a position on the earth, for the Map panel."""
+
+    timestamp: Time
+    frame_id: str
+    latitude: float
+    longitude: float
+    altitude: float
+    position_covariance: list[float]
+    # 0 unknown, 1 approximated, 2 diagonal known, 3 known
+    position_covariance_type: Annotated[int, Meta(ge=0, le=3)] = 0
+
+
+class GeoJSON(msgspec.Struct, frozen=True):
+    """foxglove.GeoJSON: a GeoJSON document as a string, for the Map panel."""
+
+    geojson: str
+
+
 DERIVED_TYPES: dict[str, type] = {
+    LOCATION_SCHEMA: LocationFix,
+    GEOJSON_SCHEMA: GeoJSON,
     LOG_SCHEMA: Log,
     SURVIVORS_SCHEMA: SurvivorTable,
     MISSION_SCHEMA: MissionStatus,

@@ -17,7 +17,6 @@ import math
 import xml.etree.ElementTree as ET
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import shapely
 from numpy.typing import ArrayLike
 
@@ -29,6 +28,8 @@ from swarm.space.compass import bearing_from_heading
 from swarm.space.coverage import from_runs
 from swarm.space.grid import grid_of
 from swarm.tools.report import distinct_alerts, finds, uav_tracks
+from swarm.view import geo_map
+from swarm.view.geo_map import area_features, feature, lonlat
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -48,49 +49,14 @@ class ExportError(ValueError):
 
 def frame_of(scenario: Scenario | None, origin: LatLon | None = None) -> LocalFrame:
     """The recording's way back to WGS84: its scenario's frame, else `origin` as (0, 0)."""
-    if scenario is not None and scenario.environment.frame is not None:
-        fr = scenario.environment.frame
+    frame = None if scenario is None else geo_map.frame_of(scenario)
+    if frame is not None:
         if origin is not None:
             raise ExportError("--origin: the scenario is geographic already (it has its origin)")
-        return LocalFrame(fr.origin[0], fr.origin[1], fr.offset)
+        return frame
     if origin is None:
         raise ExportError("the scenario has no origin: give --origin LAT,LON for its (0, 0)")
     return LocalFrame(*origin)
-
-
-def _lonlat(frame: LocalFrame, xy: ArrayLike) -> list[list[float]]:
-    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
-    lat, lon = frame.to_wgs84(pts[:, 0], pts[:, 1])
-    return [[round(float(a), 8), round(float(b), 8)] for a, b in zip(lon, lat, strict=True)]
-
-
-def _closed(ring: list[list[float]]) -> list[list[float]]:
-    return ring if ring[0] == ring[-1] else [*ring, ring[0]]
-
-
-def _geometry(frame: LocalFrame, geom: shapely.Geometry) -> dict[str, Any]:
-    """A shapely geometry in local metres as a GeoJSON geometry in WGS84."""
-    if isinstance(geom, shapely.Point):
-        return {"type": "Point", "coordinates": _lonlat(frame, [geom.x, geom.y])[0]}
-    if isinstance(geom, shapely.LineString):
-        return {"type": "LineString", "coordinates": _lonlat(frame, list(geom.coords))}
-    if isinstance(geom, shapely.Polygon):
-        geom = shapely.geometry.polygon.orient(geom)  # RFC 7946: outer rings anticlockwise
-        rings = [geom.exterior, *geom.interiors]
-        return {
-            "type": "Polygon",
-            "coordinates": [_closed(_lonlat(frame, list(r.coords))) for r in rings],
-        }
-    if isinstance(geom, shapely.MultiPolygon):
-        return {
-            "type": "MultiPolygon",
-            "coordinates": [_geometry(frame, p)["coordinates"] for p in geom.geoms],
-        }
-    raise ExportError(f"cannot export a {geom.geom_type}")
-
-
-def _feature(frame: LocalFrame, geom: shapely.Geometry, **props: Any) -> dict[str, Any]:
-    return {"type": "Feature", "geometry": _geometry(frame, geom), "properties": props}
 
 
 def geojson(rec: Recording, frame: LocalFrame) -> dict[str, Any]:
@@ -98,17 +64,7 @@ def geojson(rec: Recording, frame: LocalFrame) -> dict[str, Any]:
     sc = rec.scenario()
     if sc is None:
         raise ExportError("the recording holds no scenario")
-    env = sc.environment
-    feats: list[dict[str, Any]] = []
-    if env.area:
-        for k, r in enumerate(env.area):
-            feats.append(_feature(frame, shapely.Polygon(r.outer, r.holes), kind="area", index=k))
-    else:
-        feats.append(
-            _feature(frame, shapely.box(0, 0, env.width, env.height), kind="area", index=0)
-        )
-    for k, z in enumerate(env.no_fly):
-        feats.append(_feature(frame, shapely.Polygon(z.outer), kind="no_fly", index=k, name=z.name))
+    feats = area_features(frame, sc)
     seen: set[tuple[str, str]] = set()
     for rp in rec.messages(Partition):
         p = rp.message
@@ -117,7 +73,7 @@ def geojson(rec: Recording, frame: LocalFrame) -> dict[str, Any]:
             continue
         seen.add((p.uav, p.version))
         feats.append(
-            _feature(
+            feature(
                 frame,
                 shapely.Polygon(p.polygon),
                 kind="partition",
@@ -130,7 +86,7 @@ def geojson(rec: Recording, frame: LocalFrame) -> dict[str, Any]:
         if len(track) >= 2:
             line = shapely.LineString(track[:, 1:3])
             feats.append(
-                _feature(frame, line, kind="track", uav=uav, t0=track[0, 0], t1=track[-1, 0])
+                feature(frame, line, kind="track", uav=uav, t0=track[0, 0], t1=track[-1, 0])
             )
     grid = grid_of(sc)
     cells: dict[str, set[tuple[int, int]]] = {}
@@ -141,11 +97,11 @@ def geojson(rec: Recording, frame: LocalFrame) -> dict[str, Any]:
     for uav in sorted(u for u in cells if cells[u]):
         squares = [shapely.box(*grid.bounds(c)) for c in sorted(cells[uav])]
         union = shapely.union_all(squares)
-        feats.append(_feature(frame, union, kind="coverage", uav=uav, cells=len(cells[uav])))
+        feats.append(feature(frame, union, kind="coverage", uav=uav, cells=len(cells[uav])))
     for a in distinct_alerts(rec):
         bearing = bearing_from_heading(a.heading)
         feats.append(
-            _feature(
+            feature(
                 frame,
                 shapely.Point(a.lkp),
                 kind="alert",
@@ -159,7 +115,7 @@ def geojson(rec: Recording, frame: LocalFrame) -> dict[str, Any]:
         )
     for d in finds(rec):
         feats.append(
-            _feature(
+            feature(
                 frame,
                 shapely.Point(d.position),
                 kind="find",
@@ -230,7 +186,7 @@ def last_plans(rec: Recording) -> dict[str, Plan]:
 
 
 def _latlon(frame: LocalFrame, xy: ArrayLike) -> list[tuple[float, float]]:
-    return [(lat, lon) for lon, lat in _lonlat(frame, xy)]
+    return [(lat, lon) for lon, lat in lonlat(frame, xy)]
 
 
 def _route(frame: LocalFrame, plan: Plan) -> list[tuple[float, float]]:

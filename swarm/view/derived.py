@@ -48,6 +48,7 @@ from schemas.messages import (
 from schemas.scenario import Scenario
 from swarm.evidence.notices import change_text, describe
 from swarm.mission.outcome import Outcome
+from swarm.view import geo_map
 from swarm.view.scene import SceneBuilder
 from swarm.view.scene import encode as encode_scene
 from swarm.wire import codec
@@ -104,11 +105,18 @@ class Derived:
         self._dropped: dict[str, int] = {}
         self._table: bytes | None = None
         self._next_scene = self._next_snapshot = self._next_status = -float("inf")
+        # Only a geographic mission is on the map (see schemas/foxglove.py).
+        frame = geo_map.frame_of(scenario)
+        self.map = None if frame is None else geo_map.MapLayer(scenario, frame)
 
     def take(self, msg: Message, stamp_ns: int) -> list[Out]:
         """Fold one bus message in; the log lines it makes, if any."""
         self.scene.take(msg)
         self.outcome.take(msg)
+        if self.map is not None:
+            fixes = [Out(*o) for o in self.map.take(msg, stamp_ns)]
+            if fixes:
+                return fixes
         match msg:
             case Event():
                 level = WARNING if msg.kind in _WARN else INFO
@@ -172,6 +180,8 @@ class Derived:
         if wall >= self._next_status:
             self._next_status = wall + STATUS_PERIOD_S
             out.append(self._status(t))
+            if self.map is not None and self.map.dirty:
+                out.append(Out(*self.map.area()))
         return out
 
     def current(self, t: float, stamp_ns: int) -> list[Out]:
@@ -180,7 +190,8 @@ class Derived:
         t = max(t, 0.0)
         self._table = self._survivor_table(t)
         table = Out(SURVIVORS_TOPIC, SURVIVORS_SCHEMA, self._table)
-        return [self._snapshot(t, stamp_ns), table, self._status(t)]
+        area = [] if self.map is None else [Out(*self.map.area())]
+        return [self._snapshot(t, stamp_ns), table, self._status(t), *area]
 
     def _snapshot(self, t: float, stamp_ns: int) -> Out:
         return Out(SCENE_TOPIC, SCENE_SCHEMA, encode_scene(self.scene.snapshot(stamp_ns, t)))

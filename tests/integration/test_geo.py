@@ -56,3 +56,16 @@ def test_the_export_of_the_recording_is_a_map(flood: tuple[dict[str, Any], Path]
     assert a.symmetric_difference(b).area < 1e-12  # deg^2: well under a square metre
     assert len(list(out.glob(f"{stem}-uav*.plan"))) == 5
     assert (out / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_recording_carries_the_map_channels(flood: tuple[dict[str, Any], Path]) -> None:
+    from mcapio.recording import read
+    from schemas import foxglove as fx
+
+    doc, _ = flood
+    with open(doc["recording"], "rb") as f:
+        rec = read(f)
+    topics = {r.topic for r in rec.records}
+    assert fx.MAP_AREA_TOPIC in topics
+    assert {fx.map_topic("uav", f"uav{k}") for k in range(1, 6)} <= topics
+    assert {fx.map_topic("survivor", f"s{k}") for k in range(1, 6)} <= topics

@@ -35,7 +35,7 @@ def test_every_panel_in_the_tree_has_a_config_and_the_reverse() -> None:
     panels = leaves(LAYOUT["layout"])
     assert sorted(panels) == sorted(LAYOUT["configById"])
     kinds = {p.split("!")[0] for p in panels}
-    assert kinds == {"3D", "Plot", "Table", "RosOut"}
+    assert kinds == {"3D", "Plot", "Table", "RosOut", "Map"}
 
 
 def test_the_3d_panel_looks_down_on_the_scene_in_map() -> None:
@@ -56,3 +56,9 @@ def test_the_plot_table_and_log_read_fields_the_channels_have() -> None:
     assert topic == fx.SURVIVORS_TOPIC
     assert field in {f.name for f in msgspec.structs.fields(fx.SurvivorTable)}
     assert LAYOUT["configById"]["RosOut!log"]["topicToRender"] == fx.LOG_TOPIC
+
+
+def test_the_map_panel_draws_the_geographic_channels() -> None:
+    cfg = LAYOUT["configById"]["Map!map"]
+    assert cfg["disabledTopics"] == []  # every LocationFix and GeoJSON topic shows
+    assert fx.MAP_AREA_TOPIC in cfg["topicColors"]
