@@ -70,6 +70,8 @@ def _plan_partition(args: argparse.Namespace) -> int:
     homes = {a: roster[a] for a in alive}
     caps = {u.id: capability_of(u) for u in sc.uavs}
     part, voronoi = compute(grid, homes, caps), compute(grid, homes)
+    if args.export:
+        _plan_export(args, sc)
     doc = tool.partition_json(part, voronoi, caps)
     if args.png:
         tool.save(tool.draw_partition(part, voronoi, caps), Path(args.png))
@@ -87,6 +89,31 @@ def _plan_partition(args: argparse.Namespace) -> int:
         )
     print(f"slowest/fastest sweep: {doc['ratio']} (plain Voronoi {doc['voronoi_ratio']})")
     return 0
+
+
+def _plan_export(args: argparse.Namespace, sc: Scenario) -> None:
+    """`swarm plan partition --export DIR`: the partition and each UAV's first plan (as the
+    UAVs make them at t = 0) in `swarm export`'s files, before any flight."""
+    from swarm.tools import export
+
+    stem = f"{sc.mission}-plan"
+    _write_exports(export.planned(sc), sc, _frame(args, sc), Path(args.export), stem, None)
+
+
+def _frame(args: argparse.Namespace, sc: Scenario) -> Any:
+    """The way back to WGS84 of `sc`, or of `--origin LAT,LON` for a metric one."""
+    from swarm.mission.geo import check_latlon
+    from swarm.tools import export
+
+    origin = _pair(args.origin, ",", "--origin") if args.origin else None
+    try:
+        if origin is not None:
+            check_latlon(origin)
+        return export.frame_of(sc, origin)
+    except export.ExportError as exc:
+        raise UsageError(str(exc)) from None
+    except ValueError as exc:
+        raise UsageError(f"--origin: {exc}") from None
 
 
 def _plan_pmap(
@@ -686,49 +713,46 @@ def _read_recording(path: str) -> Recording:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from swarm.tools import export
 
     rec = _read_recording(args.recording)
     if not rec.records and rec.error and not rec.channels:
         raise UsageError(f"{args.recording} is not a readable MCAP recording ({rec.error})")
     sc = rec.scenario()
-    origin = _pair(args.origin, ",", "--origin") if args.origin else None
-    try:
-        frame = export.frame_of(sc, origin)
-    except export.ExportError as exc:
-        raise UsageError(str(exc)) from None
-    if origin is not None:
-        from swarm.mission.geo import check_latlon
-
-        try:
-            check_latlon(origin)
-        except ValueError as exc:
-            raise UsageError(f"--origin: {exc}") from None
-    assert sc is not None
+    if sc is None:
+        raise UsageError(f"{args.recording} holds no scenario to place on the map")
+    frame = _frame(args, sc)
     src = Path(args.recording)
-    out = Path(args.out) if args.out else src.parent
+    _write_exports(rec, sc, frame, Path(args.out) if args.out else src.parent, src.stem, args.png)
+    return 0
+
+
+def _write_exports(
+    rec: Recording, sc: Scenario, frame: Any, out: Path, stem: str, png: str | None
+) -> None:
+    """`swarm export`'s files of `rec` in `out`, named after `stem` (and the map, to `png`)."""
+    from swarm.tools import export
+
     out.mkdir(parents=True, exist_ok=True)
     doc = export.geojson(rec, frame)
-    written = [out / f"{src.stem}.geojson", out / f"{src.stem}.kml"]
+    written = [out / f"{stem}.geojson", out / f"{stem}.kml"]
     written[0].write_text(json.dumps(doc))
-    written[1].write_text(export.kml(doc, src.stem))
+    written[1].write_text(export.kml(doc, stem))
     homes = {u.id: u.home for u in sc.uavs}
     for uav, plan in sorted(export.last_plans(rec).items()):
         home, alt = homes.get(uav, plan.start), export.altitude_of(sc, uav)
-        qgc = out / f"{src.stem}-{uav}.plan"
+        qgc = out / f"{stem}-{uav}.plan"
         qgc.write_text(json.dumps(export.qgc_plan(frame, plan, alt, home, sc), indent=2))
-        wpl = out / f"{src.stem}-{uav}.waypoints"
+        wpl = out / f"{stem}-{uav}.waypoints"
         wpl.write_text(export.wpl(frame, plan, alt, home))
         written += [qgc, wpl]
-    if args.png:
+    if png:
         from swarm.tools.plan import save
 
         # Drawn from the file as written, as any reader of it would see it.
-        save(export.draw(json.loads(written[0].read_text())), Path(args.png))
-        written.append(Path(args.png))
+        save(export.draw(json.loads(written[0].read_text())), Path(png))
+        written.append(Path(png))
     for f in written:
         print(f"wrote {f}")
-    return 0
 
 
 def _inspect(args: argparse.Namespace) -> int:
@@ -835,6 +859,10 @@ def _add_plan(sub: Subparsers) -> None:
     )
     p.add_argument("--json", action="store_true", help="print the plan as JSON")
     p.add_argument("--png", help="draw the maps to this PNG file")
+    p.add_argument(
+        "--export", metavar="DIR", help="partition: write swarm export's files of t = 0 here"
+    )
+    p.add_argument("--origin", metavar="LAT,LON", help="with --export, for a metric scenario")
     p.set_defaults(func=_plan)
 
 

@@ -339,3 +339,28 @@ def draw(doc: dict[str, Any]) -> Figure:
         fontsize="small",
     )
     return fig
+
+
+def planned(scenario: Scenario) -> Recording:
+    """What the UAVs publish at t = 0 (partitions and first plans, routed), as an in-memory
+    recording: `swarm plan` exports a scenario before any flight from it."""
+    import io
+
+    from mcapio.recording import RecordingWriter, read
+    from mcapio.sim_log import record
+    from swarm.mission.scenario import to_json
+    from swarm.sim.mission import run
+    from swarm.wire.keys import Keys
+
+    res = run(scenario, t_max=1e-9, keep_log=True)
+    assert res.log is not None
+    keys = Keys(scenario.mission or "mission")
+    buf = io.BytesIO()
+    writer = RecordingWriter(buf)
+    writer.metadata("scenario", {"json": to_json(scenario).decode(), "mission": keys.mission})
+    for t, msg in res.log:
+        if t <= 0.0:
+            record(writer, keys, t, msg)
+    writer.finish()
+    buf.seek(0)
+    return read(buf)

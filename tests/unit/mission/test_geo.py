@@ -148,7 +148,7 @@ def test_the_loaded_scenario_travels_as_json(tmp_path: Path) -> None:
     sc = read_scenario(_write(tmp_path))
     assert from_json(to_json(sc)) == sc
     for f in sorted((Path(__file__).parents[3] / "launch").glob("*.toml")):
-        plain = parse(f.read_bytes(), f.stem)
+        plain = read_scenario(f)
         assert from_json(to_json(plain)) == plain, f.name
 
 

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from agents.runtime.scenario_file import read_scenario
 from swarm.mission.scenario import MIN_HOME_SEPARATION, ScenarioError, parse
 
 LAUNCH = sorted((Path(__file__).resolve().parents[3] / "launch").glob("*.toml"))
@@ -94,7 +95,7 @@ def reject(text: str | bytes, name: str = "bad") -> ScenarioError:
 
 @pytest.mark.parametrize("path", LAUNCH, ids=[p.stem for p in LAUNCH])
 def test_launch_file_parses(path):
-    s = parse(path.read_bytes(), path.stem)
+    s = read_scenario(path)
     assert s.mission
     assert len(s.uavs) >= 1
     w, h = s.environment.width, s.environment.height

@@ -18,6 +18,7 @@ import shapely
 from hypothesis import example, given, settings
 from shapely.geometry import box
 
+from agents.runtime.scenario_file import read_scenario
 from schemas.messages import Partition as PartitionMessage
 from swarm import uav
 from swarm.mission.scenario import parse
@@ -480,7 +481,7 @@ def _same(a: Partition, b: Partition) -> None:
 
 def _is_mixed(path: Path) -> bool:
     """Whether the launch file's UAVs differ in capability."""
-    sc = parse(path.read_bytes(), path.stem)
+    sc = read_scenario(path)
     return len({capability_of(u) for u in sc.uavs}) > 1
 
 
@@ -497,7 +498,7 @@ def test_launch_files_split_into_equal_and_mixed_teams():
 
 @pytest.mark.parametrize("path", EQUAL_TEAMS, ids=lambda p: p.stem)
 def test_equal_team_is_plain_voronoi_bit_for_bit(path):
-    sc = parse(path.read_bytes(), path.stem)
+    sc = read_scenario(path)
     grid = grid_of(sc)
     homes = {u.id: u.home for u in sc.uavs}
     caps = {u.id: capability_of(u) for u in sc.uavs}

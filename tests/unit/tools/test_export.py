@@ -135,3 +135,30 @@ def test_export_of_a_file_that_is_not_a_recording_exits_2(tmp_path: Path) -> Non
         timeout=120,
     )
     assert p.returncode == 2 and "swarm: error:" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_plan_exports_a_scenario_before_any_flight(tmp_path: Path) -> None:
+    import shapely
+
+    p = subprocess.run(
+        [sys.executable, "-m", "swarm_cli", "plan", "partition"]
+        + ["--scenario", "launch/flood_geo.toml", "--export", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
+    assert p.returncode == 0, p.stderr
+    doc = json.loads((tmp_path / "flood_geo-plan.geojson").read_text())
+    assert geojson.loads(json.dumps(doc)).is_valid
+    kinds = [f["properties"]["kind"] for f in doc["features"]]
+    assert kinds.count("partition") == 5 and "no_fly" in kinds
+    zone = shapely.geometry.shape(
+        next(f for f in doc["features"] if f["properties"]["kind"] == "no_fly")["geometry"]
+    )
+    for k in range(1, 6):
+        plan = json.loads((tmp_path / f"flood_geo-plan-uav{k}.plan").read_text())
+        items = plan["mission"]["items"]
+        route = shapely.LineString([(i["params"][5], i["params"][4]) for i in items])
+        assert not route.intersects(zone), f"uav{k}'s first plan crosses the no-fly zone"
+        assert plan["geoFence"]["polygons"][0]["inclusion"] is False
