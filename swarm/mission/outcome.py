@@ -169,10 +169,14 @@ class Outcome:
         return "coverage_complete" if cov is not None and cov >= COVERAGE_COMPLETE else "all_idle"
 
     def coverage(self) -> float | None:
-        """Fraction of the grid's cells reported covered by anyone; None without a scenario."""
-        if self.grid is None:
+        """Fraction of the area reported covered by anyone (a cell the boundary cuts counts
+        by its searchable part); None without a scenario."""
+        grid = self.grid
+        if grid is None:
             return None
-        return len(self.covered) / (self.grid.nx * self.grid.ny)
+        if grid.free is None:
+            return len(self.covered) / (grid.nx * grid.ny)
+        return sum(grid.weight(c) for c in self.covered) / grid.searchable_cells()
 
     def survivors(self) -> list[SurvivorOutcome]:
         """Each survivor's earliest find and earliest alert."""

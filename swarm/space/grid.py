@@ -48,6 +48,17 @@ class Grid:
         """Per cell, the fraction of its area that is searchable (1 without `free`)."""
         return _fraction(self.width, self.height, self.cell, self.free)
 
+    def weight(self, c: Cell) -> float:
+        """How much of a whole cell's searching cell `c` is: 1, or its searchable fraction
+        on a polygon area (0 for a cell with nothing to search)."""
+        return 1.0 if self.free is None else float(self.searchable_fraction[c])
+
+    def searchable_cells(self) -> float:
+        """How many cells' worth of area there is to search (`weight` summed)."""
+        if self.free is None:
+            return float(self.nx * self.ny)
+        return float(self.searchable_fraction.sum())
+
     @cached_property
     def searchable(self) -> NDArray[np.bool_]:
         """Which cells hold some searchable area (all, without `free`)."""

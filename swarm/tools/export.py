@@ -65,6 +65,7 @@ def geojson(rec: Recording, frame: LocalFrame) -> dict[str, Any]:
     if sc is None:
         raise ExportError("the recording holds no scenario")
     feats = area_features(frame, sc)
+    free = geo_map.free_of(sc)
     seen: set[tuple[str, str]] = set()
     for rp in rec.messages(Partition):
         p = rp.message
@@ -72,10 +73,13 @@ def geojson(rec: Recording, frame: LocalFrame) -> dict[str, Any]:
         if (p.uav, p.version) in seen or len(p.polygon) < 3:
             continue
         seen.add((p.uav, p.version))
+        cell = geo_map.cell_shape(p.polygon, free)
+        if cell is None:
+            continue
         feats.append(
             feature(
                 frame,
-                shapely.Polygon(p.polygon),
+                cell,
                 kind="partition",
                 uav=p.uav,
                 version=p.version,

@@ -425,13 +425,20 @@ def coverage_series(
     total = grid.nx * grid.ny if grid is not None else 1
     union: set[Cell] = set()
     ts, vals = [0.0], [0.0]
+    # A polygon area counts each cell by its searchable part.
+    weighed = grid is not None and grid.free is not None
+    got = 0.0
     for c in _msgs(rec, Coverage):
         if uav is not None and c.uav != uav:
             continue
         cells = from_runs(c.runs)
-        union |= {x for x in cells if grid.contains(x)} if grid is not None else cells
+        new = {x for x in cells if grid.contains(x)} if grid is not None else cells
+        if weighed:
+            assert grid is not None
+            got += sum(grid.weight(x) for x in new - union)
+        union |= new
         ts.append(c.t)
-        vals.append(len(union) / total)
+        vals.append(got / grid.searchable_cells() if weighed and grid else len(union) / total)
     return np.array(ts, dtype=float), np.array(vals, dtype=float)
 
 

@@ -27,6 +27,7 @@ from schemas.foxglove import (
 from schemas.messages import Message, Partition, Pose, SurvivorState
 from schemas.scenario import Scenario
 from swarm.mission.geo import LocalFrame
+from swarm.space.grid import free_space
 
 # Sim-stamp seconds between two LocationFix of one agent: a map needs no 10 Hz.
 FIX_PERIOD_S = 1.0
@@ -75,6 +76,22 @@ def feature(frame: LocalFrame, geom: shapely.Geometry, **props: Any) -> dict[str
     return {"type": "Feature", "geometry": geometry(frame, geom), "properties": props}
 
 
+def free_of(scenario: Scenario) -> shapely.Geometry | None:
+    """The searchable part of the scenario's rectangle (None: all of it)."""
+    wkb = free_space(scenario)
+    return None if wkb is None else shapely.from_wkb(wkb)
+
+
+def cell_shape(polygon: list[tuple[float, float]], free: shapely.Geometry | None) -> Any:
+    """A UAV's published partition cell as the part of the area it searches: its polygon
+    within the free space, as a Polygon or MultiPolygon (None: nothing left)."""
+    cell = shapely.Polygon(polygon)
+    if free is not None:
+        parts = [g for g in shapely.get_parts(cell.intersection(free)) if g.geom_type == "Polygon"]
+        cell = parts[0] if len(parts) == 1 else shapely.MultiPolygon(parts)
+    return None if cell.is_empty else cell
+
+
 def area_features(frame: LocalFrame, scenario: Scenario) -> list[dict[str, Any]]:
     """The area (its polygons with their holes, or the rectangle) and the no-fly zones."""
     env = scenario.environment
@@ -95,6 +112,7 @@ class MapLayer:
     def __init__(self, scenario: Scenario, frame: LocalFrame) -> None:
         self.frame = frame
         self.base = area_features(frame, scenario)
+        self.free = free_of(scenario)
         self.cells: dict[str, Partition] = {}
         self.dirty = True
         self._last: dict[str, float] = {}
@@ -140,8 +158,8 @@ class MapLayer:
         feats = list(self.base)
         for uav in sorted(self.cells):
             p = self.cells[uav]
-            if len(p.polygon) >= 3:
-                cell = shapely.Polygon(p.polygon)
+            cell = cell_shape(p.polygon, self.free) if len(p.polygon) >= 3 else None
+            if cell is not None:
                 feats.append(
                     feature(self.frame, cell, kind="partition", uav=uav, version=p.version)
                 )

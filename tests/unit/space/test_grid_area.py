@@ -109,3 +109,20 @@ def test_a_mission_on_the_polygon_plans_no_waypoint_where_nothing_is_searched() 
     for p in plans:
         for w in p.waypoints:
             assert grid.searchable[grid.cell_of(*w)], (p.uav, w)
+
+
+def test_coverage_counts_a_cut_cell_by_its_searchable_part() -> None:
+    from schemas.messages import Coverage
+    from swarm.mission.outcome import Outcome
+    from swarm.space.coverage import to_runs
+
+    sc = _scenario()
+    grid = grid_of(sc)
+    out = Outcome(sc)
+    ii, jj = np.nonzero(grid.searchable)
+    every = list(zip(ii.tolist(), jj.tolist(), strict=True))
+    out.take(Coverage(uav="uav1", t=1.0, runs=to_runs(every)))
+    assert out.coverage() == pytest.approx(1.0)
+    half = Outcome(sc)
+    half.take(Coverage(uav="uav1", t=1.0, runs=to_runs([(7, 0)])))  # half of it is the mast
+    assert half.coverage() == pytest.approx(0.5 / grid.searchable_cells())

@@ -49,6 +49,15 @@ def test_a_geographic_mission_has_its_map() -> None:
     doc = json.loads(json.loads(area[0].data)["geojson"])
     kinds = [f["properties"]["kind"] for f in doc["features"]]
     assert kinds == ["area", "no_fly", "partition"]
+    # The cell is drawn as what it searches: inside the area, out of the no-fly zone.
+    import shapely.geometry
+
+    shapes = {
+        f["properties"]["kind"]: shapely.geometry.shape(f["geometry"]) for f in doc["features"]
+    }
+    # (to the rounding of 1e-8 degree coordinates: 1e-10 deg2 is under a square metre)
+    assert shapes["partition"].intersection(shapes["no_fly"]).area < 1e-10
+    assert shapes["partition"].difference(shapes["area"]).area < 1e-10
     assert not [o for o in d.tick(1.5, 1.5, 7) if o.topic == fx.MAP_AREA_TOPIC]  # unchanged
     assert [o.topic for o in d.current(2.0, 8)].count(fx.MAP_AREA_TOPIC) == 1
 
