@@ -381,6 +381,19 @@ class History:
                 self.plans.get(uid, []), self.poses.get(uid, []), mine, self.stop_s
             )
 
+    def answers(self, uav: str, members: Sequence[str], cell: Cell) -> bool:
+        """Whether an alert in `cell` is `uav`'s among `members`, as the UAV judges it
+        (`swarm.uav.machine.answers_at`): an own cell, or an unsearchable one of its region."""
+        own = self.own_cells(uav, members)
+        if cell in own:
+            return True
+        grid = self.grid
+        if grid.free is None or not own or grid.searchable[cell]:
+            return False
+        homes = {m: self.specs[m].home for m in sort_ids(list(members)) if m in self.specs}
+        part = compute(grid, homes, {m: self.caps[m] for m in homes})
+        return part.owner_of(cell) == uav
+
     def own_cells(self, uav: str, members: Sequence[str]) -> frozenset[Cell]:
         """The cells `uav` owns in the partition among `members` (as it computes it)."""
         key = (tuple(sort_ids(list(members))), uav)

@@ -311,6 +311,22 @@ def _centre_table(grid: Grid) -> dict[Cell, Point]:
     return dict(zip(keys, zip(xs, ys, strict=True), strict=True))
 
 
+def answers_at(s: UavState, p: Point) -> bool:
+    """Whether an alert at `p` is this UAV's: its cell is one of the own cells, or, on a
+    polygon area, a cell with nothing to search (a hole, a no-fly zone: a survivor may
+    walk in) that the UAV's partition region holds."""
+    grid = s.cfg.grid
+    c = grid.cell_of(*p)
+    if c in s.own:
+        return True
+    return (
+        grid.free is not None
+        and bool(s.own)
+        and not grid.searchable[c]
+        and s.partition.owner_of(c) == s.cfg.id
+    )
+
+
 def _search(s: UavState) -> Search:
     """The UAV's strategy."""
     return search_of(s.cfg.strategy)

@@ -19,7 +19,15 @@ from schemas.messages import Alert, Message, Plan
 from swarm.planners import pmap
 from swarm.space.grid import cell_mask
 from swarm.space.motion import track_of
-from swarm.uav.machine import UavState, _centres, _event, _may_go_home, _set_plan, _sweep
+from swarm.uav.machine import (
+    UavState,
+    _centres,
+    _event,
+    _may_go_home,
+    _set_plan,
+    _sweep,
+    answers_at,
+)
 from swarm.uav.search import Search, Why, register
 
 # Widening rounds a cloud may be seeded in; the last is repeated while flight time remains.
@@ -162,7 +170,7 @@ def _pmap_engage(s: UavState, t: float, out: list[Message]) -> bool:
     clouds = list(s.clouds.values())
     mm = pmap.mass_map(clouds, s.cfg.grid, t)
     own = float(mm[cell_mask(s.cfg.grid, s.own)].sum())
-    lkp_here = any(c.alert is None or s.cfg.grid.cell_of(*c.alert.lkp) in s.own for c in clouds)
+    lkp_here = any(c.alert is None or answers_at(s, c.alert.lkp) for c in clouds)
     share = own >= s.cfg.pmap_params.engage_share * float(mm.sum())
     return own > 0 and (share or lkp_here) and _start_pmap(s, t, out)
 

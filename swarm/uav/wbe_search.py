@@ -15,7 +15,15 @@ import numpy as np
 
 from schemas.messages import Alert, Message
 from swarm.planners import wbe
-from swarm.uav.machine import UavState, _centres, _event, _may_go_home, _set_plan, _sweep
+from swarm.uav.machine import (
+    UavState,
+    _centres,
+    _event,
+    _may_go_home,
+    _set_plan,
+    _sweep,
+    answers_at,
+)
 from swarm.uav.search import Search, Why, register
 
 
@@ -62,6 +70,8 @@ def _widen(s: UavState, t: float, alert: Alert, out: list[Message]) -> bool:
     cells = np.stack([ii.ravel(), jj.ravel()], axis=1)
     xy = grid.centres_of(cells)
     near = np.hypot(xy[:, 0] - alert.lkp[0], xy[:, 1] - alert.lkp[1]) <= reach + grid.cell
+    if grid.free is not None:
+        near &= grid.searchable.ravel()  # a polygon area: only where there is a search
     region = list(zip(cells[near, 0].tolist(), cells[near, 1].tolist(), strict=True))
     order = wbe.plan(grid, alert.lkp, alert.heading, region).order
     waypoints = _centres(s, order)
@@ -96,7 +106,7 @@ def _freshest(s: UavState, *, untried: bool) -> Alert | None:
     for sid, a in s.alerts.items():
         if sid in s.found or (untried and s.spent.get(sid, -math.inf) >= a.t_seen):
             continue
-        if s.cfg.grid.cell_of(*a.lkp) not in s.own:
+        if not answers_at(s, a.lkp):
             continue
         if best is None or a.t_seen > best.t_seen:
             best = a
@@ -143,7 +153,7 @@ class Wbe(Search):
                 alert is not None
                 and s.plan.lkp is not None
                 and s.cfg.grid.cell_of(*alert.lkp) != s.cfg.grid.cell_of(*s.plan.lkp)
-                and s.cfg.grid.cell_of(*alert.lkp) in s.own
+                and answers_at(s, alert.lkp)
             ):
                 _start_wbe(s, t, alert, out)
 
@@ -162,7 +172,7 @@ class Wbe(Search):
             s.rounds[alert.survivor] = rounds - 1  # the same round again, from here
             if not _widen(s, t, alert, out):
                 _after_target(s, t, out, found_by_me=False)
-        elif alert is not None and s.cfg.grid.cell_of(*alert.lkp) in s.own:
+        elif alert is not None and answers_at(s, alert.lkp):
             _start_wbe(s, t, alert, out, replan=True)
         else:
             _after_target(s, t, out, found_by_me=False)

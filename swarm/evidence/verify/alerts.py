@@ -185,4 +185,4 @@ def _free_owner(f: Facts, uav: str, cell: Cell, t: float) -> bool:
     if plan is None or plan.mode not in FREE:
         return False
     members = f.members_at(uav, t)
-    return members is not None and cell in f.own_cells(uav, members)
+    return members is not None and f.answers(uav, members, cell)

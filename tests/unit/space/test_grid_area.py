@@ -126,3 +126,41 @@ def test_coverage_counts_a_cut_cell_by_its_searchable_part() -> None:
     half = Outcome(sc)
     half.take(Coverage(uav="uav1", t=1.0, runs=to_runs([(7, 0)])))  # half of it is the mast
     assert half.coverage() == pytest.approx(0.5 / grid.searchable_cells())
+
+
+def test_a_widened_wbe_round_ranks_only_searchable_cells() -> None:
+    from schemas.messages import Alert, Plan
+    from swarm.sim.mission import run
+
+    # uav1 is alerted about a survivor standing in the hole, where nothing is searched: it
+    # misses it, and its rounds widen around the LKP, but never onto a cell of the hole.
+    text = (
+        "timeout = 200.0\n"
+        + POLY
+        + """
+[[survivors]]
+id = "s1"
+start = [20.0, 15.0]
+bearing_deg = 0.0
+speed = 0.0
+
+[[observers]]
+id = "obs1"
+position = [20.0, 25.0]
+alerts = [{ survivor = "s1", t = 1.0 }]
+"""
+    )
+    sc = _scenario(text)
+    grid = grid_of(sc)
+    res = run(sc, keep_log=True)
+    assert res.log is not None
+    assert any(isinstance(m, Alert) for _, m in res.log)
+    wbe = [m for _, m in res.log if isinstance(m, Plan) and m.mode == "wbe"]
+    assert len(wbe) >= 2, "no widened WBE round"
+    for p in wbe:
+        for w in p.waypoints:
+            assert grid.searchable[grid.cell_of(*w)], (p.uav, w)
+    from swarm.evidence.verify.checker import check_log
+
+    verdict = check_log(res.log, sc, tick_s=0.25)
+    assert verdict.checked["alert"] >= 1 and verdict.ok, [v.line() for v in verdict.violations]
