@@ -36,6 +36,7 @@ from schemas.messages import (
 )
 from schemas.scenario import Scenario
 from swarm.evidence.notices import legacy
+from swarm.planners.partition import Partition as CellPartition
 from swarm.planners.partition import capability_of, compute, sort_ids
 from swarm.space.grid import Cell, Grid, grid_of
 from swarm.space.motion import Track, bounded_linear_track, stationary, track_of
@@ -292,6 +293,7 @@ class History:
         self.speeds = {v.id: v.speed for v in self.scenario.survivors}
         self.caps = {u.id: capability_of(u) for u in self.scenario.uavs}
         self._own: dict[tuple[tuple[str, ...], str], frozenset[Cell]] = {}
+        self._parts: dict[tuple[str, ...], CellPartition | None] = {}
         self._part_times: dict[str, list[float]] = {}
         self._truth_times: dict[str, list[float]] = {}
 
@@ -390,21 +392,25 @@ class History:
         grid = self.grid
         if grid.free is None or not own or grid.searchable[cell]:
             return False
-        homes = {m: self.specs[m].home for m in sort_ids(list(members)) if m in self.specs}
-        part = compute(grid, homes, {m: self.caps[m] for m in homes})
-        return part.owner_of(cell) == uav
+        part = self._partition(members)
+        return part is not None and part.owner_of(cell) == uav
+
+    def _partition(self, members: Sequence[str]) -> CellPartition | None:
+        """The partition among `members` (as a UAV computes it), remembered per member set."""
+        key = tuple(sort_ids(list(members)))
+        if key not in self._parts:
+            homes = {m: self.specs[m].home for m in key if m in self.specs}
+            caps = {m: self.caps[m] for m in homes}
+            self._parts[key] = compute(self.grid, homes, caps) if homes else None
+        return self._parts[key]
 
     def own_cells(self, uav: str, members: Sequence[str]) -> frozenset[Cell]:
         """The cells `uav` owns in the partition among `members` (as it computes it)."""
         key = (tuple(sort_ids(list(members))), uav)
         cells = self._own.get(key)
         if cells is None:
-            homes = {m: self.specs[m].home for m in key[0] if m in self.specs}
-            if uav not in homes:
-                cells = frozenset()
-            else:
-                caps = {m: self.caps[m] for m in homes}
-                cells = compute(self.grid, homes, caps).cells_of(uav)
+            part = self._partition(members)
+            cells = frozenset() if part is None else part.cells_of(uav)
             self._own[key] = cells
         return cells
 

@@ -33,15 +33,17 @@ class Obstacles:
     # The mission's rectangle (x0, y0, x1, y1): routes stay inside it (None: anywhere).
     box: tuple[float, float, float, float] | None = None
 
+    def _zones_grown_by(self, margin: float) -> shapely.Geometry:
+        zones = [shapely.Polygon(r) for r in self.rings]
+        return shapely.union_all([z.buffer(margin, join_style="mitre") for z in zones])
+
     @cached_property
     def _grown(self) -> shapely.Geometry:
-        zones = [shapely.Polygon(r) for r in self.rings]
-        return shapely.union_all([z.buffer(MARGIN_M, join_style="mitre") for z in zones])
+        return self._zones_grown_by(MARGIN_M)
 
     @cached_property
     def _blocked(self) -> shapely.Geometry:
-        zones = [shapely.Polygon(r) for r in self.rings]
-        blocked = shapely.union_all([z.buffer(MARGIN_M / 2.0, join_style="mitre") for z in zones])
+        blocked = self._zones_grown_by(MARGIN_M / 2.0)
         if self.box is not None:
             x0, y0, x1, y1 = self.box
             room = shapely.box(x0 - 1e-6, y0 - 1e-6, x1 + 1e-6, y1 + 1e-6)
