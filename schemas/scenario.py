@@ -195,6 +195,7 @@ class MonteCarlo(_Spec, frozen=True):
     """What a Monte-Carlo trial randomises: survivor start, bearing, observer positions.
 
     The noise of every drawn observer is `observer_noise_m` and `observer_noise_deg`.
+    `homes` says where the UAVs take off (see the field).
     `survivor_turn_deg` and `survivor_turn_every`, when given, replace every drawn
     survivor's `turn_deg` and `turn_every`; unset, each keeps its own.
     """
@@ -208,6 +209,9 @@ class MonteCarlo(_Spec, frozen=True):
     observer_noise_deg: AngleNoise = 0.0
     survivor_turn_deg: AngleNoise | None = None
     survivor_turn_every: Positive | None = None
+    # Where each trial's UAVs take off: "file" keeps every UAV's home; "uniform" draws each
+    # home uniformly in the area's bounding box, per trial.
+    homes: Literal["file", "uniform"] = "file"
 
 
 # The search strategies (each one is a `swarm.uav.search.Search`, registered by name).

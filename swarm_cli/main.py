@@ -385,37 +385,52 @@ def _bench_search(args: argparse.Namespace) -> int:
     from swarm.tools import search
 
     sc = load_scenario(args.scenario)
-    if sc.montecarlo is None:
+    mc = sc.montecarlo
+    if mc is None:
         raise UsageError(f"{args.scenario}: no [montecarlo] table: nothing to randomise")
     strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
-    bad = [s for s in strategies if s not in search.STRATEGIES]
+    bad = [s for s in strategies if s not in search.KNOWN]
     if bad or not strategies:
-        known = ", ".join(search.STRATEGIES)
+        known = ", ".join(search.KNOWN)
         raise UsageError(f"--strategies: unknown {', '.join(bad) or '(none)'} ({known})")
     if args.trials < 1:
         raise UsageError("--trials must be at least 1")
     jobs = args.jobs or search.default_jobs()
     if jobs < 1:
         raise UsageError("--jobs must be at least 1")
-    rows, results, wall = search.main(sc, args.trials, strategies, args.seed, jobs)
+    if args.reserve is not None:
+        if not 0.0 <= args.reserve < 1.0:
+            raise UsageError("--reserve must be in [0, 1)")
+        sc = search.with_reserve(sc, args.reserve)
+    rows, team, results, wall = search.main(sc, args.trials, strategies, args.seed, jobs)
     rate = len(results) / wall if wall > 0 else math.inf
+    reserve = ", ".join(f"{r:g}" for r in search.reserves(sc))
     if args.json:
         doc = {
             "scenario": args.scenario,
             "seed": args.seed,
             "trials": args.trials,
             "jobs": jobs,
+            "reserve": search.reserves(sc),
+            "uavs": len(sc.uavs),
+            "homes": mc.homes,
             "wall_s": round(wall, 3),
             "trials_per_s": round(rate, 1),
             "results": rows,
+            "team": team,
         }
         print(json.dumps(doc, indent=2))
     else:
         print(
             f"{args.scenario}: {args.trials} trials x {len(strategies)} strategies, seed "
-            f"{args.seed}, {jobs} jobs: {wall:.1f} s ({rate:.0f} trials/s)"
+            f"{args.seed}, {jobs} jobs: {wall:.1f} s ({rate:.0f} trials/s); "
+            f"{len(sc.uavs)} UAVs (homes: {mc.homes}), "
+            f"{len(sc.survivors) or 1} survivors, reserve {reserve}"
         )
-        print(search.table(rows))
+        if len(sc.survivors) <= 1:
+            print(search.table(rows))
+            print()
+        print(search.team_table(team))
     if args.png:
         path = search.cdf_png(results, strategies, search.flight_time(sc), Path(args.png))
         print(f"figure: {path}", file=sys.stderr)
@@ -1055,7 +1070,14 @@ def _add_bench(sub: Subparsers) -> None:
     bs = bsub.add_parser("search", help="Monte-Carlo time-to-find study: wbe, lawnmower, pmap")
     bs.add_argument("--scenario", required=True, help="scenario with a [montecarlo] table")
     bs.add_argument("--trials", type=int, default=1000)
-    bs.add_argument("--strategies", default="wbe,lawnmower,pmap")
+    bs.add_argument(
+        "--strategies",
+        default="wbe,lawnmower,pmap,oracle",
+        help="of wbe, lawnmower, pmap, oracle (the bound always runs)",
+    )
+    bs.add_argument(
+        "--reserve", type=float, help="every UAV keeps back this fraction of its flight time"
+    )
     bs.add_argument("--seed", type=int, default=0)
     bs.add_argument("--jobs", type=int, default=None, help="processes (default: one per core)")
     bs.add_argument("--json", action="store_true", help="print JSON instead of a table")

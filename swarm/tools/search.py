@@ -2,10 +2,16 @@
 
 Every trial redraws what the scenario's `[montecarlo]` table says may vary:
 each survivor's start (uniform in the area), bearing (uniform) and speed (one
-of `survivor_speeds`), and `observers` observers at uniform positions with
-`observer_radius`. Trial k uses the same draw for every strategy (seeded by
-(seed, k)), so the strategies are compared on identical situations. Trials run
-on the event-driven engine (`swarm.sim.events`), spread over `--jobs` processes.
+of `survivor_speeds`), `observers` observers at uniform positions with
+`observer_radius`, and the UAVs' homes if `homes = "uniform"`. Trial k uses the
+same draw for every strategy (seeded by (seed, k)), so the strategies are
+compared on identical situations. Trials run on the event-driven engine
+(`swarm.sim.events`), spread over `--jobs` processes.
+
+Two references run on the same draws (`swarm.planners.oracle`): `bound`, the
+earliest any UAV could meet each survivor flying straight from home knowing its
+path (no strategy can be sooner), and `oracle`, a team that knows every path and
+takes the soonest intercept greedily (a reference, not an optimum).
 """
 
 from __future__ import annotations
@@ -23,27 +29,45 @@ from typing import Any, TextIO
 
 import msgspec
 import numpy as np
+from numpy.typing import NDArray
 
 from schemas.scenario import ObserverSpec, Scenario, SurvivorSpec
+from swarm.mission.scenario import MIN_HOME_SEPARATION
 from swarm.sim import events
 from swarm.uav import Starts
+from swarm.world import survivor as survivor_sm
 
+# The UAVs' strategies, and the references a study may run beside them.
 STRATEGIES = ("wbe", "lawnmower", "pmap")
+ORACLE, BOUND = "oracle", "bound"
+KNOWN = (*STRATEGIES, ORACLE, BOUND)
+# The times (s) a team study reports the fraction of survivors found by.
+FOUND_BY = (60, 120, 300, 600, 1200)
 CHUNK = 50
 
 
 @dataclass(frozen=True)
 class TrialResult:
-    """One trial of one strategy; `time` is inf when nobody was found in the flight time."""
+    """One trial of one strategy: when each survivor was found (inf: not in the flight time)."""
 
     trial: int
     strategy: str
     speed: float
-    time: float
+    times: tuple[float, ...]
     distance: float
     decisions: int
     plan_s: float
     events: int
+
+    @property
+    def time(self) -> float:
+        """The first find (a single-survivor study's time to find)."""
+        return min(self.times, default=math.inf)
+
+    @property
+    def all_time(self) -> float:
+        """When the last survivor was found (inf unless every one was)."""
+        return max(self.times, default=math.inf)
 
 
 def flight_time(scenario: Scenario) -> float:
@@ -93,14 +117,42 @@ def draw(base: Scenario, seed: int, trial: int, strategy: str) -> Scenario:
         )
         for k, (x, y) in enumerate(zip(xy[0::2], xy[1::2], strict=True))
     ]
+    trial_seed = int(rng.integers(2**31))
+    uavs = base.uavs
+    if mc.homes == "uniform":
+        uavs = [
+            msgspec.structs.replace(u, home=p)
+            for u, p in zip(uavs, _homes(rng, len(uavs), w, h), strict=True)
+        ]
     return msgspec.structs.replace(
         base,
+        uavs=uavs,
         survivors=survivors,
         observers=observers,
         strategy=strategy,
-        seed=int(rng.integers(2**31)),
+        seed=trial_seed,
         faults=[],
     )
+
+
+def _homes(rng: np.random.Generator, n: int, w: float, h: float) -> list[tuple[float, float]]:
+    """n uniform homes in [0, w] x [0, h], redrawn until they are far enough apart."""
+    while True:
+        xy = rng.uniform(0.0, [w, h], size=(n, 2))
+        gaps = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+        if n < 2 or gaps[np.triu_indices(n, 1)].min() >= MIN_HOME_SEPARATION:
+            return [(float(x), float(y)) for x, y in xy]
+
+
+def with_reserve(base: Scenario, reserve: float) -> Scenario:
+    """`base` with every UAV keeping back `reserve` of its flight time."""
+    uavs = [msgspec.structs.replace(u, reserve=reserve) for u in base.uavs]
+    return msgspec.structs.replace(base, uavs=uavs)
+
+
+def reserves(base: Scenario) -> list[float]:
+    """The reserves the study's UAVs keep back (fractions of their flight time)."""
+    return sorted({u.reserve for u in base.uavs})
 
 
 # The trials of a study start alike: each process remembers their starts.
@@ -108,21 +160,53 @@ _STARTS = Starts()
 
 
 def run_trial(base: Scenario, seed: int, trial: int, strategy: str) -> TrialResult:
+    """Trial `trial` of `strategy`: a UAV strategy, or one of the references."""
+    if strategy in (ORACLE, BOUND):
+        return _reference(base, seed, trial, strategy)
     sc = draw(base, seed, trial, strategy)
     # Only finds are kept: no Coverage to say, so none is swept for it.
     r = events.run(
         sc, t_max=flight_time(base), timer=time.perf_counter, coverage=False, starts=_STARTS
     )
-    t = min((r.time_to_find(v.id) for v in sc.survivors), default=math.inf)
     return TrialResult(
         trial,
         strategy,
         sc.survivors[0].speed if sc.survivors else 0.0,
-        t,
+        tuple(r.time_to_find(v.id) for v in sc.survivors),
         sum(r.distance.values()),
         r.decisions,
         r.plan_s,
         r.steps,
+    )
+
+
+def _reference(base: Scenario, seed: int, trial: int, which: str) -> TrialResult:
+    """The bound or the oracle team on trial `trial`'s draw (they know every true path)."""
+    from swarm.planners import oracle
+    from swarm.space.grid import uav_radius
+
+    sc = draw(base, seed, trial, "wbe")
+    horizon = flight_time(base)
+    paths = survivor_sm.tracks(sc, horizon)
+    if which == BOUND:
+        met = oracle.bound([(u.home, u.speed, uav_radius(u)) for u in sc.uavs], paths, horizon)
+        distance = math.nan
+    else:
+        team = [
+            oracle.OracleUav(u.home, u.speed, uav_radius(u), u.endurance * (1.0 - u.reserve))
+            for u in sc.uavs
+        ]
+        res = oracle.oracle(team, paths, horizon)
+        met, distance = res.found, sum(res.distance)
+    return TrialResult(
+        trial,
+        which,
+        sc.survivors[0].speed if sc.survivors else 0.0,
+        tuple(met.get(v.id, math.inf) for v in sc.survivors),
+        distance,
+        0,
+        0.0,
+        0,
     )
 
 
@@ -162,13 +246,18 @@ def run(
 
 
 def _pct(xs: list[float], q: float) -> float:
-    return float(np.percentile(xs, q)) if xs else math.inf
+    """The q-th percentile; inf where it falls among (or beside) the infinite values."""
+    if not xs:
+        return math.inf
+    with np.errstate(invalid="ignore"):
+        v = float(np.percentile(xs, q))
+    return math.inf if math.isnan(v) else v
 
 
 def summarise(results: list[TrialResult], strategies: Sequence[str]) -> list[dict[str, Any]]:
     """One row per strategy; times are over the trials that found the survivor."""
     rows: list[dict[str, Any]] = []
-    for s in strategies:
+    for s in [x for x in strategies if x != BOUND]:
         rs = [r for r in results if r.strategy == s]
         times = [r.time for r in rs if math.isfinite(r.time)]
         decisions = sum(r.decisions for r in rs)
@@ -189,7 +278,9 @@ def summarise(results: list[TrialResult], strategies: Sequence[str]) -> list[dic
     for r in rows:
         ok = lm and math.isfinite(lm[0]) and lm[0] > 0
         r["median_vs_lawnmower"] = round(float(r["median_time"]) / lm[0], 3) if ok else None
-    by = {s: {r.trial: r.time for r in results if r.strategy == s} for s in strategies}
+    by = {
+        s: {r.trial: r.time for r in results if r.strategy == s} for s in strategies if s != BOUND
+    }
     for r in rows:
         # Over every trial, the unfound as never: the time by which half were found.
         everyone = sorted(by[r["strategy"]].values())
@@ -228,10 +319,138 @@ def table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _times(results: list[TrialResult], strategy: str) -> NDArray[np.float64]:
+    """Trials x survivors: when each survivor was found by `strategy` (inf: never)."""
+    rs = sorted((r for r in results if r.strategy == strategy), key=lambda r: r.trial)
+    return np.array([r.times for r in rs], dtype=np.float64).reshape(len(rs), -1)
+
+
+def _ratio(a: float, b: float) -> float | None:
+    return round(a / b, 3) if math.isfinite(a) and math.isfinite(b) and b > 0 else None
+
+
+def _paired(a: NDArray[np.float64], b: NDArray[np.float64]) -> dict[str, float]:
+    """The mean of per-trial differences a - b and its 95 % confidence half-width."""
+    d = a - b
+    half = 1.96 * float(d.std(ddof=1)) / math.sqrt(len(d)) if len(d) > 1 else math.inf
+    return {"mean": round(float(d.mean()), 4), "ci95": round(half, 4)}
+
+
+def team_summary(
+    results: list[TrialResult], strategies: Sequence[str], horizon: float
+) -> dict[str, Any]:
+    """Per strategy, over every survivor of every trial: found-by fractions, time to find
+    all, distance, mean time to find (the unfound at `horizon`), the same over the survivors
+    every strategy found, paired differences against WBE, and ratios to the references."""
+    names = [s for s in strategies if any(r.strategy == s for r in results)]
+    times = {s: _times(results, s) for s in names}
+    trials, survivors = next(iter(times.values())).shape if times else (0, 0)
+    real = [s for s in names if s != BOUND]
+    common = np.ones((trials, survivors), dtype=bool)
+    for s in real:
+        common &= np.isfinite(times[s])
+    rows: list[dict[str, Any]] = []
+    for s in names:
+        t = times[s]
+        last = t.max(axis=1) if survivors else np.full(trials, math.inf)
+        dist = [r.distance for r in results if r.strategy == s]
+        rows.append(
+            {
+                "strategy": s,
+                "trials": trials,
+                "survivors": trials * survivors,
+                "found_by": {str(x): round(float((t <= x).mean()), 4) for x in FOUND_BY},
+                "found": round(float(np.isfinite(t).mean()), 4),
+                "all_found": round(float(np.isfinite(last).mean()), 4),
+                "median_all_found_s": round(_pct(last.tolist(), 50), 2),
+                "mean_time_s": round(float(np.minimum(t, horizon).mean()), 2),
+                "mean_time_common_s": (
+                    round(float(t[common].mean()), 2) if common.any() else math.inf
+                ),
+                "mean_distance": round(float(np.mean(dist)), 1) if s != BOUND else None,
+            }
+        )
+    by = {r["strategy"]: r for r in rows}
+    for r in rows:
+        s = r["strategy"]
+        if "wbe" in times:
+            w = times["wbe"]
+            r["vs_wbe"] = {
+                "mean_time": _ratio(r["mean_time_s"], by["wbe"]["mean_time_s"]),
+                "found_by_diff": {
+                    str(x): _paired((times[s] <= x).mean(axis=1), (w <= x).mean(axis=1))
+                    for x in FOUND_BY
+                },
+            }
+        for ref in (BOUND, ORACLE):
+            if ref in by and ref != s:
+                r[f"vs_{ref}"] = {
+                    "mean_time": _ratio(r["mean_time_s"], by[ref]["mean_time_s"]),
+                    "found_by": {
+                        str(x): _ratio(r["found_by"][str(x)], by[ref]["found_by"][str(x)])
+                        for x in FOUND_BY
+                    },
+                }
+    return {"horizon_s": horizon, "trials": trials, "survivors_per_trial": survivors, "rows": rows}
+
+
+def _cell(x: float | None, fmt: str) -> str:
+    return "-" if x is None or not math.isfinite(x) else format(x, fmt)
+
+
+def team_table(summary: dict[str, Any]) -> str:
+    """The team study's tables: what each strategy found when, and its ratios."""
+    rows = summary["rows"]
+    by = "".join(f"{'by ' + str(x):>8}" for x in FOUND_BY)
+    lines = [
+        f"{'strategy':<11}{by}{'all':>7}{'mean s':>8}{'common':>8}{'dist m':>8}{'vs WBE':>8}",
+    ]
+    for r in rows:
+        fb = "".join(f"{100 * r['found_by'][str(x)]:>7.1f}%" for x in FOUND_BY)
+        vs = r.get("vs_wbe", {}).get("mean_time")
+        lines.append(
+            f"{r['strategy']:<11}{fb}{100 * r['all_found']:>6.1f}%{r['mean_time_s']:>8.1f}"
+            f"{_cell(r['mean_time_common_s'], '.1f'):>8}{_cell(r['mean_distance'], '.0f'):>8}"
+            f"{_cell(vs, '.2f'):>8}"
+        )
+    h = summary["horizon_s"]
+    lines.append(
+        f"by T: survivors found by T s; all: trials with every survivor found; mean s: mean "
+        f"time to find a survivor, an unfound one counted at the horizon ({h:g} s); common: "
+        "the same over the survivors every strategy found; vs WBE: ratio of mean s"
+    )
+    refs = [x for x in (BOUND, ORACLE) if any(f"vs_{x}" in r for r in rows)]
+    for ref in refs:
+        lines.append("")
+        head = "".join(f"{'by ' + str(x):>8}" for x in FOUND_BY)
+        lines.append(f"{'vs ' + ref:<11}{'mean s':>8}{head}")
+        for r in rows:
+            v = r.get(f"vs_{ref}")
+            if v is None:
+                continue
+            fb = "".join(f"{_cell(v['found_by'][str(x)], '.2f'):>8}" for x in FOUND_BY)
+            lines.append(f"{r['strategy']:<11}{_cell(v['mean_time'], '.2f'):>8}{fb}")
+    if any("vs_wbe" in r for r in rows):
+        lines.append("")
+        lines.append(
+            "paired against WBE on the same draws: points of survivors found by T, ±95 % CI"
+        )
+        for r in rows:
+            if r["strategy"] == "wbe" or "vs_wbe" not in r:
+                continue
+            d = r["vs_wbe"]["found_by_diff"]
+            cells = "".join(
+                f"{100 * d[str(x)]['mean']:>+7.1f}±{100 * d[str(x)]['ci95']:<4.1f}"
+                for x in FOUND_BY
+            )
+            lines.append(f"{r['strategy']:<11}{cells}")
+    return "\n".join(lines)
+
+
 def cdf_png(
     results: list[TrialResult], strategies: Sequence[str], horizon: float, out: Path
 ) -> Path:
-    """The fraction of trials found by time t, one line per strategy."""
+    """The fraction of survivors found by time t, one line per strategy (a reference dashed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -239,15 +458,18 @@ def cdf_png(
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for s in strategies:
-        ts = sorted(r.time for r in results if r.strategy == s)
+        ts = sorted(t for r in results if r.strategy == s for t in r.times)
         n = len(ts)
+        if not n:
+            continue
         xs = [0.0] + [t for t in ts if math.isfinite(t)]
         ys = [0.0] + [(k + 1) / n for k in range(len(xs) - 1)]
         xs.append(horizon)
         ys.append(ys[-1])
-        ax.step(xs, ys, where="post", label=f"{s} (n={n})")
+        style = "--" if s in (BOUND, ORACLE) else "-"
+        ax.step(xs, ys, style, where="post", label=f"{s} (n={n})")
     ax.set_xlabel("time to find, s")
-    ax.set_ylabel("fraction of trials found")
+    ax.set_ylabel("fraction of survivors found")
     ax.set_xlim(0, horizon)
     ax.set_ylim(0, 1)
     ax.grid(True, alpha=0.3)
@@ -291,8 +513,12 @@ def main(
     strategies: Sequence[str],
     seed: int,
     jobs: int,
-) -> tuple[list[dict[str, Any]], list[TrialResult], float]:
-    """Run the study; return the rows, every trial and the wall time."""
+) -> tuple[list[dict[str, Any]], dict[str, Any], list[TrialResult], float]:
+    """Run the study and the bound beside it; return the single-survivor rows (the first
+    find), the team summary, every trial and the wall time."""
     t0 = time.monotonic()
-    results = run(base, trials, strategies, seed, jobs, Progress(sys.stderr, "search"))
-    return summarise(results, strategies), results, time.monotonic() - t0
+    names = [*strategies, *([BOUND] if BOUND not in strategies else [])]
+    results = run(base, trials, names, seed, jobs, Progress(sys.stderr, "search"))
+    wall = time.monotonic() - t0
+    team = team_summary(results, names, flight_time(base))
+    return summarise(results, strategies), team, results, wall

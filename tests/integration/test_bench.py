@@ -87,12 +87,41 @@ def test_bench_search_json_and_png(tmp_path: Path) -> None:
     assert "search:" in proc.stderr  # the progress report
 
 
+def test_bench_search_team_study_reports_the_references() -> None:
+    """A team study's JSON: every survivor counted per strategy, beside the bound and the
+    oracle, and the reserve it ran with."""
+    proc = subprocess.run(
+        swarm_cmd(
+            "bench",
+            "search",
+            *("--scenario", "launch/montecarlo_team5.toml", "--trials", "3", "--seed", "4"),
+            *("--strategies", "wbe,oracle", "--reserve", "0", "--jobs", "1", "--json"),
+        ),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert doc["reserve"] == [0.0] and doc["uavs"] == 5 and doc["homes"] == "file"
+    team = doc["team"]
+    assert team["survivors_per_trial"] == 5 and team["trials"] == 3
+    rows = {r["strategy"]: r for r in team["rows"]}
+    assert list(rows) == ["wbe", "oracle", "bound"]
+    assert rows["wbe"]["survivors"] == 15
+    assert set(rows["wbe"]["found_by"]) == {str(t) for t in search.FOUND_BY}
+    assert rows["wbe"]["vs_bound"]["mean_time"] >= 1.0
+    assert "vs_oracle" in rows["wbe"] and "vs_wbe" in rows["oracle"]
+
+
 @pytest.mark.parametrize(
     ("argv", "fragment"),
     [
         (["--scenario", "launch/paper_5uav.toml"], "no [montecarlo] table"),
         (["--scenario", "launch/montecarlo_600m.toml", "--strategies", "greedy"], "--strategies"),
         (["--scenario", "launch/montecarlo_600m.toml", "--trials", "0"], "--trials"),
+        (["--scenario", "launch/montecarlo_600m.toml", "--reserve", "1.5"], "--reserve"),
     ],
 )
 def test_bench_search_bad_input_exits_2(argv: list[str], fragment: str) -> None:
