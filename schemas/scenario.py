@@ -214,6 +214,18 @@ class MonteCarlo(_Spec, frozen=True):
     homes: Literal["file", "uniform"] = "file"
 
 
+class DetectionModel(_Spec, frozen=True):
+    """A camera that can miss: each pass of a UAV's footprint over a survivor (from the
+    moment it comes within the detection radius until it leaves) detects it with
+    probability `pd`, drawn once per pass. Or give `sweep_width` W (m) instead: then a
+    pass detects with 1 - exp(-W/S), S being the track spacing (the grid cell), so one
+    sweep of parallel tracks has search theory's POD = 1 - exp(-W/S). Neither: pd = 1.
+    """
+
+    pd: Annotated[float, Meta(gt=0.0, le=1.0)] | None = None
+    sweep_width: Positive | None = None
+
+
 # The search strategies (each one is a `swarm.uav.search.Search`, registered by name).
 Strategy = Literal["wbe", "lawnmower", "pmap"]
 
@@ -248,4 +260,6 @@ class Scenario(_Spec, frozen=True):
     heartbeat_timeout: Positive | None = None
     seed: Seed = 0
     montecarlo: MonteCarlo | None = None
+    # The camera's chance to see a survivor on a pass (default: it never misses).
+    detection: DetectionModel | None = None
     description: str = ""

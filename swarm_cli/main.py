@@ -402,6 +402,10 @@ def _bench_search(args: argparse.Namespace) -> int:
         if not 0.0 <= args.reserve < 1.0:
             raise UsageError("--reserve must be in [0, 1)")
         sc = search.with_reserve(sc, args.reserve)
+    if args.pd is not None:
+        if not 0.0 < args.pd <= 1.0:
+            raise UsageError("--pd must be in (0, 1]")
+        sc = search.with_pd(sc, args.pd)
     rows, team, results, wall = search.main(sc, args.trials, strategies, args.seed, jobs)
     rate = len(results) / wall if wall > 0 else math.inf
     reserve = ", ".join(f"{r:g}" for r in search.reserves(sc))
@@ -412,6 +416,7 @@ def _bench_search(args: argparse.Namespace) -> int:
             "trials": args.trials,
             "jobs": jobs,
             "reserve": search.reserves(sc),
+            "pd": round(search.pass_pd(sc), 4),
             "uavs": len(sc.uavs),
             "homes": mc.homes,
             "wall_s": round(wall, 3),
@@ -425,7 +430,8 @@ def _bench_search(args: argparse.Namespace) -> int:
             f"{args.scenario}: {args.trials} trials x {len(strategies)} strategies, seed "
             f"{args.seed}, {jobs} jobs: {wall:.1f} s ({rate:.0f} trials/s); "
             f"{len(sc.uavs)} UAVs (homes: {mc.homes}), "
-            f"{len(sc.survivors) or 1} survivors, reserve {reserve}"
+            f"{len(sc.survivors) or 1} survivors, reserve {reserve}, "
+            f"pd {search.pass_pd(sc):.3g} a pass"
         )
         if len(sc.survivors) <= 1:
             print(search.table(rows))
@@ -565,6 +571,7 @@ def _verify_run(recording: Path, summary: Path | None) -> bool:
             "ok": verdict.ok,
             "checked": full["checked"],
             "violations": [v.line() for v in verdict.violations],
+            "camera_misses": full["camera_misses"],
         }
         summary.write_text(json.dumps(doc, indent=2) + "\n")
     return verdict.ok
@@ -1078,6 +1085,7 @@ def _add_bench(sub: Subparsers) -> None:
     bs.add_argument(
         "--reserve", type=float, help="every UAV keeps back this fraction of its flight time"
     )
+    bs.add_argument("--pd", type=float, help="the camera detects on a pass with this chance")
     bs.add_argument("--seed", type=int, default=0)
     bs.add_argument("--jobs", type=int, default=None, help="processes (default: one per core)")
     bs.add_argument("--json", action="store_true", help="print JSON instead of a table")

@@ -178,6 +178,8 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(
             "heartbeat_timeout", "is the old name of membership_timeout_s: give only one"
         )
+    if s.detection is not None and None not in (s.detection.pd, s.detection.sweep_width):
+        raise ScenarioError("detection", "give pd or sweep_width, not both")
     env = s.environment
     w, h = env.width, env.height
     if env.cell is not None and env.cell > max(w, h):

@@ -285,6 +285,63 @@ def first_contact(a: Track, b: Track, t0: float, t1: float, radius: float) -> fl
     return _scan(ts, c, aa, bb, 0)
 
 
+def contact_end(a: Track, b: Track, t0: float, t1: float, radius: float) -> float | None:
+    """The earliest t in [t0, t1] from which |a(t) - b(t)| > radius, or None if they stay
+    within it (a pass that began before t0 ends there: the camera's next pass starts after)."""
+    if t1 < t0:
+        return None
+    ts = sorted({t0, t1, *a.inside(t0, t1), *b.inside(t0, t1)})
+    r2 = radius * radius
+    # On the circle within rounding (as at a contact's own root) is still inside.
+    slack = 1e-9 * max(r2, 1.0)
+    for ta, tb in zip(ts, ts[1:], strict=False):
+        (ax, ay), (bx, by) = a.at(ta), b.at(ta)
+        (cx, cy), (dx_, dy_) = a.at(tb), b.at(tb)
+        x0, y0 = ax - bx, ay - by
+        dx, dy = (cx - dx_) - x0, (cy - dy_) - y0
+        c = x0 * x0 + y0 * y0 - r2
+        if c > slack:
+            return ta
+        aa = dx * dx + dy * dy
+        if aa <= 0.0:
+            continue
+        bb = 2.0 * (x0 * dx + y0 * dy)
+        # Inside at the start (c <= 0): out past the larger root of aa u^2 + bb u + c.
+        u = (-bb + math.sqrt(max(bb * bb - 4.0 * aa * c, 0.0))) / (2.0 * aa)
+        if u < 1.0:
+            return ta + u * (tb - ta)
+    if len(ts) == 1 and _distance(a, b, t0) ** 2 > r2 + slack:
+        return t0
+    return None
+
+
+# After a pass ends, the next is looked for this long later (s): at the exit root itself
+# the two are still `radius` apart, which would count the same pass again.
+PASS_GAP_S = 1e-6
+
+
+def passes(
+    a: Track, b: Track, t0: float, t1: float, radius: float, inside: bool
+) -> tuple[list[float], bool]:
+    """When each pass of b within `radius` of a begins in [t0, t1], and whether one is
+    under way at t1; `inside`: one was under way at t0 (it began before, so is not listed)."""
+    begun: list[float] = []
+    t = t0
+    while True:
+        if inside:
+            te = contact_end(a, b, t, t1, radius)
+            if te is None:
+                return begun, True
+            t = te + PASS_GAP_S
+            if t > t1:
+                return begun, False
+        tc = first_contact(a, b, t, t1, radius)
+        if tc is None:
+            return begun, False
+        begun.append(tc)
+        t, inside = tc, True
+
+
 # A long track is searched this many of its legs first, then four times as many each time.
 _FIRST_CHUNK = 64
 

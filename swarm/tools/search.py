@@ -31,10 +31,11 @@ import msgspec
 import numpy as np
 from numpy.typing import NDArray
 
-from schemas.scenario import ObserverSpec, Scenario, SurvivorSpec
+from schemas.scenario import DetectionModel, ObserverSpec, Scenario, SurvivorSpec
 from swarm.mission.scenario import MIN_HOME_SEPARATION
 from swarm.sim import events
-from swarm.uav import Starts
+from swarm.space.grid import grid_of
+from swarm.uav import Starts, camera
 from swarm.world import survivor as survivor_sm
 
 # The UAVs' strategies, and the references a study may run beside them.
@@ -148,6 +149,16 @@ def with_reserve(base: Scenario, reserve: float) -> Scenario:
     """`base` with every UAV keeping back `reserve` of its flight time."""
     uavs = [msgspec.structs.replace(u, reserve=reserve) for u in base.uavs]
     return msgspec.structs.replace(base, uavs=uavs)
+
+
+def with_pd(base: Scenario, pd: float) -> Scenario:
+    """`base` with a camera that detects on a pass with probability `pd`."""
+    return msgspec.structs.replace(base, detection=DetectionModel(pd=pd))
+
+
+def pass_pd(base: Scenario) -> float:
+    """The study's chance that one pass detects (1: a camera that never misses)."""
+    return camera.pass_pd(base.detection, grid_of(base).cell)
 
 
 def reserves(base: Scenario) -> list[float]:

@@ -55,7 +55,8 @@ from swarm.planners.partition import compute as compute_partition
 from swarm.planners.routing import Obstacles, obstacles_of
 from swarm.space.coverage import from_runs, mask_runs, swept_cells, swept_paths, to_runs
 from swarm.space.grid import Cell, Grid, grid_of, uav_radius
-from swarm.space.motion import Track, first_contact, plan_track, stationary
+from swarm.space.motion import Track, first_contact, passes, plan_track, stationary
+from swarm.uav import camera
 from swarm.uav.search import Search, search_of
 from swarm.world.survivor import model_of, track_from_state
 
@@ -93,10 +94,16 @@ class UavConfig:
     capabilities: Mapping[str, Capability] = field(default_factory=dict)
     # The no-fly zones every leg goes around (None: none).
     obstacles: Obstacles | None = None
+    # The chance that one pass over a survivor detects it, and the mission seed its
+    # draws come from (`swarm.uav.camera`).
+    pd: float = 1.0
+    detection_seed: int = 0
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, uav_id: str) -> UavConfig:
         spec = next(u for u in scenario.uavs if u.id == uav_id)
+        grid = grid_of(scenario)
+        pd = camera.pass_pd(scenario.detection, grid.cell)
         return cls(
             id=spec.id,
             home=spec.home,
@@ -106,7 +113,7 @@ class UavConfig:
             endurance=spec.endurance,
             after_find=spec.after_find,
             strategy=scenario.strategy,
-            grid=grid_of(scenario),
+            grid=grid,
             homes={u.id: u.home for u in scenario.uavs},
             reserve=spec.reserve * spec.endurance,
             survivor_speed=max((v.speed for v in scenario.survivors), default=1.0),
@@ -119,6 +126,10 @@ class UavConfig:
                 [z.outer for z in scenario.environment.no_fly],
                 (0.0, 0.0, scenario.environment.width, scenario.environment.height),
             ),
+            pd=pd,
+            detection_seed=scenario.seed,
+            # pmap's "not found" keeps 1 - pd of a swept particle's weight.
+            pmap_params=pmap.Params(pd=pd) if pd < 1.0 else pmap.Params(),
         )
 
 
@@ -183,6 +194,10 @@ class UavState:
     lazy: bool = False
     # The first sweep's legs, shared by every copy of a remembered start (see `Starts`).
     legs: SharedLegs | None = None
+    # A camera that can miss (pd < 1): the passes begun over each survivor so far, and
+    # those under way at `t`.
+    passes: dict[str, int] = field(default_factory=dict)
+    in_pass: set[str] = field(default_factory=set)
 
     @property
     def position(self) -> Point:
@@ -443,6 +458,8 @@ def _advance(s: UavState, t1: float) -> None:
     """Fly the current plan from s.t to t1: distance, flight time and swept cells."""
     if t1 <= s.t:
         return
+    if s.cfg.pd < 1.0:
+        _count_passes(s, t1)
     if not _landed(s):
         s.flown_s += t1 - s.t
     tr = s.track
@@ -470,10 +487,42 @@ def _next_detection(s: UavState, t1: float) -> tuple[float, str] | None:
         reach = s.cfg.radius + (s.cfg.speed + path.max_speed) * (t1 - s.t)
         if (x - me[0]) ** 2 + (y - me[1]) ** 2 > reach * reach:
             continue
-        tc = first_contact(s.track, path, s.t, t1, s.cfg.radius)
+        if s.cfg.pd < 1.0:
+            tc = _next_seen(s, sid, path, t1)
+        else:
+            tc = first_contact(s.track, path, s.t, t1, s.cfg.radius)
         if tc is not None and (best is None or tc < best[0]):
             best = (tc, sid)
     return best
+
+
+def _next_seen(s: UavState, sid: str, path: Track, t1: float) -> float | None:
+    """The first pass over `sid` in [s.t, t1] whose draw detects it, or None."""
+    begun, _ = passes(s.track, path, s.t, t1, s.cfg.radius, sid in s.in_pass)
+    k = s.passes.get(sid, 0)
+    for j, tc in enumerate(begun):
+        if camera.detects(s.cfg.detection_seed, s.cfg.id, sid, k + j, s.cfg.pd):
+            return tc
+    return None
+
+
+def _count_passes(s: UavState, t1: float) -> None:
+    """Flying from s.t to t1 without a find: count the passes (all missed) begun."""
+    me = s.track.at(s.t)
+    for sid, path in s.survivors.items():
+        if sid in s.found:
+            continue
+        x, y = path.at(s.t)
+        reach = s.cfg.radius + (s.cfg.speed + path.max_speed) * (t1 - s.t)
+        if sid not in s.in_pass and (x - me[0]) ** 2 + (y - me[1]) ** 2 > reach * reach:
+            continue
+        begun, inside = passes(s.track, path, s.t, t1, s.cfg.radius, sid in s.in_pass)
+        if begun:
+            s.passes[sid] = s.passes.get(sid, 0) + len(begun)
+        if inside:
+            s.in_pass.add(sid)
+        else:
+            s.in_pass.discard(sid)
 
 
 def _on_find(s: UavState, t: float, sid: str, out: list[Message]) -> None:
@@ -648,7 +697,7 @@ _IMMUTABLE = (
 
 
 # What a start does not depend on: the observers enter only pmap's prior, seeded after.
-_NOT_IN_START = frozenset({"observers", "observer_noise"})
+_NOT_IN_START = frozenset({"observers", "observer_noise", "detection_seed"})
 
 
 def _config_key(cfg: UavConfig) -> tuple[object, ...]:

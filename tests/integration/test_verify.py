@@ -77,6 +77,18 @@ def test_launch_verify_prints_the_verdict_and_stores_it(
     assert verdict["ok"] and verdict["checked"]["detection"] == len(doc["detections"])
 
 
+def test_a_camera_that_misses_keeps_every_promise(tmp_path: Path) -> None:
+    """The 5-UAV mission with a camera that detects on 3 passes in 10: every promise
+    holds, and the passes that found nothing are reported as camera misses, per survivor."""
+    scenario = tmp_path / "paper_5uav_pd.toml"
+    scenario.write_text((LAUNCH / "paper_5uav.toml").read_text() + "\n[detection]\npd = 0.3\n")
+    doc, proc = run_launch(scenario, tmp_path, "--time-scale", "10", "--no-report", "--verify")
+    verdict = doc["verify"]
+    assert verdict["ok"] is True, proc.stdout
+    assert verdict["camera_misses"] and all(n > 0 for n in verdict["camera_misses"].values())
+    assert "camera misses (passes without a find, pd < 1)" in proc.stdout
+
+
 def test_a_pose_moved_across_the_area_is_named(
     launched: tuple[dict[str, Any], str], tmp_path: Path
 ) -> None:

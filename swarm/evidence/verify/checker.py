@@ -55,7 +55,7 @@ def check(
         violations += found
         if skipped:
             unjudged[name] += skipped
-    n, found, misses = check_nothing_lost(facts)
+    n, found, misses, camera_misses = check_nothing_lost(facts)
     checked["nothing_lost"] = n
     violations += found
     checked["records"] = len(seen)
@@ -65,5 +65,14 @@ def check(
     faults = [f"{describe(f.notice)} @ t={f.t0:.2f}" for f in facts.faults if f.notice is not None]
     worst = {k: round(v, 4) for k, v in sorted(facts.worst.items())}
     return Verdict(
-        bounds, checked, violations, dict(unjudged), refused, misses, faults, worst, facts.notes
+        bounds,
+        checked,
+        violations,
+        dict(unjudged),
+        refused,
+        misses,
+        faults,
+        worst,
+        facts.notes,
+        camera_misses,
     )

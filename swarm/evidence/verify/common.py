@@ -136,6 +136,8 @@ class Verdict(msgspec.Struct):
     # The closest each promise came to its bound (speed ratio, metres, sim seconds).
     worst: dict[str, float] = {}
     notes: list[str] = []
+    # A camera that can miss: the passes over each survivor that found nothing.
+    camera_misses: dict[str, int] = {}
 
     @property
     def ok(self) -> bool:

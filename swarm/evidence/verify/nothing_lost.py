@@ -9,7 +9,8 @@ from swarm.evidence.verify.common import Facts, Violation, ev, pt
 from swarm.mission.outcome import Outcome
 from swarm.space.coverage import from_runs
 from swarm.space.grid import uav_radius
-from swarm.space.motion import Track, bounded_linear_track, first_contact
+from swarm.space.motion import Track, bounded_linear_track, first_contact, passes
+from swarm.uav import camera
 
 Piece = tuple[float, float, Track]
 """A stretch [t0, t1) of a survivor's true path, and the track it followed."""
@@ -18,17 +19,25 @@ Contact = tuple[float, str, Plan | None]
 """When a survivor first came under a flying UAV's footprint, which UAV, and its plan."""
 
 
-def check_nothing_lost(f: Facts) -> tuple[int, list[Violation], dict[str, str]]:
+def check_nothing_lost(
+    f: Facts,
+) -> tuple[int, list[Violation], dict[str, str], dict[str, int]]:
     """Every detection is in the outcome; no survivor passed under a flying UAV's footprint
     (not cut off, told of the survivor) without being found; each alerted survivor not
-    found gets the reason that breaks no promise."""
+    found gets the reason that breaks no promise.
+
+    With a camera that can miss (pd < 1 a pass), a pass without a find is no violation:
+    it is counted, per survivor, as a camera miss (the last value returned). That each
+    find fell inside a pass is the detection promise's."""
     outcome = Outcome(f.scenario)
     for m in f.messages:
         outcome.take(m)
     out = _not_in_outcome(f, outcome)
     n = len(f.detections)
     env = f.scenario.environment
+    pd = camera.pass_pd(f.scenario.detection, f.grid.cell)
     misses: dict[str, str] = {}
+    camera_misses: dict[str, int] = {}
     alerted = {a.survivor: a for a in sorted(f.alerts, key=lambda a: -a.t_seen)}
     for sid, states in f.truth.items():
         if not states:
@@ -37,11 +46,31 @@ def check_nothing_lost(f: Facts) -> tuple[int, list[Violation], dict[str, str]]:
         pieces = _survivor_pieces(states, env.width, env.height, t_found, f.bounds.position_m)
         contact = _first_contact(f, pieces, t_found)
         n += len(f.specs)
-        if contact is not None:
+        if contact is not None and pd < 1.0:
+            camera_misses[sid] = _passes_before(f, pieces, t_found)
+            if sid in alerted and sid not in outcome.found:
+                misses[sid] = f"the camera missed it on {camera_misses[sid]} pass(es) (pd {pd:g})"
+        elif contact is not None:
             out.append(_unreported(sid, contact, outcome))
         elif sid in alerted and sid not in outcome.found:
             misses[sid] = _why_missed(f, alerted[sid], pieces[-1][2].at(f.t_end))
-    return n, out, misses
+    return n, out, misses, camera_misses
+
+
+def _passes_before(f: Facts, pieces: list[Piece], t_found: float) -> int:
+    """How many passes of flying UAVs' footprints over the survivor began before t_found
+    (each stretch of a UAV's flight and of the survivor's path counted on its own)."""
+    count = 0
+    for uid, spec in f.specs.items():
+        r = max(0.0, uav_radius(spec) - f.bounds.position_m)
+        for a0, z0, tr in f.lives[uid].flying(t_found):
+            for a, z in _up(f, uid, a0, z0):
+                for s0, s1, st in pieces:
+                    lo, hi = max(a, s0 + f.bounds.hear_s), min(z, s1)
+                    if hi > lo:
+                        begun, _ = passes(tr, st, lo, hi, r, inside=False)
+                        count += sum(1 for tc in begun if tc < t_found)
+    return count
 
 
 def _not_in_outcome(f: Facts, outcome: Outcome) -> list[Violation]:

@@ -28,6 +28,11 @@ def report_lines(verdict: Verdict) -> list[str]:
     )
     for sid, why in verdict.misses.items():
         lines.append(f"  {sid} not found: {why}")
+    if verdict.camera_misses:
+        lines.append(
+            "  camera misses (passes without a find, pd < 1): "
+            + ", ".join(f"{sid} {n}" for sid, n in sorted(verdict.camera_misses.items()))
+        )
     if verdict.worst:
         lines.append(
             "  closest to a bound: " + ", ".join(f"{k} {v:g}" for k, v in verdict.worst.items())
