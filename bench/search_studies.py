@@ -165,7 +165,7 @@ def main(
     for name, path in STUDIES.items():
         base = parse((ROOT / path).read_bytes(), name)
         horizon = search.flight_time(base)
-        rows, results, wall = search.main(base, trials, search.STRATEGIES, seed, jobs)
+        rows, _, results, wall = search.main(base, trials, search.STRATEGIES, seed, jobs)
         print(f"{name}: {trials} trials x {len(search.STRATEGIES)} in {wall:.1f} s", flush=True)
         print(search.table(rows), flush=True)
         kept[name] = results

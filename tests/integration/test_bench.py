@@ -132,6 +132,21 @@ def test_bench_search_bad_input_exits_2(argv: list[str], fragment: str) -> None:
     assert fragment in proc.stderr
 
 
+def test_team_studies_script(tmp_path: Path) -> None:
+    out = tmp_path / "team.json"
+    bench("team_studies", "--trials", "2", "--big-trials", "1", "--jobs", "1", "--out", str(out))
+    doc = load(out, trials=2, big_trials=1, jobs=1, seed=2026)
+    names = [st["name"] for st in doc["studies"]]
+    assert len(names) == 7 and "Table 1, reserve 0.1" in names
+    for st in doc["studies"]:
+        rows = [r["strategy"] for r in st["team"]["rows"]]
+        assert rows == ["wbe", "lawnmower", "pmap", "oracle", "bound"], st["name"]
+    pds = {st["name"]: st["pd"] for st in doc["studies"]}
+    assert pds["5 UAVs, 5 survivors, pd 0.5"] == 0.5 and pds["5 UAVs, 5 survivors"] == 1.0
+    md = out.with_suffix(".md").read_text()
+    assert all(f"## {n}" in md for n in names)
+
+
 def test_paper_and_montecarlo_scripts(tmp_path: Path) -> None:
     bench("paper", "--trials", "4", "--jobs", "1", "--out", str(tmp_path))
     doc = load(tmp_path / "paper.json", out=tmp_path, trials=4, jobs=1, seed=2026)
