@@ -793,13 +793,17 @@ def _inspect(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from swarm.tools.report import write_report
+    from swarm.mission.search_theory import table
+    from swarm.tools.report import search_theory, write_report
 
     rec = _read_recording(args.recording)
     if rec.scenario() is None:
         raise UsageError(f"{args.recording} holds no scenario metadata (not a swarm recording?)")
     for path in write_report(rec, Path(args.out), Path(args.recording).stem):
         print(path)
+    acc = search_theory(rec)
+    if acc is not None:
+        print("\n".join(table(acc)))
     return 0
 
 

@@ -24,10 +24,11 @@ from swarm.mission.scenario import to_json
 from swarm.wire.keys import Keys
 from swarm.wire.validate import Limits, Validator
 
-# What the launcher subscribes to: what the tracker follows, and the partitions and
-# heartbeats that convergence is judged by.
+# What the launcher subscribes to: what the tracker follows (plans: the summary's
+# search-theory accounting), and the partitions and heartbeats convergence is judged by.
 HEARD = (
     "heartbeat",
+    "plan",
     "detection",
     "partition",
     "coverage",

@@ -129,6 +129,13 @@ def print_summary(doc: dict[str, Any], out: TextIO) -> None:
             f"{'yes' if u['alive'] else 'no':>7}{'-' if left is None else f'{left:.1f}':>9}",
             file=out,
         )
+    st = doc.get("search_theory")
+    if st:
+        segs = ", ".join(
+            f"{g['uav']} POD {g['pod']:.2f} POA {g['poa_before']:.2f}->{g['poa_after']:.2f}"
+            for g in st["segments"]
+        )
+        print(f"search theory (pd {st['pd']:g}): POS {st['pos']:.3f}; {segs}", file=out)
 
 
 def _print_network(doc: dict[str, Any], out: TextIO) -> None:

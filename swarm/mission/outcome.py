@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Collection, Mapping
 from os import PathLike
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from schemas.messages import (
     Alert,
@@ -35,7 +35,10 @@ from schemas.outcome import (
 )
 from schemas.scenario import Scenario
 from swarm.space.coverage import from_runs
-from swarm.space.grid import Cell, Grid, grid_of
+from swarm.space.grid import Cell, Grid, grid_of, uav_radius
+
+if TYPE_CHECKING:
+    from swarm.mission.search_theory import Accounting
 
 COVERAGE_COMPLETE = 0.99
 """The covered fraction of the area from which "every UAV idle" counts as `coverage_complete`."""
@@ -55,6 +58,8 @@ class Outcome:
         self.alerts: dict[str, Alert] = {}
         self.heartbeats: dict[str, Heartbeat] = {}
         self.plans: dict[str, Plan] = {}
+        # Every plan each UAV sent, in arrival order: what it flew, for the accounting.
+        self.flights: dict[str, list[Plan]] = {}
         self.partitions: list[PartitionSeen] = []
         self.versions_seen: set[str] = set()
         self.covered: set[Cell] = set()
@@ -79,6 +84,7 @@ class Outcome:
             case Heartbeat():
                 self.heartbeats[msg.uav] = msg
             case Plan():
+                self.flights.setdefault(msg.uav, []).append(msg)
                 plan = self.plans.get(msg.uav)
                 if plan is None or msg.t >= plan.t:
                     self.plans[msg.uav] = msg
@@ -231,6 +237,25 @@ class Outcome:
                 prev = version
         return sorted(out, key=lambda c: (c.t, c.uav))
 
+    def search_theory(self, t_end: float) -> Accounting | None:
+        """POD, POA and POS per initial UAV cell from the plans flown until t_end (see
+        `swarm.mission.search_theory`); None without a scenario."""
+        # Here, not at the top: loading an outcome needs no partition (shapely) or camera.
+        from swarm.mission.search_theory import account, initial_segments, passes_per_cell
+        from swarm.planners.partition import capability_of
+        from swarm.uav import camera
+
+        sc, grid = self.scenario, self.grid
+        if sc is None or grid is None:
+            return None
+        segments = initial_segments(
+            grid, {u.id: u.home for u in sc.uavs}, {u.id: capability_of(u) for u in sc.uavs}
+        )
+        radius = {u.id: uav_radius(u) for u in sc.uavs}
+        flights = {u: ps for u, ps in self.flights.items() if u in radius}
+        passes = passes_per_cell(grid, flights, radius, t_end)
+        return account(grid, segments, passes, camera.pass_pd(sc.detection, grid.cell))
+
     def summary(
         self, alive: Collection[str], distances: Mapping[str, float] | None = None
     ) -> MissionOutcome:
@@ -311,5 +336,21 @@ def summary_doc(
             for d in out.detections
         ],
         "dropped": out.dropped,
+        "search_theory": _search_theory_doc(outcome, sim_time),
         "recording": recording,
+    }
+
+
+def _search_theory_doc(outcome: Outcome, t_end: float) -> dict[str, Any] | None:
+    from swarm.mission.search_theory import PRIOR, segment_doc
+
+    acc = outcome.search_theory(t_end)
+    if acc is None:
+        return None
+    return {
+        "segments_are": "the UAVs' initial cells",
+        "prior": PRIOR,
+        "pd": round(acc.pd, 4),
+        "pos": round(acc.pos, 4),
+        "segments": [segment_doc(s) for s in acc.segments],
     }

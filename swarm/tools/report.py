@@ -44,6 +44,8 @@ from schemas.messages import (  # noqa: E402
     SurvivorState,
 )
 from schemas.scenario import Scenario  # noqa: E402
+from swarm.mission.outcome import Outcome  # noqa: E402
+from swarm.mission.search_theory import Accounting  # noqa: E402
 from swarm.planners import wbe  # noqa: E402
 from swarm.planners.partition import Capability, capability_of, sort_ids  # noqa: E402
 from swarm.planners.partition import compute as compute_partition  # noqa: E402
@@ -473,6 +475,61 @@ def coverage_vs_time(rec: Recording) -> Figure:
 # --------------------------------------------------------------------------- output
 
 
+def search_theory(rec: Recording) -> Accounting | None:
+    """POD, POA and POS per initial UAV cell, from the plans in the recording (see
+    `swarm.mission.search_theory`); None without a scenario."""
+    sc = _scenario(rec)
+    if sc is None:
+        return None
+    outcome = Outcome(sc)
+    for p in _msgs(rec, Plan):
+        outcome.take(p)
+    return outcome.search_theory(_end_t(rec))
+
+
+def poa_map(rec: Recording) -> Figure:
+    """Each cell's probability of area at the end (uniform prior, Bayes after the passes
+    flown), the initial cells (segments) outlined with their POD and POA after."""
+    fig = Figure(figsize=(8, 7.5), layout="constrained")
+    ax = fig.add_subplot(1, 1, 1)
+    acc, grid = search_theory(rec), _grid(rec)
+    if acc is None or grid is None:
+        return fig
+    im = ax.imshow(
+        acc.poa_after.T,
+        origin="lower",
+        extent=(0.0, grid.nx * grid.cell, 0.0, grid.ny * grid.cell),
+        cmap="viridis",
+        vmin=0.0,
+    )
+    fig.colorbar(im, ax=ax, label="POA after (per cell)")
+    polys = partition_polygons(rec, None)
+    for pts in polys.values():
+        if len(pts) >= 3:
+            ax.add_patch(Polygon(pts, closed=True, fill=False, edgecolor="white", lw=1.2))
+    for seg in acc.segments:
+        pts = polys.get(seg.uav, [])
+        if len(pts) < 3:
+            continue
+        # Inside the drawn area: the vertices' mean, clipped to the grid.
+        x = min(max(float(np.mean([p[0] for p in pts])), 0.0), grid.width)
+        y = min(max(float(np.mean([p[1] for p in pts])), 0.0), grid.height)
+        ax.annotate(
+            f"{seg.uav}\nPOD {seg.pod:.2f}\nPOA {seg.poa_before:.2f}→{seg.poa_after:.2f}",
+            (x, y),
+            ha="center",
+            va="center",
+            fontsize=8,
+            bbox={"boxstyle": "round", "facecolor": "white", "alpha": 0.7, "lw": 0},
+        )
+    _area(ax, rec)
+    ax.set_xlim(0.0, grid.width)
+    ax.set_ylim(0.0, grid.height)
+    ax.set_title(f"POA per cell at the end: cumulative POS {acc.pos:.3f}, pd {acc.pd:g} a pass")
+    fig.suptitle(_title(rec, "Search-theory accounting"))
+    return fig
+
+
 def _mission(rec: Recording) -> str:
     sc = _scenario(rec)
     if sc is not None and sc.mission:
@@ -496,12 +553,14 @@ def _figures(rec: Recording) -> Iterator[tuple[str, Figure]]:
         for s in wbe_starts(rec):
             yield f"wbe-{s.uav}-{s.n}", wbe_map(rec, s)
     yield "coverage", coverage_vs_time(rec)
+    if _grid(rec) is not None:
+        yield "poa", poa_map(rec)
 
 
 def write_report(rec: Recording, out_dir: Path, stem: str) -> list[Path]:
     """Save every figure as `<out_dir>/<stem>-<name>.png` and return the paths, in order:
     trajectories, positions, partition (later versions: partition-2, ...),
-    wbe-<uav>-<n> per WBE start, coverage."""
+    wbe-<uav>-<n> per WBE start, coverage, poa (the POA per cell at the end)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     for name, fig in _figures(rec):

@@ -319,8 +319,11 @@ def test_summary_doc_is_the_launch_summary_key_for_key() -> None:
         "partition_changes": [{"t": 0.0, "uav": "uav1", "version": "v1", "members": UAVS}],
         "detections": [{"uav": "uav1", "survivor": "s1", "t_seen": 14.489, "position": [5.0, 5.0]}],
         "dropped": {"uav2": {"total": 2, "stale": 2}},
+        "search_theory": doc["search_theory"],  # tests/unit/mission/test_search_theory.py
         "recording": None,
     }
+    st = doc["search_theory"]
+    assert st["pos"] == 0.0 and [g["uav"] for g in st["segments"]] == UAVS  # no plan flown
     assert list(doc) == [  # the launcher's order
         "mission",
         "scenario",
@@ -335,6 +338,7 @@ def test_summary_doc_is_the_launch_summary_key_for_key() -> None:
         "partition_changes",
         "detections",
         "dropped",
+        "search_theory",
         "recording",
     ]
     assert json.loads(json.dumps(doc)) == doc

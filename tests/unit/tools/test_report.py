@@ -379,11 +379,29 @@ def test_write_report_writes_every_figure_as_png(sim: SimRecording, tmp_path: Pa
         "run1-wbe-uav3-1.png",
         "run1-wbe-uav5-1.png",
         "run1-coverage.png",
+        "run1-poa.png",
     ]
     for p in paths:
         assert p.read_bytes()[:8] == PNG_MAGIC
         assert p.stat().st_size > 10_000
     assert plt.get_fignums() == []
+
+
+def test_search_theory_of_a_recording(sim: SimRecording) -> None:
+    """With a camera that never misses and a uniform prior, the cumulative POS is the
+    fraction of the area swept, as the coverage line ends; the POA left sums to 1."""
+    acc = report.search_theory(sim.rec)
+    assert acc is not None and acc.pd == 1.0
+    assert [s.uav for s in acc.segments] == UAVS
+    assert sum(s.poa_before for s in acc.segments) == pytest.approx(1.0)
+    assert sum(s.poa_after for s in acc.segments) == pytest.approx(1.0)
+    assert acc.pos == pytest.approx(sum(s.pos for s in acc.segments))
+    covered = report.coverage_series(sim.rec)
+    assert acc.pos == pytest.approx(covered[1][-1], abs=0.03)
+    for s in acc.segments:
+        assert 0.0 <= s.pod <= 1.0
+        # Searched more than the average, a segment's share of what is left falls.
+        assert (s.poa_after < s.poa_before) == (s.pod > acc.pos) or s.pod == acc.pos
 
 
 def test_write_report_names_later_partitions_and_handed_over_starts(
