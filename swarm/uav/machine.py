@@ -475,17 +475,20 @@ def _advance(s: UavState, t1: float) -> None:
     s.t = t1
 
 
+def _in_reach(s: UavState, me: Point, path: Track, t1: float) -> bool:
+    """Whether the survivor on `path` could come under the footprint between s.t and t1:
+    with 100 survivors most cannot (and a contact check per survivor per step was most
+    of a big team's CPU)."""
+    x, y = path.at(s.t)
+    reach = s.cfg.radius + (s.cfg.speed + path.max_speed) * (t1 - s.t)
+    return (x - me[0]) ** 2 + (y - me[1]) ** 2 <= reach * reach
+
+
 def _next_detection(s: UavState, t1: float) -> tuple[float, str] | None:
     best: tuple[float, str] | None = None
     me = s.track.at(s.t)
     for sid, path in s.survivors.items():
-        if sid in s.found:
-            continue
-        # Out of reach in this step: with 100 survivors, most are (and a contact check
-        # per survivor per step was most of a big team's CPU).
-        x, y = path.at(s.t)
-        reach = s.cfg.radius + (s.cfg.speed + path.max_speed) * (t1 - s.t)
-        if (x - me[0]) ** 2 + (y - me[1]) ** 2 > reach * reach:
+        if sid in s.found or not _in_reach(s, me, path, t1):
             continue
         if s.cfg.pd < 1.0:
             tc = _next_seen(s, sid, path, t1)
@@ -510,11 +513,7 @@ def _count_passes(s: UavState, t1: float) -> None:
     """Flying from s.t to t1 without a find: count the passes (all missed) begun."""
     me = s.track.at(s.t)
     for sid, path in s.survivors.items():
-        if sid in s.found:
-            continue
-        x, y = path.at(s.t)
-        reach = s.cfg.radius + (s.cfg.speed + path.max_speed) * (t1 - s.t)
-        if sid not in s.in_pass and (x - me[0]) ** 2 + (y - me[1]) ** 2 > reach * reach:
+        if sid in s.found or (sid not in s.in_pass and not _in_reach(s, me, path, t1)):
             continue
         begun, inside = passes(s.track, path, s.t, t1, s.cfg.radius, sid in s.in_pass)
         if begun:
