@@ -50,30 +50,33 @@ def load(path: Path, **args: Any) -> dict[str, Any]:
     return doc
 
 
-def test_bench_search_json_and_png(tmp_path: Path) -> None:
-    png = tmp_path / "cdf.png"
-    proc = subprocess.run(
-        swarm_cmd(
-            "bench",
-            "search",
-            "--scenario",
-            "launch/montecarlo_600m.toml",
-            "--trials",
-            "6",
-            "--strategies",
-            "wbe,lawnmower",
-            "--seed",
-            "3",
-            "--jobs",
-            "2",
-            "--json",
-            "--png",
-            str(png),
-        ),
+def bench_search(*argv: str, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
+    """Run `swarm bench search ARGV` from the repository root, to its end."""
+    return subprocess.run(
+        swarm_cmd("bench", "search", *argv),
         cwd=ROOT,
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=timeout,
+    )
+
+
+def test_bench_search_json_and_png(tmp_path: Path) -> None:
+    png = tmp_path / "cdf.png"
+    proc = bench_search(
+        "--scenario",
+        "launch/montecarlo_600m.toml",
+        "--trials",
+        "6",
+        "--strategies",
+        "wbe,lawnmower",
+        "--seed",
+        "3",
+        "--jobs",
+        "2",
+        "--json",
+        "--png",
+        str(png),
     )
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
@@ -90,17 +93,9 @@ def test_bench_search_json_and_png(tmp_path: Path) -> None:
 def test_bench_search_team_study_reports_the_references() -> None:
     """A team study's JSON: every survivor counted per strategy, beside the bound and the
     oracle, and the reserve it ran with."""
-    proc = subprocess.run(
-        swarm_cmd(
-            "bench",
-            "search",
-            *("--scenario", "launch/montecarlo_team5.toml", "--trials", "3", "--seed", "4"),
-            *("--strategies", "wbe,oracle", "--reserve", "0", "--jobs", "1", "--json"),
-        ),
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
+    proc = bench_search(
+        *("--scenario", "launch/montecarlo_team5.toml", "--trials", "3", "--seed", "4"),
+        *("--strategies", "wbe,oracle", "--reserve", "0", "--jobs", "1", "--json"),
     )
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
@@ -125,9 +120,7 @@ def test_bench_search_team_study_reports_the_references() -> None:
     ],
 )
 def test_bench_search_bad_input_exits_2(argv: list[str], fragment: str) -> None:
-    proc = subprocess.run(
-        swarm_cmd("bench", "search", *argv), cwd=ROOT, capture_output=True, text=True, timeout=60
-    )
+    proc = bench_search(*argv, timeout=60)
     assert proc.returncode == 2
     assert fragment in proc.stderr
 
